@@ -1,0 +1,963 @@
+//! BVH text -> hierarchy + motion. No geometry lives here.
+//!
+//! The reader takes the files people actually have: any channel count and
+//! order per joint (position channels on non-root joints, rotations before
+//! positions), several rotation orders in one file, `End Site` (any case),
+//! CRLF / LF / mixed line ends, tabs, blank lines, `Frames:<TAB>N`,
+//! scientific notation (`-7.1e-015`), no final newline, names with colons,
+//! dots, hyphens or spaces, a UTF-8 byte-order mark.
+//!
+//! It refuses, with the file, the line and what was expected: truncated
+//! files, a wrong value count on a frame line, a frame count that disagrees
+//! with `Frames:`, NaN / inf / out-of-range numbers, unknown keywords or
+//! channel names, unbalanced braces, non-UTF-8 text in the hierarchy, empty
+//! files. It never panics.
+
+mod number;
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+pub use number::parse_f64;
+
+/// Nesting deeper than this is refused (a real skeleton is < 100 deep); it
+/// keeps every later recursive walk bounded.
+pub const MAX_DEPTH: usize = 1000;
+/// Longer joint names are refused.
+pub const MAX_NAME_LEN: usize = 1024;
+/// At most this many nodes (joints + end sites).
+pub const MAX_NODES: usize = 100_000;
+
+/// One of the six BVH channel kinds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Channel {
+    Xposition,
+    Yposition,
+    Zposition,
+    Xrotation,
+    Yrotation,
+    Zrotation,
+}
+
+impl Channel {
+    fn parse(s: &str) -> Option<Channel> {
+        Some(match s.to_ascii_lowercase().as_str() {
+            "xposition" => Channel::Xposition,
+            "yposition" => Channel::Yposition,
+            "zposition" => Channel::Zposition,
+            "xrotation" => Channel::Xrotation,
+            "yrotation" => Channel::Yrotation,
+            "zrotation" => Channel::Zrotation,
+            _ => return None,
+        })
+    }
+
+    /// The axis index: 0 = X, 1 = Y, 2 = Z.
+    pub fn axis(self) -> usize {
+        match self {
+            Channel::Xposition | Channel::Xrotation => 0,
+            Channel::Yposition | Channel::Yrotation => 1,
+            Channel::Zposition | Channel::Zrotation => 2,
+        }
+    }
+
+    pub fn is_rotation(self) -> bool {
+        matches!(
+            self,
+            Channel::Xrotation | Channel::Yrotation | Channel::Zrotation
+        )
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Channel::Xposition => "Xposition",
+            Channel::Yposition => "Yposition",
+            Channel::Zposition => "Zposition",
+            Channel::Xrotation => "Xrotation",
+            Channel::Yrotation => "Yrotation",
+            Channel::Zrotation => "Zrotation",
+        }
+    }
+}
+
+/// A ROOT, JOINT or End Site.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Node {
+    /// The name as written (End Sites get `"<parent> End"`).
+    pub name: String,
+    /// Index of the parent node; `None` for a ROOT.
+    pub parent: Option<usize>,
+    pub offset: [f64; 3],
+    pub channels: Vec<Channel>,
+    /// Index of this node's first channel in a frame line.
+    pub first_channel: usize,
+    pub end_site: bool,
+    /// 1-based line of the node's keyword, for messages.
+    pub line: usize,
+}
+
+/// The HIERARCHY section: nodes in file (depth-first) order, so a parent
+/// always comes before its children.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Hierarchy {
+    pub nodes: Vec<Node>,
+    /// Sum of all channel counts = values per frame line.
+    pub channel_count: usize,
+}
+
+impl Hierarchy {
+    /// ROOT and JOINT nodes (no End Sites), in file order.
+    pub fn joints(&self) -> impl Iterator<Item = (usize, &Node)> {
+        self.nodes.iter().enumerate().filter(|(_, n)| !n.end_site)
+    }
+
+    pub fn joint_count(&self) -> usize {
+        self.nodes.iter().filter(|n| !n.end_site).count()
+    }
+
+    /// Children of every node, in file order.
+    pub fn children(&self) -> Vec<Vec<usize>> {
+        let mut c = vec![Vec::new(); self.nodes.len()];
+        for (i, n) in self.nodes.iter().enumerate() {
+            if let Some(p) = n.parent {
+                c[p].push(i);
+            }
+        }
+        c
+    }
+}
+
+/// The MOTION section.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Motion {
+    pub frame_count: usize,
+    /// Seconds per frame, as declared.
+    pub frame_time: f64,
+    /// Values per frame (= `Hierarchy::channel_count`).
+    pub stride: usize,
+    /// `frame_count * stride` values, frame-major.
+    pub values: Vec<f32>,
+}
+
+impl Motion {
+    pub fn frame(&self, i: usize) -> &[f32] {
+        &self.values[i * self.stride..(i + 1) * self.stride]
+    }
+
+    pub fn fps(&self) -> f64 {
+        1.0 / self.frame_time
+    }
+}
+
+/// A parsed file.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Bvh {
+    pub hierarchy: Hierarchy,
+    pub motion: Motion,
+}
+
+/// What went wrong, without the location.
+#[derive(Clone, Debug, PartialEq)]
+pub enum ParseErrorKind {
+    Empty,
+    NotUtf8 { hint: &'static str },
+    Expected { expected: String, found: String },
+    UnexpectedEof { expected: String },
+    BadNumber { token: String },
+    NonFinite { token: String },
+    UnknownChannel { name: String },
+    DuplicateChannel { name: String },
+    TooManyChannels { count: usize },
+    ChannelCount { declared: usize, listed: usize },
+    Unbalanced,
+    TooDeep,
+    NameTooLong { len: usize },
+    TooManyNodes,
+    ValueCount { expected: usize, found: usize },
+    FrameCount { declared: usize, found: usize },
+    BadFrameTime { value: f64 },
+}
+
+impl fmt::Display for ParseErrorKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        use ParseErrorKind::*;
+        match self {
+            Empty => write!(f, "the file is empty; expected a BVH file starting with HIERARCHY"),
+            NotUtf8 { hint } => write!(f, "the text is not valid UTF-8{hint}"),
+            Expected { expected, found } => write!(f, "expected {expected}, found {found}"),
+            UnexpectedEof { expected } => {
+                write!(f, "the file ends too early (truncated?): expected {expected}")
+            }
+            BadNumber { token } => write!(f, "expected a number, found `{token}`"),
+            NonFinite { token } => {
+                write!(f, "`{token}` is not a finite number (NaN, inf or out of range)")
+            }
+            UnknownChannel { name } => write!(
+                f,
+                "unknown channel `{name}`; expected Xposition, Yposition, Zposition, Xrotation, Yrotation or Zrotation"
+            ),
+            DuplicateChannel { name } => write!(f, "channel `{name}` is listed twice"),
+            TooManyChannels { count } => write!(f, "a joint has {count} channels; at most 6 are allowed"),
+            ChannelCount { declared, listed } => write!(
+                f,
+                "CHANNELS declares {declared} channels but lists {listed}"
+            ),
+            Unbalanced => write!(f, "unbalanced braces: `}}` without a matching `{{`"),
+            TooDeep => write!(f, "the hierarchy is nested deeper than {MAX_DEPTH} levels"),
+            NameTooLong { len } => {
+                write!(f, "a joint name is {len} bytes long; at most {MAX_NAME_LEN} are allowed")
+            }
+            TooManyNodes => write!(f, "the hierarchy has more than {MAX_NODES} nodes"),
+            ValueCount { expected, found } => write!(
+                f,
+                "a frame line has {found} values; the hierarchy's channels expect {expected}"
+            ),
+            FrameCount { declared, found } => write!(
+                f,
+                "`Frames:` declares {declared} frames but the file has {found} frame lines"
+            ),
+            BadFrameTime { value } => write!(
+                f,
+                "`Frame Time:` is {value}; expected a positive number of seconds per frame"
+            ),
+        }
+    }
+}
+
+/// A parse error with its place: `file:line: message`.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub struct ParseError {
+    pub file: PathBuf,
+    /// 1-based line; 0 when the error concerns the whole file.
+    pub line: usize,
+    pub kind: ParseErrorKind,
+}
+
+impl fmt::Display for ParseError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.line > 0 {
+            write!(f, "{}:{}: {}", self.file.display(), self.line, self.kind)
+        } else {
+            write!(f, "{}: {}", self.file.display(), self.kind)
+        }
+    }
+}
+
+/// Reading a file: IO or parse.
+#[derive(Debug, thiserror::Error)]
+pub enum ReadError {
+    #[error("{}: cannot read: {source}", file.display())]
+    Io {
+        file: PathBuf,
+        source: std::io::Error,
+    },
+    #[error(transparent)]
+    Parse(#[from] ParseError),
+}
+
+/// Reads and parses one BVH file.
+pub fn read_file(path: &Path) -> Result<Bvh, ReadError> {
+    let meta = std::fs::metadata(path).map_err(|source| ReadError::Io {
+        file: path.to_path_buf(),
+        source,
+    })?;
+    if meta.is_dir() {
+        return Err(ReadError::Io {
+            file: path.to_path_buf(),
+            source: std::io::Error::other("is a directory, not a BVH file"),
+        });
+    }
+    let bytes = std::fs::read(path).map_err(|source| ReadError::Io {
+        file: path.to_path_buf(),
+        source,
+    })?;
+    Ok(parse(&bytes, path)?)
+}
+
+/// Parses BVH bytes; `file` only names the source in errors.
+pub fn parse(bytes: &[u8], file: &Path) -> Result<Bvh, ParseError> {
+    Parser::new(bytes, file).run()
+}
+
+/// One line of the header, with its 1-based number.
+struct Lines<'a> {
+    bytes: &'a [u8],
+    pos: usize,
+    line: usize,
+}
+
+impl<'a> Lines<'a> {
+    /// The next line without its terminator (`\n`, `\r\n` or a lone `\r`).
+    fn next_line(&mut self) -> Option<(usize, &'a [u8])> {
+        if self.pos >= self.bytes.len() {
+            return None;
+        }
+        let rest = &self.bytes[self.pos..];
+        let end = rest
+            .iter()
+            .position(|&b| b == b'\n' || b == b'\r')
+            .unwrap_or(rest.len());
+        let line = &rest[..end];
+        let mut adv = end;
+        if end < rest.len() {
+            adv += 1;
+            if rest[end] == b'\r' && rest.get(end + 1) == Some(&b'\n') {
+                adv += 1;
+            }
+        }
+        self.pos += adv;
+        self.line += 1;
+        Some((self.line, line))
+    }
+}
+
+struct Parser<'a> {
+    lines: Lines<'a>,
+    file: &'a Path,
+}
+
+fn is_space(b: u8) -> bool {
+    b == b' ' || b == b'\t' || b == b'\r' || b == b'\n' || b == 0x0b || b == 0x0c
+}
+
+fn describe(tok: &str) -> String {
+    let mut s: String = tok.chars().take(40).collect();
+    if s.len() < tok.len() {
+        s.push('…');
+    }
+    format!("`{s}`")
+}
+
+impl<'a> Parser<'a> {
+    fn new(bytes: &'a [u8], file: &'a Path) -> Self {
+        let bytes = bytes.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(bytes);
+        Parser {
+            lines: Lines {
+                bytes,
+                pos: 0,
+                line: 0,
+            },
+            file,
+        }
+    }
+
+    fn err(&self, line: usize, kind: ParseErrorKind) -> ParseError {
+        ParseError {
+            file: self.file.to_path_buf(),
+            line,
+            kind,
+        }
+    }
+
+    /// The next non-blank header line as trimmed UTF-8 text.
+    fn next_text(&mut self, expected: &str) -> Result<(usize, &'a str), ParseError> {
+        loop {
+            let Some((no, raw)) = self.lines.next_line() else {
+                return Err(self.err(
+                    self.lines.line,
+                    ParseErrorKind::UnexpectedEof {
+                        expected: expected.to_string(),
+                    },
+                ));
+            };
+            let text = std::str::from_utf8(raw).map_err(|_| {
+                let hint = if raw.contains(&0) {
+                    " (it holds NUL bytes: UTF-16 or binary? save it as UTF-8 text)"
+                } else {
+                    " (Latin-1 or another 8-bit encoding? save it as UTF-8)"
+                };
+                self.err(no, ParseErrorKind::NotUtf8 { hint })
+            })?;
+            let t = text.trim_matches(|c: char| c.is_ascii_whitespace());
+            if !t.is_empty() {
+                return Ok((no, t));
+            }
+        }
+    }
+
+    fn run(mut self) -> Result<Bvh, ParseError> {
+        if self.lines.bytes.iter().all(|&b| is_space(b)) {
+            return Err(self.err(0, ParseErrorKind::Empty));
+        }
+        let (no, first) = self.next_text("HIERARCHY")?;
+        if !first.eq_ignore_ascii_case("HIERARCHY") {
+            return Err(self.err(
+                no,
+                ParseErrorKind::Expected {
+                    expected: "`HIERARCHY` as the first line".into(),
+                    found: describe(first),
+                },
+            ));
+        }
+        let hierarchy = self.hierarchy()?;
+        let motion = self.motion(&hierarchy)?;
+        Ok(Bvh { hierarchy, motion })
+    }
+
+    fn hierarchy(&mut self) -> Result<Hierarchy, ParseError> {
+        let mut nodes: Vec<Node> = Vec::new();
+        // Open blocks: index of the node each `{` belongs to.
+        let mut stack: Vec<usize> = Vec::new();
+        // A node whose `{` has not been seen yet.
+        let mut pending: Option<usize> = None;
+        let mut channel_count = 0usize;
+        loop {
+            let expected = if pending.is_some() {
+                "`{`"
+            } else if stack.is_empty() {
+                "ROOT or MOTION"
+            } else {
+                "JOINT, End Site, OFFSET, CHANNELS or `}`"
+            };
+            let (no, text) = self.next_text(expected)?;
+            let (kw, rest) = match text.find(|c: char| c.is_ascii_whitespace()) {
+                Some(i) => (&text[..i], text[i..].trim_start()),
+                None => (text, ""),
+            };
+            if let Some(p) = pending {
+                if kw != "{" {
+                    return Err(self.err(
+                        no,
+                        ParseErrorKind::Expected {
+                            expected: format!("`{{` to open `{}`", nodes[p].name),
+                            found: describe(text),
+                        },
+                    ));
+                }
+                pending = None;
+                stack.push(p);
+                if stack.len() > MAX_DEPTH {
+                    return Err(self.err(no, ParseErrorKind::TooDeep));
+                }
+                if !rest.is_empty() {
+                    return Err(self.err(
+                        no,
+                        ParseErrorKind::Expected {
+                            expected: "nothing after `{`".into(),
+                            found: describe(rest),
+                        },
+                    ));
+                }
+                continue;
+            }
+            let lower = kw.to_ascii_lowercase();
+            match lower.as_str() {
+                "root" | "joint" | "end" => {
+                    let is_root = lower == "root";
+                    let end_site = lower == "end";
+                    if is_root != stack.is_empty() {
+                        let expected = if is_root {
+                            "JOINT or End Site inside a joint (ROOT opens a new hierarchy only at the top level)"
+                        } else {
+                            "ROOT or MOTION at the top level"
+                        };
+                        return Err(self.err(
+                            no,
+                            ParseErrorKind::Expected {
+                                expected: expected.into(),
+                                found: describe(text),
+                            },
+                        ));
+                    }
+                    let (mut name, opens) = match rest.strip_suffix('{') {
+                        Some(n) => (n.trim_end().to_string(), true),
+                        None => (rest.to_string(), false),
+                    };
+                    if end_site {
+                        let site = name.split_ascii_whitespace().next().unwrap_or("");
+                        if !site.eq_ignore_ascii_case("site") {
+                            return Err(self.err(
+                                no,
+                                ParseErrorKind::Expected {
+                                    expected: "`End Site`".into(),
+                                    found: describe(text),
+                                },
+                            ));
+                        }
+                        let parent = *stack.last().expect("inside a block");
+                        if nodes[parent].end_site {
+                            return Err(self.err(
+                                no,
+                                ParseErrorKind::Expected {
+                                    expected: "`}` (an End Site has no children)".into(),
+                                    found: describe(text),
+                                },
+                            ));
+                        }
+                        name = format!("{} End", nodes[parent].name);
+                    } else {
+                        if name.is_empty() {
+                            return Err(self.err(
+                                no,
+                                ParseErrorKind::Expected {
+                                    expected: format!("a name after {kw}"),
+                                    found: "nothing".into(),
+                                },
+                            ));
+                        }
+                        if name.len() > MAX_NAME_LEN {
+                            return Err(
+                                self.err(no, ParseErrorKind::NameTooLong { len: name.len() })
+                            );
+                        }
+                        if let Some(&parent) = stack.last()
+                            && nodes[parent].end_site
+                        {
+                            return Err(self.err(
+                                no,
+                                ParseErrorKind::Expected {
+                                    expected: "`}` (an End Site has no children)".into(),
+                                    found: describe(text),
+                                },
+                            ));
+                        }
+                    }
+                    if nodes.len() >= MAX_NODES {
+                        return Err(self.err(no, ParseErrorKind::TooManyNodes));
+                    }
+                    nodes.push(Node {
+                        name,
+                        parent: stack.last().copied(),
+                        offset: [0.0; 3],
+                        channels: Vec::new(),
+                        first_channel: channel_count,
+                        end_site,
+                        line: no,
+                    });
+                    let idx = nodes.len() - 1;
+                    if opens {
+                        stack.push(idx);
+                        if stack.len() > MAX_DEPTH {
+                            return Err(self.err(no, ParseErrorKind::TooDeep));
+                        }
+                    } else {
+                        pending = Some(idx);
+                    }
+                }
+                "{" => {
+                    return Err(self.err(
+                        no,
+                        ParseErrorKind::Expected {
+                            expected: "ROOT, JOINT or End Site before `{`".into(),
+                            found: "`{`".into(),
+                        },
+                    ));
+                }
+                "}" => {
+                    if stack.pop().is_none() {
+                        return Err(self.err(no, ParseErrorKind::Unbalanced));
+                    }
+                    if !rest.is_empty() {
+                        // `} }` on one line: handle each brace.
+                        for tok in rest.split_ascii_whitespace() {
+                            if tok != "}" {
+                                return Err(self.err(
+                                    no,
+                                    ParseErrorKind::Expected {
+                                        expected: "a line holding only `}`".into(),
+                                        found: describe(text),
+                                    },
+                                ));
+                            }
+                            if stack.pop().is_none() {
+                                return Err(self.err(no, ParseErrorKind::Unbalanced));
+                            }
+                        }
+                    }
+                }
+                "offset" => {
+                    let Some(&cur) = stack.last() else {
+                        return Err(self.unexpected_top(no, text));
+                    };
+                    let mut vals = [0.0f64; 3];
+                    let mut n = 0;
+                    for tok in rest.split_ascii_whitespace() {
+                        if n == 3 {
+                            return Err(self.err(
+                                no,
+                                ParseErrorKind::Expected {
+                                    expected: "3 numbers after OFFSET".into(),
+                                    found: format!("more ({})", describe(tok)),
+                                },
+                            ));
+                        }
+                        vals[n] = self.number(no, tok)?;
+                        n += 1;
+                    }
+                    if n < 3 {
+                        return Err(self.err(
+                            no,
+                            ParseErrorKind::Expected {
+                                expected: "3 numbers after OFFSET".into(),
+                                found: format!("{n}"),
+                            },
+                        ));
+                    }
+                    nodes[cur].offset = vals;
+                }
+                "channels" => {
+                    let Some(&cur) = stack.last() else {
+                        return Err(self.unexpected_top(no, text));
+                    };
+                    if nodes[cur].end_site {
+                        return Err(self.err(
+                            no,
+                            ParseErrorKind::Expected {
+                                expected: "OFFSET or `}` in an End Site (it has no channels)"
+                                    .into(),
+                                found: describe(text),
+                            },
+                        ));
+                    }
+                    if !nodes[cur].channels.is_empty() {
+                        return Err(self.err(
+                            no,
+                            ParseErrorKind::Expected {
+                                expected: "one CHANNELS line per joint".into(),
+                                found: "a second CHANNELS line".into(),
+                            },
+                        ));
+                    }
+                    let mut toks = rest.split_ascii_whitespace();
+                    let count_tok = toks.next().ok_or_else(|| {
+                        self.err(
+                            no,
+                            ParseErrorKind::Expected {
+                                expected: "a channel count after CHANNELS".into(),
+                                found: "nothing".into(),
+                            },
+                        )
+                    })?;
+                    let declared: usize = count_tok.parse().map_err(|_| {
+                        self.err(
+                            no,
+                            ParseErrorKind::Expected {
+                                expected: "a channel count (0 to 6) after CHANNELS".into(),
+                                found: describe(count_tok),
+                            },
+                        )
+                    })?;
+                    if declared > 6 {
+                        return Err(
+                            self.err(no, ParseErrorKind::TooManyChannels { count: declared })
+                        );
+                    }
+                    let mut chans = Vec::with_capacity(declared);
+                    for tok in toks {
+                        let c = Channel::parse(tok).ok_or_else(|| {
+                            self.err(
+                                no,
+                                ParseErrorKind::UnknownChannel {
+                                    name: describe(tok).trim_matches('`').to_string(),
+                                },
+                            )
+                        })?;
+                        if chans.contains(&c) {
+                            return Err(self.err(
+                                no,
+                                ParseErrorKind::DuplicateChannel {
+                                    name: c.name().into(),
+                                },
+                            ));
+                        }
+                        chans.push(c);
+                    }
+                    if chans.len() != declared {
+                        return Err(self.err(
+                            no,
+                            ParseErrorKind::ChannelCount {
+                                declared,
+                                listed: chans.len(),
+                            },
+                        ));
+                    }
+                    nodes[cur].first_channel = channel_count;
+                    channel_count += chans.len();
+                    nodes[cur].channels = chans;
+                }
+                "motion" => {
+                    if let Some(&open) = stack.last() {
+                        return Err(self.err(
+                            no,
+                            ParseErrorKind::Expected {
+                                expected: format!(
+                                    "`}}` to close `{}` (opened on line {}) before MOTION",
+                                    nodes[open].name, nodes[open].line
+                                ),
+                                found: "MOTION".into(),
+                            },
+                        ));
+                    }
+                    if nodes.is_empty() {
+                        return Err(self.err(
+                            no,
+                            ParseErrorKind::Expected {
+                                expected: "a ROOT joint before MOTION".into(),
+                                found: "MOTION".into(),
+                            },
+                        ));
+                    }
+                    return Ok(Hierarchy {
+                        nodes,
+                        channel_count,
+                    });
+                }
+                _ => {
+                    return Err(self.err(
+                        no,
+                        ParseErrorKind::Expected {
+                            expected: expected.into(),
+                            found: describe(text),
+                        },
+                    ));
+                }
+            }
+        }
+    }
+
+    fn unexpected_top(&self, no: usize, text: &str) -> ParseError {
+        self.err(
+            no,
+            ParseErrorKind::Expected {
+                expected: "ROOT or MOTION at the top level".into(),
+                found: describe(text),
+            },
+        )
+    }
+
+    fn number(&self, line: usize, tok: &str) -> Result<f64, ParseError> {
+        match parse_f64(tok.as_bytes()) {
+            Some(v) if v.is_finite() => Ok(v),
+            Some(_) => Err(self.err(
+                line,
+                ParseErrorKind::NonFinite {
+                    token: tok.to_string(),
+                },
+            )),
+            None => {
+                let lower = tok.to_ascii_lowercase();
+                if lower.contains("nan") || lower.contains("inf") {
+                    Err(self.err(
+                        line,
+                        ParseErrorKind::NonFinite {
+                            token: describe(tok).trim_matches('`').to_string(),
+                        },
+                    ))
+                } else {
+                    Err(self.err(
+                        line,
+                        ParseErrorKind::BadNumber {
+                            token: describe(tok).trim_matches('`').to_string(),
+                        },
+                    ))
+                }
+            }
+        }
+    }
+
+    /// `Frames: N` then `Frame Time: T`, each `Key:` followed by spaces or
+    /// tabs (or nothing) and the number.
+    fn header_value<'t>(
+        &self,
+        no: usize,
+        text: &'t str,
+        key: &str,
+    ) -> Result<&'t str, ParseError> {
+        let lower = text.to_ascii_lowercase();
+        let norm: String = lower.split_ascii_whitespace().collect::<Vec<_>>().join(" ");
+        let key_l = key.to_ascii_lowercase();
+        if !norm.starts_with(&key_l) {
+            return Err(self.err(
+                no,
+                ParseErrorKind::Expected {
+                    expected: format!("`{key} <number>`"),
+                    found: describe(text),
+                },
+            ));
+        }
+        // The value is the last whitespace-separated token after the colon.
+        let after = &text[text.find(':').map(|i| i + 1).unwrap_or(text.len())..];
+        let mut toks = after.split_ascii_whitespace();
+        match (toks.next(), toks.next()) {
+            (Some(v), None) => Ok(v),
+            (None, _) => Err(self.err(
+                no,
+                ParseErrorKind::Expected {
+                    expected: format!("a number after `{key}`"),
+                    found: "nothing".into(),
+                },
+            )),
+            (Some(_), Some(extra)) => Err(self.err(
+                no,
+                ParseErrorKind::Expected {
+                    expected: format!("one number after `{key}`"),
+                    found: describe(extra),
+                },
+            )),
+        }
+    }
+
+    fn motion(&mut self, h: &Hierarchy) -> Result<Motion, ParseError> {
+        let (no, text) = self.next_text("`Frames: N`")?;
+        let tok = self.header_value(no, text, "Frames:")?;
+        let declared: usize = match tok.parse::<i64>() {
+            Ok(n) if n >= 0 => n as usize,
+            _ => {
+                return Err(self.err(
+                    no,
+                    ParseErrorKind::Expected {
+                        expected: "a frame count (a whole number >= 0) after `Frames:`".into(),
+                        found: describe(tok),
+                    },
+                ));
+            }
+        };
+        let (no, text) = self.next_text("`Frame Time: T`")?;
+        let tok = self.header_value(no, text, "Frame Time:")?;
+        let frame_time = self.number(no, tok)?;
+        if frame_time <= 0.0 || frame_time > 3600.0 {
+            return Err(self.err(no, ParseErrorKind::BadFrameTime { value: frame_time }));
+        }
+        let stride = h.channel_count;
+        if stride == 0 {
+            return Err(self.err(
+                no,
+                ParseErrorKind::Expected {
+                    expected: "at least one joint with CHANNELS in the hierarchy".into(),
+                    found: "no channels at all".into(),
+                },
+            ));
+        }
+        // Never trust `Frames:` for the allocation size: a lying header must
+        // not allocate memory the data does not back.
+        let remaining = self.lines.bytes.len() - self.lines.pos;
+        let cap = declared
+            .saturating_mul(stride)
+            .min(remaining / 2 + stride);
+        let mut values: Vec<f32> = Vec::with_capacity(cap);
+        let found = scan_frames(
+            &self.lines.bytes[self.lines.pos..],
+            self.lines.line,
+            stride,
+            &mut values,
+        )
+        .map_err(|(line, kind)| self.err(line, kind))?;
+        if found != declared {
+            return Err(self.err(
+                self.lines.line + 1,
+                ParseErrorKind::FrameCount { declared, found },
+            ));
+        }
+        Ok(Motion {
+            frame_count: found,
+            frame_time,
+            stride,
+            values,
+        })
+    }
+}
+
+/// Scans the frame lines. `line_before` is the number of the last header
+/// line. Returns the number of frame lines.
+///
+/// This is the hot loop (the frame data is > 99% of a file), so it works on
+/// bytes: no UTF-8 check (a non-number byte is an error anyway), no
+/// allocation per line.
+fn scan_frames(
+    bytes: &[u8],
+    line_before: usize,
+    stride: usize,
+    values: &mut Vec<f32>,
+) -> Result<usize, (usize, ParseErrorKind)> {
+    let mut line = line_before;
+    let mut frames = 0usize;
+    let mut i = 0usize;
+    let n = bytes.len();
+    while i < n {
+        // Start of a line.
+        line += 1;
+        let mut count = 0usize;
+        loop {
+            // Skip spaces and tabs.
+            while i < n && (bytes[i] == b' ' || bytes[i] == b'\t') {
+                i += 1;
+            }
+            if i >= n || bytes[i] == b'\n' || bytes[i] == b'\r' {
+                break;
+            }
+            let start = i;
+            while i < n && !is_space(bytes[i]) {
+                i += 1;
+            }
+            let tok = &bytes[start..i];
+            let v = match parse_f64(tok) {
+                Some(v) => v as f32,
+                None => {
+                    let t = String::from_utf8_lossy(tok).into_owned();
+                    let lower = t.to_ascii_lowercase();
+                    let kind = if lower.contains("nan") || lower.contains("inf") {
+                        ParseErrorKind::NonFinite { token: t }
+                    } else {
+                        ParseErrorKind::BadNumber {
+                            token: describe(&t).trim_matches('`').to_string(),
+                        }
+                    };
+                    return Err((line, kind));
+                }
+            };
+            if !v.is_finite() {
+                return Err((
+                    line,
+                    ParseErrorKind::NonFinite {
+                        token: String::from_utf8_lossy(tok).into_owned(),
+                    },
+                ));
+            }
+            if count == stride {
+                // Count the rest of the line for the message.
+                let mut found = count + 1;
+                while i < n && bytes[i] != b'\n' && bytes[i] != b'\r' {
+                    if !is_space(bytes[i]) && (i == 0 || is_space(bytes[i - 1])) {
+                        found += 1;
+                    }
+                    i += 1;
+                }
+                return Err((
+                    line,
+                    ParseErrorKind::ValueCount {
+                        expected: stride,
+                        found,
+                    },
+                ));
+            }
+            values.push(v);
+            count += 1;
+        }
+        // End of line: consume the terminator.
+        if i < n {
+            if bytes[i] == b'\r' && i + 1 < n && bytes[i + 1] == b'\n' {
+                i += 2;
+            } else {
+                i += 1;
+            }
+        }
+        if count == 0 {
+            // Blank lines are not frames.
+            continue;
+        }
+        if count != stride {
+            return Err((
+                line,
+                ParseErrorKind::ValueCount {
+                    expected: stride,
+                    found: count,
+                },
+            ));
+        }
+        frames += 1;
+    }
+    Ok(frames)
+}
+
+#[cfg(test)]
+mod tests;

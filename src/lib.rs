@@ -1,0 +1,5 @@
+//! posedb: skeleton-agnostic pose similarity for motion capture.
+
+pub mod bvh;
+pub mod kinematics;
+pub mod skeleton;
