@@ -189,6 +189,12 @@ pub struct Analysis {
     /// the attachment (included) to the tip. For the spine: pelvis to the
     /// head's attachment.
     pub chains: [Vec<usize>; 6],
+    /// Per group, landmark nodes on its chain, attachment first, tip last:
+    /// legs `[pelvis, hip, knee, ankle, toe tip]`, arms `[chest, shoulder,
+    /// elbow, wrist, finger tip]`, spine `[pelvis, chest]`, head
+    /// `[neck base, head tip]`. The descriptor samples each span between
+    /// landmarks separately, which makes it blind to limb proportions.
+    pub landmarks: [Vec<usize>; 6],
     /// The body centre: where the legs attach.
     pub pelvis: usize,
     /// Up axis of the file.
@@ -371,47 +377,112 @@ pub fn canonical_rotation(up: Axis) -> Mat3 {
     }
 }
 
-/// The hip, knee and ankle joints of a leg chain: the nodes around the two
-/// longest consecutive *articulated* segments of similar length (thigh and
-/// shank). A segment merges bones that stay collinear (within 3 degrees) in
-/// every sampled frame, so inserted mid-bone joints and twist joints do not
-/// split it; a foot is much shorter than a shank, so it never pairs with one.
-/// `None` when no such pair exists (e.g. a straight-legged one-frame rest
-/// skeleton, where thigh and shank are one segment).
-fn knee_joints(path: &[usize], samples: &[Vec<Vec3>]) -> Option<[usize; 3]> {
-    // Nodes with a bone of non-zero length before them.
-    let mut nodes = vec![path[0]];
-    for &v in &path[1..] {
-        let last = *nodes.last().expect("non-empty");
-        if samples.iter().any(|s| s[v].distance(s[last]) > 1e-6) {
-            nodes.push(v);
+/// The three joints of a limb's hinge: hip, knee and ankle, or shoulder,
+/// elbow and wrist, as positions in `path` (attachment first, tip last).
+///
+/// Bones that stay collinear (within 3 degrees) in every sampled frame are
+/// merged into one *segment*, so inserted mid-bone joints and twist joints
+/// do not split a bone. When the limb has a distal hub (a hand with fingers,
+/// a foot with toes: `distal_hub`, a position in `path`), that hub is the
+/// wrist or ankle and the two segments before it are the upper and lower
+/// limb. Otherwise the upper and lower limb are the consecutive pair of
+/// segments, each at least 18% of the chain and within a factor 2 of each
+/// other, whose middle joint is nearest the middle of the chain (knees and
+/// elbows sit at 45-65% of the arc in every rig seen; a clavicle can be as
+/// long as a forearm, and a hand End Site as long as 60% of it). When the limb is straight in every frame (a
+/// one-frame T-pose), upper and lower limb form one segment of over 60% of
+/// the chain; it is then split at its arc midpoint.
+fn hinge_joints(path: &[usize], samples: &[Vec<Vec3>], distal_hub: Option<usize>) -> [usize; 3] {
+    let seg_len = |a: usize, b: usize| {
+        median(
+            samples
+                .iter()
+                .map(|s| s[path[a]].distance(s[path[b]]))
+                .collect(),
+        )
+    };
+    let last = path.len() - 1;
+    let fallback = [0, last / 2, last];
+    // Path positions with a bone of non-zero length before them.
+    let mut nodes = vec![0usize];
+    for k in 1..path.len() {
+        let prev = *nodes.last().expect("non-empty");
+        if samples.iter().any(|s| s[path[k]].distance(s[path[prev]]) > 1e-6) {
+            nodes.push(k);
         }
     }
-    // Keep the articulations: nodes where the chain bends in some frame.
+    if nodes.len() < 3 {
+        return fallback;
+    }
+    // Articulations: where the chain bends in some frame (and the hub).
     let mut joints = vec![nodes[0]];
     for w in nodes.windows(3) {
         let bends = samples.iter().any(|s| {
-            let a = (s[w[1]] - s[w[0]]).normalize_or_zero();
-            let b = (s[w[2]] - s[w[1]]).normalize_or_zero();
+            let a = (s[path[w[1]]] - s[path[w[0]]]).normalize_or_zero();
+            let b = (s[path[w[2]]] - s[path[w[1]]]).normalize_or_zero();
             a.dot(b) < 3.0f32.to_radians().cos()
         });
-        if bends {
+        if bends || Some(w[1]) == distal_hub {
             joints.push(w[1]);
         }
     }
-    if nodes.len() > 1 {
-        joints.push(*nodes.last().expect("non-empty"));
-    }
-    let seg = |a: usize, b: usize| median(samples.iter().map(|s| s[a].distance(s[b])).collect());
-    let mut best: Option<([usize; 3], f32)> = None;
-    for w in joints.windows(3) {
-        let (l1, l2) = (seg(w[0], w[1]), seg(w[1], w[2]));
-        let ratio = l1.max(l2) / l1.min(l2).max(1e-9);
-        if ratio < 1.6 && best.is_none_or(|(_, l)| l1 + l2 > l) {
-            best = Some(([w[0], w[1], w[2]], l1 + l2));
+    joints.push(*nodes.last().expect("non-empty"));
+    let total: f32 = joints.windows(2).map(|w| seg_len(w[0], w[1])).sum();
+    let split = |a: usize, b: usize| -> [usize; 3] {
+        // The node nearest the arc midpoint between path positions a and b.
+        let half = 0.5 * seg_len(a, b);
+        let mut best = (f32::INFINITY, a);
+        let mut acc = 0.0;
+        for w in nodes.windows(2).filter(|w| w[0] >= a && w[1] <= b) {
+            acc += seg_len(w[0], w[1]);
+            let d = (acc - half).abs();
+            if w[1] < b && d < best.0 {
+                best = (d, w[1]);
+            }
+        }
+        if best.1 == a { [a, (a + b) / 2, b] } else { [a, best.1, b] }
+    };
+    if let Some(hub) = distal_hub
+        && let Some(h) = joints.iter().position(|&j| j == hub)
+    {
+        if h >= 2 {
+            let (l1, l2) = (seg_len(joints[h - 2], joints[h - 1]), seg_len(joints[h - 1], hub));
+            if l1.max(l2) < 2.0 * l1.min(l2) {
+                return [joints[h - 2], joints[h - 1], hub];
+            }
+        }
+        let to_hub: f32 = joints[..=h].windows(2).map(|w| seg_len(w[0], w[1])).sum();
+        if h >= 1 && seg_len(joints[h - 1], hub) > 0.6 * to_hub {
+            return split(joints[h - 1], hub);
         }
     }
-    best.map(|(j, _)| j)
+    let mut best: Option<(usize, f32)> = None;
+    let mut arc = 0.0;
+    for k in 2..joints.len() {
+        let (l1, l2) = (seg_len(joints[k - 2], joints[k - 1]), seg_len(joints[k - 1], joints[k]));
+        arc += l1;
+        let off_centre = (arc / total - 0.5).abs();
+        if l1 >= 0.18 * total
+            && l2 >= 0.18 * total
+            && l1.max(l2) < 2.0 * l1.min(l2)
+            && best.is_none_or(|(_, o)| off_centre < o)
+        {
+            best = Some((k, off_centre));
+        }
+    }
+    if let Some((k, _)) = best {
+        return [joints[k - 2], joints[k - 1], joints[k]];
+    }
+    // Merged upper and lower limb: the longest segment.
+    let k = (1..joints.len())
+        .max_by(|&x, &y| {
+            seg_len(joints[x - 1], joints[x]).total_cmp(&seg_len(joints[y - 1], joints[y]))
+        })
+        .expect("two joints");
+    if seg_len(joints[k - 1], joints[k]) > 0.6 * total {
+        return split(joints[k - 1], joints[k]);
+    }
+    fallback
 }
 
 fn horizontal(v: Vec3) -> Vec3 {
@@ -660,6 +731,44 @@ pub fn analyse_samples(
 
     let pelvis = limbs[legs[0]].attach;
     let chest = limbs[head_i].attach;
+    // The head's tip: not the farthest leaf (an eye, a jaw or a face bone may
+    // be farther than the top of the head) but the leaf of the head group
+    // highest along the torso axis (pelvis to neck base), on average.
+    {
+        let head = &mut limbs[head_i];
+        let tip = head
+            .members
+            .iter()
+            .copied()
+            .filter(|&m| children[m].is_empty())
+            .max_by(|&x, &y| {
+                let height = |v: usize| -> f32 {
+                    samples
+                        .iter()
+                        .map(|s| (s[v] - s[chest]).dot((s[chest] - s[pelvis]).normalize_or_zero()))
+                        .sum()
+                };
+                height(x).total_cmp(&height(y)).then(y.cmp(&x))
+            });
+        if let Some(tip) = tip
+            && tip != head.tip
+        {
+            let (_, pred) = tree.distances(&[chest]);
+            let mut path = vec![tip];
+            let mut v = tip;
+            while v != chest {
+                v = pred[v];
+                path.push(v);
+            }
+            path.reverse();
+            head.length = path
+                .windows(2)
+                .map(|w| median(samples.iter().map(|s| s[w[0]].distance(s[w[1]])).collect()))
+                .sum();
+            head.tip = tip;
+            head.path = path;
+        }
+    }
     // Spine chain: pelvis to the head's attachment.
     let (_, pred_p) = tree.distances(&[pelvis]);
     let mut spine_path = vec![chest];
@@ -756,10 +865,28 @@ pub fn analyse_samples(
     let arm_point = |c: &[Vec3], path: &[usize]| -> Vec3 {
         (point_at(c, path, 0.25) + point_at(c, path, 0.35) + point_at(c, path, 0.5)) / 3.0
     };
-    let knees = [
-        knee_joints(&limbs[legs[0]].path, samples),
-        knee_joints(&limbs[legs[1]].path, samples),
-    ];
+    // Reach of each node's subtree (longest way down to a leaf), to tell a
+    // hand or foot hub (several real branches) from a joint carrying a
+    // zero-length twist or helper bone.
+    let mut reach = vec![0.0f32; n];
+    for i in (0..n).rev() {
+        if let Some(p) = h.nodes[i].parent {
+            reach[p] = reach[p].max(reach[i] + len[i]);
+        }
+    }
+    let hinge_of = |limb: usize| -> [usize; 3] {
+        let path = &limbs[limb].path;
+        let min_branch = 0.03 * limbs[limb].length;
+        let hub = (1..path.len() - 1).rev().find(|&k| {
+            children[path[k]]
+                .iter()
+                .filter(|&&c| reach[c] + len[c] >= min_branch)
+                .count()
+                >= 2
+        });
+        hinge_joints(path, samples, hub).map(|k| path[k])
+    };
+    let knees = [hinge_of(legs[0]), hinge_of(legs[1])];
     let mut knee = Vote::default();
     let mut foot = Vote::default();
     let mut arm = Vote::default();
@@ -772,14 +899,13 @@ pub fn analyse_samples(
         let mut fwd = Vec3::ZERO;
         for (k, &lg) in legs.iter().enumerate() {
             let path = &limbs[lg].path;
-            if let Some([hip, kn, ankle]) = knees[k] {
-                let (t, sh) = (c[kn] - c[hip], c[ankle] - c[kn]);
-                let denom = t.length() * sh.length();
-                if denom > 0.0 {
-                    let hcr = t.cross(sh) / denom;
-                    hinge += hcr;
-                    flexion += 0.5 * hcr.length();
-                }
+            let [hip, kn, ankle] = knees[k];
+            let (t, sh) = (c[kn] - c[hip], c[ankle] - c[kn]);
+            let denom = t.length() * sh.length();
+            if denom > 0.0 {
+                let hcr = t.cross(sh) / denom;
+                hinge += hcr;
+                flexion += 0.5 * hcr.length();
             }
             let tip = c[*path.last().expect("path")];
             let shin = point_at(&c, path, 0.7);
@@ -871,6 +997,7 @@ pub fn analyse_samples(
 
     let mut groups = vec![Group::Spine; n];
     let mut chains: [Vec<usize>; 6] = Default::default();
+    let mut landmarks: [Vec<usize>; 6] = Default::default();
     for (limb, g) in [
         (ll, Group::LeftLeg),
         (rl, Group::RightLeg),
@@ -882,7 +1009,15 @@ pub fn analyse_samples(
             groups[m] = g;
         }
         chains[g.index()] = limbs[limb].path.clone();
+        let path = &limbs[limb].path;
+        landmarks[g.index()] = if g == Group::Head {
+            vec![path[0], *path.last().expect("path")]
+        } else {
+            let [p, m, d] = hinge_of(limb);
+            vec![path[0], p, m, d, *path.last().expect("path")]
+        };
     }
+    landmarks[Group::Spine.index()] = vec![spine_path[0], *spine_path.last().expect("spine")];
     chains[Group::Spine.index()] = spine_path.clone();
 
     let size = leg_len + spine_len + head_len;
@@ -920,6 +1055,7 @@ pub fn analyse_samples(
     Ok(Analysis {
         groups,
         chains,
+        landmarks,
         pelvis,
         up,
         to_canonical: to_can,
