@@ -1,5 +1,8 @@
 //! posedb: skeleton-agnostic pose similarity for motion capture.
 
+pub mod align;
 pub mod bvh;
+pub mod clip;
+pub mod descriptor;
 pub mod kinematics;
 pub mod skeleton;

@@ -1,0 +1,428 @@
+//! Kovar alignment and the pose distance. Pure functions, no IO.
+//!
+//! # Alignment (Kovar, Gleicher, Pighin 2002, corrected)
+//!
+//! The transform applied to cloud `b` is a rotation by `theta` about +Y and
+//! a floor translation `(x0, z0)`:
+//!
+//! ```text
+//! x -> x cos(theta) + z sin(theta) + x0
+//! z -> -x sin(theta) + z cos(theta) + z0
+//! ```
+//!
+//! (glam's `Mat3::from_rotation_y(theta)`). With weights `w_i`,
+//! `W = sum w_i` and the unnormalised sums `xbar = sum w_i x_i` etc., the
+//! weighted least-squares optimum is
+//!
+//! ```text
+//! theta = atan2(sum w (x z' - x' z) - (xbar z'bar - x'bar zbar) / W,
+//!               sum w (x x' + z z') - (xbar x'bar + zbar z'bar) / W)
+//! x0 = (xbar - x'bar cos(theta) - z'bar sin(theta)) / W
+//! z0 = (zbar + x'bar sin(theta) - z'bar cos(theta)) / W
+//! ```
+//!
+//! where unprimed is `a` and primed `b`. `atan2`, not `atan`: `atan` can
+//! return the angle of the worst alignment (tested against a dense search).
+//!
+//! # Distance
+//!
+//! Per group `k`, `s_k = sum_i ||a_i - T b_i||` over its matched points
+//! (truncated to the shorter group when counts differ). The pose distance is
+//! the weighted mean point distance
+//!
+//! ```text
+//! d = sum_k W_k s_k / sum_k W_k n_k
+//! ```
+//!
+//! in units of the skeleton size measure, so the number means the same for
+//! every pair of skeletons. The similarity is `exp(-d / SIMILARITY_SCALE)`:
+//! 1 for identical poses, falling towards 0.
+
+use crate::descriptor::Cloud;
+use crate::skeleton::Group;
+use glam::{Mat3, Vec3};
+
+/// The distance at which similarity is 1/e (see schema.md).
+pub const SIMILARITY_SCALE: f32 = 0.1;
+
+/// Distance -> similarity in (0, 1].
+pub fn similarity(distance: f32) -> f32 {
+    (-distance / SIMILARITY_SCALE).exp()
+}
+
+/// One alignment for the whole pose, or one per group (the paper).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Align {
+    #[default]
+    Global,
+    PerGroup,
+}
+
+impl Align {
+    pub fn name(self) -> &'static str {
+        match self {
+            Align::Global => "global",
+            Align::PerGroup => "per-group",
+        }
+    }
+
+    pub fn from_name(s: &str) -> Option<Align> {
+        [Align::Global, Align::PerGroup]
+            .into_iter()
+            .find(|a| a.name() == s)
+    }
+}
+
+/// Group weights, indexed by `Group::index`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Weights(pub [f32; 6]);
+
+impl Default for Weights {
+    fn default() -> Self {
+        Weights([1.0; 6])
+    }
+}
+
+impl Weights {
+    /// Parses `left_leg=2,right_leg=2`: listed groups get the value, the
+    /// others keep 1.
+    pub fn parse(s: &str) -> Result<Weights, String> {
+        let mut w = Weights::default();
+        for part in s.split(',').map(str::trim).filter(|p| !p.is_empty()) {
+            let (name, value) = part
+                .split_once('=')
+                .ok_or_else(|| format!("`{part}`: expected GROUP=WEIGHT"))?;
+            let g = Group::from_name(name.trim()).ok_or_else(|| {
+                format!(
+                    "`{name}` is not a group; expected one of left_leg, right_leg, left_arm, right_arm, spine, head"
+                )
+            })?;
+            let v: f32 = value
+                .trim()
+                .parse()
+                .map_err(|_| format!("`{value}`: expected a number"))?;
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("`{value}`: a weight must be a finite number >= 0"));
+            }
+            w.0[g.index()] = v;
+        }
+        if w.0.iter().all(|&v| v == 0.0) {
+            return Err("every weight is zero".into());
+        }
+        Ok(w)
+    }
+}
+
+/// Options of a comparison.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct CompareOptions {
+    pub align: Align,
+    pub weights: Weights,
+}
+
+/// A rigid motion about the up axis.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct YawTransform {
+    pub theta: f32,
+    pub x0: f32,
+    pub z0: f32,
+}
+
+impl YawTransform {
+    pub const IDENTITY: YawTransform = YawTransform {
+        theta: 0.0,
+        x0: 0.0,
+        z0: 0.0,
+    };
+
+    pub fn apply(&self, p: Vec3) -> Vec3 {
+        let (s, c) = self.theta.sin_cos();
+        Vec3::new(
+            p.x * c + p.z * s + self.x0,
+            p.y,
+            -p.x * s + p.z * c + self.z0,
+        )
+    }
+
+    pub fn matrix(&self) -> Mat3 {
+        Mat3::from_rotation_y(self.theta)
+    }
+}
+
+/// Weighted sums needed by the closed form, accumulated over point pairs.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct AlignSums {
+    w: f32,
+    xa: f32,
+    za: f32,
+    xb: f32,
+    zb: f32,
+    cross: f32,
+    dot: f32,
+}
+
+impl AlignSums {
+    pub fn add(&mut self, a: Vec3, b: Vec3, w: f32) {
+        self.w += w;
+        self.xa += w * a.x;
+        self.za += w * a.z;
+        self.xb += w * b.x;
+        self.zb += w * b.z;
+        self.cross += w * (a.x * b.z - b.x * a.z);
+        self.dot += w * (a.x * b.x + a.z * b.z);
+    }
+
+    /// The optimal transform of `b` onto `a` (identity for no weight).
+    pub fn solve(&self) -> YawTransform {
+        if self.w <= 0.0 {
+            return YawTransform::IDENTITY;
+        }
+        let num = self.cross - (self.xa * self.zb - self.xb * self.za) / self.w;
+        let den = self.dot - (self.xa * self.xb + self.za * self.zb) / self.w;
+        let theta = if num == 0.0 && den == 0.0 {
+            0.0
+        } else {
+            num.atan2(den)
+        };
+        let (s, c) = theta.sin_cos();
+        YawTransform {
+            theta,
+            x0: (self.xa - self.xb * c - self.zb * s) / self.w,
+            z0: (self.za + self.xb * s - self.zb * c) / self.w,
+        }
+    }
+}
+
+/// The closed-form optimal yaw + floor translation taking `b` onto `a`.
+pub fn align(a: &[Vec3], b: &[Vec3], w: &[f32]) -> YawTransform {
+    let mut s = AlignSums::default();
+    for ((pa, pb), &wi) in a.iter().zip(b).zip(w) {
+        s.add(*pa, *pb, wi);
+    }
+    s.solve()
+}
+
+/// The weighted sum of squared distances after applying `t` to `b`.
+pub fn squared_error(a: &[Vec3], b: &[Vec3], w: &[f32], t: &YawTransform) -> f32 {
+    a.iter()
+        .zip(b)
+        .zip(w)
+        .map(|((pa, pb), wi)| wi * pa.distance_squared(t.apply(*pb)))
+        .sum()
+}
+
+/// Per-group part of a comparison.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GroupScore {
+    /// Mean point distance of the group (size units).
+    pub distance: f32,
+    /// Points matched.
+    pub points: usize,
+    /// The alignment used for this group.
+    pub transform: YawTransform,
+}
+
+/// The result of comparing two clouds.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Comparison {
+    pub distance: f32,
+    pub similarity: f32,
+    /// The whole-pose alignment of `b` onto `a` (also in per-group mode, for
+    /// reporting and drawing).
+    pub transform: YawTransform,
+    pub groups: [GroupScore; 6],
+}
+
+impl Comparison {
+    pub fn yaw_degrees(&self) -> f32 {
+        self.transform.theta.to_degrees()
+    }
+}
+
+/// Matched point count of group `g` (truncation to the shorter group).
+fn matched(a: &Cloud, b: &Cloud, g: Group) -> usize {
+    a.group(g).len().min(b.group(g).len())
+}
+
+/// Compares two clouds: aligns `b` onto `a` and scores.
+pub fn compare(a: &Cloud, b: &Cloud, opts: &CompareOptions) -> Comparison {
+    let w = &opts.weights.0;
+    let mut global = AlignSums::default();
+    let mut per = [AlignSums::default(); 6];
+    for g in Group::ALL {
+        let n = matched(a, b, g);
+        let (ga, gb) = (&a.group(g)[..n], &b.group(g)[..n]);
+        for (pa, pb) in ga.iter().zip(gb) {
+            global.add(*pa, *pb, w[g.index()]);
+            per[g.index()].add(*pa, *pb, 1.0);
+        }
+    }
+    let t_global = global.solve();
+    let mut groups = [GroupScore {
+        distance: 0.0,
+        points: 0,
+        transform: t_global,
+    }; 6];
+    let (mut num, mut den) = (0.0f32, 0.0f32);
+    for g in Group::ALL {
+        let gi = g.index();
+        let n = matched(a, b, g);
+        let t = match opts.align {
+            Align::Global => t_global,
+            Align::PerGroup => per[gi].solve(),
+        };
+        let (ga, gb) = (&a.group(g)[..n], &b.group(g)[..n]);
+        let s: f32 = ga.iter().zip(gb).map(|(pa, pb)| pa.distance(t.apply(*pb))).sum();
+        groups[gi] = GroupScore {
+            distance: if n > 0 { s / n as f32 } else { 0.0 },
+            points: n,
+            transform: t,
+        };
+        num += w[gi] * s;
+        den += w[gi] * n as f32;
+    }
+    let distance = if den > 0.0 { num / den } else { 0.0 };
+    Comparison {
+        distance,
+        similarity: similarity(distance),
+        transform: t_global,
+        groups,
+    }
+}
+
+/// Distance only, for scans: the global alignment on the fixed 38-point
+/// layout, no per-group detail. Equals `compare(a, b, opts).distance` for
+/// `Align::Global` (tested).
+pub fn distance_global(a: &[Vec3], b: &[Vec3], offsets: &[usize; 7], weights: &Weights) -> f32 {
+    let mut sums = AlignSums::default();
+    for gi in 0..6 {
+        let w = weights.0[gi];
+        for k in offsets[gi]..offsets[gi + 1] {
+            sums.add(a[k], b[k], w);
+        }
+    }
+    let t = sums.solve();
+    let (mut num, mut den) = (0.0f32, 0.0f32);
+    for gi in 0..6 {
+        let w = weights.0[gi];
+        if w == 0.0 {
+            continue;
+        }
+        let mut s = 0.0;
+        for k in offsets[gi]..offsets[gi + 1] {
+            s += a[k].distance(t.apply(b[k]));
+        }
+        num += w * s;
+        den += w * (offsets[gi + 1] - offsets[gi]) as f32;
+    }
+    if den > 0.0 { num / den } else { 0.0 }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn arb_cloud(n: usize) -> impl Strategy<Value = Vec<Vec3>> {
+        proptest::collection::vec(
+            (-2.0f32..2.0, -2.0f32..2.0, -2.0f32..2.0).prop_map(|(x, y, z)| Vec3::new(x, y, z)),
+            n,
+        )
+    }
+
+    /// The oracle: the best theta over a dense grid, translation solved in
+    /// closed form for each theta (it is linear once theta is fixed).
+    fn dense_search(a: &[Vec3], b: &[Vec3], w: &[f32]) -> (f32, f32) {
+        let wsum: f32 = w.iter().sum();
+        let mut best = (f32::INFINITY, 0.0);
+        let steps = 36_000;
+        for k in 0..steps {
+            let theta = -std::f32::consts::PI + k as f32 * std::f32::consts::TAU / steps as f32;
+            let r = Mat3::from_rotation_y(theta);
+            let mut t = Vec3::ZERO;
+            for ((pa, pb), wi) in a.iter().zip(b).zip(w) {
+                t += *wi * (*pa - r * *pb);
+            }
+            t /= wsum;
+            let tr = YawTransform {
+                theta,
+                x0: t.x,
+                z0: t.z,
+            };
+            let e = squared_error(a, b, w, &tr);
+            if e < best.0 {
+                best = (e, theta);
+            }
+        }
+        best
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+        #[test]
+        fn closed_form_equals_dense_search(
+            a in arb_cloud(12),
+            noise in arb_cloud(12),
+            theta in -3.14f32..3.14,
+            tx in -5.0f32..5.0,
+            tz in -5.0f32..5.0,
+            w in proptest::collection::vec(0.1f32..3.0, 12),
+            noise_scale in 0.0f32..1.0,
+        ) {
+            // b = R^-1 (a - t) + noise, so the answer is near (theta, t).
+            let r = Mat3::from_rotation_y(theta);
+            let b: Vec<Vec3> = a.iter().zip(&noise)
+                .map(|(p, n)| r.transpose() * (*p - Vec3::new(tx, 0.0, tz)) + *n * noise_scale)
+                .collect();
+            let t = align(&a, &b, &w);
+            let closed = squared_error(&a, &b, &w, &t);
+            let (dense, _) = dense_search(&a, &b, &w);
+            // Never worse than the dense grid (whose step is 0.01 degrees).
+            prop_assert!(closed <= dense * (1.0 + 1e-4) + 1e-4, "closed {} dense {}", closed, dense);
+            if noise_scale == 0.0 {
+                let d = (t.theta - theta + std::f32::consts::PI).rem_euclid(std::f32::consts::TAU) - std::f32::consts::PI;
+                prop_assert!(d.abs() < 1e-3);
+            }
+        }
+    }
+
+    #[test]
+    fn atan_would_pick_the_worst_angle() {
+        // b is a rotated by 180 degrees: atan(num/den) returns ~0 here (the
+        // worst alignment); atan2 returns pi.
+        let a = vec![Vec3::new(1.0, 0.0, 0.0), Vec3::new(-1.0, 0.0, 0.5), Vec3::new(0.0, 1.0, -1.0)];
+        let r = Mat3::from_rotation_y(std::f32::consts::PI);
+        let b: Vec<Vec3> = a.iter().map(|p| r.transpose() * *p).collect();
+        let w = vec![1.0; 3];
+        let t = align(&a, &b, &w);
+        assert!(squared_error(&a, &b, &w, &t) < 1e-8);
+        assert!((t.theta.abs() - std::f32::consts::PI).abs() < 1e-4);
+        let bad = YawTransform { theta: 0.0, ..t };
+        assert!(squared_error(&a, &b, &w, &bad) > 1.0);
+    }
+
+    #[test]
+    fn weights_parse() {
+        let w = Weights::parse("left_leg=2, right_leg=2.5").unwrap();
+        assert_eq!(w.0, [2.0, 2.5, 1.0, 1.0, 1.0, 1.0]);
+        assert!(Weights::parse("tail=1").is_err());
+        assert!(Weights::parse("head").is_err());
+        assert!(Weights::parse("head=-1").is_err());
+        assert!(Weights::parse("left_leg=0,right_leg=0,left_arm=0,right_arm=0,spine=0,head=0").is_err());
+    }
+
+    #[test]
+    fn fast_distance_equals_compare() {
+        let off = crate::descriptor::layout_offsets();
+        let a: Vec<Vec3> = (0..crate::descriptor::POINTS).map(|i| Vec3::new((i as f32).sin(), (i as f32 * 0.3).cos(), i as f32 * 0.01)).collect();
+        let r = Mat3::from_rotation_y(0.7);
+        let b: Vec<Vec3> = a.iter().enumerate().map(|(i, p)| r * *p + Vec3::new(0.1, 0.0, -0.2) + Vec3::splat((i % 3) as f32 * 0.01)).collect();
+        let ca = Cloud { points: a.clone(), offsets: off };
+        let cb = Cloud { points: b.clone(), offsets: off };
+        let w = Weights([2.0, 2.0, 1.0, 1.0, 0.5, 1.0]);
+        let opts = CompareOptions { align: Align::Global, weights: w };
+        let d1 = compare(&ca, &cb, &opts).distance;
+        let d2 = distance_global(&a, &b, &off, &w);
+        assert!((d1 - d2).abs() < 1e-6, "{d1} {d2}");
+    }
+}

@@ -1,0 +1,103 @@
+//! A motion file read and analysed: the unit every command works on.
+
+use crate::bvh::{self, Bvh, ReadError};
+use crate::descriptor::{Cloud, Describer, Form};
+use crate::kinematics::Kinematics;
+use crate::skeleton::{self, Analysis, AnalysisError};
+use glam::Vec3;
+use std::path::{Path, PathBuf};
+
+/// Reading or analysing a file failed.
+#[derive(Debug, thiserror::Error)]
+pub enum ClipError {
+    #[error(transparent)]
+    Read(#[from] ReadError),
+    #[error("{}: {source}", file.display())]
+    Analysis {
+        file: PathBuf,
+        source: AnalysisError,
+    },
+    #[error("{}: frame {frame} does not exist; the file has {count} frames (0 to {})", file.display(), count.saturating_sub(1))]
+    NoSuchFrame {
+        file: PathBuf,
+        frame: usize,
+        count: usize,
+    },
+}
+
+/// A parsed and analysed clip.
+#[derive(Clone, Debug)]
+pub struct Clip {
+    pub path: PathBuf,
+    pub bvh: Bvh,
+    pub kinematics: Kinematics,
+    pub analysis: Analysis,
+    pub describer: Describer,
+}
+
+impl Clip {
+    /// Reads and analyses a BVH file.
+    pub fn open(path: &Path) -> Result<Clip, ClipError> {
+        let bvh = bvh::read_file(path)?;
+        Clip::from_bvh(bvh, path)
+    }
+
+    /// Analyses an already parsed file; `path` names it in errors.
+    pub fn from_bvh(bvh: Bvh, path: &Path) -> Result<Clip, ClipError> {
+        let analysis = skeleton::analyse(&bvh).map_err(|source| ClipError::Analysis {
+            file: path.to_path_buf(),
+            source,
+        })?;
+        let kinematics = Kinematics::for_motion(&bvh.hierarchy, &bvh.motion);
+        let describer = Describer::new(&bvh.hierarchy, &analysis);
+        Ok(Clip {
+            path: path.to_path_buf(),
+            bvh,
+            kinematics,
+            analysis,
+            describer,
+        })
+    }
+
+    pub fn frame_count(&self) -> usize {
+        self.bvh.motion.frame_count
+    }
+
+    pub fn check_frame(&self, frame: usize) -> Result<(), ClipError> {
+        if frame < self.frame_count() {
+            Ok(())
+        } else {
+            Err(ClipError::NoSuchFrame {
+                file: self.path.clone(),
+                frame,
+                count: self.frame_count(),
+            })
+        }
+    }
+
+    /// Global positions of every node in `frame` (which must exist).
+    pub fn positions(&self, frame: usize) -> Vec<Vec3> {
+        let mut p = Vec::new();
+        self.kinematics
+            .positions(self.bvh.motion.frame(frame), &mut p);
+        p
+    }
+
+    /// The cloud of `frame` (which must exist).
+    pub fn cloud(&self, frame: usize, form: Form) -> Cloud {
+        self.describer.cloud(&self.positions(frame), form)
+    }
+
+    /// The clouds of every frame.
+    pub fn clouds(&self, form: Form) -> Vec<Cloud> {
+        let mut pos = Vec::new();
+        let mut rots = Vec::new();
+        (0..self.frame_count())
+            .map(|f| {
+                self.kinematics
+                    .positions_with(self.bvh.motion.frame(f), &mut pos, &mut rots);
+                self.describer.cloud(&pos, form)
+            })
+            .collect()
+    }
+}
