@@ -12,11 +12,8 @@ use std::path::{Path, PathBuf};
 pub enum ClipError {
     #[error(transparent)]
     Read(#[from] ReadError),
-    #[error("{}: {source}", file.display())]
-    Analysis {
-        file: PathBuf,
-        source: AnalysisError,
-    },
+    #[error("{}: {error}", file.display())]
+    Analysis { file: PathBuf, error: AnalysisError },
     #[error("{}: frame {frame} does not exist; the file has {count} frames (0 to {})", file.display(), count.saturating_sub(1))]
     NoSuchFrame {
         file: PathBuf,
@@ -44,9 +41,9 @@ impl Clip {
 
     /// Analyses an already parsed file; `path` names it in errors.
     pub fn from_bvh(bvh: Bvh, path: &Path) -> Result<Clip, ClipError> {
-        let analysis = skeleton::analyse(&bvh).map_err(|source| ClipError::Analysis {
+        let analysis = skeleton::analyse(&bvh).map_err(|error| ClipError::Analysis {
             file: path.to_path_buf(),
-            source,
+            error,
         })?;
         let kinematics = Kinematics::for_motion(&bvh.hierarchy, &bvh.motion);
         let describer = Describer::new(&bvh.hierarchy, &analysis);

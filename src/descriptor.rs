@@ -162,6 +162,12 @@ fn resample(pos: &[Vec3], path: &[usize], count: usize, out: &mut Vec<Vec3>) {
             out.push(pos[path[0]]);
             continue;
         }
+        if k == count {
+            // Exactly the last node: an interpolated end could be off by an
+            // ulp and give the next span a spurious direction.
+            out.push(pos[path[path.len() - 1]]);
+            continue;
+        }
         let (a, b) = (acc[seg], acc[seg + 1]);
         let t = if b > a {
             ((target - a) / (b - a)).clamp(0.0, 1.0)
@@ -290,7 +296,14 @@ impl Describer {
             let start = out.len();
             self.sample_group(pos, gi, &mut buf);
             for w in buf.windows(2) {
-                out.push((self.to_canonical * (w[1] - w[0])).normalize_or_zero());
+                let d = self.to_canonical * (w[1] - w[0]);
+                // Rounding-level lengths are zero-length spans, not directions.
+                let d = if d.length() * self.inv_size > 1e-6 {
+                    d.normalize()
+                } else {
+                    Vec3::ZERO
+                };
+                out.push(d);
             }
             let group = &mut out[start..];
             for k in 0..group.len() {

@@ -1,8 +1,10 @@
 //! posedb: skeleton-agnostic pose similarity for motion capture.
 
 pub mod align;
+pub mod cli;
 pub mod bvh;
 pub mod clip;
 pub mod descriptor;
 pub mod kinematics;
 pub mod skeleton;
+pub mod variants;

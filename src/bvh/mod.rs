@@ -14,6 +14,7 @@
 //! files. It never panics.
 
 mod number;
+pub mod write;
 
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -246,10 +247,10 @@ impl fmt::Display for ParseError {
 /// Reading a file: IO or parse.
 #[derive(Debug, thiserror::Error)]
 pub enum ReadError {
-    #[error("{}: cannot read: {source}", file.display())]
+    #[error("{}: cannot read: {error}", file.display())]
     Io {
         file: PathBuf,
-        source: std::io::Error,
+        error: std::io::Error,
     },
     #[error(transparent)]
     Parse(#[from] ParseError),
@@ -257,20 +258,17 @@ pub enum ReadError {
 
 /// Reads and parses one BVH file.
 pub fn read_file(path: &Path) -> Result<Bvh, ReadError> {
-    let meta = std::fs::metadata(path).map_err(|source| ReadError::Io {
+    let io = |error| ReadError::Io {
         file: path.to_path_buf(),
-        source,
-    })?;
+        error,
+    };
+    let meta = std::fs::metadata(path).map_err(io)?;
     if meta.is_dir() {
-        return Err(ReadError::Io {
-            file: path.to_path_buf(),
-            source: std::io::Error::other("is a directory, not a BVH file"),
-        });
+        return Err(io(std::io::Error::other(
+            "it is a directory, not a BVH file",
+        )));
     }
-    let bytes = std::fs::read(path).map_err(|source| ReadError::Io {
-        file: path.to_path_buf(),
-        source,
-    })?;
+    let bytes = std::fs::read(path).map_err(io)?;
     Ok(parse(&bytes, path)?)
 }
 
@@ -361,11 +359,7 @@ impl<'a> Parser<'a> {
                 ));
             };
             let text = std::str::from_utf8(raw).map_err(|_| {
-                let hint = if raw.contains(&0) {
-                    " (it holds NUL bytes: UTF-16 or binary? save it as UTF-8 text)"
-                } else {
-                    " (Latin-1 or another 8-bit encoding? save it as UTF-8)"
-                };
+                let hint = " (Latin-1 or another 8-bit encoding? save it as UTF-8)";
                 self.err(no, ParseErrorKind::NotUtf8 { hint })
             })?;
             let t = text.trim_matches(|c: char| c.is_ascii_whitespace());
@@ -376,8 +370,22 @@ impl<'a> Parser<'a> {
     }
 
     fn run(mut self) -> Result<Bvh, ParseError> {
-        if self.lines.bytes.iter().all(|&b| is_space(b)) {
+        let bytes = self.lines.bytes;
+        if bytes.iter().all(|&b| is_space(b)) {
             return Err(self.err(0, ParseErrorKind::Empty));
+        }
+        // UTF-16 (with or without a byte-order mark) and binary files: NUL
+        // bytes are valid UTF-8, so look for them explicitly.
+        let head = &bytes[..bytes.len().min(4096)];
+        if head.starts_with(&[0xFF, 0xFE]) || head.starts_with(&[0xFE, 0xFF]) || head.contains(&0) {
+            let at = head.iter().position(|&b| b == 0).unwrap_or(0);
+            let line = 1 + head[..at].iter().filter(|&&b| b == b'\n').count();
+            let hint = if head.starts_with(&[0xFF, 0xFE]) || head.starts_with(&[0xFE, 0xFF]) || head.get(1) == Some(&0) {
+                " (it looks like UTF-16: save it as UTF-8 text)"
+            } else {
+                " (it holds NUL bytes: binary data, not a BVH text file)"
+            };
+            return Err(self.err(line, ParseErrorKind::NotUtf8 { hint }));
         }
         let (no, first) = self.next_text("HIERARCHY")?;
         if !first.eq_ignore_ascii_case("HIERARCHY") {
@@ -798,7 +806,8 @@ impl<'a> Parser<'a> {
     }
 
     fn motion(&mut self, h: &Hierarchy) -> Result<Motion, ParseError> {
-        let (no, text) = self.next_text("`Frames: N`")?;
+        let (frames_line, text) = self.next_text("`Frames: N`")?;
+        let no = frames_line;
         let tok = self.header_value(no, text, "Frames:")?;
         let declared: usize = match tok.parse::<i64>() {
             Ok(n) if n >= 0 => n as usize,
@@ -844,7 +853,7 @@ impl<'a> Parser<'a> {
         .map_err(|(line, kind)| self.err(line, kind))?;
         if found != declared {
             return Err(self.err(
-                self.lines.line + 1,
+                frames_line,
                 ParseErrorKind::FrameCount { declared, found },
             ));
         }

@@ -1,0 +1,427 @@
+//! Exact transforms of a clip whose answer is known: the same poses under
+//! renamed joints, another scale, heading and floor position, other Euler
+//! orders, an inserted mid-bone joint, a removed leaf, another frame rate.
+//! The tests and the evaluation use them to check invariance.
+//!
+//! A transform decodes every frame into per-node local transforms (`f64`),
+//! changes the skeleton or the transforms, and encodes the frames again
+//! with each node's (possibly new) channel list.
+
+use crate::bvh::{Bvh, Channel, Hierarchy, Motion, Node};
+use glam::{DQuat, DVec3, EulerRot};
+
+/// One transform.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Transform {
+    /// Every joint gets a meaningless new name.
+    Rename,
+    /// Lengths times this factor.
+    Scale(f64),
+    /// Rotation about the file's up axis (degrees) and a floor shift.
+    Heading { degrees: f64, shift: [f64; 2] },
+    /// Every joint's rotation order changed (XYZ -> ZXY -> YZX ...).
+    EulerOrders,
+    /// A joint with zero rotation inserted half-way along the bone to the
+    /// `k`-th non-root joint (mod their count).
+    InsertJoint(usize),
+    /// The `k`-th side leaf (mod their count) removed, with its channels: a
+    /// leaf whose parent keeps another child (an End Site beside a finger, a
+    /// thumb, an eye, a twist bone). Without side leaves, any leaf.
+    RemoveLeaf(usize),
+    /// Every `n`-th frame kept (frame time times `n`).
+    FrameRate(usize),
+    /// Every rotation perturbed by up to this many degrees (seeded).
+    Noise { degrees: f64, seed: u64 },
+}
+
+impl Transform {
+    pub fn name(&self) -> &'static str {
+        match self {
+            Transform::Rename => "rename",
+            Transform::Scale(_) => "scale",
+            Transform::Heading { .. } => "heading",
+            Transform::EulerOrders => "euler_orders",
+            Transform::InsertJoint(_) => "insert_joint",
+            Transform::RemoveLeaf(_) => "remove_leaf",
+            Transform::FrameRate(_) => "frame_rate",
+            Transform::Noise { .. } => "noise",
+        }
+    }
+}
+
+/// Per-node local transform of one frame.
+#[derive(Clone, Copy, Debug)]
+struct Local {
+    t: DVec3,
+    r: DQuat,
+}
+
+struct Table {
+    nodes: Vec<Node>,
+    frames: Vec<Vec<Local>>,
+    frame_time: f64,
+}
+
+fn axis(i: usize) -> DVec3 {
+    match i {
+        0 => DVec3::X,
+        1 => DVec3::Y,
+        _ => DVec3::Z,
+    }
+}
+
+/// Decodes every frame. Position channels that forward kinematics ignores
+/// (world positions written by some exporters) are dropped, so a transform
+/// cannot turn them into something else.
+fn decode(b: &Bvh) -> Table {
+    let m = &b.motion;
+    let ignored = crate::kinematics::Kinematics::for_motion(&b.hierarchy, m)
+        .ignored_position_channels()
+        .to_vec();
+    let frames = (0..m.frame_count)
+        .map(|f| {
+            let v = m.frame(f);
+            b.hierarchy
+                .nodes
+                .iter()
+                .enumerate()
+                .map(|(i, n)| {
+                    let mut t = DVec3::from_array(n.offset);
+                    let mut r = DQuat::IDENTITY;
+                    for (k, c) in n.channels.iter().enumerate() {
+                        let x = v[n.first_channel + k] as f64;
+                        if c.is_rotation() {
+                            r *= DQuat::from_axis_angle(axis(c.axis()), x.to_radians());
+                        } else if !ignored.contains(&i) {
+                            t[c.axis()] = x;
+                        }
+                    }
+                    Local { t, r }
+                })
+                .collect()
+        })
+        .collect();
+    let mut nodes = b.hierarchy.nodes.clone();
+    for &i in &ignored {
+        nodes[i].channels.retain(|c| c.is_rotation());
+    }
+    full_rotations(&mut nodes);
+    Table {
+        nodes,
+        frames,
+        frame_time: m.frame_time,
+    }
+}
+
+fn euler_of(order: [usize; 3]) -> EulerRot {
+    match order {
+        [0, 1, 2] => EulerRot::XYZ,
+        [0, 2, 1] => EulerRot::XZY,
+        [1, 0, 2] => EulerRot::YXZ,
+        [1, 2, 0] => EulerRot::YZX,
+        [2, 0, 1] => EulerRot::ZXY,
+        _ => EulerRot::ZYX,
+    }
+}
+
+fn rotation_order(n: &Node) -> Option<[usize; 3]> {
+    let r: Vec<usize> = n
+        .channels
+        .iter()
+        .filter(|c| c.is_rotation())
+        .map(|c| c.axis())
+        .collect();
+    (r.len() == 3).then(|| [r[0], r[1], r[2]])
+}
+
+fn rot_channel(a: usize) -> Channel {
+    [Channel::Xrotation, Channel::Yrotation, Channel::Zrotation][a]
+}
+
+/// Makes every node with any rotation channel carry three (`ZXY` when it
+/// had fewer), so any rotation can be encoded.
+fn full_rotations(nodes: &mut [Node]) {
+    for n in nodes.iter_mut().filter(|n| !n.end_site) {
+        if rotation_order(n).is_none() && n.channels.iter().any(|c| c.is_rotation()) {
+            n.channels.retain(|c| !c.is_rotation());
+            n.channels.extend([2, 0, 1].map(rot_channel));
+        }
+    }
+}
+
+fn encode(t: Table) -> Bvh {
+    // Depth-first order with parents first; recompute channel offsets.
+    let n = t.nodes.len();
+    let mut children = vec![Vec::new(); n];
+    for (i, node) in t.nodes.iter().enumerate() {
+        if let Some(p) = node.parent {
+            children[p].push(i);
+        }
+    }
+    let mut order = Vec::with_capacity(n);
+    let mut stack: Vec<usize> = (0..n)
+        .filter(|&i| t.nodes[i].parent.is_none())
+        .rev()
+        .collect();
+    while let Some(i) = stack.pop() {
+        order.push(i);
+        stack.extend(children[i].iter().rev());
+    }
+    let mut new_index = vec![0usize; n];
+    for (k, &i) in order.iter().enumerate() {
+        new_index[i] = k;
+    }
+    let mut nodes: Vec<Node> = Vec::with_capacity(n);
+    let mut channel_count = 0;
+    for &i in &order {
+        let mut node = t.nodes[i].clone();
+        node.parent = node.parent.map(|p| new_index[p]);
+        node.first_channel = channel_count;
+        channel_count += node.channels.len();
+        nodes.push(node);
+    }
+    let mut values = Vec::with_capacity(t.frames.len() * channel_count);
+    for frame in &t.frames {
+        for &i in &order {
+            let node = &t.nodes[i];
+            let l = frame[i];
+            // Every node has 0 or 3 rotation channels (`full_rotations`).
+            let angles = rotation_order(node).map(|o| {
+                let (a, b, c) = l.r.to_euler(euler_of(o));
+                [a, b, c]
+            });
+            let mut rot_k = 0;
+            for c in &node.channels {
+                if c.is_rotation() {
+                    let v = angles.map_or(0.0, |a| a[rot_k].to_degrees());
+                    rot_k += 1;
+                    values.push(v as f32);
+                } else {
+                    values.push(l.t[c.axis()] as f32);
+                }
+            }
+        }
+    }
+    Bvh {
+        hierarchy: Hierarchy {
+            nodes,
+            channel_count,
+        },
+        motion: Motion {
+            frame_count: t.frames.len(),
+            frame_time: t.frame_time,
+            stride: channel_count,
+            values,
+        },
+    }
+}
+
+/// A small seeded generator (SplitMix64), so variants are reproducible.
+#[derive(Clone, Debug)]
+pub struct Rng(u64);
+
+impl Rng {
+    pub fn new(seed: u64) -> Rng {
+        Rng(seed ^ 0x9E37_79B9_7F4A_7C15)
+    }
+
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in [0, 1).
+    pub fn unit(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    /// Uniform in [lo, hi).
+    pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.unit()
+    }
+}
+
+/// The result of a transform: the new clip and, for each frame of the new
+/// clip, the frame of the original it shows.
+pub struct Variant {
+    pub bvh: Bvh,
+    pub source_frame: Vec<usize>,
+}
+
+/// Applies one transform. `up` is the file's up axis (for `Heading`).
+pub fn apply(b: &Bvh, up: DVec3, tr: &Transform) -> Variant {
+    let mut t = decode(b);
+    let mut source_frame: Vec<usize> = (0..t.frames.len()).collect();
+    match tr {
+        Transform::Rename => {
+            for (i, n) in t.nodes.iter_mut().enumerate() {
+                if !n.end_site {
+                    n.name = format!("bone{:03}_{:x}", i, (i as u64).wrapping_mul(2654435761) % 4096);
+                }
+            }
+        }
+        Transform::Scale(s) => {
+            for n in &mut t.nodes {
+                n.offset = (DVec3::from_array(n.offset) * *s).to_array();
+            }
+            for f in &mut t.frames {
+                for l in f.iter_mut() {
+                    l.t *= *s;
+                }
+            }
+        }
+        Transform::Heading { degrees, shift } => {
+            let q = DQuat::from_axis_angle(up, degrees.to_radians());
+            // Two floor directions perpendicular to up.
+            let e1 = if up.x.abs() < 0.9 { DVec3::X } else { DVec3::Y };
+            let e1 = (e1 - up * e1.dot(up)).normalize();
+            let e2 = up.cross(e1);
+            let d = e1 * shift[0] + e2 * shift[1];
+            let roots: Vec<usize> = (0..t.nodes.len())
+                .filter(|&i| t.nodes[i].parent.is_none())
+                .collect();
+            for &r in &roots {
+                let n = &mut t.nodes[r];
+                if !n.channels.iter().any(|c| !c.is_rotation()) {
+                    n.channels.splice(
+                        0..0,
+                        [Channel::Xposition, Channel::Yposition, Channel::Zposition],
+                    );
+                }
+                if rotation_order(n).is_none() {
+                    n.channels.retain(|c| !c.is_rotation());
+                    n.channels.extend([2, 0, 1].map(rot_channel));
+                }
+            }
+            for f in &mut t.frames {
+                for &r in &roots {
+                    f[r].r = q * f[r].r;
+                    f[r].t = q * f[r].t + d;
+                }
+            }
+        }
+        Transform::EulerOrders => {
+            for n in t.nodes.iter_mut().filter(|n| !n.end_site) {
+                if let Some(o) = rotation_order(n) {
+                    // A cyclic shift and a swap: every order maps to another.
+                    let new = [o[2], o[1], o[0]];
+                    let new = if new == o { [o[1], o[2], o[0]] } else { new };
+                    let mut k = 0;
+                    for c in n.channels.iter_mut() {
+                        if c.is_rotation() {
+                            *c = rot_channel(new[k]);
+                            k += 1;
+                        }
+                    }
+                }
+            }
+        }
+        Transform::InsertJoint(k) => {
+            let targets: Vec<usize> = (0..t.nodes.len())
+                .filter(|&i| t.nodes[i].parent.is_some() && !t.nodes[i].end_site)
+                .collect();
+            if !targets.is_empty() {
+                let j = targets[k % targets.len()];
+                let parent = t.nodes[j].parent;
+                let half = DVec3::from_array(t.nodes[j].offset) * 0.5;
+                let new = t.nodes.len();
+                t.nodes.push(Node {
+                    name: format!("{}_mid", t.nodes[j].name),
+                    parent,
+                    offset: half.to_array(),
+                    channels: vec![Channel::Zrotation, Channel::Xrotation, Channel::Yrotation],
+                    first_channel: 0,
+                    end_site: false,
+                    line: 0,
+                });
+                t.nodes[j].parent = Some(new);
+                t.nodes[j].offset = half.to_array();
+                let has_pos = t.nodes[j].channels.iter().any(|c| !c.is_rotation());
+                for f in &mut t.frames {
+                    let tj = f[j].t;
+                    f.push(Local {
+                        t: if has_pos { tj * 0.5 } else { half },
+                        r: DQuat::IDENTITY,
+                    });
+                    f[j].t = if has_pos { tj * 0.5 } else { half };
+                }
+            }
+        }
+        Transform::RemoveLeaf(k) => {
+            let n = t.nodes.len();
+            let mut has_child = vec![false; n];
+            for node in &t.nodes {
+                if let Some(p) = node.parent {
+                    has_child[p] = true;
+                }
+            }
+            let mut child_count = vec![0usize; n];
+            for node in &t.nodes {
+                if let Some(p) = node.parent {
+                    child_count[p] += 1;
+                }
+            }
+            let leaf = |i: usize| !has_child[i] && t.nodes[i].parent.is_some();
+            let side: Vec<usize> = (0..n)
+                .filter(|&i| leaf(i) && t.nodes[i].parent.is_some_and(|p| child_count[p] >= 2))
+                .collect();
+            let leaves = if side.is_empty() {
+                (0..n).filter(|&i| leaf(i)).collect()
+            } else {
+                side
+            };
+            if !leaves.is_empty() {
+                let gone = leaves[k % leaves.len()];
+                let keep: Vec<usize> = (0..n).filter(|&i| i != gone).collect();
+                let mut remap = vec![usize::MAX; n];
+                for (ni, &i) in keep.iter().enumerate() {
+                    remap[i] = ni;
+                }
+                t.nodes = keep
+                    .iter()
+                    .map(|&i| {
+                        let mut node = t.nodes[i].clone();
+                        node.parent = node.parent.map(|p| remap[p]);
+                        node
+                    })
+                    .collect();
+                for f in &mut t.frames {
+                    *f = keep.iter().map(|&i| f[i]).collect();
+                }
+            }
+        }
+        Transform::FrameRate(step) => {
+            let step = (*step).max(1);
+            let kept: Vec<usize> = (0..t.frames.len()).step_by(step).collect();
+            t.frames = kept.iter().map(|&i| t.frames[i].clone()).collect();
+            t.frame_time *= step as f64;
+            source_frame = kept;
+        }
+        Transform::Noise { degrees, seed } => {
+            let mut rng = Rng::new(*seed);
+            let has_rot: Vec<bool> = t
+                .nodes
+                .iter()
+                .map(|n| n.channels.iter().any(|c| c.is_rotation()))
+                .collect();
+            for f in &mut t.frames {
+                for (i, l) in f.iter_mut().enumerate() {
+                    if !has_rot[i] {
+                        continue;
+                    }
+                    let ax = DVec3::new(rng.range(-1.0, 1.0), rng.range(-1.0, 1.0), rng.range(-1.0, 1.0))
+                        .normalize_or(DVec3::X);
+                    let ang = rng.range(-*degrees, *degrees).to_radians();
+                    l.r *= DQuat::from_axis_angle(ax, ang);
+                }
+            }
+        }
+    }
+    Variant {
+        bvh: encode(t),
+        source_frame,
+    }
+}

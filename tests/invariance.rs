@@ -1,0 +1,160 @@
+//! The same pose under exact transforms is recognised: for frames of a
+//! transformed copy of a shipped real file, scanning the original finds the
+//! frame the copy was made from.
+
+use posedb::align::{CompareOptions, compare};
+use posedb::bvh;
+use posedb::clip::Clip;
+use posedb::descriptor::Form;
+use posedb::variants::{Transform, apply};
+use std::path::{Path, PathBuf};
+
+fn fixtures() -> Vec<PathBuf> {
+    [
+        "cmu_01_01_cgspeed.bvh",
+        "cmu_01_01_3dsmax.bvh",
+        "cmu_12_01_walk.bvh",
+        "fair_dab_zup.bvh",
+        "asf_dance.bvh",
+        "pybvh_test1_zup.bvh",
+        "pybvh_test3_fingers.bvh",
+    ]
+    .iter()
+    .map(|f| Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data").join(f))
+    .collect()
+}
+
+fn transforms() -> Vec<Transform> {
+    vec![
+        Transform::Rename,
+        Transform::Scale(0.31),
+        Transform::Scale(2.9),
+        Transform::Heading {
+            degrees: 137.0,
+            shift: [250.0, -80.0],
+        },
+        Transform::EulerOrders,
+        Transform::InsertJoint(3),
+        Transform::InsertJoint(11),
+        Transform::RemoveLeaf(0),
+        Transform::RemoveLeaf(4),
+        Transform::FrameRate(3),
+    ]
+}
+
+/// Scans `target` with each query; returns (truth distance, best distance,
+/// best frame) per query.
+fn check(original: &Clip, variant: &Clip, source: &[usize], form: Form) -> Vec<(usize, usize, f32, f32)> {
+    let opts = CompareOptions::default();
+    let targets = original.clouds(form);
+    let step = (variant.frame_count() / 12).max(1);
+    (0..variant.frame_count())
+        .step_by(step)
+        .map(|v| {
+            let q = variant.cloud(v, form);
+            let truth = source[v];
+            let mut best = (f32::INFINITY, 0usize);
+            for (f, c) in targets.iter().enumerate() {
+                let d = compare(&q, c, &opts).distance;
+                if d < best.0 {
+                    best = (d, f);
+                }
+            }
+            let dt = compare(&q, &targets[truth], &opts).distance;
+            (truth, best.1, dt, best.0)
+        })
+        .collect()
+}
+
+#[test]
+fn transformed_copies_find_their_source_frame() {
+    let mut failures = Vec::new();
+    let mut checked = 0;
+    for path in fixtures() {
+        let original = Clip::open(&path).unwrap();
+        let up = original.analysis.up.vec().as_dvec3();
+        for tr in transforms() {
+            let v = apply(&original.bvh, up, &tr);
+            // Through text and back, as a user's file would be.
+            let text = bvh::write::to_string(&v.bvh);
+            let parsed = bvh::parse(text.as_bytes(), Path::new("variant.bvh")).unwrap();
+            let variant = match Clip::from_bvh(parsed, Path::new("variant.bvh")) {
+                Ok(v) => v,
+                // The ASF-style rig has no End Sites: its only side leaf is
+                // the head joint itself, and without a head the skeleton is
+                // (rightly) refused.
+                Err(e)
+                    if matches!(tr, Transform::RemoveLeaf(_))
+                        && path.ends_with("asf_dance.bvh") =>
+                {
+                    assert!(e.to_string().contains("4 end point(s)"), "{e}");
+                    continue;
+                }
+                Err(e) => panic!("{} {:?}: {e}", path.display(), tr),
+            };
+            for (truth, best, dt, db) in check(&original, &variant, &v.source_frame, Form::Directions) {
+                checked += 1;
+                // Ties (a held pose) are fine: the truth must be a best match.
+                if dt > db + 1e-5 {
+                    failures.push(format!(
+                        "{} {:?}: frame {truth} found {best} (d_truth {dt:.5} > d_best {db:.5})",
+                        path.file_name().unwrap().to_string_lossy(),
+                        tr
+                    ));
+                }
+            }
+        }
+    }
+    assert!(checked > 500, "only {checked} queries");
+    assert!(failures.is_empty(), "{} of {checked} failed:\n{}", failures.len(), failures.join("\n"));
+}
+
+#[test]
+fn exact_transforms_keep_the_distance_near_zero() {
+    // Transforms that do not touch the chains' geometry give (numerically)
+    // the same cloud, so the distance to the source frame is ~0.
+    for path in fixtures() {
+        let original = Clip::open(&path).unwrap();
+        let up = original.analysis.up.vec().as_dvec3();
+        for tr in [
+            Transform::Rename,
+            Transform::Scale(0.31),
+            Transform::Heading {
+                degrees: -71.0,
+                shift: [3.0, 9.0],
+            },
+            Transform::EulerOrders,
+            Transform::InsertJoint(5),
+            Transform::FrameRate(2),
+        ] {
+            let v = apply(&original.bvh, up, &tr);
+            let variant = Clip::from_bvh(v.bvh, Path::new("variant.bvh")).unwrap();
+            for (truth, _, dt, _) in check(&original, &variant, &v.source_frame, Form::Directions) {
+                assert!(
+                    dt < 2e-3,
+                    "{} {tr:?} frame {truth}: distance {dt}",
+                    path.display()
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn groups_survive_renaming_and_reordering() {
+    // Without names (renamed joints) the analysis gives the same groups.
+    for path in fixtures() {
+        let original = Clip::open(&path).unwrap();
+        let up = original.analysis.up.vec().as_dvec3();
+        for tr in [Transform::Rename, Transform::EulerOrders, Transform::Scale(3.0)] {
+            let v = apply(&original.bvh, up, &tr);
+            let variant = Clip::from_bvh(v.bvh, Path::new("variant.bvh")).unwrap();
+            assert_eq!(
+                original.analysis.groups, variant.analysis.groups,
+                "{} {tr:?}",
+                path.display()
+            );
+            assert_eq!(original.analysis.up, variant.analysis.up);
+        }
+    }
+}
