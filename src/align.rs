@@ -272,7 +272,11 @@ pub fn compare(a: &Cloud, b: &Cloud, opts: &CompareOptions) -> Comparison {
             Align::PerGroup => per[gi].solve(),
         };
         let (ga, gb) = (&a.group(g)[..n], &b.group(g)[..n]);
-        let s: f32 = ga.iter().zip(gb).map(|(pa, pb)| pa.distance(t.apply(*pb))).sum();
+        let s: f32 = ga
+            .iter()
+            .zip(gb)
+            .map(|(pa, pb)| pa.distance(t.apply(*pb)))
+            .sum();
         groups[gi] = GroupScore {
             distance: if n > 0 { s / n as f32 } else { 0.0 },
             points: n,
@@ -363,7 +367,7 @@ mod tests {
         fn closed_form_equals_dense_search(
             a in arb_cloud(12),
             noise in arb_cloud(12),
-            theta in -3.14f32..3.14,
+            theta in -std::f32::consts::PI..std::f32::consts::PI,
             tx in -5.0f32..5.0,
             tz in -5.0f32..5.0,
             w in proptest::collection::vec(0.1f32..3.0, 12),
@@ -390,7 +394,11 @@ mod tests {
     fn atan_would_pick_the_worst_angle() {
         // b is a rotated by 180 degrees: atan(num/den) returns ~0 here (the
         // worst alignment); atan2 returns pi.
-        let a = vec![Vec3::new(1.0, 0.0, 0.0), Vec3::new(-1.0, 0.0, 0.5), Vec3::new(0.0, 1.0, -1.0)];
+        let a = vec![
+            Vec3::new(1.0, 0.0, 0.0),
+            Vec3::new(-1.0, 0.0, 0.5),
+            Vec3::new(0.0, 1.0, -1.0),
+        ];
         let r = Mat3::from_rotation_y(std::f32::consts::PI);
         let b: Vec<Vec3> = a.iter().map(|p| r.transpose() * *p).collect();
         let w = vec![1.0; 3];
@@ -408,19 +416,36 @@ mod tests {
         assert!(Weights::parse("tail=1").is_err());
         assert!(Weights::parse("head").is_err());
         assert!(Weights::parse("head=-1").is_err());
-        assert!(Weights::parse("left_leg=0,right_leg=0,left_arm=0,right_arm=0,spine=0,head=0").is_err());
+        assert!(
+            Weights::parse("left_leg=0,right_leg=0,left_arm=0,right_arm=0,spine=0,head=0").is_err()
+        );
     }
 
     #[test]
     fn fast_distance_equals_compare() {
         let off = crate::descriptor::layout_offsets();
-        let a: Vec<Vec3> = (0..crate::descriptor::POINTS).map(|i| Vec3::new((i as f32).sin(), (i as f32 * 0.3).cos(), i as f32 * 0.01)).collect();
+        let a: Vec<Vec3> = (0..crate::descriptor::POINTS)
+            .map(|i| Vec3::new((i as f32).sin(), (i as f32 * 0.3).cos(), i as f32 * 0.01))
+            .collect();
         let r = Mat3::from_rotation_y(0.7);
-        let b: Vec<Vec3> = a.iter().enumerate().map(|(i, p)| r * *p + Vec3::new(0.1, 0.0, -0.2) + Vec3::splat((i % 3) as f32 * 0.01)).collect();
-        let ca = Cloud { points: a.clone(), offsets: off };
-        let cb = Cloud { points: b.clone(), offsets: off };
+        let b: Vec<Vec3> = a
+            .iter()
+            .enumerate()
+            .map(|(i, p)| r * *p + Vec3::new(0.1, 0.0, -0.2) + Vec3::splat((i % 3) as f32 * 0.01))
+            .collect();
+        let ca = Cloud {
+            points: a.clone(),
+            offsets: off,
+        };
+        let cb = Cloud {
+            points: b.clone(),
+            offsets: off,
+        };
         let w = Weights([2.0, 2.0, 1.0, 1.0, 0.5, 1.0]);
-        let opts = CompareOptions { align: Align::Global, weights: w };
+        let opts = CompareOptions {
+            align: Align::Global,
+            weights: w,
+        };
         let d1 = compare(&ca, &cb, &opts).distance;
         let d2 = distance_global(&a, &b, &off, &w);
         assert!((d1 - d2).abs() < 1e-6, "{d1} {d2}");

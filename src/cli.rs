@@ -9,7 +9,7 @@ use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 use serde_json::{Value, json};
 use std::io::Write;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// Exit codes (documented in README.md).
 pub mod exit {
@@ -82,7 +82,11 @@ pub fn main() -> i32 {
     let cli = match Cli::try_parse() {
         Ok(c) => c,
         Err(e) => {
-            let code = if e.use_stderr() { exit::USAGE } else { exit::OK };
+            let code = if e.use_stderr() {
+                exit::USAGE
+            } else {
+                exit::OK
+            };
             let _ = e.print();
             return code;
         }
@@ -147,7 +151,7 @@ fn side_cue_name(c: SideCue) -> &'static str {
     }
 }
 
-fn skeleton(file: &PathBuf, json: bool, out: &mut impl Write) -> Result<i32> {
+fn skeleton(file: &Path, json: bool, out: &mut impl Write) -> Result<i32> {
     let clip = Clip::open(file)?;
     let h = &clip.bvh.hierarchy;
     let an = &clip.analysis;
@@ -223,8 +227,8 @@ fn skeleton(file: &PathBuf, json: bool, out: &mut impl Write) -> Result<i32> {
 
 #[allow(clippy::too_many_arguments)]
 fn compare_cmd(
-    a: &PathBuf,
-    b: &PathBuf,
+    a: &Path,
+    b: &Path,
     frame_a: usize,
     frame_b: Option<usize>,
     k: usize,

@@ -70,8 +70,8 @@ pub const SPAN_SAMPLES: [&[usize]; 6] = [
     &[3],
 ];
 
-/// Canonical span lengths as fractions of the size measure (mean leg + spine
-/// + head length): the medians over the 17 distinct rigs in shared/data/bvh
+/// Canonical span lengths as fractions of the size measure (mean leg, spine
+/// and head length added): the medians over the 17 distinct rigs in shared/data/bvh
 /// (`cargo run --release --example span_fractions -- FILES...`).
 pub const CANONICAL_SPAN: [&[f32]; 6] = [
     &[0.05, 0.22, 0.22, 0.09],
@@ -214,7 +214,12 @@ impl Describer {
             members[g.index()].push(i);
         }
         let mut distal: [Vec<usize>; 6] = Default::default();
-        for g in [Group::LeftLeg, Group::RightLeg, Group::LeftArm, Group::RightArm] {
+        for g in [
+            Group::LeftLeg,
+            Group::RightLeg,
+            Group::LeftArm,
+            Group::RightArm,
+        ] {
             let gi = g.index();
             let Some(&wrist) = spans[gi].last().and_then(|s| s.first()) else {
                 continue;
@@ -278,7 +283,10 @@ impl Describer {
             self.sample_group(pos, gi, &mut buf);
             let mut k = 0;
             for &count in SPAN_SAMPLES[gi] {
-                let l: f32 = buf[k..=k + count].windows(2).map(|w| w[0].distance(w[1])).sum();
+                let l: f32 = buf[k..=k + count]
+                    .windows(2)
+                    .map(|w| w[0].distance(w[1]))
+                    .sum();
                 out[gi].push(l * self.inv_size);
                 k += count;
             }
@@ -412,7 +420,11 @@ mod tests {
 
     #[test]
     fn resample_hits_exact_fractions() {
-        let pos = vec![Vec3::ZERO, Vec3::new(1.0, 0.0, 0.0), Vec3::new(1.0, 3.0, 0.0)];
+        let pos = vec![
+            Vec3::ZERO,
+            Vec3::new(1.0, 0.0, 0.0),
+            Vec3::new(1.0, 3.0, 0.0),
+        ];
         let mut out = Vec::new();
         resample(&pos, &[0, 1, 2], 4, &mut out);
         let want = [

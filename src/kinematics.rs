@@ -115,7 +115,9 @@ impl Kinematics {
     pub fn for_motion(h: &Hierarchy, m: &crate::bvh::Motion) -> Self {
         let mut k = Kinematics::new(h);
         let suspects: Vec<usize> = (0..k.plan.len())
-            .filter(|&i| k.plan[i].parent.is_some() && k.plan[i].positions.iter().any(Option::is_some))
+            .filter(|&i| {
+                k.plan[i].parent.is_some() && k.plan[i].positions.iter().any(Option::is_some)
+            })
             .collect();
         if suspects.is_empty() || m.frame_count == 0 {
             return k;
@@ -129,7 +131,11 @@ impl Kinematics {
         let mut d_world = vec![Vec::new(); k.plan.len()];
         let mut pos = Vec::new();
         for s in 0..n {
-            let f = if n == 1 { 0 } else { s * (m.frame_count - 1) / (n - 1) };
+            let f = if n == 1 {
+                0
+            } else {
+                s * (m.frame_count - 1) / (n - 1)
+            };
             let frame = m.frame(f);
             with_offsets.positions(frame, &mut pos);
             for &i in &suspects {
@@ -217,7 +223,6 @@ impl Kinematics {
     }
 }
 
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -288,7 +293,12 @@ mod tests {
         // EulerRot::ZXY with the angles in file order.
         let (z, x, y) = (30.0f32, -50.0f32, 100.0f32);
         let ours = euler_rotation([(2, z), (0, x), (1, y)]);
-        let glam = Quat::from_euler(EulerRot::ZXY, z.to_radians(), x.to_radians(), y.to_radians());
+        let glam = Quat::from_euler(
+            EulerRot::ZXY,
+            z.to_radians(),
+            x.to_radians(),
+            y.to_radians(),
+        );
         assert!(ours.abs_diff_eq(glam, 1e-6) || ours.abs_diff_eq(-glam, 1e-6));
     }
 

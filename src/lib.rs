@@ -1,8 +1,8 @@
 //! posedb: skeleton-agnostic pose similarity for motion capture.
 
 pub mod align;
-pub mod cli;
 pub mod bvh;
+pub mod cli;
 pub mod clip;
 pub mod descriptor;
 pub mod kinematics;

@@ -158,7 +158,11 @@ impl Vote {
     }
 
     fn confidence(&self) -> f32 {
-        if self.abs > 0.0 { self.sum.abs() / self.abs } else { 0.0 }
+        if self.abs > 0.0 {
+            self.sum.abs() / self.abs
+        } else {
+            0.0
+        }
     }
 
     fn agrees(&self, min: f32) -> bool {
@@ -407,7 +411,10 @@ fn hinge_joints(path: &[usize], samples: &[Vec<Vec3>], distal_hub: Option<usize>
     let mut nodes = vec![0usize];
     for k in 1..path.len() {
         let prev = *nodes.last().expect("non-empty");
-        if samples.iter().any(|s| s[path[k]].distance(s[path[prev]]) > 1e-6) {
+        if samples
+            .iter()
+            .any(|s| s[path[k]].distance(s[path[prev]]) > 1e-6)
+        {
             nodes.push(k);
         }
     }
@@ -440,13 +447,20 @@ fn hinge_joints(path: &[usize], samples: &[Vec<Vec3>], distal_hub: Option<usize>
                 best = (d, w[1]);
             }
         }
-        if best.1 == a { [a, (a + b) / 2, b] } else { [a, best.1, b] }
+        if best.1 == a {
+            [a, (a + b) / 2, b]
+        } else {
+            [a, best.1, b]
+        }
     };
     if let Some(hub) = distal_hub
         && let Some(h) = joints.iter().position(|&j| j == hub)
     {
         if h >= 2 {
-            let (l1, l2) = (seg_len(joints[h - 2], joints[h - 1]), seg_len(joints[h - 1], hub));
+            let (l1, l2) = (
+                seg_len(joints[h - 2], joints[h - 1]),
+                seg_len(joints[h - 1], hub),
+            );
             if l1.max(l2) < 2.0 * l1.min(l2) {
                 return [joints[h - 2], joints[h - 1], hub];
             }
@@ -459,7 +473,10 @@ fn hinge_joints(path: &[usize], samples: &[Vec<Vec3>], distal_hub: Option<usize>
     let mut best: Option<(usize, f32)> = None;
     let mut arc = 0.0;
     for k in 2..joints.len() {
-        let (l1, l2) = (seg_len(joints[k - 2], joints[k - 1]), seg_len(joints[k - 1], joints[k]));
+        let (l1, l2) = (
+            seg_len(joints[k - 2], joints[k - 1]),
+            seg_len(joints[k - 1], joints[k]),
+        );
         arc += l1;
         let off_centre = (arc / total - 0.5).abs();
         if l1 >= 0.18 * total
@@ -589,7 +606,9 @@ pub fn analyse_samples(
         }
     }
     if picks.len() < 5 || branch_len[4] <= 0.0 {
-        return refuse("fewer than 5 limb-like branches (two legs, two arms and a head are needed)");
+        return refuse(
+            "fewer than 5 limb-like branches (two legs, two arms and a head are needed)",
+        );
     }
 
     // The Steiner tree of the five limb tips.
@@ -913,10 +932,13 @@ pub fn analyse_samples(
         }
         let lln = ll.normalize_or_zero();
         knee.add(hinge.dot(lln), hinge.length());
-        if std::env::var("POSEDB_DEBUG").is_ok() { eprintln!("frame {si} hinge {hinge:.3} lln {lln:.2} fwd {fwd:.2}"); }
+        if std::env::var("POSEDB_DEBUG").is_ok() {
+            eprintln!("frame {si} hinge {hinge:.3} lln {lln:.2} fwd {fwd:.2}");
+        }
         let left_dir = Vec3::Y.cross(fwd);
         foot.add(left_dir.dot(horizontal(lln)), left_dir.length());
-        let la = horizontal(arm_point(&c, &limbs[arms[0]].path) - arm_point(&c, &limbs[arms[1]].path));
+        let la =
+            horizontal(arm_point(&c, &limbs[arms[0]].path) - arm_point(&c, &limbs[arms[1]].path));
         // Positive when arms[0] is on the side of legs[0].
         arm.add(horizontal(lln).normalize_or_zero().dot(la), la.length());
         if si == 0 {
@@ -929,7 +951,22 @@ pub fn analyse_samples(
         }
     }
     flexion /= samples.len() as f32;
-    if std::env::var("POSEDB_DEBUG2").is_ok() { let nm = { let v: i32 = limbs[legs[0]].members.iter().filter_map(|&m| name_side(&h.nodes[m].name)).map(|l| if l {1} else {-1}).sum(); v }; eprintln!("CUES names {nm} knee {:.3} foot {:.3} flex {flexion:.3}", knee.sum / samples.len() as f32, foot.sum / samples.len() as f32); }
+    if std::env::var("POSEDB_DEBUG2").is_ok() {
+        let nm = {
+            let v: i32 = limbs[legs[0]]
+                .members
+                .iter()
+                .filter_map(|&m| name_side(&h.nodes[m].name))
+                .map(|l| if l { 1 } else { -1 })
+                .sum();
+            v
+        };
+        eprintln!(
+            "CUES names {nm} knee {:.3} foot {:.3} flex {flexion:.3}",
+            knee.sum / samples.len() as f32,
+            foot.sum / samples.len() as f32
+        );
+    }
     let name_vote = |limb: &Limb| -> i32 {
         limb.members
             .iter()
@@ -979,7 +1016,11 @@ pub fn analyse_samples(
     // facing0 is "forward" only up to the sign fixed by which leg is left.
     let facing0 = {
         let c: Vec<Vec3> = samples[0].iter().map(|&p| to_can * p).collect();
-        let (l, r) = if leg0_left { (legs[0], legs[1]) } else { (legs[1], legs[0]) };
+        let (l, r) = if leg0_left {
+            (legs[0], legs[1])
+        } else {
+            (legs[1], legs[0])
+        };
         let lat = horizontal(hip_point(&c, &limbs[l].path) - hip_point(&c, &limbs[r].path));
         let f = lat.cross(Vec3::Y);
         if f.length() > 0.0 { f } else { facing0 }

@@ -259,7 +259,11 @@ pub fn apply(b: &Bvh, up: DVec3, tr: &Transform) -> Variant {
         Transform::Rename => {
             for (i, n) in t.nodes.iter_mut().enumerate() {
                 if !n.end_site {
-                    n.name = format!("bone{:03}_{:x}", i, (i as u64).wrapping_mul(2654435761) % 4096);
+                    n.name = format!(
+                        "bone{:03}_{:x}",
+                        i,
+                        (i as u64).wrapping_mul(2654435761) % 4096
+                    );
                 }
             }
         }
@@ -412,8 +416,12 @@ pub fn apply(b: &Bvh, up: DVec3, tr: &Transform) -> Variant {
                     if !has_rot[i] {
                         continue;
                     }
-                    let ax = DVec3::new(rng.range(-1.0, 1.0), rng.range(-1.0, 1.0), rng.range(-1.0, 1.0))
-                        .normalize_or(DVec3::X);
+                    let ax = DVec3::new(
+                        rng.range(-1.0, 1.0),
+                        rng.range(-1.0, 1.0),
+                        rng.range(-1.0, 1.0),
+                    )
+                    .normalize_or(DVec3::X);
                     let ang = rng.range(-*degrees, *degrees).to_radians();
                     l.r *= DQuat::from_axis_angle(ax, ang);
                 }

@@ -20,7 +20,11 @@ fn fixtures() -> Vec<PathBuf> {
         "pybvh_test3_fingers.bvh",
     ]
     .iter()
-    .map(|f| Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data").join(f))
+    .map(|f| {
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("tests/data")
+            .join(f)
+    })
     .collect()
 }
 
@@ -44,7 +48,12 @@ fn transforms() -> Vec<Transform> {
 
 /// Scans `target` with each query; returns (truth distance, best distance,
 /// best frame) per query.
-fn check(original: &Clip, variant: &Clip, source: &[usize], form: Form) -> Vec<(usize, usize, f32, f32)> {
+fn check(
+    original: &Clip,
+    variant: &Clip,
+    source: &[usize],
+    form: Form,
+) -> Vec<(usize, usize, f32, f32)> {
     let opts = CompareOptions::default();
     let targets = original.clouds(form);
     let step = (variant.frame_count() / 12).max(1);
@@ -92,7 +101,9 @@ fn transformed_copies_find_their_source_frame() {
                 }
                 Err(e) => panic!("{} {:?}: {e}", path.display(), tr),
             };
-            for (truth, best, dt, db) in check(&original, &variant, &v.source_frame, Form::Directions) {
+            for (truth, best, dt, db) in
+                check(&original, &variant, &v.source_frame, Form::Directions)
+            {
                 checked += 1;
                 // Ties (a held pose) are fine: the truth must be a best match.
                 if dt > db + 1e-5 {
@@ -106,7 +117,12 @@ fn transformed_copies_find_their_source_frame() {
         }
     }
     assert!(checked > 500, "only {checked} queries");
-    assert!(failures.is_empty(), "{} of {checked} failed:\n{}", failures.len(), failures.join("\n"));
+    assert!(
+        failures.is_empty(),
+        "{} of {checked} failed:\n{}",
+        failures.len(),
+        failures.join("\n")
+    );
 }
 
 #[test]
@@ -146,11 +162,16 @@ fn groups_survive_renaming_and_reordering() {
     for path in fixtures() {
         let original = Clip::open(&path).unwrap();
         let up = original.analysis.up.vec().as_dvec3();
-        for tr in [Transform::Rename, Transform::EulerOrders, Transform::Scale(3.0)] {
+        for tr in [
+            Transform::Rename,
+            Transform::EulerOrders,
+            Transform::Scale(3.0),
+        ] {
             let v = apply(&original.bvh, up, &tr);
             let variant = Clip::from_bvh(v.bvh, Path::new("variant.bvh")).unwrap();
             assert_eq!(
-                original.analysis.groups, variant.analysis.groups,
+                original.analysis.groups,
+                variant.analysis.groups,
                 "{} {tr:?}",
                 path.display()
             );

@@ -17,9 +17,15 @@ fn shared() -> Option<PathBuf> {
         return Some(dir);
     }
     if std::env::var("CI").is_ok_and(|v| v == "true") {
-        panic!("{} is missing, and CI=true: the shared data must be there", dir.display());
+        panic!(
+            "{} is missing, and CI=true: the shared data must be there",
+            dir.display()
+        );
     }
-    eprintln!("SKIPPED: {} not found (set POSEDB_SHARED_BVH)", dir.display());
+    eprintln!(
+        "SKIPPED: {} not found (set POSEDB_SHARED_BVH)",
+        dir.display()
+    );
     None
 }
 
@@ -49,7 +55,8 @@ fn expected_refusal(p: &Path) -> Option<&'static str> {
         Some("hand-only skeleton")
     } else if s.contains("Crabnew") {
         Some("crab")
-    } else if s.ends_with("full_precision_frame_time.bvh") || s.ends_with("rotation_first_root.bvh") {
+    } else if s.ends_with("full_precision_frame_time.bvh") || s.ends_with("rotation_first_root.bvh")
+    {
         Some("2- and 4-joint fixtures")
     } else {
         None
@@ -174,7 +181,8 @@ fn pair(a: &Path, b: &Path, truth: impl Fn(usize) -> i64) -> (f64, i64, usize) {
 #[test]
 fn shared_data_cross_skeleton_pairs_find_the_matching_frame() {
     let Some(d) = shared() else { return };
-    let cases: Vec<(&str, &str, Box<dyn Fn(usize) -> i64>)> = vec![
+    type Truth = Box<dyn Fn(usize) -> i64>;
+    let cases: Vec<(&str, &str, Truth)> = vec![
         // INDEX.txt 1: cgspeed line k == 3dsMax line k-1.
         (
             "cmu_asfamc_fairmotion/01_01.bvh",
@@ -213,7 +221,9 @@ fn shared_data_cross_skeleton_pairs_find_the_matching_frame() {
     let mut report = Vec::new();
     for (a, b, t) in &cases {
         let (within, median, n) = pair(&d.join(a), &d.join(b), t);
-        report.push(format!("{a} -> {b}: within2 {within:.3} median {median} ({n} queries)"));
+        report.push(format!(
+            "{a} -> {b}: within2 {within:.3} median {median} ({n} queries)"
+        ));
         assert!(within >= 0.95 && median <= 1, "{}", report.join("\n"));
     }
     eprintln!("{}", report.join("\n"));

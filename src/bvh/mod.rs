@@ -183,22 +183,33 @@ impl fmt::Display for ParseErrorKind {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         use ParseErrorKind::*;
         match self {
-            Empty => write!(f, "the file is empty; expected a BVH file starting with HIERARCHY"),
+            Empty => write!(
+                f,
+                "the file is empty; expected a BVH file starting with HIERARCHY"
+            ),
             NotUtf8 { hint } => write!(f, "the text is not valid UTF-8{hint}"),
             Expected { expected, found } => write!(f, "expected {expected}, found {found}"),
             UnexpectedEof { expected } => {
-                write!(f, "the file ends too early (truncated?): expected {expected}")
+                write!(
+                    f,
+                    "the file ends too early (truncated?): expected {expected}"
+                )
             }
             BadNumber { token } => write!(f, "expected a number, found `{token}`"),
             NonFinite { token } => {
-                write!(f, "`{token}` is not a finite number (NaN, inf or out of range)")
+                write!(
+                    f,
+                    "`{token}` is not a finite number (NaN, inf or out of range)"
+                )
             }
             UnknownChannel { name } => write!(
                 f,
                 "unknown channel `{name}`; expected Xposition, Yposition, Zposition, Xrotation, Yrotation or Zrotation"
             ),
             DuplicateChannel { name } => write!(f, "channel `{name}` is listed twice"),
-            TooManyChannels { count } => write!(f, "a joint has {count} channels; at most 6 are allowed"),
+            TooManyChannels { count } => {
+                write!(f, "a joint has {count} channels; at most 6 are allowed")
+            }
             ChannelCount { declared, listed } => write!(
                 f,
                 "CHANNELS declares {declared} channels but lists {listed}"
@@ -206,7 +217,10 @@ impl fmt::Display for ParseErrorKind {
             Unbalanced => write!(f, "unbalanced braces: `}}` without a matching `{{`"),
             TooDeep => write!(f, "the hierarchy is nested deeper than {MAX_DEPTH} levels"),
             NameTooLong { len } => {
-                write!(f, "a joint name is {len} bytes long; at most {MAX_NAME_LEN} are allowed")
+                write!(
+                    f,
+                    "a joint name is {len} bytes long; at most {MAX_NAME_LEN} are allowed"
+                )
             }
             TooManyNodes => write!(f, "the hierarchy has more than {MAX_NODES} nodes"),
             ValueCount { expected, found } => write!(
@@ -380,7 +394,10 @@ impl<'a> Parser<'a> {
         if head.starts_with(&[0xFF, 0xFE]) || head.starts_with(&[0xFE, 0xFF]) || head.contains(&0) {
             let at = head.iter().position(|&b| b == 0).unwrap_or(0);
             let line = 1 + head[..at].iter().filter(|&&b| b == b'\n').count();
-            let hint = if head.starts_with(&[0xFF, 0xFE]) || head.starts_with(&[0xFE, 0xFF]) || head.get(1) == Some(&0) {
+            let hint = if head.starts_with(&[0xFF, 0xFE])
+                || head.starts_with(&[0xFE, 0xFF])
+                || head.get(1) == Some(&0)
+            {
                 " (it looks like UTF-16: save it as UTF-8 text)"
             } else {
                 " (it holds NUL bytes: binary data, not a BVH text file)"
@@ -765,12 +782,7 @@ impl<'a> Parser<'a> {
 
     /// `Frames: N` then `Frame Time: T`, each `Key:` followed by spaces or
     /// tabs (or nothing) and the number.
-    fn header_value<'t>(
-        &self,
-        no: usize,
-        text: &'t str,
-        key: &str,
-    ) -> Result<&'t str, ParseError> {
+    fn header_value<'t>(&self, no: usize, text: &'t str, key: &str) -> Result<&'t str, ParseError> {
         let lower = text.to_ascii_lowercase();
         let norm: String = lower.split_ascii_whitespace().collect::<Vec<_>>().join(" ");
         let key_l = key.to_ascii_lowercase();
@@ -840,9 +852,7 @@ impl<'a> Parser<'a> {
         // Never trust `Frames:` for the allocation size: a lying header must
         // not allocate memory the data does not back.
         let remaining = self.lines.bytes.len() - self.lines.pos;
-        let cap = declared
-            .saturating_mul(stride)
-            .min(remaining / 2 + stride);
+        let cap = declared.saturating_mul(stride).min(remaining / 2 + stride);
         let mut values: Vec<f32> = Vec::with_capacity(cap);
         let found = scan_frames(
             &self.lines.bytes[self.lines.pos..],
@@ -852,10 +862,7 @@ impl<'a> Parser<'a> {
         )
         .map_err(|(line, kind)| self.err(line, kind))?;
         if found != declared {
-            return Err(self.err(
-                frames_line,
-                ParseErrorKind::FrameCount { declared, found },
-            ));
+            return Err(self.err(frames_line, ParseErrorKind::FrameCount { declared, found }));
         }
         Ok(Motion {
             frame_count: found,

@@ -50,7 +50,10 @@ fn parses_a_small_file() {
     let m = &b.motion;
     assert_eq!(m.frame_count, 2);
     assert!((m.frame_time - 0.0333333).abs() < 1e-12);
-    assert_eq!(m.frame(1), &[-1.0, -2.5e-3, 300.0, 0.0, 0.0, 0.0, 1.5, 0.5, -0.0]);
+    assert_eq!(
+        m.frame(1),
+        &[-1.0, -2.5e-3, 300.0, 0.0, 0.0, 0.0, 1.5, 0.5, -0.0]
+    );
 }
 
 #[test]
@@ -59,7 +62,13 @@ fn line_ends_tabs_blank_lines_and_no_final_newline() {
     let mixed: String = SMALL
         .lines()
         .enumerate()
-        .map(|(i, l)| if i % 2 == 0 { format!("{l}\r\n") } else { format!("{l}\n") })
+        .map(|(i, l)| {
+            if i % 2 == 0 {
+                format!("{l}\r\n")
+            } else {
+                format!("{l}\n")
+            }
+        })
         .collect();
     let lone_cr = SMALL.replace('\n', "\r");
     let spaced = SMALL
@@ -80,7 +89,11 @@ fn line_ends_tabs_blank_lines_and_no_final_newline() {
     ] {
         let got = p(&text).unwrap_or_else(|e| panic!("{what}: {e}"));
         assert_eq!(got.motion, want.motion, "{what}");
-        assert_eq!(got.hierarchy.nodes.len(), want.hierarchy.nodes.len(), "{what}");
+        assert_eq!(
+            got.hierarchy.nodes.len(),
+            want.hierarchy.nodes.len(),
+            "{what}"
+        );
     }
 }
 
@@ -116,7 +129,10 @@ fn assert_err(text: &str, line: usize, needle: &str) {
     let e = err(text);
     assert_eq!(e.line, line, "{e}");
     let msg = e.to_string();
-    assert!(msg.starts_with(&format!("t.bvh:{line}: ")) || line == 0, "{msg}");
+    assert!(
+        msg.starts_with(&format!("t.bvh:{line}: ")) || line == 0,
+        "{msg}"
+    );
     assert!(msg.contains(needle), "`{msg}` lacks `{needle}`");
 }
 
@@ -134,29 +150,111 @@ fn malformed_input_names_the_line_and_what_was_expected() {
     // Too many values.
     assert_err(&SMALL.replace("7 8 9", "7 8 9 10"), 19, "has 10 values");
     // Frame count mismatch, both ways.
-    assert_err(&SMALL.replace("Frames: 2", "Frames: 3"), 17, "declares 3 frames but the file has 2");
-    assert_err(&SMALL.replace("Frames: 2", "Frames: 1"), 17, "declares 1 frames but the file has 2");
-    assert_err(&SMALL.replace("Frames: 2", "Frames: -4"), 17, "whole number");
-    assert_err(&SMALL.replace("Frames: 2", "Frames: lots"), 17, "whole number");
+    assert_err(
+        &SMALL.replace("Frames: 2", "Frames: 3"),
+        17,
+        "declares 3 frames but the file has 2",
+    );
+    assert_err(
+        &SMALL.replace("Frames: 2", "Frames: 1"),
+        17,
+        "declares 1 frames but the file has 2",
+    );
+    assert_err(
+        &SMALL.replace("Frames: 2", "Frames: -4"),
+        17,
+        "whole number",
+    );
+    assert_err(
+        &SMALL.replace("Frames: 2", "Frames: lots"),
+        17,
+        "whole number",
+    );
     // NaN / inf / overflow.
-    assert_err(&SMALL.replace("7 8 9", "7 nan 9"), 19, "not a finite number");
-    assert_err(&SMALL.replace("7 8 9", "7 -inf 9"), 19, "not a finite number");
-    assert_err(&SMALL.replace("7 8 9", "7 1e999 9"), 19, "not a finite number");
-    assert_err(&SMALL.replace("7 8 9", "7 8,5 9"), 19, "expected a number, found `8,5`");
-    assert_err(&SMALL.replace("OFFSET 1 -2 0.5", "OFFSET 1 nan 0.5"), 8, "not a finite number");
+    assert_err(
+        &SMALL.replace("7 8 9", "7 nan 9"),
+        19,
+        "not a finite number",
+    );
+    assert_err(
+        &SMALL.replace("7 8 9", "7 -inf 9"),
+        19,
+        "not a finite number",
+    );
+    assert_err(
+        &SMALL.replace("7 8 9", "7 1e999 9"),
+        19,
+        "not a finite number",
+    );
+    assert_err(
+        &SMALL.replace("7 8 9", "7 8,5 9"),
+        19,
+        "expected a number, found `8,5`",
+    );
+    assert_err(
+        &SMALL.replace("OFFSET 1 -2 0.5", "OFFSET 1 nan 0.5"),
+        8,
+        "not a finite number",
+    );
     // Unknown keyword / channel, bad channel counts.
-    assert_err(&SMALL.replace("\tOFFSET 0 0 0", "\tOFFSETS 0 0 0"), 4, "expected JOINT, End Site, OFFSET, CHANNELS or `}`");
-    assert_err(&SMALL.replace("Zrotation Yrotation Xrotation", "Zrotation Yrotation Wrotation"), 9, "unknown channel `Wrotation`");
-    assert_err(&SMALL.replace("CHANNELS 3 Zrotation", "CHANNELS 9 Zrotation"), 9, "9 channels");
-    assert_err(&SMALL.replace("CHANNELS 3 Zrotation", "CHANNELS 2 Zrotation"), 9, "declares 2 channels but lists 3");
-    assert_err(&SMALL.replace("Zrotation Yrotation Xrotation", "Zrotation Yrotation Zrotation"), 9, "listed twice");
-    assert_err(&SMALL.replace("OFFSET 1 -2 0.5", "OFFSET 1 -2"), 8, "3 numbers after OFFSET");
+    assert_err(
+        &SMALL.replace("\tOFFSET 0 0 0", "\tOFFSETS 0 0 0"),
+        4,
+        "expected JOINT, End Site, OFFSET, CHANNELS or `}`",
+    );
+    assert_err(
+        &SMALL.replace(
+            "Zrotation Yrotation Xrotation",
+            "Zrotation Yrotation Wrotation",
+        ),
+        9,
+        "unknown channel `Wrotation`",
+    );
+    assert_err(
+        &SMALL.replace("CHANNELS 3 Zrotation", "CHANNELS 9 Zrotation"),
+        9,
+        "9 channels",
+    );
+    assert_err(
+        &SMALL.replace("CHANNELS 3 Zrotation", "CHANNELS 2 Zrotation"),
+        9,
+        "declares 2 channels but lists 3",
+    );
+    assert_err(
+        &SMALL.replace(
+            "Zrotation Yrotation Xrotation",
+            "Zrotation Yrotation Zrotation",
+        ),
+        9,
+        "listed twice",
+    );
+    assert_err(
+        &SMALL.replace("OFFSET 1 -2 0.5", "OFFSET 1 -2"),
+        8,
+        "3 numbers after OFFSET",
+    );
     // Unbalanced braces.
-    assert_err(&SMALL.replace("}\nMOTION", "}\n}\nMOTION"), 16, "unbalanced");
-    assert_err(&SMALL.replace("\t}\n}\nMOTION", "\t}\nMOTION"), 15, "to close `Hips`");
+    assert_err(
+        &SMALL.replace("}\nMOTION", "}\n}\nMOTION"),
+        16,
+        "unbalanced",
+    );
+    assert_err(
+        &SMALL.replace("\t}\n}\nMOTION", "\t}\nMOTION"),
+        15,
+        "to close `Hips`",
+    );
     // Frame time.
-    assert_err(&SMALL.replace("Frame Time: 0.0333333", "Frame Time: 0"), 18, "positive number");
-    assert_err(&SMALL.replace("Frame Time: 0.0333333", "Frame Time: -1"), 18, "positive number");
+    assert_err(
+        &SMALL.replace("Frame Time: 0.0333333", "Frame Time: 0"),
+        18,
+        "positive number",
+    );
+    assert_err(
+        &SMALL.replace("Frame Time: 0.0333333", "Frame Time: -1"),
+        18,
+        "positive number",
+    );
 }
 
 #[test]
@@ -181,7 +279,9 @@ fn non_utf8_text_is_refused_with_a_hint() {
 #[test]
 fn limits_are_errors_not_crashes() {
     let deep = {
-        let mut s = String::from("HIERARCHY\nROOT r\n{\nOFFSET 0 0 0\nCHANNELS 3 Xrotation Yrotation Zrotation\n");
+        let mut s = String::from(
+            "HIERARCHY\nROOT r\n{\nOFFSET 0 0 0\nCHANNELS 3 Xrotation Yrotation Zrotation\n",
+        );
         for i in 0..(MAX_DEPTH + 5) {
             s.push_str(&format!("JOINT j{i}\n{{\nOFFSET 0 1 0\nCHANNELS 0\n"));
         }
@@ -196,7 +296,10 @@ fn limits_are_errors_not_crashes() {
 fn a_lying_frame_count_does_not_allocate() {
     // 10^15 frames declared, none present: a clean error, no huge allocation.
     let e = err(&SMALL.replace("Frames: 2", "Frames: 1000000000000000"));
-    assert!(e.to_string().contains("declares 1000000000000000 frames"), "{e}");
+    assert!(
+        e.to_string().contains("declares 1000000000000000 frames"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -206,6 +309,9 @@ fn writer_round_trips_value_for_value() {
     let back = p(&text).unwrap();
     assert_eq!(back.motion, b.motion);
     for (x, y) in back.hierarchy.nodes.iter().zip(&b.hierarchy.nodes) {
-        assert_eq!((&x.name, x.parent, x.offset, &x.channels), (&y.name, y.parent, y.offset, &y.channels));
+        assert_eq!(
+            (&x.name, x.parent, x.offset, &x.channels),
+            (&y.name, y.parent, y.offset, &y.channels)
+        );
     }
 }

@@ -61,7 +61,11 @@ fn write_hierarchy(h: &Hierarchy, s: &mut String) {
 }
 
 fn write_motion(m: &Motion, s: &mut String) {
-    let _ = writeln!(s, "MOTION\nFrames: {}\nFrame Time: {}", m.frame_count, m.frame_time);
+    let _ = writeln!(
+        s,
+        "MOTION\nFrames: {}\nFrame Time: {}",
+        m.frame_count, m.frame_time
+    );
     for f in 0..m.frame_count {
         let frame = m.frame(f);
         for (k, v) in frame.iter().enumerate() {

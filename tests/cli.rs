@@ -1,0 +1,169 @@
+//! The command line, end to end, on the shipped fixtures.
+
+use assert_cmd::Command;
+use serde_json::Value;
+use std::path::PathBuf;
+
+fn data(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data")
+        .join(name)
+}
+
+fn posedb() -> Command {
+    Command::cargo_bin("posedb").unwrap()
+}
+
+fn json(args: &[&str]) -> Value {
+    let out = posedb().args(args).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+#[test]
+fn skeleton_json_lists_every_joint_with_its_group() {
+    let f = data("cmu_01_01_3dsmax.bvh");
+    let v = json(&["skeleton", f.to_str().unwrap(), "--json"]);
+    let joints = v["joints"].as_array().unwrap();
+    assert_eq!(joints.len(), 31);
+    assert_eq!(joints[0]["parent"], Value::Null);
+    assert_eq!(joints[0]["name"], "Hips");
+    assert_eq!(v["up_axis"], "+Y");
+    let find = |n: &str| joints.iter().find(|j| j["name"] == n).unwrap()["group"].clone();
+    assert_eq!(find("LeftKnee"), "left_leg");
+    assert_eq!(find("RightElbow"), "right_arm");
+    assert_eq!(find("Head"), "head");
+    assert_eq!(find("Hips"), "spine");
+    let groups = v["groups"].as_object().unwrap();
+    let total: usize = groups.values().map(|g| g.as_array().unwrap().len()).sum();
+    assert_eq!(total, 31);
+    assert!(v["size"].as_f64().unwrap() > 20.0);
+}
+
+#[test]
+fn skeleton_text_shows_the_tree() {
+    let f = data("fair_dab_zup.bvh");
+    let out = posedb()
+        .args(["skeleton", f.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let s = String::from_utf8(out.stdout).unwrap();
+    assert!(s.contains("up axis: +Z"), "{s}");
+    assert!(
+        s.lines()
+            .any(|l| l.trim_start().starts_with("LeftUpLeg") && l.ends_with("left_leg")),
+        "{s}"
+    );
+}
+
+#[test]
+fn compare_one_pair_across_skeletons() {
+    // The same capture (CMU 01_01) in two skeletons: cgspeed line k is
+    // 3dsMax line k - 1.
+    let (a, b) = (data("cmu_01_01_cgspeed.bvh"), data("cmu_01_01_3dsmax.bvh"));
+    let v = json(&[
+        "compare",
+        a.to_str().unwrap(),
+        b.to_str().unwrap(),
+        "--frame-a",
+        "200",
+        "--frame-b",
+        "199",
+        "--json",
+    ]);
+    let d = v["distance"].as_f64().unwrap();
+    let s = v["similarity"].as_f64().unwrap();
+    assert!(d < 0.01, "{d}");
+    assert!(s > 0.9 && s <= 1.0, "{s}");
+    assert!(v["yaw_degrees"].is_number());
+    let groups = v["groups"].as_object().unwrap();
+    assert_eq!(groups.len(), 6);
+    assert_eq!(groups["left_leg"]["points"], 8);
+}
+
+#[test]
+fn compare_scan_ranks_the_true_frame_first() {
+    let (a, b) = (data("cmu_01_01_cgspeed.bvh"), data("cmu_01_01_3dsmax.bvh"));
+    for (fa, truth) in [(100, 99), (250, 249), (330, 329)] {
+        let v = json(&[
+            "compare",
+            a.to_str().unwrap(),
+            b.to_str().unwrap(),
+            "--frame-a",
+            &fa.to_string(),
+            "--k",
+            "3",
+            "--json",
+        ]);
+        let m = v["matches"].as_array().unwrap();
+        assert_eq!(m.len(), 3);
+        let best = m[0]["frame"].as_i64().unwrap();
+        assert!(
+            (best - truth).abs() <= 1,
+            "frame {fa}: best {best}, truth {truth}"
+        );
+        assert!(m[0]["distance"].as_f64().unwrap() <= m[1]["distance"].as_f64().unwrap());
+    }
+}
+
+#[test]
+fn options_are_validated() {
+    let (a, b) = (data("cmu_01_01_cgspeed.bvh"), data("cmu_01_01_3dsmax.bvh"));
+    let (a, b) = (a.to_str().unwrap(), b.to_str().unwrap());
+    for (args, needle) in [
+        (vec!["compare", a, b, "--weights", "tail=2"], "not a group"),
+        (
+            vec!["compare", a, b, "--frame-a", "100000"],
+            "frame 100000 does not exist",
+        ),
+        (vec!["compare", a, b, "--k", "0"], "--k must be at least 1"),
+    ] {
+        let out = posedb().args(&args).output().unwrap();
+        assert_eq!(out.status.code(), Some(1), "{args:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(needle), "{args:?}: {err}");
+        assert_eq!(err.lines().count(), 1, "one line: {err}");
+    }
+    let out = posedb()
+        .args(["compare", a, b, "--align", "sideways"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+}
+
+#[test]
+fn bad_files_give_one_clear_line_and_exit_1() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("bad.bvh");
+    std::fs::write(&bad, "HIERARCHY\nROOT a\n{\n OFFSET 0 0\n}\n").unwrap();
+    let out = posedb()
+        .args(["skeleton", bad.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("bad.bvh:4:") && err.contains("3 numbers after OFFSET"),
+        "{err}"
+    );
+    // Not a humanoid.
+    let tiny = data("rotation_first_root.bvh");
+    let out = posedb()
+        .args(["skeleton", tiny.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("cannot analyse as a humanoid"), "{err}");
+    // Missing file.
+    let out = posedb()
+        .args(["skeleton", "/nonexistent/x.bvh"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent/x.bvh: cannot read"));
+}
