@@ -3,6 +3,11 @@
 
 use crate::align::{Align, CompareOptions, Weights, compare};
 use crate::clip::Clip;
+use crate::db::{PoseDb, pose_of_file};
+use crate::ingest::{FileOutcome, Progress};
+use crate::query::SearchOptions;
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use std::time::Instant;
 use crate::descriptor::Form;
 use crate::skeleton::{Group, SideCue};
 use anyhow::{Context, Result, bail};
@@ -19,6 +24,14 @@ pub mod exit {
     pub const ERROR: i32 = 1;
     /// Bad command-line usage.
     pub const USAGE: i32 = 2;
+    /// `ingest` stored what it could but skipped some files.
+    pub const SKIPPED: i32 = 3;
+}
+
+/// The store path: `--db`, else `$POSEDB_DB`, else `./posedb.redb`.
+fn db_path(arg: Option<PathBuf>) -> PathBuf {
+    arg.or_else(|| std::env::var_os("POSEDB_DB").map(PathBuf::from))
+        .unwrap_or_else(|| PathBuf::from("posedb.redb"))
 }
 
 #[derive(Parser, Debug)]
@@ -26,7 +39,7 @@ pub mod exit {
     name = "posedb",
     version,
     about = "Find the same pose across motion-capture files with different skeletons",
-    after_help = "Examples:\n  posedb skeleton tests/data/cmu_walk.bvh\n  posedb compare tests/data/cmu_walk.bvh tests/data/mixamo_walk.bvh --frame-a 40 --k 5"
+    after_help = "Examples:\n  posedb ingest tests/data --db poses.redb\n  posedb query tests/data/fair_dab_zup.bvh --frame 40 --k 10 --db poses.redb\n  posedb compare tests/data/cmu_01_01_cgspeed.bvh tests/data/cmu_01_01_3dsmax.bvh --frame-a 200"
 )]
 struct Cli {
     #[command(subcommand)]
@@ -35,6 +48,70 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
+    /// Store every .bvh file of the given folders (recursively) and files.
+    /// Unchanged files are skipped; changed files replace their clip; bad
+    /// files are reported and skipped (exit code 3).
+    #[command(after_help = "Example:\n  posedb ingest ../shared/data/bvh --db poses.redb")]
+    Ingest {
+        #[arg(required = true)]
+        paths: Vec<PathBuf>,
+        /// The store (default: $POSEDB_DB, else ./posedb.redb).
+        #[arg(long)]
+        db: Option<PathBuf>,
+        /// Print the summary as JSON.
+        #[arg(long)]
+        json: bool,
+        /// No progress bar and no per-file lines.
+        #[arg(long, short)]
+        quiet: bool,
+    },
+    /// Find the stored frames most like frame N of FILE (any skeleton).
+    #[command(after_help = "Example:\n  posedb query tests/data/fair_dab_zup.bvh --frame 40 --k 10 --db poses.redb")]
+    Query {
+        file: PathBuf,
+        /// Frame of FILE (0-based data line of its MOTION section).
+        #[arg(long, default_value_t = 0)]
+        frame: usize,
+        /// How many matches.
+        #[arg(long, default_value_t = 10)]
+        k: usize,
+        #[arg(long)]
+        db: Option<PathBuf>,
+        /// Group weights, e.g. left_leg=2,right_leg=2 (others stay 1).
+        #[arg(long)]
+        weights: Option<String>,
+        /// Scan every stored frame with the exact distance (the oracle).
+        #[arg(long)]
+        exact: bool,
+        /// Keep neighbouring frames of one clip (by default matches closer
+        /// than 0.25 s in one clip count as one moment).
+        #[arg(long)]
+        all_frames: bool,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Counts and sizes of a store.
+    Info {
+        #[arg(long)]
+        db: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// The stored clips.
+    List {
+        #[arg(long)]
+        db: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Remove a clip (by the name `list` shows), from the store and the index.
+    Remove {
+        clip: String,
+        #[arg(long)]
+        db: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
     /// Show a file's hierarchy with the group of each joint, the up axis,
     /// the facing direction and the size measure.
     #[command(after_help = "Example:\n  posedb skeleton tests/data/cmu_walk.bvh --json")]
@@ -113,6 +190,36 @@ fn is_broken_pipe(e: &anyhow::Error) -> bool {
 
 fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
     match cli.command {
+        Command::Ingest {
+            paths,
+            db,
+            json,
+            quiet,
+        } => ingest_cmd(&paths, &db_path(db), json, quiet, out),
+        Command::Query {
+            file,
+            frame,
+            k,
+            db,
+            weights,
+            exact,
+            all_frames,
+            json,
+        } => {
+            if k == 0 {
+                bail!("--k must be at least 1");
+            }
+            let opts = SearchOptions {
+                k,
+                weights: parse_weights(weights)?,
+                collapse: !all_frames,
+                exact,
+            };
+            query_cmd(&file, frame, &db_path(db), &opts, json, out)
+        }
+        Command::Info { db, json } => info_cmd(&db_path(db), json, out),
+        Command::List { db, json } => list_cmd(&db_path(db), json, out),
+        Command::Remove { clip, db, json } => remove_cmd(&clip, &db_path(db), json, out),
         Command::Skeleton { file, json } => skeleton(&file, json, out),
         Command::Compare {
             a,
@@ -125,13 +232,9 @@ fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
             form,
             json,
         } => {
-            let weights = match weights {
-                Some(w) => Weights::parse(&w).map_err(|e| anyhow::anyhow!("--weights: {e}"))?,
-                None => Weights::default(),
-            };
             let opts = CompareOptions {
                 align: Align::from_name(&align).context("--align")?,
-                weights,
+                weights: parse_weights(weights)?,
             };
             let form = Form::from_name(&form).context("--form")?;
             if k == 0 {
@@ -140,6 +243,254 @@ fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
             compare_cmd(&a, &b, frame_a, frame_b, k, opts, form, json, out)
         }
     }
+}
+
+fn parse_weights(w: Option<String>) -> Result<Weights> {
+    match w {
+        Some(w) => Weights::parse(&w).map_err(|e| anyhow::anyhow!("--weights: {e}")),
+        None => Ok(Weights::default()),
+    }
+}
+
+fn ingest_cmd(
+    paths: &[PathBuf],
+    db: &Path,
+    json: bool,
+    quiet: bool,
+    out: &mut impl Write,
+) -> Result<i32> {
+    let pdb = PoseDb::open(db)?;
+    let bar = if quiet {
+        ProgressBar::hidden()
+    } else {
+        let b = ProgressBar::with_draw_target(None, ProgressDrawTarget::stderr());
+        b.set_style(
+            ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} files {msg}")
+                .expect("a valid template"),
+        );
+        b
+    };
+    let mut frames = 0u64;
+    let report = pdb.ingest(paths, &mut |p| match p {
+        Progress::Found { files } => bar.set_length(files as u64),
+        Progress::File { found, outcome } => {
+            match outcome {
+                FileOutcome::Skipped { reason } => {
+                    if !quiet {
+                        bar.suspend(|| eprintln!("skipped: {reason}"));
+                    }
+                    if found.path.is_file() {
+                        bar.inc(1);
+                    }
+                }
+                FileOutcome::Added { frames: f } | FileOutcome::Replaced { frames: f } => {
+                    frames += *f as u64;
+                    bar.inc(1);
+                    bar.set_message(format!("{frames} frames"));
+                }
+                FileOutcome::Unchanged => bar.inc(1),
+            }
+        }
+        Progress::Indexing { frames } => bar.set_message(format!("indexing {frames} frames")),
+    })?;
+    bar.finish_and_clear();
+    let info = pdb.info()?;
+    let fps = report.frames_added as f64 / report.seconds.max(1e-9);
+    let mbps = report.bytes_read as f64 / 1e6 / report.seconds.max(1e-9);
+    if json {
+        let skipped: Vec<Value> = report
+            .skipped
+            .iter()
+            .map(|s| json!({"path": s.path.to_string_lossy(), "reason": s.reason}))
+            .collect();
+        let v = json!({
+            "files": report.files,
+            "added": report.added,
+            "replaced": report.replaced,
+            "unchanged": report.unchanged,
+            "skipped": skipped,
+            "frames_added": report.frames_added,
+            "bytes_read": report.bytes_read,
+            "seconds": report.seconds,
+            "index_seconds": report.index_seconds,
+            "frames_per_second": fps,
+            "mb_per_second": mbps,
+            "clips": info.clips,
+            "frames": info.frames,
+            "skeletons": info.skeletons,
+            "bytes": info.bytes,
+        });
+        writeln!(out, "{}", serde_json::to_string_pretty(&v)?)?;
+    } else {
+        writeln!(
+            out,
+            "{} files: {} added, {} replaced, {} unchanged, {} skipped",
+            report.files,
+            report.added,
+            report.replaced,
+            report.unchanged,
+            report.skipped.len()
+        )?;
+        for s in &report.skipped {
+            writeln!(out, "  skipped: {}", s.reason)?;
+        }
+        writeln!(
+            out,
+            "{} frames added in {:.2} s ({:.0} frames/s, {:.1} MB/s; index {:.2} s)",
+            report.frames_added, report.seconds, fps, mbps, report.index_seconds
+        )?;
+        writeln!(
+            out,
+            "store {}: {} clips, {} frames, {} skeletons, {} bytes ({:.0} bytes/frame)",
+            db.display(),
+            info.clips,
+            info.frames,
+            info.skeletons,
+            info.bytes,
+            info.bytes as f64 / (info.frames.max(1)) as f64
+        )?;
+    }
+    Ok(if report.skipped.is_empty() {
+        exit::OK
+    } else {
+        exit::SKIPPED
+    })
+}
+
+fn query_cmd(
+    file: &Path,
+    frame: usize,
+    db: &Path,
+    opts: &SearchOptions,
+    json: bool,
+    out: &mut impl Write,
+) -> Result<i32> {
+    let start = Instant::now();
+    let pose = pose_of_file(file, frame)?;
+    let pdb = PoseDb::open_read_only(db)?;
+    let r = pdb.query(&pose, opts)?;
+    let elapsed = start.elapsed().as_secs_f64() * 1e3;
+    if json {
+        let matches: Vec<Value> = r
+            .matches
+            .iter()
+            .enumerate()
+            .map(|(i, m)| {
+                json!({"rank": i + 1, "clip": m.clip, "frame": m.frame, "time": m.time,
+                       "distance": m.distance, "similarity": m.similarity})
+            })
+            .collect();
+        let v = json!({
+            "matches": matches,
+            "candidates": r.candidates,
+            "indexed": r.indexed,
+            "elapsed_ms": elapsed,
+        });
+        writeln!(out, "{}", serde_json::to_string_pretty(&v)?)?;
+    } else {
+        let w = r.matches.iter().map(|m| m.clip.len()).max().unwrap_or(4).max(4);
+        writeln!(
+            out,
+            "{:>4}  {:<w$}  {:>6}  {:>8}  {:>10}  {:>9}",
+            "rank", "clip", "frame", "time_s", "similarity", "distance"
+        )?;
+        for (i, m) in r.matches.iter().enumerate() {
+            writeln!(
+                out,
+                "{:>4}  {:<w$}  {:>6}  {:>8.3}  {:>10.4}  {:>9.5}",
+                i + 1,
+                m.clip,
+                m.frame,
+                m.time,
+                m.similarity,
+                m.distance
+            )?;
+        }
+        writeln!(
+            out,
+            "{} candidates ({}), {:.1} ms",
+            r.candidates,
+            if r.indexed { "kd-tree" } else { "exhaustive scan" },
+            elapsed
+        )?;
+    }
+    Ok(exit::OK)
+}
+
+fn info_cmd(db: &Path, json: bool, out: &mut impl Write) -> Result<i32> {
+    let pdb = PoseDb::open_read_only(db)?;
+    let i = pdb.info()?;
+    if json {
+        let v = json!({
+            "clips": i.clips,
+            "frames": i.frames,
+            "skeletons": i.skeletons,
+            "bytes": i.bytes,
+            "schema_version": i.schema_version,
+            "store_bytes": i.store_bytes,
+            "index_bytes": i.index_bytes,
+            "index_current": i.index_current,
+        });
+        writeln!(out, "{}", serde_json::to_string_pretty(&v)?)?;
+    } else {
+        writeln!(out, "store: {}", db.display())?;
+        writeln!(
+            out,
+            "{} clips, {} frames, {} skeletons",
+            i.clips, i.frames, i.skeletons
+        )?;
+        writeln!(
+            out,
+            "{} bytes ({} store + {} index), {:.0} bytes/frame; schema version {}; index {}",
+            i.bytes,
+            i.store_bytes,
+            i.index_bytes,
+            i.bytes as f64 / i.frames.max(1) as f64,
+            i.schema_version,
+            if i.index_current { "current" } else { "stale (queries scan the rest)" }
+        )?;
+    }
+    Ok(exit::OK)
+}
+
+fn list_cmd(db: &Path, json: bool, out: &mut impl Write) -> Result<i32> {
+    let pdb = PoseDb::open_read_only(db)?;
+    let clips = pdb.clips()?;
+    if json {
+        let v: Vec<Value> = clips
+            .iter()
+            .map(|c| json!({"clip": c.name, "frames": c.frames, "fps": c.fps, "skeleton": c.skeleton, "joints": c.joints, "source": c.source}))
+            .collect();
+        writeln!(out, "{}", serde_json::to_string_pretty(&json!({ "clips": v }))?)?;
+    } else {
+        let w = clips.iter().map(|c| c.name.len()).max().unwrap_or(4).max(4);
+        writeln!(out, "{:<w$}  {:>7}  {:>8}  {:>8}  {:>6}", "clip", "frames", "fps", "skeleton", "joints")?;
+        for c in &clips {
+            writeln!(
+                out,
+                "{:<w$}  {:>7}  {:>8.3}  {:>8}  {:>6}",
+                c.name, c.frames, c.fps, c.skeleton, c.joints
+            )?;
+        }
+    }
+    Ok(exit::OK)
+}
+
+fn remove_cmd(clip: &str, db: &Path, json: bool, out: &mut impl Write) -> Result<i32> {
+    let pdb = PoseDb::open(db)?;
+    if !pdb.remove(clip)? {
+        bail!(
+            "{}: no clip named `{clip}`; `posedb list --db {}` shows the names",
+            db.display(),
+            db.display()
+        );
+    }
+    if json {
+        writeln!(out, "{}", json!({"removed": clip}))?;
+    } else {
+        writeln!(out, "removed {clip}")?;
+    }
+    Ok(exit::OK)
 }
 
 fn side_cue_name(c: SideCue) -> &'static str {

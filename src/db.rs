@@ -1,0 +1,234 @@
+//! The library's front door: a pose database on disk (the redb store plus
+//! its index file), with ingest, query, listing and removal.
+
+use crate::clip::{Clip, ClipError};
+use crate::index::{self, IndexError, KeyIndex};
+use crate::ingest::{self, IngestReport, Progress};
+use crate::query::{self, QueryPose, SearchOptions, SearchResult};
+use crate::store::{Snapshot, Store, StoreError};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Any failure of the database API.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    #[error(transparent)]
+    Store(#[from] StoreError),
+    #[error(transparent)]
+    Clip(#[from] ClipError),
+    #[error(transparent)]
+    Index(#[from] IndexError),
+}
+
+/// One stored clip, as `list` shows it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ClipSummary {
+    pub name: String,
+    pub frames: u32,
+    pub fps: f64,
+    pub skeleton: u64,
+    pub joints: usize,
+    pub source: String,
+}
+
+/// What `info` reports.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Info {
+    pub clips: usize,
+    pub frames: u64,
+    pub skeletons: usize,
+    /// Store file plus index file, bytes.
+    pub bytes: u64,
+    pub store_bytes: u64,
+    pub index_bytes: u64,
+    pub schema_version: u32,
+    /// Whether the index file covers every stored clip.
+    pub index_current: bool,
+}
+
+/// Frames not covered by the index file above which a query rebuilds the
+/// index in memory instead of scanning them.
+const MAX_UNINDEXED: u64 = 50_000;
+
+/// A pose database.
+pub struct PoseDb {
+    store: Store,
+    writable: bool,
+}
+
+impl PoseDb {
+    /// Opens (or creates) a database for reading and writing. Only one
+    /// process may write at a time; others get [`StoreError::Busy`].
+    pub fn open(path: &Path) -> Result<PoseDb, Error> {
+        Ok(PoseDb {
+            store: Store::open(path)?,
+            writable: true,
+        })
+    }
+
+    /// Opens an existing database for queries; another process may be
+    /// ingesting into it meanwhile.
+    pub fn open_read_only(path: &Path) -> Result<PoseDb, Error> {
+        Ok(PoseDb {
+            store: Store::open_read_only(path)?,
+            writable: false,
+        })
+    }
+
+    pub fn path(&self) -> &Path {
+        self.store.path()
+    }
+
+    pub fn index_path(&self) -> PathBuf {
+        index::index_path(self.store.path())
+    }
+
+    /// Ingests files and folders, then brings the index up to date.
+    pub fn ingest(
+        &self,
+        roots: &[PathBuf],
+        progress: &mut dyn FnMut(Progress<'_>),
+    ) -> Result<IngestReport, Error> {
+        let start = Instant::now();
+        let mut report = ingest::ingest(&self.store, roots, progress)?;
+        let snap = self.store.snapshot()?;
+        let current = match index::load(&self.index_path()) {
+            Ok(Some(m)) => m.generation() == snap.generation,
+            _ => false,
+        };
+        if report.changed() || !current {
+            progress(Progress::Indexing {
+                frames: snap.frame_count(),
+            });
+            let t = Instant::now();
+            self.write_index(&snap)?;
+            report.index_seconds = t.elapsed().as_secs_f64();
+        }
+        report.seconds = start.elapsed().as_secs_f64();
+        Ok(report)
+    }
+
+    fn write_index(&self, snap: &Snapshot) -> Result<(), Error> {
+        let built = index::build(snap)?;
+        index::write(&self.index_path(), &built, snap.generation)?;
+        Ok(())
+    }
+
+    /// Rebuilds the index file from the store.
+    pub fn rebuild_index(&self) -> Result<(), Error> {
+        let snap = self.store.snapshot()?;
+        self.write_index(&snap)
+    }
+
+    /// A consistent view of the store, for several queries in a row.
+    pub fn snapshot(&self) -> Result<Snapshot, Error> {
+        Ok(self.store.snapshot()?)
+    }
+
+    /// The index to search `snap` with: the index file when it covers
+    /// (nearly) everything, else one built in memory.
+    pub fn index_for(&self, snap: &Snapshot) -> Result<Box<dyn KeyIndex>, Error> {
+        if let Ok(Some(m)) = index::load(&self.index_path()) {
+            let unindexed: u64 = snap
+                .clips
+                .iter()
+                .filter(|c| c.record.first_gid >= m.covers_below())
+                .map(|c| c.record.frame_count as u64)
+                .sum();
+            if unindexed <= MAX_UNINDEXED.max(snap.frame_count() / 10) {
+                return Ok(Box::new(m));
+            }
+        }
+        let built = index::build(snap)?;
+        if self.writable {
+            // A cache: failing to write it only costs the next query time.
+            let _ = index::write(&self.index_path(), &built, snap.generation);
+        }
+        Ok(Box::new(built))
+    }
+
+    /// Finds the stored frames most like `pose`.
+    pub fn query(&self, pose: &QueryPose, opts: &SearchOptions) -> Result<SearchResult, Error> {
+        let snap = self.store.snapshot()?;
+        let index = if opts.exact {
+            None
+        } else {
+            Some(self.index_for(&snap)?)
+        };
+        Ok(query::search(&snap, index.as_deref(), pose, opts)?)
+    }
+
+    /// Finds the stored frames most like frame `frame` of a file (any
+    /// skeleton).
+    pub fn query_file(
+        &self,
+        file: &Path,
+        frame: usize,
+        opts: &SearchOptions,
+    ) -> Result<SearchResult, Error> {
+        let pose = pose_of_file(file, frame)?;
+        self.query(&pose, opts)
+    }
+
+    /// Every stored clip, by name.
+    pub fn clips(&self) -> Result<Vec<ClipSummary>, Error> {
+        let snap = self.store.snapshot()?;
+        let mut out: Vec<ClipSummary> = snap
+            .clips
+            .iter()
+            .map(|c| ClipSummary {
+                name: c.record.name.clone(),
+                frames: c.record.frame_count,
+                fps: 1.0 / c.record.frame_time,
+                skeleton: c.record.skeleton,
+                joints: snap
+                    .skeletons
+                    .get(&c.record.skeleton)
+                    .map_or(0, |s| s.joints.len()),
+                source: c.record.source.clone(),
+            })
+            .collect();
+        out.sort_by(|a, b| a.name.cmp(&b.name));
+        Ok(out)
+    }
+
+    /// Removes a clip (by the name `clips` shows) and updates the index.
+    pub fn remove(&self, name: &str) -> Result<bool, Error> {
+        let removed = self.store.remove_clip(name)?;
+        if removed {
+            self.rebuild_index()?;
+        }
+        Ok(removed)
+    }
+
+    /// Counts and sizes.
+    pub fn info(&self) -> Result<Info, Error> {
+        let snap = self.store.snapshot()?;
+        let size = |p: &Path| std::fs::metadata(p).map(|m| m.len()).unwrap_or(0);
+        let store_bytes = size(self.store.path());
+        let index_bytes = size(&self.index_path());
+        let index_current = matches!(
+            index::load(&self.index_path()),
+            Ok(Some(m)) if m.generation() == snap.generation
+        );
+        Ok(Info {
+            clips: snap.clips.len(),
+            frames: snap.frame_count(),
+            skeletons: snap.skeletons.len(),
+            bytes: store_bytes + index_bytes,
+            store_bytes,
+            index_bytes,
+            schema_version: crate::store::SCHEMA_VERSION,
+            index_current,
+        })
+    }
+}
+
+/// The query pose of frame `frame` of a file.
+pub fn pose_of_file(file: &Path, frame: usize) -> Result<QueryPose, Error> {
+    let clip = Clip::open(file)?;
+    clip.check_frame(frame)?;
+    Ok(QueryPose::new(
+        &clip.describer.directions(&clip.positions(frame)),
+    ))
+}

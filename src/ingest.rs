@@ -1,0 +1,387 @@
+//! Ingest: folders and files -> stored clips. Files are found, read, hashed,
+//! parsed, analysed and described in parallel (rayon); one thread commits
+//! them, one transaction per file, in the order they finish.
+//!
+//! Incremental: a file whose content hash equals the stored clip of the same
+//! name is not parsed again; a changed file replaces its clip; a bad file is
+//! reported and skipped while the rest goes in.
+
+use crate::bvh;
+use crate::clip::Clip;
+use crate::descriptor::POINTS;
+use crate::kinematics::Kinematics;
+use crate::store::codec::{ClipRecord, FRAME_BYTES, SkeletonRecord, encode_frame};
+use crate::store::{NewClip, PutOutcome, Store, StoreError};
+use rayon::prelude::*;
+use std::collections::{HashMap, HashSet};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// A file found by the walk, with the name it is stored under.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Found {
+    pub path: PathBuf,
+    /// Path relative to the folder it was found in (`/`-separated), or the
+    /// file name for a file given directly.
+    pub name: String,
+}
+
+/// Files and folders that were not stored; `reason` names the path.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Skipped {
+    pub path: PathBuf,
+    pub reason: String,
+}
+
+fn is_bvh(p: &Path) -> bool {
+    p.extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("bvh"))
+}
+
+/// Walks the given paths: folders recursively (following symbolic links,
+/// each real folder once, so link loops end), files as they are.
+pub fn walk(roots: &[PathBuf]) -> (Vec<Found>, Vec<Skipped>) {
+    let mut found = Vec::new();
+    let mut skipped = Vec::new();
+    let mut seen: HashSet<PathBuf> = HashSet::new();
+    for root in roots {
+        let meta = match std::fs::metadata(root) {
+            Ok(m) => m,
+            Err(e) => {
+                skipped.push(Skipped {
+                    path: root.clone(),
+                    reason: format!("{}: cannot read: {e}", root.display()),
+                });
+                continue;
+            }
+        };
+        if meta.is_file() {
+            let name = root
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_else(|| root.to_string_lossy().into_owned());
+            found.push(Found {
+                path: root.clone(),
+                name,
+            });
+            continue;
+        }
+        let mut stack: Vec<(PathBuf, String)> = vec![(root.clone(), String::new())];
+        while let Some((dir, prefix)) = stack.pop() {
+            match std::fs::canonicalize(&dir) {
+                Ok(c) => {
+                    if !seen.insert(c) {
+                        continue;
+                    }
+                }
+                Err(e) => {
+                    skipped.push(Skipped {
+                        path: dir.clone(),
+                        reason: format!("{}: cannot resolve: {e}", dir.display()),
+                    });
+                    continue;
+                }
+            }
+            let entries = match std::fs::read_dir(&dir) {
+                Ok(e) => e,
+                Err(e) => {
+                    skipped.push(Skipped {
+                        path: dir.clone(),
+                        reason: format!("{}: cannot read the folder: {e}", dir.display()),
+                    });
+                    continue;
+                }
+            };
+            let mut items: Vec<PathBuf> = entries.filter_map(|e| e.ok().map(|e| e.path())).collect();
+            items.sort();
+            for p in items.into_iter().rev() {
+                let fname = p
+                    .file_name()
+                    .map(|n| n.to_string_lossy().into_owned())
+                    .unwrap_or_default();
+                let name = if prefix.is_empty() {
+                    fname
+                } else {
+                    format!("{prefix}/{fname}")
+                };
+                match std::fs::metadata(&p) {
+                    Ok(m) if m.is_dir() => stack.push((p, name)),
+                    Ok(_) if is_bvh(&p) => found.push(Found { path: p, name }),
+                    Ok(_) => {}
+                    Err(e) if is_bvh(&p) => skipped.push(Skipped {
+                        reason: format!("{}: cannot read: {e}", p.display()),
+                        path: p,
+                    }),
+                    Err(_) => {}
+                }
+            }
+        }
+    }
+    (found, skipped)
+}
+
+/// What happened to one file.
+#[derive(Clone, Debug, PartialEq)]
+pub enum FileOutcome {
+    Added { frames: u32 },
+    Replaced { frames: u32 },
+    Unchanged,
+    Skipped { reason: String },
+}
+
+/// Progress events, for a bar or a log.
+#[derive(Clone, Debug)]
+pub enum Progress<'a> {
+    /// The walk is done.
+    Found { files: usize },
+    /// One file is done.
+    File {
+        found: &'a Found,
+        outcome: &'a FileOutcome,
+    },
+    /// The index is being rebuilt.
+    Indexing { frames: u64 },
+}
+
+/// The summary of an ingest.
+#[derive(Clone, Debug, Default)]
+pub struct IngestReport {
+    pub files: usize,
+    pub added: usize,
+    pub replaced: usize,
+    pub unchanged: usize,
+    pub skipped: Vec<Skipped>,
+    pub frames_added: u64,
+    pub bytes_read: u64,
+    pub seconds: f64,
+    /// Time spent rebuilding the index (included in `seconds`).
+    pub index_seconds: f64,
+}
+
+impl IngestReport {
+    pub fn changed(&self) -> bool {
+        self.added + self.replaced > 0
+    }
+}
+
+/// The skeleton's deduplication key: its structure, not its name or file.
+pub fn fingerprint(h: &bvh::Hierarchy) -> [u8; 32] {
+    let mut hasher = blake3::Hasher::new();
+    for n in &h.nodes {
+        hasher.update(&(n.name.len() as u64).to_le_bytes());
+        hasher.update(n.name.as_bytes());
+        hasher.update(&n.parent.map_or(u64::MAX, |p| p as u64).to_le_bytes());
+        for o in n.offset {
+            hasher.update(&o.to_le_bytes());
+        }
+        hasher.update(&[n.end_site as u8, n.channels.len() as u8]);
+        for c in &n.channels {
+            hasher.update(&[*c as u8]);
+        }
+    }
+    *hasher.finalize().as_bytes()
+}
+
+/// Describes every frame of a clip: `frame_count * FRAME_BYTES` bytes.
+pub fn describe_frames(clip: &Clip) -> Vec<u8> {
+    let m = &clip.bvh.motion;
+    let kin: &Kinematics = &clip.kinematics;
+    let per: Vec<Vec<u8>> = (0..m.frame_count)
+        .into_par_iter()
+        .with_min_len(256)
+        .map_init(
+            || (Vec::new(), Vec::new()),
+            |(pos, rots), f| {
+                kin.positions_with(m.frame(f), pos, rots);
+                let dirs = clip.describer.directions(pos);
+                let mut out = Vec::with_capacity(FRAME_BYTES);
+                encode_frame(&dirs, &mut out);
+                out
+            },
+        )
+        .collect();
+    let mut out = Vec::with_capacity(m.frame_count * FRAME_BYTES);
+    for p in per {
+        out.extend_from_slice(&p);
+    }
+    debug_assert_eq!(out.len(), m.frame_count * POINTS * 4);
+    out
+}
+
+/// The stored form of an analysed clip.
+pub fn prepare(clip: &Clip, name: &str, content_hash: [u8; 32], file_bytes: u64) -> NewClip {
+    let h = &clip.bvh.hierarchy;
+    let joints: Vec<usize> = h.joints().map(|(i, _)| i).collect();
+    let mut joint_index = vec![u32::MAX; h.nodes.len()];
+    for (k, &i) in joints.iter().enumerate() {
+        joint_index[i] = k as u32;
+    }
+    let an = &clip.analysis;
+    let skeleton = SkeletonRecord {
+        fingerprint: fingerprint(h),
+        joints: joints.iter().map(|&i| h.nodes[i].name.clone()).collect(),
+        parents: joints
+            .iter()
+            .map(|&i| h.nodes[i].parent.map_or(u32::MAX, |p| joint_index[p]))
+            .collect(),
+        groups: joints.iter().map(|&i| an.groups[i] as u8).collect(),
+        up_axis: (an.up.index * 2 + usize::from(!an.up.positive)) as u8,
+        size: an.size,
+    };
+    let source = std::fs::canonicalize(&clip.path)
+        .unwrap_or_else(|_| clip.path.clone())
+        .to_string_lossy()
+        .into_owned();
+    let record = ClipRecord {
+        name: name.to_string(),
+        source,
+        content_hash,
+        frame_time: clip.bvh.motion.frame_time,
+        frame_count: clip.frame_count() as u32,
+        skeleton: 0,
+        first_gid: 0,
+        file_bytes,
+        ingested_unix: std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_secs())
+            .unwrap_or(0),
+    };
+    NewClip {
+        record,
+        skeleton,
+        frames: describe_frames(clip),
+    }
+}
+
+enum Prepared {
+    Clip(Box<NewClip>, u64),
+    Unchanged(u64),
+    Bad(String, u64),
+}
+
+/// Ingests `roots` into `store`. Errors are store errors only; bad files are
+/// reported in the summary.
+pub fn ingest(
+    store: &Store,
+    roots: &[PathBuf],
+    progress: &mut dyn FnMut(Progress<'_>),
+) -> Result<IngestReport, StoreError> {
+    let start = Instant::now();
+    let (found, walk_skipped) = walk(roots);
+    progress(Progress::Found { files: found.len() });
+    let existing: HashMap<String, [u8; 32]> = store
+        .snapshot()?
+        .clips
+        .into_iter()
+        .map(|c| (c.record.name, c.record.content_hash))
+        .collect();
+    let mut report = IngestReport {
+        files: found.len(),
+        skipped: walk_skipped,
+        ..Default::default()
+    };
+    for s in &report.skipped {
+        let f = Found {
+            path: s.path.clone(),
+            name: s.path.to_string_lossy().into_owned(),
+        };
+        progress(Progress::File {
+            found: &f,
+            outcome: &FileOutcome::Skipped {
+                reason: s.reason.clone(),
+            },
+        });
+    }
+    // Parallel preparation, one committing thread (this one). The channel
+    // is bounded so prepared clips cannot pile up in memory.
+    let (tx, rx) = std::sync::mpsc::sync_channel::<(usize, Prepared)>(4);
+    let mut first_error: Option<StoreError> = None;
+    std::thread::scope(|scope| {
+        let found_ref = &found;
+        let existing_ref = &existing;
+        scope.spawn(move || {
+            found_ref
+                .par_iter()
+                .enumerate()
+                .for_each_with(tx, |tx, (i, f)| {
+                    let p = prepare_file(f, existing_ref.get(&f.name));
+                    let _ = tx.send((i, p));
+                });
+        });
+        for (i, prepared) in rx {
+            let f = &found[i];
+            let outcome = match prepared {
+                Prepared::Unchanged(bytes) => {
+                    report.bytes_read += bytes;
+                    report.unchanged += 1;
+                    FileOutcome::Unchanged
+                }
+                Prepared::Bad(reason, bytes) => {
+                    report.bytes_read += bytes;
+                    report.skipped.push(Skipped {
+                        path: f.path.clone(),
+                        reason: reason.clone(),
+                    });
+                    FileOutcome::Skipped { reason }
+                }
+                Prepared::Clip(clip, bytes) => {
+                    report.bytes_read += bytes;
+                    let frames = clip.record.frame_count;
+                    if first_error.is_some() {
+                        continue;
+                    }
+                    match store.put_clip(*clip) {
+                        Ok(PutOutcome::Added) => {
+                            report.added += 1;
+                            report.frames_added += frames as u64;
+                            FileOutcome::Added { frames }
+                        }
+                        Ok(PutOutcome::Replaced) => {
+                            report.replaced += 1;
+                            report.frames_added += frames as u64;
+                            FileOutcome::Replaced { frames }
+                        }
+                        Err(e) => {
+                            first_error = Some(e);
+                            continue;
+                        }
+                    }
+                }
+            };
+            progress(Progress::File {
+                found: f,
+                outcome: &outcome,
+            });
+        }
+    });
+    if let Some(e) = first_error {
+        return Err(e);
+    }
+    report.seconds = start.elapsed().as_secs_f64();
+    Ok(report)
+}
+
+fn prepare_file(f: &Found, stored_hash: Option<&[u8; 32]>) -> Prepared {
+    let bytes = match std::fs::read(&f.path) {
+        Ok(b) => b,
+        Err(e) => return Prepared::Bad(format!("{}: cannot read: {e}", f.path.display()), 0),
+    };
+    let n = bytes.len() as u64;
+    let hash = *blake3::hash(&bytes).as_bytes();
+    if stored_hash == Some(&hash) {
+        return Prepared::Unchanged(n);
+    }
+    let parsed = match bvh::parse(&bytes, &f.path) {
+        Ok(b) => b,
+        Err(e) => return Prepared::Bad(e.to_string(), n),
+    };
+    drop(bytes);
+    let clip = match Clip::from_bvh(parsed, &f.path) {
+        Ok(c) => c,
+        Err(e) => return Prepared::Bad(e.to_string(), n),
+    };
+    if clip.frame_count() == 0 {
+        return Prepared::Bad(format!("{}: the file has no frames", f.path.display()), n);
+    }
+    Prepared::Clip(Box::new(prepare(&clip, &f.name, hash, n)), n)
+}

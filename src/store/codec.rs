@@ -1,0 +1,225 @@
+//! Every byte layout of the store: bincode 2 records and the raw descriptor
+//! chunks. The only module that knows bincode. `schema.md` specifies the
+//! bytes, so the format outlives the crate.
+
+use crate::descriptor::POINTS;
+use bincode::{Decode, Encode};
+use glam::Vec3;
+
+/// bincode 2 `standard()` configuration: little-endian, variable-length
+/// integers (see schema.md for the exact bytes).
+fn config() -> bincode::config::Configuration {
+    bincode::config::standard()
+}
+
+/// A record could not be decoded: the store is damaged or not ours.
+#[derive(Debug, thiserror::Error)]
+#[error("cannot decode a stored {what}: {detail}")]
+pub struct CodecError {
+    pub what: &'static str,
+    pub detail: String,
+}
+
+/// A skeleton, shared by every clip that has it.
+#[derive(Clone, Debug, PartialEq, Encode, Decode)]
+pub struct SkeletonRecord {
+    /// blake3 of the hierarchy's structure (names, parents, offsets,
+    /// channels): the deduplication key.
+    pub fingerprint: [u8; 32],
+    /// Joint (ROOT/JOINT) names in file order.
+    pub joints: Vec<String>,
+    /// Parent of each joint as an index into `joints`, `u32::MAX` for a root.
+    pub parents: Vec<u32>,
+    /// Group of each joint (`Group as u8`).
+    pub groups: Vec<u8>,
+    /// Up axis: axis index * 2 + (1 if negative).
+    pub up_axis: u8,
+    /// Size measure in file units.
+    pub size: f32,
+}
+
+/// One stored clip (one file).
+#[derive(Clone, Debug, PartialEq, Encode, Decode)]
+pub struct ClipRecord {
+    /// The clip's name: its path relative to the folder it was ingested
+    /// from, `/`-separated.
+    pub name: String,
+    /// The absolute path it was read from.
+    pub source: String,
+    /// blake3 of the file's bytes.
+    pub content_hash: [u8; 32],
+    pub frame_time: f64,
+    pub frame_count: u32,
+    pub skeleton: u64,
+    /// Global id of frame 0; frames are `first_gid .. first_gid + frame_count`.
+    pub first_gid: u64,
+    pub file_bytes: u64,
+    /// Seconds since the Unix epoch.
+    pub ingested_unix: u64,
+}
+
+pub fn encode<T: Encode>(v: &T) -> Vec<u8> {
+    bincode::encode_to_vec(v, config()).expect("encoding into a Vec cannot fail")
+}
+
+pub fn decode<T: Decode<()>>(bytes: &[u8], what: &'static str) -> Result<T, CodecError> {
+    let (v, used) = bincode::decode_from_slice(bytes, config()).map_err(|e| CodecError {
+        what,
+        detail: e.to_string(),
+    })?;
+    if used != bytes.len() {
+        return Err(CodecError {
+            what,
+            detail: format!("{} trailing bytes", bytes.len() - used),
+        });
+    }
+    Ok(v)
+}
+
+pub fn u64_bytes(v: u64) -> [u8; 8] {
+    v.to_le_bytes()
+}
+
+pub fn read_u64(bytes: &[u8], what: &'static str) -> Result<u64, CodecError> {
+    let a: [u8; 8] = bytes.try_into().map_err(|_| CodecError {
+        what,
+        detail: format!("expected 8 bytes, found {}", bytes.len()),
+    })?;
+    Ok(u64::from_le_bytes(a))
+}
+
+pub fn read_u32(bytes: &[u8], what: &'static str) -> Result<u32, CodecError> {
+    let a: [u8; 4] = bytes.try_into().map_err(|_| CodecError {
+        what,
+        detail: format!("expected 4 bytes, found {}", bytes.len()),
+    })?;
+    Ok(u32::from_le_bytes(a))
+}
+
+/// Bytes per stored frame: 38 directions, two `u16` each.
+pub const FRAME_BYTES: usize = POINTS * 4;
+
+/// Frames per descriptor chunk (one redb value).
+pub const CHUNK_FRAMES: usize = 64;
+
+const Q: f32 = 65534.0;
+
+fn q(x: f32) -> u16 {
+    (((x.clamp(-1.0, 1.0) + 1.0) * 0.5 * Q).round() as u16) + 1
+}
+
+fn unq(v: u16) -> f32 {
+    (v - 1) as f32 / Q * 2.0 - 1.0
+}
+
+fn sign(x: f32) -> f32 {
+    if x >= 0.0 { 1.0 } else { -1.0 }
+}
+
+/// Octahedral encoding of a unit vector in two `u16` (1..=65535 each); the
+/// zero vector is `(0, 0)`.
+pub fn encode_direction(v: Vec3) -> [u16; 2] {
+    let l1 = v.x.abs() + v.y.abs() + v.z.abs();
+    if !(l1 > 1e-12) {
+        return [0, 0];
+    }
+    let n = v / l1;
+    let (a, b) = if n.z >= 0.0 {
+        (n.x, n.y)
+    } else {
+        ((1.0 - n.y.abs()) * sign(n.x), (1.0 - n.x.abs()) * sign(n.y))
+    };
+    [q(a), q(b)]
+}
+
+pub fn decode_direction(c: [u16; 2]) -> Vec3 {
+    if c[0] == 0 || c[1] == 0 {
+        return Vec3::ZERO;
+    }
+    let (mut a, mut b) = (unq(c[0]), unq(c[1]));
+    let z = 1.0 - a.abs() - b.abs();
+    if z < 0.0 {
+        let (oa, ob) = (a, b);
+        a = (1.0 - ob.abs()) * sign(oa);
+        b = (1.0 - oa.abs()) * sign(ob);
+    }
+    Vec3::new(a, b, z).normalize()
+}
+
+/// Appends one frame's 38 directions (little-endian `u16` pairs).
+pub fn encode_frame(dirs: &[Vec3], out: &mut Vec<u8>) {
+    debug_assert_eq!(dirs.len(), POINTS);
+    for d in dirs {
+        for c in encode_direction(*d) {
+            out.extend_from_slice(&c.to_le_bytes());
+        }
+    }
+}
+
+/// Decodes one frame (`FRAME_BYTES` bytes) into `out` (38 directions).
+pub fn decode_frame(bytes: &[u8], out: &mut Vec<Vec3>) {
+    out.clear();
+    for k in 0..POINTS {
+        let o = 4 * k;
+        let a = u16::from_le_bytes([bytes[o], bytes[o + 1]]);
+        let b = u16::from_le_bytes([bytes[o + 2], bytes[o + 3]]);
+        out.push(decode_direction([a, b]));
+    }
+}
+
+/// The directions a frame has once stored (quantised): queries use this too,
+/// so a query and a stored frame are treated alike.
+pub fn quantise(dirs: &[Vec3]) -> Vec<Vec3> {
+    let mut bytes = Vec::with_capacity(FRAME_BYTES);
+    encode_frame(dirs, &mut bytes);
+    let mut out = Vec::with_capacity(POINTS);
+    decode_frame(&bytes, &mut out);
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #[test]
+        fn directions_survive_quantisation(x in -1.0f32..1.0, y in -1.0f32..1.0, z in -1.0f32..1.0) {
+            let v = Vec3::new(x, y, z);
+            prop_assume!(v.length() > 1e-3);
+            let v = v.normalize();
+            let back = decode_direction(encode_direction(v));
+            // 16 bits per octahedral coordinate: better than 1e-4 rad.
+            prop_assert!(back.angle_between(v) < 1e-4, "{} -> {}", v, back);
+        }
+    }
+
+    #[test]
+    fn zero_and_axes() {
+        assert_eq!(decode_direction(encode_direction(Vec3::ZERO)), Vec3::ZERO);
+        for v in [Vec3::X, Vec3::Y, Vec3::Z, -Vec3::X, -Vec3::Y, -Vec3::Z] {
+            assert!(decode_direction(encode_direction(v)).abs_diff_eq(v, 1e-4), "{v}");
+        }
+    }
+
+    #[test]
+    fn records_round_trip_and_reject_garbage() {
+        let c = ClipRecord {
+            name: "a/b.bvh".into(),
+            source: "/x/a/b.bvh".into(),
+            content_hash: [7; 32],
+            frame_time: 1.0 / 120.0,
+            frame_count: 10,
+            skeleton: 3,
+            first_gid: 99,
+            file_bytes: 1234,
+            ingested_unix: 5,
+        };
+        let bytes = encode(&c);
+        assert_eq!(decode::<ClipRecord>(&bytes, "clip").unwrap(), c);
+        assert!(decode::<ClipRecord>(&bytes[..bytes.len() - 3], "clip").is_err());
+        let mut longer = bytes.clone();
+        longer.push(0);
+        assert!(decode::<ClipRecord>(&longer, "clip").is_err());
+    }
+}

@@ -1,0 +1,566 @@
+//! The store: one redb file, the ground truth. The only module that touches
+//! redb; its tables mirror `schema.md`.
+//!
+//! Every change is one write transaction (a clip added, replaced or
+//! removed), so a crash or a kill loses at most the transaction in flight
+//! and never leaves half a clip. The kd-tree (`crate::index`) is derived
+//! state kept beside the store and rebuilt from it.
+//!
+//! Processes: the store is opened in redb's `SingleWriter` mode, so one
+//! process may write (ingest, remove) while any number of read-only
+//! processes query it and see each commit as it lands. A second writer is
+//! refused with [`StoreError::Busy`].
+
+pub mod codec;
+
+use codec::{ClipRecord, CodecError, SkeletonRecord, CHUNK_FRAMES, FRAME_BYTES};
+use redb::{
+    ConcurrencyMode, Database, DatabaseError, ReadTransaction, ReadableDatabase, ReadableTable,
+    ReadableTableMetadata, TableDefinition,
+};
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+/// Format version of the store (tables and encodings). A store of another
+/// version is refused with both versions named.
+pub const SCHEMA_VERSION: u32 = 1;
+
+const META: TableDefinition<&str, &[u8]> = TableDefinition::new("meta");
+const SKELETONS: TableDefinition<u64, &[u8]> = TableDefinition::new("skeletons");
+const SKELETON_BY_FINGERPRINT: TableDefinition<&[u8], u64> =
+    TableDefinition::new("skeleton_by_fingerprint");
+const SKELETON_REFS: TableDefinition<u64, u64> = TableDefinition::new("skeleton_refs");
+const CLIPS: TableDefinition<u64, &[u8]> = TableDefinition::new("clips");
+const CLIP_BY_NAME: TableDefinition<&str, u64> = TableDefinition::new("clip_by_name");
+const DESCRIPTORS: TableDefinition<(u64, u32), &[u8]> = TableDefinition::new("descriptors");
+
+const K_SCHEMA: &str = "schema_version";
+const K_DESCRIPTOR: &str = "descriptor_version";
+const K_NEXT_CLIP: &str = "next_clip_id";
+const K_NEXT_GID: &str = "next_gid";
+const K_GENERATION: &str = "generation";
+const K_NEXT_SKELETON: &str = "next_skeleton_id";
+
+/// Version of the descriptor layout (schema.md section 2).
+pub const DESCRIPTOR_VERSION: u32 = 1;
+
+/// Opening, reading or writing the store failed.
+#[derive(Debug, thiserror::Error)]
+pub enum StoreError {
+    #[error("{}: no store there; `posedb ingest FOLDER --db {}` creates one", path.display(), path.display())]
+    NotFound { path: PathBuf },
+    #[error("{}: the store is busy: another posedb process is writing to it (an ingest or a remove); try again when it has finished", path.display())]
+    Busy { path: PathBuf },
+    #[error("{}: not a posedb store ({detail})", path.display())]
+    NotAStore { path: PathBuf, detail: String },
+    #[error("{}: the store has schema version {found}; this posedb reads version {supported} (re-ingest into a new store, or use the posedb that wrote it)", path.display())]
+    Version {
+        path: PathBuf,
+        found: u32,
+        supported: u32,
+    },
+    #[error("{}: the store is damaged: {detail}", path.display())]
+    Damaged { path: PathBuf, detail: String },
+    #[error("{}: a clip of {frames} frames is too large for one store (frame ids past 2^32)", path.display())]
+    Full { path: PathBuf, frames: u64 },
+}
+
+enum Handle {
+    Write(Database),
+    Read(redb::ReadOnlyDatabase),
+}
+
+/// An open store.
+pub struct Store {
+    path: PathBuf,
+    db: Handle,
+}
+
+/// A clip as stored, with its id.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StoredClip {
+    pub id: u64,
+    pub record: ClipRecord,
+}
+
+impl StoredClip {
+    pub fn gids(&self) -> std::ops::Range<u64> {
+        self.record.first_gid..self.record.first_gid + self.record.frame_count as u64
+    }
+}
+
+/// A clip to store: its record (ids and `first_gid` are assigned here), its
+/// skeleton and its frames' descriptor bytes (`frame_count * FRAME_BYTES`).
+pub struct NewClip {
+    pub record: ClipRecord,
+    pub skeleton: SkeletonRecord,
+    pub frames: Vec<u8>,
+}
+
+/// What `put_clip` did.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PutOutcome {
+    Added,
+    Replaced,
+}
+
+fn builder() -> redb::Builder {
+    let mut b = redb::Builder::new();
+    b.set_concurrency_mode(ConcurrencyMode::SingleWriter);
+    b
+}
+
+impl Store {
+    fn err_damaged(&self, e: impl std::fmt::Display) -> StoreError {
+        damaged(&self.path, e)
+    }
+
+    /// Opens the store for writing, creating it if missing.
+    pub fn open(path: &Path) -> Result<Store, StoreError> {
+        let exists = path.exists();
+        let db = if exists {
+            builder().open(path)
+        } else {
+            builder().create(path)
+        }
+        .map_err(|e| open_error(path, e))?;
+        let store = Store {
+            path: path.to_path_buf(),
+            db: Handle::Write(db),
+        };
+        store.init_or_check(!exists)?;
+        Ok(store)
+    }
+
+    /// Opens an existing store read-only (it may be written by another
+    /// process at the same time).
+    pub fn open_read_only(path: &Path) -> Result<Store, StoreError> {
+        if !path.exists() {
+            return Err(StoreError::NotFound {
+                path: path.to_path_buf(),
+            });
+        }
+        if path.is_dir() {
+            return Err(StoreError::NotAStore {
+                path: path.to_path_buf(),
+                detail: "it is a directory".into(),
+            });
+        }
+        let db = match builder().open_read_only(path) {
+            Ok(db) => db,
+            // A store left by a killed writer needs redb's repair, which a
+            // read-only handle may not do: let a writer handle repair it.
+            Err(DatabaseError::RepairAborted) => {
+                drop(builder().open(path).map_err(|e| open_error(path, e))?);
+                builder()
+                    .open_read_only(path)
+                    .map_err(|e| open_error(path, e))?
+            }
+            Err(e) => return Err(open_error(path, e)),
+        };
+        let store = Store {
+            path: path.to_path_buf(),
+            db: Handle::Read(db),
+        };
+        store.init_or_check(false)?;
+        Ok(store)
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    fn begin_read(&self) -> Result<ReadTransaction, StoreError> {
+        match &self.db {
+            Handle::Write(d) => d.begin_read(),
+            Handle::Read(d) => d.begin_read(),
+        }
+        .map_err(|e| self.err_damaged(e))
+    }
+
+    fn writer(&self) -> Result<&Database, StoreError> {
+        match &self.db {
+            Handle::Write(d) => Ok(d),
+            Handle::Read(_) => Err(self.err_damaged("opened read-only; cannot write")),
+        }
+    }
+
+    fn init_or_check(&self, fresh: bool) -> Result<(), StoreError> {
+        if fresh {
+            let db = self.writer()?;
+            let tx = db.begin_write().map_err(|e| self.err_damaged(e))?;
+            {
+                let mut meta = tx.open_table(META).map_err(|e| self.err_damaged(e))?;
+                for (k, v) in [
+                    (K_SCHEMA, SCHEMA_VERSION.to_le_bytes().to_vec()),
+                    (K_DESCRIPTOR, DESCRIPTOR_VERSION.to_le_bytes().to_vec()),
+                    (K_NEXT_CLIP, codec::u64_bytes(1).to_vec()),
+                    (K_NEXT_GID, codec::u64_bytes(0).to_vec()),
+                    (K_NEXT_SKELETON, codec::u64_bytes(1).to_vec()),
+                    (K_GENERATION, codec::u64_bytes(0).to_vec()),
+                ] {
+                    meta.insert(k, v.as_slice()).map_err(|e| self.err_damaged(e))?;
+                }
+                // Create every table, so readers find them.
+                tx.open_table(SKELETONS).map_err(|e| self.err_damaged(e))?;
+                tx.open_table(SKELETON_BY_FINGERPRINT)
+                    .map_err(|e| self.err_damaged(e))?;
+                tx.open_table(SKELETON_REFS).map_err(|e| self.err_damaged(e))?;
+                tx.open_table(CLIPS).map_err(|e| self.err_damaged(e))?;
+                tx.open_table(CLIP_BY_NAME).map_err(|e| self.err_damaged(e))?;
+                tx.open_table(DESCRIPTORS).map_err(|e| self.err_damaged(e))?;
+            }
+            tx.commit().map_err(|e| self.err_damaged(e))?;
+        }
+        let tx = self.begin_read()?;
+        let meta = tx.open_table(META).map_err(|e| StoreError::NotAStore {
+            path: self.path.clone(),
+            detail: format!("no meta table: {e}"),
+        })?;
+        let version = match meta.get(K_SCHEMA).map_err(|e| self.err_damaged(e))? {
+            Some(v) => codec::read_u32(v.value(), "schema version").map_err(|e| self.err_damaged(e))?,
+            None => {
+                return Err(StoreError::NotAStore {
+                    path: self.path.clone(),
+                    detail: "no schema version".into(),
+                });
+            }
+        };
+        if version != SCHEMA_VERSION {
+            return Err(StoreError::Version {
+                path: self.path.clone(),
+                found: version,
+                supported: SCHEMA_VERSION,
+            });
+        }
+        Ok(())
+    }
+
+    /// A consistent read view of everything stored.
+    pub fn snapshot(&self) -> Result<Snapshot, StoreError> {
+        let txn = self.begin_read()?;
+        let d = |e: redb::Error| damaged(&self.path, e);
+        let meta_u64 = |k: &str| -> Result<u64, StoreError> {
+            let meta = txn.open_table(META).map_err(|e| d(e.into()))?;
+            let v = meta.get(k).map_err(|e| d(e.into()))?;
+            match v {
+                Some(v) => codec::read_u64(v.value(), "meta").map_err(|e| self.err_damaged(e)),
+                None => Err(self.err_damaged(format!("meta `{k}` missing"))),
+            }
+        };
+        let generation = meta_u64(K_GENERATION)?;
+        let next_gid = meta_u64(K_NEXT_GID)?;
+        let mut clips = Vec::new();
+        {
+            let t = txn.open_table(CLIPS).map_err(|e| d(e.into()))?;
+            for row in t.iter().map_err(|e| d(e.into()))? {
+                let (k, v) = row.map_err(|e| d(e.into()))?;
+                let record: ClipRecord =
+                    codec::decode(v.value(), "clip").map_err(|e: CodecError| self.err_damaged(e))?;
+                clips.push(StoredClip {
+                    id: k.value(),
+                    record,
+                });
+            }
+        }
+        clips.sort_by_key(|c| c.record.first_gid);
+        let mut skeletons = HashMap::new();
+        {
+            let t = txn.open_table(SKELETONS).map_err(|e| d(e.into()))?;
+            for row in t.iter().map_err(|e| d(e.into()))? {
+                let (k, v) = row.map_err(|e| d(e.into()))?;
+                let s: SkeletonRecord =
+                    codec::decode(v.value(), "skeleton").map_err(|e: CodecError| self.err_damaged(e))?;
+                skeletons.insert(k.value(), s);
+            }
+        }
+        let descriptors = txn.open_table(DESCRIPTORS).map_err(|e| d(e.into()))?;
+        Ok(Snapshot {
+            path: self.path.clone(),
+            descriptors,
+            clips,
+            skeletons,
+            generation,
+            next_gid,
+        })
+    }
+
+    /// Stores one clip in one transaction, replacing a clip of the same name.
+    pub fn put_clip(&self, clip: NewClip) -> Result<PutOutcome, StoreError> {
+        let db = self.writer()?;
+        let d = |e: redb::Error| damaged(&self.path, e);
+        let tx = db.begin_write().map_err(|e| d(e.into()))?;
+        let outcome;
+        {
+            let mut meta = tx.open_table(META).map_err(|e| d(e.into()))?;
+            let get = |meta: &redb::Table<&str, &[u8]>, k: &str| -> Result<u64, StoreError> {
+                let v = meta.get(k).map_err(|e| d(e.into()))?;
+                let v = v.ok_or_else(|| self.err_damaged(format!("meta `{k}` missing")))?;
+                codec::read_u64(v.value(), "meta").map_err(|e| self.err_damaged(e))
+            };
+            let clip_id = get(&meta, K_NEXT_CLIP)?;
+            let first_gid = get(&meta, K_NEXT_GID)?;
+            let generation = get(&meta, K_GENERATION)?;
+            let frames = clip.record.frame_count as u64;
+            if first_gid + frames > u32::MAX as u64 {
+                return Err(StoreError::Full {
+                    path: self.path.clone(),
+                    frames,
+                });
+            }
+            outcome = if self.delete_clip_in(&tx, &clip.record.name)? {
+                PutOutcome::Replaced
+            } else {
+                PutOutcome::Added
+            };
+            // The skeleton, deduplicated by fingerprint.
+            let skeleton_id = {
+                let mut by_fp = tx
+                    .open_table(SKELETON_BY_FINGERPRINT)
+                    .map_err(|e| d(e.into()))?;
+                let existing = by_fp
+                    .get(clip.skeleton.fingerprint.as_slice())
+                    .map_err(|e| d(e.into()))?
+                    .map(|v| v.value());
+                match existing {
+                    Some(id) => id,
+                    None => {
+                        let id = get(&meta, K_NEXT_SKELETON)?;
+                        meta.insert(K_NEXT_SKELETON, codec::u64_bytes(id + 1).as_slice())
+                            .map_err(|e| d(e.into()))?;
+                        by_fp
+                            .insert(clip.skeleton.fingerprint.as_slice(), id)
+                            .map_err(|e| d(e.into()))?;
+                        let mut sk = tx.open_table(SKELETONS).map_err(|e| d(e.into()))?;
+                        sk.insert(id, codec::encode(&clip.skeleton).as_slice())
+                            .map_err(|e| d(e.into()))?;
+                        id
+                    }
+                }
+            };
+            {
+                let mut refs = tx.open_table(SKELETON_REFS).map_err(|e| d(e.into()))?;
+                let n = refs
+                    .get(skeleton_id)
+                    .map_err(|e| d(e.into()))?
+                    .map(|v| v.value())
+                    .unwrap_or(0);
+                refs.insert(skeleton_id, n + 1).map_err(|e| d(e.into()))?;
+            }
+            let mut record = clip.record;
+            record.skeleton = skeleton_id;
+            record.first_gid = first_gid;
+            {
+                let mut clips = tx.open_table(CLIPS).map_err(|e| d(e.into()))?;
+                clips
+                    .insert(clip_id, codec::encode(&record).as_slice())
+                    .map_err(|e| d(e.into()))?;
+                let mut names = tx.open_table(CLIP_BY_NAME).map_err(|e| d(e.into()))?;
+                names
+                    .insert(record.name.as_str(), clip_id)
+                    .map_err(|e| d(e.into()))?;
+                let mut desc = tx.open_table(DESCRIPTORS).map_err(|e| d(e.into()))?;
+                for (c, chunk) in clip.frames.chunks(CHUNK_FRAMES * FRAME_BYTES).enumerate() {
+                    desc.insert((clip_id, c as u32), chunk)
+                        .map_err(|e| d(e.into()))?;
+                }
+            }
+            meta.insert(K_NEXT_CLIP, codec::u64_bytes(clip_id + 1).as_slice())
+                .map_err(|e| d(e.into()))?;
+            meta.insert(K_NEXT_GID, codec::u64_bytes(first_gid + frames).as_slice())
+                .map_err(|e| d(e.into()))?;
+            meta.insert(K_GENERATION, codec::u64_bytes(generation + 1).as_slice())
+                .map_err(|e| d(e.into()))?;
+        }
+        tx.commit().map_err(|e| d(e.into()))?;
+        Ok(outcome)
+    }
+
+    /// Removes a clip (and its descriptors) by name; `false` if absent.
+    pub fn remove_clip(&self, name: &str) -> Result<bool, StoreError> {
+        let db = self.writer()?;
+        let d = |e: redb::Error| damaged(&self.path, e);
+        let tx = db.begin_write().map_err(|e| d(e.into()))?;
+        let removed = self.delete_clip_in(&tx, name)?;
+        if removed {
+            let mut meta = tx.open_table(META).map_err(|e| d(e.into()))?;
+            let g = meta
+                .get(K_GENERATION)
+                .map_err(|e| d(e.into()))?
+                .map(|v| codec::read_u64(v.value(), "meta"))
+                .transpose()
+                .map_err(|e| self.err_damaged(e))?
+                .unwrap_or(0);
+            meta.insert(K_GENERATION, codec::u64_bytes(g + 1).as_slice())
+                .map_err(|e| d(e.into()))?;
+        }
+        tx.commit().map_err(|e| d(e.into()))?;
+        Ok(removed)
+    }
+
+    fn delete_clip_in(&self, tx: &redb::WriteTransaction, name: &str) -> Result<bool, StoreError> {
+        let d = |e: redb::Error| damaged(&self.path, e);
+        let mut names = tx.open_table(CLIP_BY_NAME).map_err(|e| d(e.into()))?;
+        let Some(id) = names.remove(name).map_err(|e| d(e.into()))?.map(|v| v.value()) else {
+            return Ok(false);
+        };
+        let mut clips = tx.open_table(CLIPS).map_err(|e| d(e.into()))?;
+        let record: Option<ClipRecord> = clips
+            .remove(id)
+            .map_err(|e| d(e.into()))?
+            .map(|v| codec::decode(v.value(), "clip"))
+            .transpose()
+            .map_err(|e| self.err_damaged(e))?;
+        let mut desc = tx.open_table(DESCRIPTORS).map_err(|e| d(e.into()))?;
+        desc.retain_in((id, 0)..=(id, u32::MAX), |_, _| false)
+            .map_err(|e| d(e.into()))?;
+        if let Some(r) = record {
+            let mut refs = tx.open_table(SKELETON_REFS).map_err(|e| d(e.into()))?;
+            let n = refs
+                .get(r.skeleton)
+                .map_err(|e| d(e.into()))?
+                .map(|v| v.value())
+                .unwrap_or(1);
+            if n <= 1 {
+                refs.remove(r.skeleton).map_err(|e| d(e.into()))?;
+                let mut sk = tx.open_table(SKELETONS).map_err(|e| d(e.into()))?;
+                let old = sk.remove(r.skeleton).map_err(|e| d(e.into()))?;
+                if let Some(old) = old {
+                    let s: SkeletonRecord =
+                        codec::decode(old.value(), "skeleton").map_err(|e| self.err_damaged(e))?;
+                    drop(old);
+                    let mut by_fp = tx
+                        .open_table(SKELETON_BY_FINGERPRINT)
+                        .map_err(|e| d(e.into()))?;
+                    by_fp
+                        .remove(s.fingerprint.as_slice())
+                        .map_err(|e| d(e.into()))?;
+                }
+            } else {
+                refs.insert(r.skeleton, n - 1).map_err(|e| d(e.into()))?;
+            }
+        }
+        Ok(true)
+    }
+}
+
+fn damaged(path: &Path, e: impl std::fmt::Display) -> StoreError {
+    StoreError::Damaged {
+        path: path.to_path_buf(),
+        detail: e.to_string(),
+    }
+}
+
+fn open_error(path: &Path, e: DatabaseError) -> StoreError {
+    match e {
+        DatabaseError::DatabaseAlreadyOpen | DatabaseError::LockProtocolMismatch => {
+            StoreError::Busy {
+                path: path.to_path_buf(),
+            }
+        }
+        DatabaseError::UpgradeRequired(v) => StoreError::NotAStore {
+            path: path.to_path_buf(),
+            detail: format!("a redb file of old format {v}"),
+        },
+        DatabaseError::Storage(redb::StorageError::Io(io))
+            if io.kind() == std::io::ErrorKind::NotFound =>
+        {
+            StoreError::NotFound {
+                path: path.to_path_buf(),
+            }
+        }
+        other => StoreError::NotAStore {
+            path: path.to_path_buf(),
+            detail: other.to_string(),
+        },
+    }
+}
+
+/// A consistent read view: the live clips (sorted by first frame id), the
+/// skeletons, and access to the descriptors.
+pub struct Snapshot {
+    path: PathBuf,
+    descriptors: redb::ReadOnlyTable<(u64, u32), &'static [u8]>,
+    pub clips: Vec<StoredClip>,
+    pub skeletons: HashMap<u64, SkeletonRecord>,
+    pub generation: u64,
+    pub next_gid: u64,
+}
+
+impl Snapshot {
+    pub fn frame_count(&self) -> u64 {
+        self.clips.iter().map(|c| c.record.frame_count as u64).sum()
+    }
+
+    /// The clip holding global frame `gid` and the frame's index in it.
+    pub fn locate(&self, gid: u64) -> Option<(&StoredClip, u32)> {
+        let i = self.clips.partition_point(|c| c.record.first_gid <= gid);
+        let c = self.clips.get(i.checked_sub(1)?)?;
+        c.gids()
+            .contains(&gid)
+            .then(|| (c, (gid - c.record.first_gid) as u32))
+    }
+
+    pub fn clip_by_name(&self, name: &str) -> Option<&StoredClip> {
+        self.clips.iter().find(|c| c.record.name == name)
+    }
+
+    /// The descriptor bytes of chunk `chunk` of clip `clip_id`.
+    pub fn chunk(&self, clip_id: u64, chunk: u32) -> Result<Vec<u8>, StoreError> {
+        let v = self
+            .descriptors
+            .get((clip_id, chunk))
+            .map_err(|e| damaged(&self.path, e))?
+            .ok_or_else(|| {
+                damaged(
+                    &self.path,
+                    format!("descriptor chunk {chunk} of clip {clip_id} missing"),
+                )
+            })?;
+        Ok(v.value().to_vec())
+    }
+
+    /// Calls `f(clip, first_frame, bytes)` for every descriptor chunk of the
+    /// live clips, in key order.
+    pub fn for_each_chunk(
+        &self,
+        mut f: impl FnMut(&StoredClip, u32, &[u8]),
+    ) -> Result<(), StoreError> {
+        let by_id: HashMap<u64, &StoredClip> = self.clips.iter().map(|c| (c.id, c)).collect();
+        for row in self
+            .descriptors
+            .iter()
+            .map_err(|e| damaged(&self.path, e))?
+        {
+            let (k, v) = row.map_err(|e| damaged(&self.path, e))?;
+            let (clip, chunk) = k.value();
+            let Some(c) = by_id.get(&clip) else {
+                return Err(damaged(
+                    &self.path,
+                    format!("descriptors of unknown clip {clip}"),
+                ));
+            };
+            let bytes = v.value();
+            let expect = (c.record.frame_count as usize)
+                .saturating_sub(chunk as usize * CHUNK_FRAMES)
+                .min(CHUNK_FRAMES)
+                * FRAME_BYTES;
+            if bytes.len() != expect {
+                return Err(damaged(
+                    &self.path,
+                    format!(
+                        "chunk {chunk} of clip {clip} has {} bytes, expected {expect}",
+                        bytes.len()
+                    ),
+                ));
+            }
+            f(c, chunk * CHUNK_FRAMES as u32, bytes);
+        }
+        Ok(())
+    }
+
+    /// Number of stored descriptor chunks (for consistency checks).
+    pub fn chunk_count(&self) -> Result<u64, StoreError> {
+        self.descriptors.len().map_err(|e| damaged(&self.path, e))
+    }
+}
