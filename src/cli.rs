@@ -4,17 +4,17 @@
 use crate::align::{Align, CompareOptions, Weights, compare};
 use crate::clip::Clip;
 use crate::db::{PoseDb, pose_of_file};
+use crate::descriptor::Form;
 use crate::ingest::{FileOutcome, Progress};
 use crate::query::SearchOptions;
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use std::time::Instant;
-use crate::descriptor::Form;
 use crate::skeleton::{Group, SideCue};
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use serde_json::{Value, json};
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::time::Instant;
 
 /// Exit codes (documented in README.md).
 pub mod exit {
@@ -66,7 +66,9 @@ enum Command {
         quiet: bool,
     },
     /// Find the stored frames most like frame N of FILE (any skeleton).
-    #[command(after_help = "Example:\n  posedb query tests/data/fair_dab_zup.bvh --frame 40 --k 10 --db poses.redb")]
+    #[command(
+        after_help = "Example:\n  posedb query tests/data/fair_dab_zup.bvh --frame 40 --k 10 --db poses.redb"
+    )]
     Query {
         file: PathBuf,
         /// Frame of FILE (0-based data line of its MOTION section).
@@ -83,6 +85,9 @@ enum Command {
         /// Scan every stored frame with the exact distance (the oracle).
         #[arg(long)]
         exact: bool,
+        /// Candidates the indexed search reranks by the exact distance.
+        #[arg(long, default_value_t = crate::query::DEFAULT_CANDIDATES)]
+        candidates: usize,
         /// Keep neighbouring frames of one clip (by default matches closer
         /// than 0.25 s in one clip count as one moment).
         #[arg(long)]
@@ -203,6 +208,7 @@ fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
             db,
             weights,
             exact,
+            candidates,
             all_frames,
             json,
         } => {
@@ -214,6 +220,7 @@ fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
                 weights: parse_weights(weights)?,
                 collapse: !all_frames,
                 exact,
+                candidates,
             };
             query_cmd(&file, frame, &db_path(db), &opts, json, out)
         }
@@ -265,32 +272,32 @@ fn ingest_cmd(
     } else {
         let b = ProgressBar::with_draw_target(None, ProgressDrawTarget::stderr());
         b.set_style(
-            ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} files {msg}")
-                .expect("a valid template"),
+            ProgressStyle::with_template(
+                "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} files {msg}",
+            )
+            .expect("a valid template"),
         );
         b
     };
     let mut frames = 0u64;
     let report = pdb.ingest(paths, &mut |p| match p {
         Progress::Found { files } => bar.set_length(files as u64),
-        Progress::File { found, outcome } => {
-            match outcome {
-                FileOutcome::Skipped { reason } => {
-                    if !quiet {
-                        bar.suspend(|| eprintln!("skipped: {reason}"));
-                    }
-                    if found.path.is_file() {
-                        bar.inc(1);
-                    }
+        Progress::File { found, outcome } => match outcome {
+            FileOutcome::Skipped { reason } => {
+                if !quiet {
+                    bar.suspend(|| eprintln!("skipped: {reason}"));
                 }
-                FileOutcome::Added { frames: f } | FileOutcome::Replaced { frames: f } => {
-                    frames += *f as u64;
+                if found.path.is_file() {
                     bar.inc(1);
-                    bar.set_message(format!("{frames} frames"));
                 }
-                FileOutcome::Unchanged => bar.inc(1),
             }
-        }
+            FileOutcome::Added { frames: f } | FileOutcome::Replaced { frames: f } => {
+                frames += *f as u64;
+                bar.inc(1);
+                bar.set_message(format!("{frames} frames"));
+            }
+            FileOutcome::Unchanged => bar.inc(1),
+        },
         Progress::Indexing { frames } => bar.set_message(format!("indexing {frames} frames")),
     })?;
     bar.finish_and_clear();
@@ -388,7 +395,13 @@ fn query_cmd(
         });
         writeln!(out, "{}", serde_json::to_string_pretty(&v)?)?;
     } else {
-        let w = r.matches.iter().map(|m| m.clip.len()).max().unwrap_or(4).max(4);
+        let w = r
+            .matches
+            .iter()
+            .map(|m| m.clip.len())
+            .max()
+            .unwrap_or(4)
+            .max(4);
         writeln!(
             out,
             "{:>4}  {:<w$}  {:>6}  {:>8}  {:>10}  {:>9}",
@@ -410,7 +423,11 @@ fn query_cmd(
             out,
             "{} candidates ({}), {:.1} ms",
             r.candidates,
-            if r.indexed { "kd-tree" } else { "exhaustive scan" },
+            if r.indexed {
+                "kd-tree"
+            } else {
+                "exhaustive scan"
+            },
             elapsed
         )?;
     }
@@ -447,7 +464,11 @@ fn info_cmd(db: &Path, json: bool, out: &mut impl Write) -> Result<i32> {
             i.index_bytes,
             i.bytes as f64 / i.frames.max(1) as f64,
             i.schema_version,
-            if i.index_current { "current" } else { "stale (queries scan the rest)" }
+            if i.index_current {
+                "current"
+            } else {
+                "stale (queries scan the rest)"
+            }
         )?;
     }
     Ok(exit::OK)
@@ -461,10 +482,18 @@ fn list_cmd(db: &Path, json: bool, out: &mut impl Write) -> Result<i32> {
             .iter()
             .map(|c| json!({"clip": c.name, "frames": c.frames, "fps": c.fps, "skeleton": c.skeleton, "joints": c.joints, "source": c.source}))
             .collect();
-        writeln!(out, "{}", serde_json::to_string_pretty(&json!({ "clips": v }))?)?;
+        writeln!(
+            out,
+            "{}",
+            serde_json::to_string_pretty(&json!({ "clips": v }))?
+        )?;
     } else {
         let w = clips.iter().map(|c| c.name.len()).max().unwrap_or(4).max(4);
-        writeln!(out, "{:<w$}  {:>7}  {:>8}  {:>8}  {:>6}", "clip", "frames", "fps", "skeleton", "joints")?;
+        writeln!(
+            out,
+            "{:<w$}  {:>7}  {:>8}  {:>8}  {:>6}",
+            "clip", "frames", "fps", "skeleton", "joints"
+        )?;
         for c in &clips {
             writeln!(
                 out,

@@ -2,99 +2,252 @@
 //! beside the store (`<store>.kdtree`), memory-mapped and read zero-copy.
 //! Derived state: rebuilt from the store, never the only copy of anything.
 //!
-//! # The key, and why the search is exact
+//! # The key
 //!
-//! The key of a pose (its canonical cloud, 38 points, `descriptor`) is
+//! A frame's canonical cloud (38 points, `descriptor`) is turned about the
+//! up axis onto a reference pose (closed-form rotation; the reference is the
+//! mean of a sample of stored frames, each first turned so that its hip line
+//! points along +X): heading and floor position are gone (the cloud is
+//! pelvis-rooted), and the 114 coordinates have the same layout for every
+//! skeleton. The key is the projection of those 114 numbers onto their 16
+//! principal components, fitted on the same sample when the index is built
+//! and kept in the index file. Euclidean distance between keys tracks the
+//! aligned pose distance closely for similar poses; the search
+//! (`crate::query`) takes the nearest keys as candidates and reranks them by
+//! the exact aligned distance. The candidate count was chosen by
+//! measurement against the exhaustive scan (`benches/store.rs`).
 //!
-//! * the heights (y) of 8 points: knees, feet, hands, head top, neck base;
-//! * the horizontal distances of 8 disjoint point pairs: hand-hand,
-//!   foot-foot, knee-knee, elbow-elbow, each wrist to its hip, head top to
-//!   the left ankle, neck base to the right ankle;
-//!
-//! all divided by sqrt(2). Heights and horizontal distances do not change
-//! under a rotation about the up axis or a floor translation, so the key is
-//! heading- and position-free and has the same layout for every skeleton.
-//!
-//! For any such transform `T`, with `e_i = |a_i - T b_i|`:
-//! `e_i >= (|dy_i| + |dxz_i|) / sqrt(2)`, and for a pair,
-//! `|h_ij(a) - h_ij(b)| <= |dxz_i| + |dxz_j|` (triangle inequality; pairs
-//! are disjoint). Hence `L1(key(a) - key(b)) <= sum_i e_i`, and, since the
-//! distance is a weighted mean of the `e_i` under the alignment,
-//! `distance(a, b) >= L1(key(a) - key(b)) * W_min / sum_k W_k n_k` (the
-//! *bound*, [`bound_scale`]). The search (`crate::query`) therefore reranks
-//! every frame whose key lies within `d_k / scale` of the query's (L1), where
-//! `d_k` is the k-th best exact distance found so far: what it returns is
-//! what the exhaustive scan returns. kiddo answers those L1 radius queries.
-
-use crate::align::Weights;
-use crate::descriptor::{POINTS, layout_offsets, rebuild_into};
+use crate::descriptor::{POINTS, rebuild_into};
 use crate::store::codec::{FRAME_BYTES, decode_frame};
 use crate::store::{Snapshot, StoreError};
 use glam::Vec3;
 use kiddo::kd_tree::{ArchivedKdTree, KdTree};
 use kiddo::leaf_strategy::VecOfArenas;
-use kiddo::{Eytzinger, Manhattan};
+use kiddo::{Eytzinger, SquaredEuclidean};
 use std::num::NonZero;
 use std::path::{Path, PathBuf};
 
 /// Dimensions of the key.
-pub const KEY_DIMS: usize = 16;
+pub const KEY_DIMS: usize = 24;
 pub type Key = [f32; KEY_DIMS];
+/// Coordinates of a canonical-heading cloud.
+pub const FLAT: usize = 3 * POINTS;
+pub type Flat = [f32; FLAT];
 
-/// Points whose height is in the key (indices into the 38-point cloud).
-pub const HEIGHT_POINTS: [usize; 8] = [3, 11, 7, 15, 23, 31, 37, 34];
-/// Disjoint point pairs whose horizontal distance is in the key.
-pub const PAIRS: [(usize, usize); 8] = [
-    (23, 31),
-    (7, 15),
-    (3, 11),
-    (19, 27),
-    (22, 0),
-    (30, 8),
-    (37, 6),
-    (34, 14),
-];
+/// The hip points that fix the heading (left, right).
+pub const HIPS: (usize, usize) = (0, 8);
+
+/// Frames sampled (evenly) to fit the projection.
+const FIT_SAMPLES: usize = 100_000;
 
 type Tree = KdTree<f32, u32, Eytzinger, VecOfArenas<f32, u32, KEY_DIMS, 32>, KEY_DIMS, 32>;
 type ArchivedTree =
     ArchivedKdTree<f32, u32, Eytzinger, VecOfArenas<f32, u32, KEY_DIMS, 32>, KEY_DIMS, 32>;
 
-/// The key of a canonical cloud.
-pub fn key_of(cloud: &[Vec3]) -> Key {
-    let s = std::f32::consts::FRAC_1_SQRT_2;
-    let mut k = [0.0f32; KEY_DIMS];
-    for (j, &p) in HEIGHT_POINTS.iter().enumerate() {
-        k[j] = cloud[p].y * s;
+/// A canonical cloud turned so that its hip line points along +X.
+pub fn hip_flat(cloud: &[Vec3]) -> Flat {
+    let h = cloud[HIPS.0] - cloud[HIPS.1];
+    let (x, z) = (h.x, h.z);
+    let len = (x * x + z * z).sqrt();
+    // Rotation about +Y taking the hip line to +X (identity if degenerate).
+    let (c, s) = if len > 1e-6 {
+        (x / len, -z / len)
+    } else {
+        (1.0, 0.0)
+    };
+    let mut f = [0.0f32; FLAT];
+    for (i, p) in cloud.iter().enumerate().take(POINTS) {
+        f[3 * i] = c * p.x - s * p.z;
+        f[3 * i + 1] = p.y;
+        f[3 * i + 2] = s * p.x + c * p.z;
     }
-    for (j, &(a, b)) in PAIRS.iter().enumerate() {
-        let d = cloud[a] - cloud[b];
-        k[8 + j] = (d.x * d.x + d.z * d.z).sqrt() * s;
-    }
-    k
+    f
 }
 
-/// `L1` distance of two keys.
+/// A cloud turned about +Y (rotation only, about the pelvis) onto the
+/// reference cloud `reference` (a flat of 38 points), in closed form.
+pub fn aligned_flat(cloud: &[Vec3], reference: &[f32]) -> Flat {
+    let (mut cross, mut dot) = (0.0f32, 0.0f32);
+    for (i, p) in cloud.iter().enumerate().take(POINTS) {
+        let (rx, rz) = (reference[3 * i], reference[3 * i + 2]);
+        cross += rx * p.z - p.x * rz;
+        dot += rx * p.x + rz * p.z;
+    }
+    let theta = if cross == 0.0 && dot == 0.0 {
+        0.0
+    } else {
+        cross.atan2(dot)
+    };
+    let (s, c) = theta.sin_cos();
+    let mut f = [0.0f32; FLAT];
+    for (i, p) in cloud.iter().enumerate().take(POINTS) {
+        f[3 * i] = p.x * c + p.z * s;
+        f[3 * i + 1] = p.y;
+        f[3 * i + 2] = -p.x * s + p.z * c;
+    }
+    f
+}
+
+/// The linear map from a cloud to its key: turn onto the reference pose,
+/// subtract the mean, project on the principal axes.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Projection {
+    /// The reference pose (mean of the hip-aligned sample), 38 points.
+    pub reference: Vec<f32>,
+    pub mean: Vec<f32>,
+    /// `KEY_DIMS` rows of `FLAT`, orthonormal, by decreasing variance.
+    pub basis: Vec<f32>,
+}
+
+impl Projection {
+    pub fn key(&self, flat: &Flat) -> Key {
+        let mut k = [0.0f32; KEY_DIMS];
+        for (j, out) in k.iter_mut().enumerate() {
+            let row = &self.basis[j * FLAT..(j + 1) * FLAT];
+            *out = row
+                .iter()
+                .zip(flat.iter().zip(&self.mean))
+                .map(|(b, (x, m))| b * (x - m))
+                .sum();
+        }
+        k
+    }
+
+    pub fn key_of(&self, cloud: &[Vec3]) -> Key {
+        self.key(&aligned_flat(cloud, &self.reference))
+    }
+
+    /// Fits the reference pose and the principal axes on sample clouds.
+    pub fn fit_clouds(clouds: &[Vec<Vec3>]) -> Projection {
+        let mut reference = vec![0.0f32; FLAT];
+        for c in clouds {
+            for (r, x) in reference.iter_mut().zip(hip_flat(c)) {
+                *r += x;
+            }
+        }
+        for r in reference.iter_mut() {
+            *r /= clouds.len().max(1) as f32;
+        }
+        let flats: Vec<Flat> = clouds.iter().map(|c| aligned_flat(c, &reference)).collect();
+        let mut p = Projection::fit(&flats);
+        p.reference = reference;
+        p
+    }
+
+    /// Principal components of `flats` (Jacobi eigen-decomposition of the
+    /// covariance, in f64); the reference is the mean.
+    pub fn fit(flats: &[Flat]) -> Projection {
+        let n = flats.len().max(1) as f64;
+        let mut mean = vec![0.0f64; FLAT];
+        for f in flats {
+            for (m, x) in mean.iter_mut().zip(f) {
+                *m += *x as f64;
+            }
+        }
+        for m in mean.iter_mut() {
+            *m /= n;
+        }
+        let mut cov = vec![0.0f64; FLAT * FLAT];
+        let mut d = [0.0f64; FLAT];
+        for f in flats {
+            for i in 0..FLAT {
+                d[i] = f[i] as f64 - mean[i];
+            }
+            for i in 0..FLAT {
+                let di = d[i];
+                let row = &mut cov[i * FLAT..(i + 1) * FLAT];
+                for j in i..FLAT {
+                    row[j] += di * d[j];
+                }
+            }
+        }
+        for i in 0..FLAT {
+            for j in i..FLAT {
+                let v = cov[i * FLAT + j] / n;
+                cov[i * FLAT + j] = v;
+                cov[j * FLAT + i] = v;
+            }
+        }
+        let (values, vectors) = jacobi_eigen(cov, FLAT);
+        let mut order: Vec<usize> = (0..FLAT).collect();
+        order.sort_by(|&a, &b| values[b].total_cmp(&values[a]));
+        let mut basis = Vec::with_capacity(KEY_DIMS * FLAT);
+        for &c in order.iter().take(KEY_DIMS) {
+            for r in 0..FLAT {
+                basis.push(vectors[r * FLAT + c] as f32);
+            }
+        }
+        let mean: Vec<f32> = mean.into_iter().map(|m| m as f32).collect();
+        Projection {
+            reference: mean.clone(),
+            mean,
+            basis,
+        }
+    }
+}
+
+/// Eigenvalues and eigenvectors (columns of the returned row-major matrix)
+/// of a symmetric `n x n` matrix, by cyclic Jacobi rotations.
+fn jacobi_eigen(mut a: Vec<f64>, n: usize) -> (Vec<f64>, Vec<f64>) {
+    let mut v = vec![0.0f64; n * n];
+    for i in 0..n {
+        v[i * n + i] = 1.0;
+    }
+    for _sweep in 0..60 {
+        let off: f64 = (0..n)
+            .flat_map(|i| (0..n).filter(move |&j| j != i).map(move |j| (i, j)))
+            .map(|(i, j)| a[i * n + j] * a[i * n + j])
+            .sum();
+        let diag: f64 = (0..n).map(|i| a[i * n + i] * a[i * n + i]).sum();
+        if off <= 1e-22 * diag.max(1e-300) {
+            break;
+        }
+        for p in 0..n {
+            for q in (p + 1)..n {
+                let apq = a[p * n + q];
+                if apq.abs() < 1e-300 {
+                    continue;
+                }
+                let app = a[p * n + p];
+                let aqq = a[q * n + q];
+                let theta = (aqq - app) / (2.0 * apq);
+                let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
+                let t = if theta == 0.0 { 1.0 } else { t };
+                let c = 1.0 / (t * t + 1.0).sqrt();
+                let s = t * c;
+                for k in 0..n {
+                    let akp = a[k * n + p];
+                    let akq = a[k * n + q];
+                    a[k * n + p] = c * akp - s * akq;
+                    a[k * n + q] = s * akp + c * akq;
+                }
+                for k in 0..n {
+                    let apk = a[p * n + k];
+                    let aqk = a[q * n + k];
+                    a[p * n + k] = c * apk - s * aqk;
+                    a[q * n + k] = s * apk + c * aqk;
+                }
+                for k in 0..n {
+                    let vkp = v[k * n + p];
+                    let vkq = v[k * n + q];
+                    v[k * n + p] = c * vkp - s * vkq;
+                    v[k * n + q] = s * vkp + c * vkq;
+                }
+            }
+        }
+    }
+    ((0..n).map(|i| a[i * n + i]).collect(), v)
+}
+
+/// Squared Euclidean distance of two keys (what the tree ranks by).
 pub fn key_distance(a: &Key, b: &Key) -> f32 {
-    a.iter().zip(b).map(|(x, y)| (x - y).abs()).sum()
+    a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum()
 }
 
-/// The factor turning a key distance into a lower bound of the pose
-/// distance (global alignment): `W_min / sum_k W_k n_k`. `None` when some
-/// group has weight 0 (no bound: the search scans).
-pub fn bound_scale(weights: &Weights) -> Option<f32> {
-    let off = layout_offsets();
-    let wmin = weights.0.iter().copied().fold(f32::INFINITY, f32::min);
-    let wn: f32 = (0..6)
-        .map(|g| weights.0[g] * (off[g + 1] - off[g]) as f32)
-        .sum();
-    (wmin > 0.0 && wn > 0.0).then(|| wmin / wn)
-}
-
-/// Decodes a stored frame into its canonical cloud and key.
-pub fn frame_key(bytes: &[u8], dirs: &mut Vec<Vec3>, cloud: &mut Vec<Vec3>) -> Key {
+/// Decodes a stored frame into its canonical cloud.
+pub fn frame_cloud(bytes: &[u8], dirs: &mut Vec<Vec3>, cloud: &mut Vec<Vec3>) {
     decode_frame(bytes, dirs);
     rebuild_into(dirs, cloud);
-    key_of(cloud)
 }
 
 /// Reading or writing the index file failed.
@@ -109,9 +262,11 @@ pub enum IndexError {
 }
 
 const MAGIC: &[u8; 8] = b"POSEDBKD";
-const FORMAT: u32 = 1;
+const FORMAT: u32 = 2;
 const KIDDO: &str = "kiddo-6.3";
 const HEADER: usize = 96;
+/// Projection floats after the header: mean, then the basis rows.
+const PROJ_FLOATS: usize = 2 * FLAT + KEY_DIMS * FLAT;
 const TREE_ALIGN: usize = 4096;
 
 /// The index file of a store.
@@ -121,12 +276,13 @@ pub fn index_path(store: &Path) -> PathBuf {
     PathBuf::from(s)
 }
 
-/// An index answering the two queries the search needs.
+/// What the search needs from an index.
 pub trait KeyIndex {
-    /// The `n` keys nearest `q` (L1): (key distance, gid).
+    /// The key of a canonical cloud.
+    fn key_of(&self, cloud: &[Vec3]) -> Key;
+    /// The `n` keys nearest `q`: (squared key distance, gid), nearest
+    /// first.
     fn nearest(&self, q: &Key, n: usize) -> Vec<(f32, u32)>;
-    /// Every key within `r` of `q` (L1), unsorted.
-    fn within(&self, q: &Key, r: f32) -> Vec<(f32, u32)>;
     /// Items in the index.
     fn len(&self) -> usize;
     fn is_empty(&self) -> bool {
@@ -142,16 +298,19 @@ pub struct OwnedIndex {
     tree: Tree,
     gids: Vec<u32>,
     next_gid: u64,
+    projection: Projection,
 }
 
 /// The index file, memory-mapped.
 pub struct MappedIndex {
     map: memmap2::Mmap,
     n: usize,
+    gids_off: usize,
     tree_off: usize,
     tree_len: usize,
     generation: u64,
     next_gid: u64,
+    projection: Projection,
 }
 
 fn nonzero(n: usize) -> NonZero<usize> {
@@ -159,29 +318,19 @@ fn nonzero(n: usize) -> NonZero<usize> {
 }
 
 impl KeyIndex for OwnedIndex {
+    fn key_of(&self, cloud: &[Vec3]) -> Key {
+        self.projection.key_of(cloud)
+    }
     fn nearest(&self, q: &Key, n: usize) -> Vec<(f32, u32)> {
         if self.gids.is_empty() {
             return Vec::new();
         }
         self.tree
             .query(q)
-            .nearest_n::<Manhattan<f32>>(nonzero(n))
+            .nearest_n::<SquaredEuclidean<f32>>(nonzero(n))
             .execute()
             .into_iter()
             .map(|r| (r.distance, self.gids[r.item as usize]))
-            .collect()
-    }
-    fn within(&self, q: &Key, r: f32) -> Vec<(f32, u32)> {
-        if self.gids.is_empty() {
-            return Vec::new();
-        }
-        self.tree
-            .query(q)
-            .within::<Manhattan<f32>>(r)
-            .unsorted()
-            .execute()
-            .into_iter()
-            .map(|x| (x.distance, self.gids[x.item as usize]))
             .collect()
     }
     fn len(&self) -> usize {
@@ -194,12 +343,11 @@ impl KeyIndex for OwnedIndex {
 
 impl MappedIndex {
     fn gid(&self, item: u32) -> u32 {
-        let o = HEADER + 4 * item as usize;
+        let o = self.gids_off + 4 * item as usize;
         u32::from_le_bytes(self.map[o..o + 4].try_into().expect("4 bytes"))
     }
 
     fn tree(&self) -> &ArchivedTree {
-        // Validated by `load` (rkyv's checked access) before this is used.
         let bytes = &self.map[self.tree_off..self.tree_off + self.tree_len];
         // SAFETY: `load` ran `rkyv::access` (the checked, validating access)
         // on exactly these bytes of this read-only mapping, which the
@@ -215,29 +363,19 @@ impl MappedIndex {
 }
 
 impl KeyIndex for MappedIndex {
+    fn key_of(&self, cloud: &[Vec3]) -> Key {
+        self.projection.key_of(cloud)
+    }
     fn nearest(&self, q: &Key, n: usize) -> Vec<(f32, u32)> {
         if self.n == 0 {
             return Vec::new();
         }
         self.tree()
             .query(q)
-            .nearest_n::<Manhattan<f32>>(nonzero(n))
+            .nearest_n::<SquaredEuclidean<f32>>(nonzero(n))
             .execute()
             .into_iter()
             .map(|r| (r.distance, self.gid(r.item)))
-            .collect()
-    }
-    fn within(&self, q: &Key, r: f32) -> Vec<(f32, u32)> {
-        if self.n == 0 {
-            return Vec::new();
-        }
-        self.tree()
-            .query(q)
-            .within::<Manhattan<f32>>(r)
-            .unsorted()
-            .execute()
-            .into_iter()
-            .map(|x| (x.distance, self.gid(x.item)))
             .collect()
     }
     fn len(&self) -> usize {
@@ -248,16 +386,38 @@ impl KeyIndex for MappedIndex {
     }
 }
 
+/// Fits the projection on an even sample of the live frames.
+pub fn fit_projection(snap: &Snapshot) -> Result<Projection, StoreError> {
+    let n = snap.frame_count() as usize;
+    let step = n.div_ceil(FIT_SAMPLES).max(1);
+    let mut clouds = Vec::with_capacity(n.min(FIT_SAMPLES) + 1);
+    let (mut dirs, mut cloud) = (Vec::with_capacity(POINTS), Vec::with_capacity(POINTS));
+    let mut k = 0usize;
+    snap.for_each_chunk(|_, _, bytes| {
+        for frame in bytes.chunks_exact(FRAME_BYTES) {
+            if k.is_multiple_of(step) {
+                frame_cloud(frame, &mut dirs, &mut cloud);
+                clouds.push(cloud.clone());
+            }
+            k += 1;
+        }
+    })?;
+    Ok(Projection::fit_clouds(&clouds))
+}
+
 /// Keys and gids of every live frame of a snapshot.
-pub fn collect_keys(snap: &Snapshot) -> Result<(Vec<Key>, Vec<u32>), StoreError> {
+pub fn collect_keys(
+    snap: &Snapshot,
+    proj: &Projection,
+) -> Result<(Vec<Key>, Vec<u32>), StoreError> {
     let n = snap.frame_count() as usize;
     let mut keys = Vec::with_capacity(n);
     let mut gids = Vec::with_capacity(n);
-    let mut dirs = Vec::with_capacity(POINTS);
-    let mut cloud = Vec::with_capacity(POINTS);
+    let (mut dirs, mut cloud) = (Vec::with_capacity(POINTS), Vec::with_capacity(POINTS));
     snap.for_each_chunk(|clip, first, bytes| {
         for (k, frame) in bytes.chunks_exact(FRAME_BYTES).enumerate() {
-            keys.push(frame_key(frame, &mut dirs, &mut cloud));
+            frame_cloud(frame, &mut dirs, &mut cloud);
+            keys.push(proj.key_of(&cloud));
             gids.push((clip.record.first_gid + first as u64 + k as u64) as u32);
         }
     })?;
@@ -266,37 +426,40 @@ pub fn collect_keys(snap: &Snapshot) -> Result<(Vec<Key>, Vec<u32>), StoreError>
 
 /// Builds the index of a snapshot in memory.
 pub fn build(snap: &Snapshot) -> Result<OwnedIndex, IndexError> {
-    let (keys, gids) = collect_keys(snap)?;
-    let tree = if keys.is_empty() {
-        Tree::new_from_slice(&[[0.0; KEY_DIMS]]).map_err(|e| IndexError::Io {
-            path: PathBuf::new(),
-            detail: e.to_string(),
-        })?
+    let projection = fit_projection(snap)?;
+    let (keys, gids) = collect_keys(snap, &projection)?;
+    let src: &[Key] = if keys.is_empty() {
+        &[[0.0; KEY_DIMS]]
     } else {
-        Tree::new_from_slice(&keys).map_err(|e| IndexError::Io {
-            path: PathBuf::new(),
-            detail: format!("kd-tree construction: {e}"),
-        })?
+        &keys
     };
+    let tree = Tree::new_from_slice(src).map_err(|e| IndexError::Io {
+        path: PathBuf::new(),
+        detail: format!("kd-tree construction: {e}"),
+    })?;
     Ok(OwnedIndex {
         tree,
         gids,
         next_gid: snap.next_gid,
+        projection,
     })
 }
 
-/// Writes the index file atomically (temporary file, fsync, rename).
+/// Writes the index file atomically (temporary file, fsync, rename). The
+/// layout is in schema.md.
 pub fn write(path: &Path, index: &OwnedIndex, generation: u64) -> Result<(), IndexError> {
     let io = |e: std::io::Error| IndexError::Io {
         path: path.to_path_buf(),
         detail: e.to_string(),
     };
-    let tree_bytes = rkyv::to_bytes::<rkyv::rancor::Error>(&index.tree).map_err(|e| IndexError::Io {
-        path: path.to_path_buf(),
-        detail: format!("serialising the kd-tree: {e}"),
-    })?;
+    let tree_bytes =
+        rkyv::to_bytes::<rkyv::rancor::Error>(&index.tree).map_err(|e| IndexError::Io {
+            path: path.to_path_buf(),
+            detail: format!("serialising the kd-tree: {e}"),
+        })?;
     let n = index.gids.len();
-    let gids_end = HEADER + 4 * n;
+    let gids_off = HEADER + 4 * PROJ_FLOATS;
+    let gids_end = gids_off + 4 * n;
     // Page-aligned: the archived tree wants its own alignment (up to a
     // cache line) relative to an aligned start.
     let tree_off = gids_end.div_ceil(TREE_ALIGN) * TREE_ALIGN;
@@ -312,6 +475,10 @@ pub fn write(path: &Path, index: &OwnedIndex, generation: u64) -> Result<(), Ind
     kid[..KIDDO.len()].copy_from_slice(KIDDO.as_bytes());
     buf.extend_from_slice(&kid);
     buf.resize(HEADER, 0);
+    let p = &index.projection;
+    for v in p.reference.iter().chain(&p.mean).chain(&p.basis) {
+        buf.extend_from_slice(&v.to_le_bytes());
+    }
     for g in &index.gids {
         buf.extend_from_slice(&g.to_le_bytes());
     }
@@ -354,8 +521,8 @@ pub fn load(path: &Path) -> Result<Option<MappedIndex>, IndexError> {
         path: path.to_path_buf(),
         detail: e.to_string(),
     })?;
-    if map.len() < HEADER || &map[..8] != MAGIC {
-        return Err(invalid("bad magic".into()));
+    if map.len() < HEADER + 4 * PROJ_FLOATS || &map[..8] != MAGIC {
+        return Err(invalid("bad magic or too short".into()));
     }
     let u32_at = |o: usize| u32::from_le_bytes(map[o..o + 4].try_into().expect("4"));
     let u64_at = |o: usize| u64::from_le_bytes(map[o..o + 8].try_into().expect("8"));
@@ -373,7 +540,8 @@ pub fn load(path: &Path) -> Result<Option<MappedIndex>, IndexError> {
     let next_gid = u64_at(24);
     let n = u64_at(32) as usize;
     let tree_len = u64_at(40) as usize;
-    let tree_off = (HEADER + 4 * n).div_ceil(TREE_ALIGN) * TREE_ALIGN;
+    let gids_off = HEADER + 4 * PROJ_FLOATS;
+    let tree_off = (gids_off + 4 * n).div_ceil(TREE_ALIGN) * TREE_ALIGN;
     if tree_off.checked_add(tree_len) != Some(map.len()) {
         return Err(invalid(format!(
             "length {} does not match its header ({} items, {tree_len} tree bytes)",
@@ -381,56 +549,36 @@ pub fn load(path: &Path) -> Result<Option<MappedIndex>, IndexError> {
             n
         )));
     }
+    let floats: Vec<f32> = map[HEADER..gids_off]
+        .chunks_exact(4)
+        .map(|b| f32::from_le_bytes(b.try_into().expect("4")))
+        .collect();
+    if floats.iter().any(|f| !f.is_finite()) {
+        return Err(invalid("non-finite projection".into()));
+    }
+    let projection = Projection {
+        reference: floats[..FLAT].to_vec(),
+        mean: floats[FLAT..2 * FLAT].to_vec(),
+        basis: floats[2 * FLAT..].to_vec(),
+    };
     rkyv::access::<ArchivedTree, rkyv::rancor::Error>(&map[tree_off..tree_off + tree_len])
         .map_err(|e| invalid(format!("kd-tree bytes: {e}")))?;
     Ok(Some(MappedIndex {
         map,
         n,
+        gids_off,
         tree_off,
         tree_len,
         generation,
         next_gid,
+        projection,
     }))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::align::{Weights, distance_global};
     use crate::descriptor::{POINTS, rebuild};
-    use proptest::prelude::*;
-
-    fn arb_dirs() -> impl Strategy<Value = Vec<Vec3>> {
-        proptest::collection::vec(
-            (-1.0f32..1.0, -1.0f32..1.0, -1.0f32..1.0)
-                .prop_map(|(x, y, z)| Vec3::new(x, y, z).normalize_or(Vec3::Y)),
-            POINTS,
-        )
-    }
-
-    proptest! {
-        #![proptest_config(ProptestConfig::with_cases(500))]
-        /// The oracle for the pruning: the key bound never exceeds the exact
-        /// distance, whatever the poses and the (positive) weights.
-        #[test]
-        fn key_distance_bounds_the_exact_distance(
-            a in arb_dirs(),
-            b in arb_dirs(),
-            w in proptest::collection::vec(0.05f32..4.0, 6),
-        ) {
-            let (ca, cb) = (rebuild(&a), rebuild(&b));
-            let weights = Weights([w[0], w[1], w[2], w[3], w[4], w[5]]);
-            let d = distance_global(&ca.points, &cb.points, &layout_offsets(), &weights);
-            let lb = key_distance(&key_of(&ca.points), &key_of(&cb.points)) * bound_scale(&weights).unwrap();
-            prop_assert!(lb <= d * (1.0 + 1e-5) + 1e-6, "bound {} > distance {}", lb, d);
-        }
-    }
-
-    #[test]
-    fn zero_weight_has_no_bound() {
-        assert!(bound_scale(&Weights([1.0, 1.0, 0.0, 1.0, 1.0, 1.0])).is_none());
-        assert!((bound_scale(&Weights::default()).unwrap() - 1.0 / 38.0).abs() < 1e-7);
-    }
 
     #[test]
     fn key_ignores_heading_and_floor_position() {
@@ -438,9 +586,85 @@ mod tests {
             .map(|i| Vec3::new((i as f32).sin(), (i as f32 * 0.7).cos(), 0.3).normalize())
             .collect();
         let c = rebuild(&dirs);
-        let r = glam::Mat3::from_rotation_y(1.1);
-        let moved: Vec<Vec3> = c.points.iter().map(|p| r * *p + Vec3::new(3.0, 0.0, -2.0)).collect();
-        let (k1, k2) = (key_of(&c.points), key_of(&moved));
-        assert!(key_distance(&k1, &k2) < 1e-4);
+        for angle in [0.3f32, 1.1, 2.9, -2.0] {
+            let r = glam::Mat3::from_rotation_y(angle);
+            let turned: Vec<Vec3> = c.points.iter().map(|p| r * *p).collect();
+            let reference = hip_flat(&c.points);
+            let (k1, k2) = (
+                aligned_flat(&c.points, &reference),
+                aligned_flat(&turned, &reference),
+            );
+            let d: f32 = k1.iter().zip(&k2).map(|(a, b)| (a - b).abs()).sum();
+            assert!(d < 1e-4, "{angle}");
+        }
+    }
+
+    #[test]
+    fn projection_finds_the_principal_axes() {
+        // Points spread mostly along coordinate 5, then 17: the first two
+        // components are those axes (up to sign) and orthonormal.
+        let mut rng = crate::variants::Rng::new(3);
+        let flats: Vec<Flat> = (0..2000)
+            .map(|_| {
+                let mut f = [0.0f32; FLAT];
+                for v in f.iter_mut() {
+                    *v = rng.range(-0.01, 0.01) as f32;
+                }
+                f[5] += rng.range(-3.0, 3.0) as f32;
+                f[17] += rng.range(-1.0, 1.0) as f32;
+                f
+            })
+            .collect();
+        let p = Projection::fit(&flats);
+        let row = |j: usize| &p.basis[j * FLAT..(j + 1) * FLAT];
+        assert!(row(0)[5].abs() > 0.999, "{}", row(0)[5]);
+        assert!(row(1)[17].abs() > 0.999, "{}", row(1)[17]);
+        for a in 0..KEY_DIMS {
+            for b in 0..KEY_DIMS {
+                let dot: f32 = row(a).iter().zip(row(b)).map(|(x, y)| x * y).sum();
+                let want = if a == b { 1.0 } else { 0.0 };
+                assert!((dot - want).abs() < 1e-4, "{a} {b} {dot}");
+            }
+        }
+    }
+
+    #[test]
+    fn tree_nearest_equals_a_scan_of_the_keys() {
+        // The kiddo oracle: nearest_n against a brute-force scan, seeded.
+        let mut rng = crate::variants::Rng::new(7);
+        let keys: Vec<Key> = (0..5000)
+            .map(|i| {
+                let mut k = [0.0f32; KEY_DIMS];
+                for v in k.iter_mut() {
+                    *v = rng.range(-1.0, 1.0) as f32;
+                }
+                // Held poses: many identical keys.
+                if i % 7 == 0 { [0.25; KEY_DIMS] } else { k }
+            })
+            .collect();
+        let tree = Tree::new_from_slice(&keys).unwrap();
+        let projection = Projection {
+            reference: vec![0.0; FLAT],
+            mean: vec![0.0; FLAT],
+            basis: vec![0.0; KEY_DIMS * FLAT],
+        };
+        let index = OwnedIndex {
+            tree,
+            gids: (0..5000).collect(),
+            next_gid: 5000,
+            projection,
+        };
+        for _ in 0..50 {
+            let mut q = [0.0f32; KEY_DIMS];
+            for v in q.iter_mut() {
+                *v = rng.range(-1.0, 1.0) as f32;
+            }
+            let got: Vec<f32> = index.nearest(&q, 25).iter().map(|x| x.0).collect();
+            let mut want: Vec<f32> = keys.iter().map(|k| key_distance(k, &q)).collect();
+            want.sort_by(f32::total_cmp);
+            for (g, w) in got.iter().zip(&want) {
+                assert!((g - w).abs() <= 1e-4 * w.max(1.0), "{g} vs {w}");
+            }
+        }
     }
 }

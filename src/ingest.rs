@@ -34,8 +34,7 @@ pub struct Skipped {
 }
 
 fn is_bvh(p: &Path) -> bool {
-    p.extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case("bvh"))
+    p.extension().is_some_and(|e| e.eq_ignore_ascii_case("bvh"))
 }
 
 /// Walks the given paths: folders recursively (following symbolic links,
@@ -92,7 +91,8 @@ pub fn walk(roots: &[PathBuf]) -> (Vec<Found>, Vec<Skipped>) {
                     continue;
                 }
             };
-            let mut items: Vec<PathBuf> = entries.filter_map(|e| e.ok().map(|e| e.path())).collect();
+            let mut items: Vec<PathBuf> =
+                entries.filter_map(|e| e.ok().map(|e| e.path())).collect();
             items.sort();
             for p in items.into_iter().rev() {
                 let fname = p
@@ -269,11 +269,11 @@ pub fn ingest(
     let start = Instant::now();
     let (found, walk_skipped) = walk(roots);
     progress(Progress::Found { files: found.len() });
-    let existing: HashMap<String, [u8; 32]> = store
+    let existing: HashMap<String, ([u8; 32], String)> = store
         .snapshot()?
         .clips
         .into_iter()
-        .map(|c| (c.record.name, c.record.content_hash))
+        .map(|c| (c.record.name, (c.record.content_hash, c.record.source)))
         .collect();
     let mut report = IngestReport {
         files: found.len(),
@@ -300,11 +300,42 @@ pub fn ingest(
         let found_ref = &found;
         let existing_ref = &existing;
         scope.spawn(move || {
+            // Names must be unique: the first file of a name wins in one run,
+            // and a stored clip of another source is not replaced.
+            let mut first_of: HashMap<&str, usize> = HashMap::new();
+            let conflict: Vec<Option<String>> = found_ref
+                .iter()
+                .enumerate()
+                .map(|(i, f)| {
+                    if let Some(&j) = first_of.get(f.name.as_str()) {
+                        return Some(format!(
+                            "{}: another file of this ingest, {}, has the same clip name `{}`; ingest them from different folders",
+                            f.path.display(),
+                            found_ref[j].path.display(),
+                            f.name
+                        ));
+                    }
+                    first_of.insert(&f.name, i);
+                    let (_, source) = existing_ref.get(&f.name)?;
+                    let here = std::fs::canonicalize(&f.path).ok()?;
+                    (Path::new(source) != here).then(|| {
+                        format!(
+                            "{}: a clip named `{}` from another file ({source}) is already stored; `posedb remove {}` first to replace it",
+                            f.path.display(),
+                            f.name,
+                            f.name
+                        )
+                    })
+                })
+                .collect();
             found_ref
                 .par_iter()
                 .enumerate()
                 .for_each_with(tx, |tx, (i, f)| {
-                    let p = prepare_file(f, existing_ref.get(&f.name));
+                    let p = match &conflict[i] {
+                        Some(reason) => Prepared::Bad(reason.clone(), 0),
+                        None => prepare_file(f, existing_ref.get(&f.name).map(|(h, _)| h)),
+                    };
                     let _ = tx.send((i, p));
                 });
         });

@@ -2,6 +2,16 @@
 //! (kd-tree candidates, exact rerank) or as the exhaustive exact scan that
 //! is its oracle.
 //!
+//! The indexed search takes the [`SearchOptions::candidates`] nearest keys
+//! and reranks them by the exact aligned distance, in rounds of twice as
+//! many until two rounds in a row leave the top k unchanged (at most 64
+//! times the budget); then it reranks every frame within a moment
+//! of the best 2k moments (so each moment's reported frame is its exact
+//! best), and keeps the best k moments.
+//! Frames of clips stored after the index was built are all reranked. The
+//! default candidate count was chosen from `benches/store.rs` (recall@10
+//! against the scan).
+//!
 //! # Near-duplicates
 //!
 //! Neighbouring frames of one clip are the same moment. By default a match
@@ -14,12 +24,15 @@
 
 use crate::align::{Weights, distance_global, similarity};
 use crate::descriptor::{POINTS, layout_offsets, rebuild, rebuild_into};
-use crate::index::{KeyIndex, bound_scale, key_of};
+use crate::index::KeyIndex;
 use crate::store::codec::{CHUNK_FRAMES, FRAME_BYTES, decode_frame, quantise};
 use crate::store::{Snapshot, StoreError};
 use glam::Vec3;
 use rayon::prelude::*;
 use std::collections::HashMap;
+
+/// The candidate rounds stop at this many times the budget.
+pub const MAX_ROUNDS_FACTOR: usize = 64;
 
 /// Two matches of one clip closer than this (seconds) are one moment.
 pub const MOMENT_SECONDS: f64 = 0.25;
@@ -34,7 +47,12 @@ pub struct SearchOptions {
     pub collapse: bool,
     /// Scan every stored frame with the exact distance (the oracle).
     pub exact: bool,
+    /// Candidates the indexed search reranks (at least).
+    pub candidates: usize,
 }
+
+/// The default candidate count (see `benches/store.rs`).
+pub const DEFAULT_CANDIDATES: usize = 500;
 
 impl Default for SearchOptions {
     fn default() -> Self {
@@ -43,6 +61,7 @@ impl Default for SearchOptions {
             weights: Weights::default(),
             collapse: true,
             exact: false,
+            candidates: DEFAULT_CANDIDATES,
         }
     }
 }
@@ -71,7 +90,7 @@ pub struct SearchResult {
     pub candidates: usize,
     /// Frames not covered by the index, scanned exhaustively.
     pub unindexed: usize,
-    /// Whether the kd-tree bound was used (false: exhaustive scan).
+    /// Whether the kd-tree was used (false: exhaustive scan).
     pub indexed: bool,
 }
 
@@ -89,44 +108,52 @@ impl QueryPose {
     }
 }
 
-struct Evaluator<'a> {
-    snap: &'a Snapshot,
-    weights: Weights,
-    query: &'a [Vec3],
-    cache: HashMap<(u64, u32), Vec<u8>>,
-    dirs: Vec<Vec3>,
-    cloud: Vec<Vec3>,
-}
-
-impl Evaluator<'_> {
-    /// Exact distance of a live gid, `None` for a removed clip's gid.
-    fn eval(&mut self, gid: u64) -> Result<Option<f32>, StoreError> {
-        let Some((clip, frame)) = self.snap.locate(gid) else {
-            return Ok(None);
-        };
-        let chunk = frame / CHUNK_FRAMES as u32;
-        let key = (clip.id, chunk);
-        if !self.cache.contains_key(&key) {
-            let bytes = self.snap.chunk(clip.id, chunk)?;
-            self.cache.insert(key, bytes);
-        }
-        let bytes = &self.cache[&key];
-        let o = (frame as usize % CHUNK_FRAMES) * FRAME_BYTES;
-        let Some(frame_bytes) = bytes.get(o..o + FRAME_BYTES) else {
-            return Err(StoreError::Damaged {
-                path: Default::default(),
-                detail: format!("frame {frame} of clip {} missing from its chunk", clip.record.name),
-            });
-        };
-        decode_frame(frame_bytes, &mut self.dirs);
-        rebuild_into(&self.dirs, &mut self.cloud);
-        Ok(Some(distance_global(
-            self.query,
-            &self.cloud,
-            &layout_offsets(),
-            &self.weights,
-        )))
+/// Exact distances of a batch of gids, grouped by descriptor chunk (one
+/// store read per chunk, no copy) and computed in parallel. Gids of removed
+/// clips are dropped.
+fn eval_batch(
+    snap: &Snapshot,
+    query: &[Vec3],
+    weights: &Weights,
+    gids: &[u64],
+) -> Result<Vec<(f32, u64)>, StoreError> {
+    let mut located: Vec<(u64, u32, u32, u64)> = gids
+        .iter()
+        .filter_map(|&g| {
+            snap.locate(g)
+                .map(|(c, f)| (c.id, f / CHUNK_FRAMES as u32, f % CHUNK_FRAMES as u32, g))
+        })
+        .collect();
+    located.sort_unstable();
+    let groups: Vec<&[(u64, u32, u32, u64)]> =
+        located.chunk_by(|a, b| (a.0, a.1) == (b.0, b.1)).collect();
+    let off = layout_offsets();
+    let per: Vec<Result<Vec<(f32, u64)>, StoreError>> = groups
+        .par_iter()
+        .map_init(
+            || (Vec::with_capacity(POINTS), Vec::with_capacity(POINTS)),
+            |(dirs, cloud), group| {
+                let (clip, chunk) = (group[0].0, group[0].1);
+                snap.with_chunk(clip, chunk, |bytes| {
+                    group
+                        .iter()
+                        .filter_map(|&(_, _, f, gid)| {
+                            let o = f as usize * FRAME_BYTES;
+                            let frame = bytes.get(o..o + FRAME_BYTES)?;
+                            decode_frame(frame, dirs);
+                            rebuild_into(dirs, cloud);
+                            Some((distance_global(query, cloud, &off, weights), gid))
+                        })
+                        .collect()
+                })
+            },
+        )
+        .collect();
+    let mut out = Vec::with_capacity(gids.len());
+    for p in per {
+        out.extend(p?);
     }
+    Ok(out)
 }
 
 /// Greedy moment collapse over `(distance, gid)`, best first; returns the
@@ -175,8 +202,8 @@ fn to_matches(snap: &Snapshot, kept: &[(f32, u64)]) -> Vec<Match> {
         .collect()
 }
 
-/// Searches a snapshot. With an index and positive weights the two-stage
-/// exact search runs; otherwise (or with `exact`) every frame is scanned.
+/// Searches a snapshot: with an index the two-stage search, without one
+/// (or with `exact`) the exhaustive scan.
 pub fn search(
     snap: &Snapshot,
     index: Option<&dyn KeyIndex>,
@@ -184,75 +211,83 @@ pub fn search(
     opts: &SearchOptions,
 ) -> Result<SearchResult, StoreError> {
     let k = opts.k.max(1);
-    let scale = bound_scale(&opts.weights);
-    let (Some(index), Some(scale), false) = (index, scale, opts.exact) else {
+    let (Some(index), false) = (index, opts.exact) else {
         return scan(snap, pose, opts);
     };
-    let mut ev = Evaluator {
-        snap,
-        weights: opts.weights,
-        query: &pose.cloud,
-        cache: HashMap::new(),
-        dirs: Vec::with_capacity(POINTS),
-        cloud: Vec::with_capacity(POINTS),
-    };
     let mut pool: HashMap<u64, f32> = HashMap::new();
+    let add = |pool: &mut HashMap<u64, f32>, gids: Vec<u64>| -> Result<(), StoreError> {
+        let fresh: Vec<u64> = gids.into_iter().filter(|g| !pool.contains_key(g)).collect();
+        for (d, g) in eval_batch(snap, &pose.cloud, &opts.weights, &fresh)? {
+            pool.insert(g, d);
+        }
+        Ok(())
+    };
     // Frames the index does not cover (clips stored after it was built).
-    let mut unindexed = 0;
-    for clip in snap
+    let late: Vec<u64> = snap
         .clips
         .iter()
         .filter(|c| c.record.first_gid >= index.covers_below())
-    {
-        for gid in clip.gids() {
-            if let Some(d) = ev.eval(gid)? {
-                pool.insert(gid, d);
-                unindexed += 1;
-            }
-        }
-    }
-    let qkey = key_of(&pose.cloud);
-    let kth = |pool: &HashMap<u64, f32>| -> f32 {
-        let mut v: Vec<(f32, u64)> = pool.iter().map(|(&g, &d)| (d, g)).collect();
-        let kept = collapse(snap, &mut v, k, opts.collapse);
-        if kept.len() == k {
-            kept[k - 1].0
+        .flat_map(|c| c.gids())
+        .collect();
+    let unindexed = late.len();
+    add(&mut pool, late)?;
+    let qkey = index.key_of(&pose.cloud);
+    let bucket = |clip: &crate::store::StoredClip| -> u32 {
+        if opts.collapse {
+            ((MOMENT_SECONDS / clip.record.frame_time) / 2.0)
+                .round()
+                .max(1.0) as u32
         } else {
-            f32::INFINITY
+            1
         }
     };
-    // Stage 1: nearest keys until k moments are found.
-    let mut n = (16 * k).max(64);
-    let mut dk;
+    // Rounds of twice as many candidates while a round still changes the
+    // top k (far-away queries, whose neighbours are many near-ties, take
+    // more; near ones stop after two rounds), at most 32 times the budget.
+    let top = |pool: &HashMap<u64, f32>| -> Vec<u64> {
+        let mut v: Vec<(f32, u64)> = pool.iter().map(|(&g, &d)| (d, g)).collect();
+        collapse(snap, &mut v, k, opts.collapse)
+            .into_iter()
+            .map(|(_, g)| g)
+            .collect()
+    };
+    let budget = opts.candidates.max(k);
+    let mut n = budget.min(index.len().max(1));
+    let mut last: Vec<u64> = Vec::new();
+    let mut stable = 0;
     loop {
-        for (_, gid) in index.nearest(&qkey, n) {
-            let gid = gid as u64;
-            if let std::collections::hash_map::Entry::Vacant(e) = pool.entry(gid)
-                && let Some(d) = ev.eval(gid)?
-            {
-                e.insert(d);
-            }
-        }
-        dk = kth(&pool);
-        if dk.is_finite() || n >= index.len() {
+        let gids: Vec<u64> = index
+            .nearest(&qkey, n)
+            .into_iter()
+            .map(|(_, g)| g as u64)
+            .collect();
+        add(&mut pool, gids)?;
+        let now = top(&pool);
+        stable = if now.len() == k && now == last {
+            stable + 1
+        } else {
+            0
+        };
+        if stable >= 2 || n >= index.len() || n >= MAX_ROUNDS_FACTOR * budget {
             break;
         }
-        n = (n * 4).min(index.len());
+        last = now;
+        n = (n * 2).min(index.len());
     }
-    // Stage 2: every frame whose bound does not exclude it.
-    if dk.is_finite() {
-        let margin = 1e-4;
-        let r = dk / scale * (1.0 + margin) + 1e-6;
-        for (_, gid) in index.within(&qkey, r) {
-            let gid = gid as u64;
-            if pool.contains_key(&gid) {
-                continue;
-            }
-            if let Some(d) = ev.eval(gid)? {
-                pool.insert(gid, d);
-            }
+    // Rerank every frame of the best 2k moments (a moment reaches a whole
+    // collapse window, two buckets, either side).
+    let mut v: Vec<(f32, u64)> = pool.iter().map(|(&g, &d)| (d, g)).collect();
+    let best = collapse(snap, &mut v, 2 * k, opts.collapse);
+    let mut around = Vec::new();
+    for &(_, g) in &best {
+        if let Some((clip, _)) = snap.locate(g) {
+            let b = 2 * bucket(clip) as u64;
+            let lo = g.saturating_sub(b).max(clip.record.first_gid);
+            let hi = (g + b).min(clip.gids().end - 1);
+            around.extend(lo..=hi);
         }
     }
+    add(&mut pool, around)?;
     let candidates = pool.len();
     let mut v: Vec<(f32, u64)> = pool.into_iter().map(|(g, d)| (d, g)).collect();
     let kept = collapse(snap, &mut v, k, opts.collapse);

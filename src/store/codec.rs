@@ -100,7 +100,7 @@ pub fn read_u32(bytes: &[u8], what: &'static str) -> Result<u32, CodecError> {
 pub const FRAME_BYTES: usize = POINTS * 4;
 
 /// Frames per descriptor chunk (one redb value).
-pub const CHUNK_FRAMES: usize = 64;
+pub const CHUNK_FRAMES: usize = 107;
 
 const Q: f32 = 65534.0;
 
@@ -120,7 +120,7 @@ fn sign(x: f32) -> f32 {
 /// zero vector is `(0, 0)`.
 pub fn encode_direction(v: Vec3) -> [u16; 2] {
     let l1 = v.x.abs() + v.y.abs() + v.z.abs();
-    if !(l1 > 1e-12) {
+    if l1.is_nan() || l1 <= 1e-12 {
         return [0, 0];
     }
     let n = v / l1;
@@ -198,7 +198,10 @@ mod tests {
     fn zero_and_axes() {
         assert_eq!(decode_direction(encode_direction(Vec3::ZERO)), Vec3::ZERO);
         for v in [Vec3::X, Vec3::Y, Vec3::Z, -Vec3::X, -Vec3::Y, -Vec3::Z] {
-            assert!(decode_direction(encode_direction(v)).abs_diff_eq(v, 1e-4), "{v}");
+            assert!(
+                decode_direction(encode_direction(v)).abs_diff_eq(v, 1e-4),
+                "{v}"
+            );
         }
     }
 

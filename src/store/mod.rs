@@ -13,7 +13,7 @@
 
 pub mod codec;
 
-use codec::{ClipRecord, CodecError, SkeletonRecord, CHUNK_FRAMES, FRAME_BYTES};
+use codec::{CHUNK_FRAMES, ClipRecord, CodecError, FRAME_BYTES, SkeletonRecord};
 use redb::{
     ConcurrencyMode, Database, DatabaseError, ReadTransaction, ReadableDatabase, ReadableTable,
     ReadableTableMetadata, TableDefinition,
@@ -199,16 +199,20 @@ impl Store {
                     (K_NEXT_SKELETON, codec::u64_bytes(1).to_vec()),
                     (K_GENERATION, codec::u64_bytes(0).to_vec()),
                 ] {
-                    meta.insert(k, v.as_slice()).map_err(|e| self.err_damaged(e))?;
+                    meta.insert(k, v.as_slice())
+                        .map_err(|e| self.err_damaged(e))?;
                 }
                 // Create every table, so readers find them.
                 tx.open_table(SKELETONS).map_err(|e| self.err_damaged(e))?;
                 tx.open_table(SKELETON_BY_FINGERPRINT)
                     .map_err(|e| self.err_damaged(e))?;
-                tx.open_table(SKELETON_REFS).map_err(|e| self.err_damaged(e))?;
+                tx.open_table(SKELETON_REFS)
+                    .map_err(|e| self.err_damaged(e))?;
                 tx.open_table(CLIPS).map_err(|e| self.err_damaged(e))?;
-                tx.open_table(CLIP_BY_NAME).map_err(|e| self.err_damaged(e))?;
-                tx.open_table(DESCRIPTORS).map_err(|e| self.err_damaged(e))?;
+                tx.open_table(CLIP_BY_NAME)
+                    .map_err(|e| self.err_damaged(e))?;
+                tx.open_table(DESCRIPTORS)
+                    .map_err(|e| self.err_damaged(e))?;
             }
             tx.commit().map_err(|e| self.err_damaged(e))?;
         }
@@ -218,7 +222,9 @@ impl Store {
             detail: format!("no meta table: {e}"),
         })?;
         let version = match meta.get(K_SCHEMA).map_err(|e| self.err_damaged(e))? {
-            Some(v) => codec::read_u32(v.value(), "schema version").map_err(|e| self.err_damaged(e))?,
+            Some(v) => {
+                codec::read_u32(v.value(), "schema version").map_err(|e| self.err_damaged(e))?
+            }
             None => {
                 return Err(StoreError::NotAStore {
                     path: self.path.clone(),
@@ -255,8 +261,8 @@ impl Store {
             let t = txn.open_table(CLIPS).map_err(|e| d(e.into()))?;
             for row in t.iter().map_err(|e| d(e.into()))? {
                 let (k, v) = row.map_err(|e| d(e.into()))?;
-                let record: ClipRecord =
-                    codec::decode(v.value(), "clip").map_err(|e: CodecError| self.err_damaged(e))?;
+                let record: ClipRecord = codec::decode(v.value(), "clip")
+                    .map_err(|e: CodecError| self.err_damaged(e))?;
                 clips.push(StoredClip {
                     id: k.value(),
                     record,
@@ -269,8 +275,8 @@ impl Store {
             let t = txn.open_table(SKELETONS).map_err(|e| d(e.into()))?;
             for row in t.iter().map_err(|e| d(e.into()))? {
                 let (k, v) = row.map_err(|e| d(e.into()))?;
-                let s: SkeletonRecord =
-                    codec::decode(v.value(), "skeleton").map_err(|e: CodecError| self.err_damaged(e))?;
+                let s: SkeletonRecord = codec::decode(v.value(), "skeleton")
+                    .map_err(|e: CodecError| self.err_damaged(e))?;
                 skeletons.insert(k.value(), s);
             }
         }
@@ -401,7 +407,11 @@ impl Store {
     fn delete_clip_in(&self, tx: &redb::WriteTransaction, name: &str) -> Result<bool, StoreError> {
         let d = |e: redb::Error| damaged(&self.path, e);
         let mut names = tx.open_table(CLIP_BY_NAME).map_err(|e| d(e.into()))?;
-        let Some(id) = names.remove(name).map_err(|e| d(e.into()))?.map(|v| v.value()) else {
+        let Some(id) = names
+            .remove(name)
+            .map_err(|e| d(e.into()))?
+            .map(|v| v.value())
+        else {
             return Ok(false);
         };
         let mut clips = tx.open_table(CLIPS).map_err(|e| d(e.into()))?;
@@ -518,6 +528,27 @@ impl Snapshot {
                 )
             })?;
         Ok(v.value().to_vec())
+    }
+
+    /// Calls `f(bytes)` with the descriptor bytes of chunk `chunk` of clip
+    /// `clip_id`, without copying them.
+    pub fn with_chunk<R>(
+        &self,
+        clip_id: u64,
+        chunk: u32,
+        f: impl FnOnce(&[u8]) -> R,
+    ) -> Result<R, StoreError> {
+        let v = self
+            .descriptors
+            .get((clip_id, chunk))
+            .map_err(|e| damaged(&self.path, e))?
+            .ok_or_else(|| {
+                damaged(
+                    &self.path,
+                    format!("descriptor chunk {chunk} of clip {clip_id} missing"),
+                )
+            })?;
+        Ok(f(v.value()))
     }
 
     /// Calls `f(clip, first_frame, bytes)` for every descriptor chunk of the

@@ -1,0 +1,406 @@
+//! The database: ingest, incremental re-ingest, replacement, removal, and
+//! the indexed search against its oracle, the exhaustive exact scan.
+
+use posedb::align::Weights;
+use posedb::bvh;
+use posedb::clip::Clip;
+use posedb::db::{PoseDb, pose_of_file};
+use posedb::query::{QueryPose, SearchOptions};
+use posedb::store::{Store, StoreError};
+use posedb::variants::{Transform, apply};
+use std::path::{Path, PathBuf};
+
+fn data(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data")
+        .join(name)
+}
+
+const HUMANOIDS: [&str; 7] = [
+    "cmu_01_01_cgspeed.bvh",
+    "cmu_01_01_3dsmax.bvh",
+    "cmu_12_01_walk.bvh",
+    "fair_dab_zup.bvh",
+    "asf_dance.bvh",
+    "pybvh_test1_zup.bvh",
+    "pybvh_test3_fingers.bvh",
+];
+
+/// A folder of variants of the fixtures (another heading, size and some
+/// noise), so the store holds several copies of every pose.
+fn grown_folder(dir: &Path, copies: usize) {
+    for (i, name) in HUMANOIDS.iter().enumerate() {
+        let clip = Clip::open(&data(name)).unwrap();
+        let up = clip.analysis.up.vec().as_dvec3();
+        for c in 0..copies {
+            let seed = (i * 100 + c) as u64;
+            let mut b = apply(
+                &clip.bvh,
+                up,
+                &Transform::Heading {
+                    degrees: 37.0 * c as f64,
+                    shift: [c as f64 * 10.0, -(c as f64)],
+                },
+            )
+            .bvh;
+            b = apply(&b, up, &Transform::Scale(0.5 + 0.3 * c as f64)).bvh;
+            b = apply(&b, up, &Transform::Noise { degrees: 1.5, seed }).bvh;
+            let sub = dir.join(format!("copy{c}"));
+            std::fs::create_dir_all(&sub).unwrap();
+            std::fs::write(sub.join(name), bvh::write::to_string(&b)).unwrap();
+        }
+    }
+}
+
+/// Same matches, same distances.
+fn same(a: &posedb::query::SearchResult, b: &posedb::query::SearchResult) -> Result<(), String> {
+    let key = |r: &posedb::query::SearchResult| -> Vec<(String, u32)> {
+        r.matches
+            .iter()
+            .map(|m| (m.clip.clone(), m.frame))
+            .collect()
+    };
+    if key(a) != key(b) {
+        return Err(format!("{:?}\nvs\n{:?}", key(a), key(b)));
+    }
+    for (x, y) in a.matches.iter().zip(&b.matches) {
+        if (x.distance - y.distance).abs() > 1e-6 {
+            return Err(format!("{} vs {}", x.distance, y.distance));
+        }
+    }
+    Ok(())
+}
+
+#[test]
+fn indexed_search_agrees_with_the_exact_scan() {
+    // The oracle: the exhaustive exact scan. The indexed search reranks a
+    // candidate subset by the same exact distance, so it can miss a match
+    // but never invent one: every distance it reports is an exact distance,
+    // and at each rank it is at least the scan's.
+    let dir = tempfile::tempdir().unwrap();
+    let lib = dir.path().join("lib");
+    grown_folder(&lib, 4);
+    // Two fixtures stay out of the store: their skeletons are not in it.
+    for c in 0..4 {
+        for name in ["asf_dance.bvh", "pybvh_test1_zup.bvh"] {
+            std::fs::remove_file(lib.join(format!("copy{c}")).join(name)).unwrap();
+        }
+    }
+    let db = PoseDb::open(&dir.path().join("s.redb")).unwrap();
+    let report = db.ingest(&[lib], &mut |_| {}).unwrap();
+    assert_eq!(report.added, 20);
+    assert!(report.skipped.is_empty(), "{:?}", report.skipped);
+    let (mut hits, mut total, mut checked) = (0usize, 0usize, 0usize);
+    let (mut candidates, mut frames_total) = (0usize, 0usize);
+    for name in HUMANOIDS {
+        let clip = Clip::open(&data(name)).unwrap();
+        for f in (0..clip.frame_count()).step_by(23) {
+            let pose = QueryPose::new(&clip.describer.directions(&clip.positions(f)));
+            for (k, collapse, weights) in [
+                (10, true, Weights::default()),
+                (5, false, Weights::default()),
+                (10, true, Weights([2.0, 2.0, 1.0, 1.0, 0.5, 0.5])),
+            ] {
+                let opts = SearchOptions {
+                    k,
+                    weights,
+                    collapse,
+                    candidates: 50,
+                    ..SearchOptions::default()
+                };
+                let fast = db.query(&pose, &opts).unwrap();
+                let slow = db
+                    .query(
+                        &pose,
+                        &SearchOptions {
+                            exact: true,
+                            ..opts.clone()
+                        },
+                    )
+                    .unwrap();
+                assert!(fast.indexed && !slow.indexed);
+                assert_eq!(fast.matches.len(), k);
+                for (x, y) in fast.matches.iter().zip(&slow.matches) {
+                    assert!(
+                        x.distance >= y.distance - 1e-6,
+                        "{name} {f}: {x:?} beats the scan's {y:?}"
+                    );
+                }
+                let truth: Vec<(u64, u32)> =
+                    slow.matches.iter().map(|m| (m.clip_id, m.frame)).collect();
+                hits += fast
+                    .matches
+                    .iter()
+                    .filter(|m| truth.contains(&(m.clip_id, m.frame)))
+                    .count();
+                total += truth.len();
+                checked += 1;
+                candidates += fast.candidates;
+                frames_total += slow.candidates;
+            }
+        }
+    }
+    let recall = hits as f64 / total as f64;
+    eprintln!(
+        "{checked} queries: recall {recall:.4}, {candidates} candidates of {frames_total} frames"
+    );
+    assert!(checked > 150, "{checked}");
+    assert!(recall >= 0.99, "recall@k {recall}");
+    // The index prunes (on a store this small, not by much: it takes up to
+    // 64 times the budget while the answer still changes).
+    assert!(
+        candidates * 10 < frames_total * 9,
+        "{candidates} of {frames_total}"
+    );
+}
+
+#[test]
+fn clip_names_never_collide() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    for d in [&a, &b] {
+        std::fs::create_dir_all(d).unwrap();
+        std::fs::copy(data("cmu_12_01_walk.bvh"), d.join("walk.bvh")).unwrap();
+    }
+    let db = PoseDb::open(&dir.path().join("s.redb")).unwrap();
+    // Two files of one ingest with the same name: the second is skipped.
+    let r = db.ingest(&[a.clone(), b.clone()], &mut |_| {}).unwrap();
+    assert_eq!((r.added, r.skipped.len()), (1, 1));
+    assert!(
+        r.skipped[0].reason.contains("same clip name `walk.bvh`"),
+        "{:?}",
+        r.skipped
+    );
+    // A later ingest of another file with a stored name does not replace it.
+    let r = db.ingest(&[b], &mut |_| {}).unwrap();
+    assert_eq!((r.added, r.replaced, r.skipped.len()), (0, 0, 1));
+    assert!(
+        r.skipped[0].reason.contains("already stored"),
+        "{:?}",
+        r.skipped
+    );
+    let c = &db.clips().unwrap()[0];
+    assert!(c.source.ends_with("a/walk.bvh"), "{}", c.source);
+}
+
+#[test]
+fn collapsed_matches_are_distinct_moments() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = PoseDb::open(&dir.path().join("s.redb")).unwrap();
+    db.ingest(&[data("cmu_12_01_walk.bvh")], &mut |_| {})
+        .unwrap();
+    let opts = SearchOptions::default();
+    let r = db
+        .query_file(&data("cmu_12_01_walk.bvh"), 100, &opts)
+        .unwrap();
+    assert_eq!(r.matches[0].frame, 100);
+    assert!(r.matches[0].distance < 1e-6);
+    for (i, a) in r.matches.iter().enumerate() {
+        for b in &r.matches[i + 1..] {
+            assert!(
+                (a.time - b.time).abs() > 0.25,
+                "{} and {}",
+                a.frame,
+                b.frame
+            );
+        }
+    }
+    let all = db
+        .query_file(
+            &data("cmu_12_01_walk.bvh"),
+            100,
+            &SearchOptions {
+                collapse: false,
+                ..opts
+            },
+        )
+        .unwrap();
+    // Without the collapse the neighbours of frame 100 come next.
+    assert!(
+        all.matches[1].frame.abs_diff(100) <= 2,
+        "{:?}",
+        all.matches[1]
+    );
+}
+
+#[test]
+fn reingest_is_a_no_op_and_changes_replace() {
+    let dir = tempfile::tempdir().unwrap();
+    let lib = dir.path().join("lib");
+    std::fs::create_dir_all(lib.join("sub")).unwrap();
+    for name in ["cmu_12_01_walk.bvh", "fair_dab_zup.bvh"] {
+        std::fs::copy(data(name), lib.join("sub").join(name)).unwrap();
+    }
+    std::fs::copy(data("rotation_first_root.bvh"), lib.join("bad.BVH")).unwrap();
+    std::fs::write(lib.join("notes.txt"), "not a bvh").unwrap();
+    let path = dir.path().join("s.redb");
+    let db = PoseDb::open(&path).unwrap();
+    let r1 = db.ingest(std::slice::from_ref(&lib), &mut |_| {}).unwrap();
+    assert_eq!((r1.files, r1.added, r1.skipped.len()), (3, 2, 1));
+    assert!(r1.skipped[0].reason.contains("bad.BVH") && r1.skipped[0].reason.contains("humanoid"));
+    let names: Vec<String> = db.clips().unwrap().into_iter().map(|c| c.name).collect();
+    assert_eq!(names, ["sub/cmu_12_01_walk.bvh", "sub/fair_dab_zup.bvh"]);
+    let g1 = db.snapshot().unwrap().generation;
+    let r2 = db.ingest(std::slice::from_ref(&lib), &mut |_| {}).unwrap();
+    assert_eq!((r2.added, r2.replaced, r2.unchanged), (0, 0, 2));
+    assert_eq!(db.snapshot().unwrap().generation, g1, "nothing written");
+    // A changed file replaces its clip.
+    let walk = Clip::open(&data("cmu_12_01_walk.bvh")).unwrap();
+    let half = apply(
+        &walk.bvh,
+        walk.analysis.up.vec().as_dvec3(),
+        &Transform::FrameRate(2),
+    );
+    std::fs::write(
+        lib.join("sub/cmu_12_01_walk.bvh"),
+        bvh::write::to_string(&half.bvh),
+    )
+    .unwrap();
+    let r3 = db.ingest(std::slice::from_ref(&lib), &mut |_| {}).unwrap();
+    assert_eq!((r3.added, r3.replaced, r3.unchanged), (0, 1, 1));
+    let clips = db.clips().unwrap();
+    assert_eq!(clips.len(), 2);
+    assert_eq!(clips[0].frames, 120);
+    // Removal takes the clip out of the answers.
+    assert!(db.remove("sub/cmu_12_01_walk.bvh").unwrap());
+    assert!(!db.remove("sub/cmu_12_01_walk.bvh").unwrap());
+    let r = db
+        .query_file(&data("cmu_12_01_walk.bvh"), 10, &SearchOptions::default())
+        .unwrap();
+    assert!(r.matches.iter().all(|m| m.clip == "sub/fair_dab_zup.bvh"));
+    let info = db.info().unwrap();
+    assert_eq!((info.clips, info.frames, info.skeletons), (1, 200, 1));
+    assert!(info.index_current);
+}
+
+#[test]
+fn a_stale_index_still_gives_exact_answers() {
+    // Clips stored after the index was built are scanned; removed clips'
+    // frames in the index are skipped.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("s.redb");
+    let db = PoseDb::open(&path).unwrap();
+    db.ingest(
+        &[data("cmu_12_01_walk.bvh"), data("fair_dab_zup.bvh")],
+        &mut |_| {},
+    )
+    .unwrap();
+    drop(db);
+    // Add and remove through the store alone: the index file is left stale.
+    let store = Store::open(&path).unwrap();
+    let clip = Clip::open(&data("cmu_01_01_3dsmax.bvh")).unwrap();
+    store
+        .put_clip(posedb::ingest::prepare(&clip, "late.bvh", [1; 32], 0))
+        .unwrap();
+    assert!(store.remove_clip("fair_dab_zup.bvh").unwrap());
+    drop(store);
+    let db = PoseDb::open_read_only(&path).unwrap();
+    assert!(!db.info().unwrap().index_current);
+    let pose = pose_of_file(&data("cmu_01_01_cgspeed.bvh"), 150).unwrap();
+    let fast = db.query(&pose, &SearchOptions::default()).unwrap();
+    let slow = db
+        .query(
+            &pose,
+            &SearchOptions {
+                exact: true,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+    same(&fast, &slow).unwrap();
+    assert_eq!(fast.unindexed, 360);
+    assert_eq!(fast.matches[0].clip, "late.bvh");
+    assert_eq!(fast.matches[0].frame, 149);
+    assert!(fast.matches.iter().all(|m| m.clip != "fair_dab_zup.bvh"));
+}
+
+#[test]
+fn bad_stores_are_clear_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    // Missing.
+    let missing = dir.path().join("none.redb");
+    let e = PoseDb::open_read_only(&missing).err().unwrap();
+    assert!(e.to_string().contains("no store there"), "{e}");
+    // Not a store at all.
+    let junk = dir.path().join("junk.redb");
+    std::fs::write(
+        &junk,
+        b"this is not a database, just some text\n".repeat(100),
+    )
+    .unwrap();
+    let e = PoseDb::open_read_only(&junk).err().unwrap();
+    assert!(e.to_string().contains("not a posedb store"), "{e}");
+    // A redb file of someone else's.
+    let other = dir.path().join("other.redb");
+    {
+        let db = redb::Database::create(&other).unwrap();
+        let tx = db.begin_write().unwrap();
+        {
+            let def: redb::TableDefinition<&str, u64> = redb::TableDefinition::new("x");
+            tx.open_table(def).unwrap().insert("a", 1).unwrap();
+        }
+        tx.commit().unwrap();
+    }
+    let e = PoseDb::open_read_only(&other).err().unwrap();
+    assert!(e.to_string().contains("not a posedb store"), "{e}");
+    // A store of another schema version names both versions.
+    let future = dir.path().join("future.redb");
+    drop(PoseDb::open(&future).unwrap());
+    {
+        let db = redb::Database::create(&future).unwrap();
+        let tx = db.begin_write().unwrap();
+        {
+            let meta: redb::TableDefinition<&str, &[u8]> = redb::TableDefinition::new("meta");
+            tx.open_table(meta)
+                .unwrap()
+                .insert("schema_version", 99u32.to_le_bytes().as_slice())
+                .unwrap();
+        }
+        tx.commit().unwrap();
+    }
+    match Store::open_read_only(&future) {
+        Err(StoreError::Version {
+            found: 99,
+            supported: 1,
+            ..
+        }) => {}
+        other => panic!("{:?}", other.err()),
+    }
+    let e = PoseDb::open(&future).err().unwrap().to_string();
+    assert!(
+        e.contains("schema version 99") && e.contains("version 1"),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_second_writer_is_told_the_store_is_busy() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("s.redb");
+    let _writer = PoseDb::open(&path).unwrap();
+    let out = assert_cmd::Command::cargo_bin("posedb")
+        .unwrap()
+        .args([
+            "ingest",
+            data("cmu_12_01_walk.bvh").to_str().unwrap(),
+            "--db",
+        ])
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("store is busy"), "{err}");
+    // A reader may still open it while the writer holds it.
+    let out = assert_cmd::Command::cargo_bin("posedb")
+        .unwrap()
+        .args(["info", "--db"])
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
