@@ -190,7 +190,8 @@ mod tests {
             let v = v.normalize();
             let back = decode_direction(encode_direction(v));
             // 16 bits per octahedral coordinate: better than 1e-4 rad.
-            prop_assert!(back.angle_between(v) < 1e-4, "{} -> {}", v, back);
+            // Chord length (= angle for small angles; acos is too coarse in f32).
+            prop_assert!((back - v).length() < 1e-4, "{} -> {}", v, back);
         }
     }
 
