@@ -64,20 +64,29 @@ pub fn hip_flat(cloud: &[Vec3]) -> Flat {
     f
 }
 
-/// A cloud turned about +Y (rotation only, about the pelvis) onto the
-/// reference cloud `reference` (a flat of 38 points), in closed form.
-pub fn aligned_flat(cloud: &[Vec3], reference: &[f32]) -> Flat {
+/// The rotation about +Y (about the pelvis) that best turns `cloud` onto
+/// the reference cloud `reference` (a flat of 38 points), in closed form.
+pub fn reference_yaw(cloud: &[Vec3], reference: &[f32]) -> f32 {
     let (mut cross, mut dot) = (0.0f32, 0.0f32);
     for (i, p) in cloud.iter().enumerate().take(POINTS) {
         let (rx, rz) = (reference[3 * i], reference[3 * i + 2]);
         cross += rx * p.z - p.x * rz;
         dot += rx * p.x + rz * p.z;
     }
-    let theta = if cross == 0.0 && dot == 0.0 {
+    if cross == 0.0 && dot == 0.0 {
         0.0
     } else {
         cross.atan2(dot)
-    };
+    }
+}
+
+/// A cloud turned onto the reference (see [`reference_yaw`]).
+pub fn aligned_flat(cloud: &[Vec3], reference: &[f32]) -> Flat {
+    turned_flat(cloud, reference_yaw(cloud, reference))
+}
+
+/// A cloud turned about +Y by `theta` (glam's `from_rotation_y`).
+pub fn turned_flat(cloud: &[Vec3], theta: f32) -> Flat {
     let (s, c) = theta.sin_cos();
     let mut f = [0.0f32; FLAT];
     for (i, p) in cloud.iter().enumerate().take(POINTS) {

@@ -839,7 +839,7 @@ pub fn analyse_samples(
     mean_cos /= samples.len() as f32;
     if mean_cos > -0.35 {
         return refuse(format!(
-            "the legs do not hang opposite the spine (mean angle {:.0} degrees between pelvis->head and pelvis->feet; a humanoid has about 180, a quadruped about 90)",
+            "the limbs taken for legs do not hang opposite the spine (mean angle {:.0} degrees between pelvis->head and pelvis->feet; a humanoid has about 180, a quadruped about 90): a lone hand or head, or a quadruped?",
             mean_cos.clamp(-1.0, 1.0).acos().to_degrees()
         ));
     }
