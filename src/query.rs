@@ -4,8 +4,8 @@
 //!
 //! The indexed search takes the [`SearchOptions::candidates`] nearest keys
 //! and reranks them by the exact aligned distance, in rounds of twice as
-//! many until the top k is stable (see `search`; at most 64 times the
-//! budget); then it reranks every frame within a moment
+//! many until two rounds in a row leave the top k unchanged (at most 64
+//! times the budget); then it reranks every frame within a moment
 //! of the best 2k moments (so each moment's reported frame is its exact
 //! best), and keeps the best k moments.
 //! Frames of clips stored after the index was built are all reranked. The
@@ -252,44 +252,26 @@ pub fn search(
     let budget = opts.candidates.max(k);
     let mut n = budget.min(index.len().max(1));
     let mut last: Vec<u64> = Vec::new();
-    // A round ends the search when the top k did not change in it and the
-    // frames not fetched yet look farther than the k-th match by the
-    // envelope the evaluated ones trace (each unseen frame has a key
-    // distance of at least `reach`, the farthest fetched, and no evaluated
-    // frame had a pose distance below `ratio` times its key distance), or
-    // when the top k has not changed for two rounds.
-    let mut key_dist: HashMap<u64, f32> = HashMap::new();
+    // The rounds end when two rounds in a row leave the top k unchanged.
+    // (A looser rule, "unchanged once and the unseen frames look farther by
+    // the key-to-pose envelope of the evaluated ones", was 1.6x faster at a
+    // million frames but lost recall: 0.908 against 0.938 at 250
+    // candidates.)
     let mut stable = 0;
     loop {
-        let mut gids: Vec<u64> = Vec::with_capacity(n);
-        let mut reach = 0.0f32;
-        for (kd, g) in index.nearest(&qkey, n) {
-            let (g, kd) = (g as u64, kd.max(0.0).sqrt());
-            reach = reach.max(kd);
-            key_dist.insert(g, kd);
-            gids.push(g);
-        }
+        let gids: Vec<u64> = index
+            .nearest(&qkey, n)
+            .into_iter()
+            .map(|(_, g)| g as u64)
+            .collect();
         add(&mut pool, gids)?;
         let now = top(&pool);
-        let done = now.len() == k && {
-            let dk = pool[&now[k - 1]];
-            let ratio = key_dist
-                .iter()
-                .filter(|(_, kd)| **kd > 1e-9)
-                .filter_map(|(g, kd)| pool.get(g).map(|d| d / kd))
-                .fold(f32::INFINITY, f32::min);
-            reach * ratio > dk
-        };
         stable = if now.len() == k && now == last {
             stable + 1
         } else {
             0
         };
-        if (done && stable >= 1)
-            || stable >= 2
-            || n >= index.len()
-            || n >= MAX_ROUNDS_FACTOR * budget
-        {
+        if stable >= 2 || n >= index.len() || n >= MAX_ROUNDS_FACTOR * budget {
             break;
         }
         last = now;

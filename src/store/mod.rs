@@ -515,21 +515,6 @@ impl Snapshot {
         self.clips.iter().find(|c| c.record.name == name)
     }
 
-    /// The descriptor bytes of chunk `chunk` of clip `clip_id`.
-    pub fn chunk(&self, clip_id: u64, chunk: u32) -> Result<Vec<u8>, StoreError> {
-        let v = self
-            .descriptors
-            .get((clip_id, chunk))
-            .map_err(|e| damaged(&self.path, e))?
-            .ok_or_else(|| {
-                damaged(
-                    &self.path,
-                    format!("descriptor chunk {chunk} of clip {clip_id} missing"),
-                )
-            })?;
-        Ok(v.value().to_vec())
-    }
-
     /// Calls `f(bytes)` with the descriptor bytes of chunk `chunk` of clip
     /// `clip_id`, without copying them.
     pub fn with_chunk<R>(
