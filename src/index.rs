@@ -9,7 +9,7 @@
 //! mean of a sample of stored frames, each first turned so that its hip line
 //! points along +X): heading and floor position are gone (the cloud is
 //! pelvis-rooted), and the 114 coordinates have the same layout for every
-//! skeleton. The key is the projection of those 114 numbers onto their 16
+//! skeleton. The key is the projection of those 114 numbers onto their 12
 //! principal components, fitted on the same sample when the index is built
 //! and kept in the index file. Euclidean distance between keys tracks the
 //! aligned pose distance closely for similar poses; the search
@@ -18,7 +18,9 @@
 //! measurement against the exhaustive scan (`benches/store.rs`).
 //!
 use crate::descriptor::{POINTS, rebuild_into};
-use crate::store::codec::{FRAME_BYTES, decode_frame};
+use crate::store::codec::{
+    FRAME_BYTES, INDEX_BITS, INDEX_FRAME_BYTES, decode_frame, decode_frame_bits, encode_frame_bits,
+};
 use crate::store::{Snapshot, StoreError};
 use glam::Vec3;
 use kiddo::kd_tree::{ArchivedKdTree, KdTree};
@@ -27,8 +29,10 @@ use kiddo::{Eytzinger, SquaredEuclidean};
 use std::num::NonZero;
 use std::path::{Path, PathBuf};
 
-/// Dimensions of the key.
-pub const KEY_DIMS: usize = 24;
+/// Dimensions of the key: measured at 1M frames (`benches/store.rs`, 250
+/// candidates): 8 dimensions 3.3 ms and recall@10 0.921; 12: 4.9 ms, 0.932;
+/// 16: 10.5 ms, 0.950 (the kd-tree's leaf scans dominate above 12).
+pub const KEY_DIMS: usize = 12;
 pub type Key = [f32; KEY_DIMS];
 /// Coordinates of a canonical-heading cloud.
 pub const FLAT: usize = 3 * POINTS;
@@ -271,7 +275,7 @@ pub enum IndexError {
 }
 
 const MAGIC: &[u8; 8] = b"POSEDBKD";
-const FORMAT: u32 = 2;
+const FORMAT: u32 = 3;
 const KIDDO: &str = "kiddo-6.3";
 const HEADER: usize = 96;
 /// Projection floats after the header: mean, then the basis rows.
@@ -286,12 +290,18 @@ pub fn index_path(store: &Path) -> PathBuf {
 }
 
 /// What the search needs from an index.
-pub trait KeyIndex {
+pub trait KeyIndex: Sync {
     /// The key of a canonical cloud.
     fn key_of(&self, cloud: &[Vec3]) -> Key;
-    /// The `n` keys nearest `q`: (squared key distance, gid), nearest
+    /// The `n` keys nearest `q`: (squared key distance, item), nearest
     /// first.
     fn nearest(&self, q: &Key, n: usize) -> Vec<(f32, u32)>;
+    /// The global frame id of an item.
+    fn gid(&self, item: u32) -> u64;
+    /// The item of a global frame id, if the index holds it.
+    fn item_of(&self, gid: u64) -> Option<u32>;
+    /// The compact copy (`INDEX_BITS` per coordinate) of an item's frame.
+    fn frame(&self, item: u32) -> &[u8];
     /// Items in the index.
     fn len(&self) -> usize;
     fn is_empty(&self) -> bool {
@@ -302,10 +312,19 @@ pub trait KeyIndex {
     fn covers_below(&self) -> u64;
 }
 
+/// Decodes an item's compact copy into its canonical cloud.
+pub fn item_cloud(index: &dyn KeyIndex, item: u32, dirs: &mut Vec<Vec3>, cloud: &mut Vec<Vec3>) {
+    decode_frame_bits(index.frame(item), INDEX_BITS, dirs);
+    rebuild_into(dirs, cloud);
+}
+
 /// An index built in memory.
 pub struct OwnedIndex {
     tree: Tree,
+    /// Ascending (items are stored in gid order).
     gids: Vec<u32>,
+    /// `INDEX_FRAME_BYTES` per item.
+    frames: Vec<u8>,
     next_gid: u64,
     projection: Projection,
 }
@@ -315,6 +334,7 @@ pub struct MappedIndex {
     map: memmap2::Mmap,
     n: usize,
     gids_off: usize,
+    frames_off: usize,
     tree_off: usize,
     tree_len: usize,
     generation: u64,
@@ -339,8 +359,19 @@ impl KeyIndex for OwnedIndex {
             .nearest_n::<SquaredEuclidean<f32>>(nonzero(n))
             .execute()
             .into_iter()
-            .map(|r| (r.distance, self.gids[r.item as usize]))
+            .map(|r| (r.distance, r.item))
             .collect()
+    }
+    fn gid(&self, item: u32) -> u64 {
+        self.gids[item as usize] as u64
+    }
+    fn item_of(&self, gid: u64) -> Option<u32> {
+        let g = u32::try_from(gid).ok()?;
+        self.gids.binary_search(&g).ok().map(|i| i as u32)
+    }
+    fn frame(&self, item: u32) -> &[u8] {
+        let o = item as usize * INDEX_FRAME_BYTES;
+        &self.frames[o..o + INDEX_FRAME_BYTES]
     }
     fn len(&self) -> usize {
         self.gids.len()
@@ -351,8 +382,8 @@ impl KeyIndex for OwnedIndex {
 }
 
 impl MappedIndex {
-    fn gid(&self, item: u32) -> u32 {
-        let o = self.gids_off + 4 * item as usize;
+    fn gid_at(&self, item: usize) -> u32 {
+        let o = self.gids_off + 4 * item;
         u32::from_le_bytes(self.map[o..o + 4].try_into().expect("4 bytes"))
     }
 
@@ -384,8 +415,28 @@ impl KeyIndex for MappedIndex {
             .nearest_n::<SquaredEuclidean<f32>>(nonzero(n))
             .execute()
             .into_iter()
-            .map(|r| (r.distance, self.gid(r.item)))
+            .map(|r| (r.distance, r.item))
             .collect()
+    }
+    fn gid(&self, item: u32) -> u64 {
+        self.gid_at(item as usize) as u64
+    }
+    fn item_of(&self, gid: u64) -> Option<u32> {
+        let g = u32::try_from(gid).ok()?;
+        let (mut lo, mut hi) = (0usize, self.n);
+        while lo < hi {
+            let mid = (lo + hi) / 2;
+            match self.gid_at(mid).cmp(&g) {
+                std::cmp::Ordering::Less => lo = mid + 1,
+                std::cmp::Ordering::Greater => hi = mid,
+                std::cmp::Ordering::Equal => return Some(mid as u32),
+            }
+        }
+        None
+    }
+    fn frame(&self, item: u32) -> &[u8] {
+        let o = self.frames_off + item as usize * INDEX_FRAME_BYTES;
+        &self.map[o..o + INDEX_FRAME_BYTES]
     }
     fn len(&self) -> usize {
         self.n
@@ -415,28 +466,39 @@ pub fn fit_projection(snap: &Snapshot) -> Result<Projection, StoreError> {
 }
 
 /// Keys and gids of every live frame of a snapshot.
-pub fn collect_keys(
-    snap: &Snapshot,
-    proj: &Projection,
-) -> Result<(Vec<Key>, Vec<u32>), StoreError> {
+/// Keys, gids (ascending) and compact frame copies of every live frame.
+pub struct Collected {
+    pub keys: Vec<Key>,
+    pub gids: Vec<u32>,
+    /// `INDEX_FRAME_BYTES` per frame.
+    pub frames: Vec<u8>,
+}
+
+/// Collects the keys of every live frame (see [`Collected`]).
+pub fn collect_keys(snap: &Snapshot, proj: &Projection) -> Result<Collected, StoreError> {
     let n = snap.frame_count() as usize;
     let mut keys = Vec::with_capacity(n);
     let mut gids = Vec::with_capacity(n);
+    let mut frames = Vec::with_capacity(n * INDEX_FRAME_BYTES);
     let (mut dirs, mut cloud) = (Vec::with_capacity(POINTS), Vec::with_capacity(POINTS));
     snap.for_each_chunk(|clip, first, bytes| {
         for (k, frame) in bytes.chunks_exact(FRAME_BYTES).enumerate() {
             frame_cloud(frame, &mut dirs, &mut cloud);
             keys.push(proj.key_of(&cloud));
             gids.push((clip.record.first_gid + first as u64 + k as u64) as u32);
+            encode_frame_bits(&dirs, INDEX_BITS, &mut frames);
         }
     })?;
-    Ok((keys, gids))
+    // Chunks come in (clip id, chunk) order; clip ids and first gids grow
+    // together, so gids ascend: `item_of` relies on it.
+    debug_assert!(gids.windows(2).all(|w| w[0] < w[1]));
+    Ok(Collected { keys, gids, frames })
 }
 
 /// Builds the index of a snapshot in memory.
 pub fn build(snap: &Snapshot) -> Result<OwnedIndex, IndexError> {
     let projection = fit_projection(snap)?;
-    let (keys, gids) = collect_keys(snap, &projection)?;
+    let Collected { keys, gids, frames } = collect_keys(snap, &projection)?;
     let src: &[Key] = if keys.is_empty() {
         &[[0.0; KEY_DIMS]]
     } else {
@@ -449,6 +511,7 @@ pub fn build(snap: &Snapshot) -> Result<OwnedIndex, IndexError> {
     Ok(OwnedIndex {
         tree,
         gids,
+        frames,
         next_gid: snap.next_gid,
         projection,
     })
@@ -468,7 +531,7 @@ pub fn write(path: &Path, index: &OwnedIndex, generation: u64) -> Result<(), Ind
         })?;
     let n = index.gids.len();
     let gids_off = HEADER + 4 * PROJ_FLOATS;
-    let gids_end = gids_off + 4 * n;
+    let gids_end = gids_off + 4 * n + INDEX_FRAME_BYTES * n;
     // Page-aligned: the archived tree wants its own alignment (up to a
     // cache line) relative to an aligned start.
     let tree_off = gids_end.div_ceil(TREE_ALIGN) * TREE_ALIGN;
@@ -491,6 +554,7 @@ pub fn write(path: &Path, index: &OwnedIndex, generation: u64) -> Result<(), Ind
     for g in &index.gids {
         buf.extend_from_slice(&g.to_le_bytes());
     }
+    buf.extend_from_slice(&index.frames);
     buf.resize(tree_off, 0);
     buf.extend_from_slice(&tree_bytes);
     let tmp = {
@@ -550,7 +614,8 @@ pub fn load(path: &Path) -> Result<Option<MappedIndex>, IndexError> {
     let n = u64_at(32) as usize;
     let tree_len = u64_at(40) as usize;
     let gids_off = HEADER + 4 * PROJ_FLOATS;
-    let tree_off = (gids_off + 4 * n).div_ceil(TREE_ALIGN) * TREE_ALIGN;
+    let frames_off = gids_off + 4 * n;
+    let tree_off = (frames_off + INDEX_FRAME_BYTES * n).div_ceil(TREE_ALIGN) * TREE_ALIGN;
     if tree_off.checked_add(tree_len) != Some(map.len()) {
         return Err(invalid(format!(
             "length {} does not match its header ({} items, {tree_len} tree bytes)",
@@ -576,6 +641,7 @@ pub fn load(path: &Path) -> Result<Option<MappedIndex>, IndexError> {
         map,
         n,
         gids_off,
+        frames_off,
         tree_off,
         tree_len,
         generation,
@@ -660,6 +726,7 @@ mod tests {
         let index = OwnedIndex {
             tree,
             gids: (0..5000).collect(),
+            frames: vec![0; 5000 * INDEX_FRAME_BYTES],
             next_gid: 5000,
             projection,
         };
@@ -669,6 +736,12 @@ mod tests {
                 *v = rng.range(-1.0, 1.0) as f32;
             }
             let got: Vec<f32> = index.nearest(&q, 25).iter().map(|x| x.0).collect();
+            assert!(
+                index
+                    .nearest(&q, 25)
+                    .iter()
+                    .all(|&(_, it)| index.item_of(index.gid(it)) == Some(it))
+            );
             let mut want: Vec<f32> = keys.iter().map(|k| key_distance(k, &q)).collect();
             want.sort_by(f32::total_cmp);
             for (g, w) in got.iter().zip(&want) {

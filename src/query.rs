@@ -3,12 +3,14 @@
 //! is its oracle.
 //!
 //! The indexed search takes the [`SearchOptions::candidates`] nearest keys
-//! and reranks them by the exact aligned distance, in rounds of twice as
-//! many until two rounds in a row leave the top k unchanged (at most 64
-//! times the budget); then it reranks every frame within a moment
-//! of the best 2k moments (so each moment's reported frame is its exact
-//! best), and keeps the best k moments.
-//! Frames of clips stored after the index was built are all reranked. The
+//! and reranks them by the aligned distance computed from the index file's
+//! compact copy of each frame (10 bits per coordinate; no store reads), in
+//! rounds of twice as many until two rounds in a row leave the top k
+//! unchanged (at most 64 times the budget); then it reranks every frame
+//! within a moment of the best 2k moments the same way, and finally scores
+//! the frames around the best 3k moments exactly from the store: every
+//! distance it reports is exact. Frames of clips stored after the index was
+//! built are all scored exactly. The
 //! default candidate count was chosen from `benches/store.rs` (recall@10
 //! against the scan).
 //!
@@ -159,7 +161,23 @@ fn eval_batch(
 /// Greedy moment collapse over `(distance, gid)`, best first; returns the
 /// kept ones, at most `k`.
 fn collapse(snap: &Snapshot, scored: &mut [(f32, u64)], k: usize, on: bool) -> Vec<(f32, u64)> {
-    scored.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    let order = |a: &(f32, u64), b: &(f32, u64)| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
+    // Only a prefix can matter: sort the best few thousand first, and the
+    // rest only if they did not yield k moments.
+    let prefix = (k * 512).max(4096);
+    if scored.len() > prefix {
+        scored.select_nth_unstable_by(prefix, order);
+        scored[..prefix].sort_unstable_by(order);
+        let kept = collapse_sorted(snap, &scored[..prefix], k, on);
+        if kept.len() == k {
+            return kept;
+        }
+    }
+    scored.sort_unstable_by(order);
+    collapse_sorted(snap, scored, k, on)
+}
+
+fn collapse_sorted(snap: &Snapshot, scored: &[(f32, u64)], k: usize, on: bool) -> Vec<(f32, u64)> {
     let mut kept: Vec<(f32, u64)> = Vec::with_capacity(k);
     let mut by_clip: HashMap<u64, Vec<u32>> = HashMap::new();
     for &(d, gid) in scored.iter() {
@@ -214,15 +232,36 @@ pub fn search(
     let (Some(index), false) = (index, opts.exact) else {
         return scan(snap, pose, opts);
     };
-    let mut pool: HashMap<u64, f32> = HashMap::new();
-    let add = |pool: &mut HashMap<u64, f32>, gids: Vec<u64>| -> Result<(), StoreError> {
-        let fresh: Vec<u64> = gids.into_iter().filter(|g| !pool.contains_key(g)).collect();
-        for (d, g) in eval_batch(snap, &pose.cloud, &opts.weights, &fresh)? {
-            pool.insert(g, d);
+    let off = layout_offsets();
+    // Approximate distances from the index file's compact copies (no store
+    // reads): the rounds rank by these.
+    let mut approx: HashMap<u64, f32> = HashMap::new();
+    let add_items = |approx: &mut HashMap<u64, f32>, items: Vec<u32>| {
+        let fresh: Vec<u32> = items
+            .into_iter()
+            .filter(|&it| !approx.contains_key(&index.gid(it)))
+            .collect();
+        let scored: Vec<(u64, f32)> = fresh
+            .par_iter()
+            .with_min_len(64)
+            .map_init(
+                || (Vec::with_capacity(POINTS), Vec::with_capacity(POINTS)),
+                |(dirs, cloud), &it| {
+                    crate::index::item_cloud(index, it, dirs, cloud);
+                    let d = distance_global(&pose.cloud, cloud, &off, &opts.weights);
+                    (index.gid(it), d)
+                },
+            )
+            .collect();
+        for (g, d) in scored {
+            // A removed clip's frames are still in an index built before.
+            if snap.locate(g).is_some() {
+                approx.insert(g, d);
+            }
         }
-        Ok(())
     };
-    // Frames the index does not cover (clips stored after it was built).
+    // Frames the index does not cover (clips stored after it was built):
+    // scored exactly from the store.
     let late: Vec<u64> = snap
         .clips
         .iter()
@@ -230,7 +269,13 @@ pub fn search(
         .flat_map(|c| c.gids())
         .collect();
     let unindexed = late.len();
-    add(&mut pool, late)?;
+    let mut exact: HashMap<u64, f32> = eval_batch(snap, &pose.cloud, &opts.weights, &late)?
+        .into_iter()
+        .map(|(d, g)| (g, d))
+        .collect();
+    for (&g, &d) in &exact {
+        approx.insert(g, d);
+    }
     let qkey = index.key_of(&pose.cloud);
     let bucket = |clip: &crate::store::StoredClip| -> u32 {
         if opts.collapse {
@@ -241,31 +286,24 @@ pub fn search(
             1
         }
     };
-    // Rounds of twice as many candidates (at most 64 times the budget).
-    let top = |pool: &HashMap<u64, f32>| -> Vec<u64> {
+    let top = |pool: &HashMap<u64, f32>, n: usize| -> Vec<(f32, u64)> {
         let mut v: Vec<(f32, u64)> = pool.iter().map(|(&g, &d)| (d, g)).collect();
-        collapse(snap, &mut v, k, opts.collapse)
-            .into_iter()
-            .map(|(_, g)| g)
-            .collect()
+        collapse(snap, &mut v, n, opts.collapse)
     };
+    // Rounds of twice as many candidates until two rounds in a row leave
+    // the top k unchanged (at most 64 times the budget).
     let budget = opts.candidates.max(k);
     let mut n = budget.min(index.len().max(1));
     let mut last: Vec<u64> = Vec::new();
-    // The rounds end when two rounds in a row leave the top k unchanged.
-    // (A looser rule, "unchanged once and the unseen frames look farther by
-    // the key-to-pose envelope of the evaluated ones", was 1.6x faster at a
-    // million frames but lost recall: 0.908 against 0.938 at 250
-    // candidates.)
     let mut stable = 0;
     loop {
-        let gids: Vec<u64> = index
+        let items: Vec<u32> = index
             .nearest(&qkey, n)
             .into_iter()
-            .map(|(_, g)| g as u64)
+            .map(|(_, it)| it)
             .collect();
-        add(&mut pool, gids)?;
-        let now = top(&pool);
+        add_items(&mut approx, items);
+        let now: Vec<u64> = top(&approx, k).into_iter().map(|(_, g)| g).collect();
         stable = if now.len() == k && now == last {
             stable + 1
         } else {
@@ -277,23 +315,62 @@ pub fn search(
         last = now;
         n = (n * 2).min(index.len());
     }
-    // Rerank every frame of the best 2k moments (a moment reaches a whole
-    // collapse window, two buckets, either side).
-    let mut v: Vec<(f32, u64)> = pool.iter().map(|(&g, &d)| (d, g)).collect();
-    let best = collapse(snap, &mut v, 2 * k, opts.collapse);
-    let mut around = Vec::new();
-    for &(_, g) in &best {
-        if let Some((clip, _)) = snap.locate(g) {
-            let b = 2 * bucket(clip) as u64;
-            let lo = g.saturating_sub(b).max(clip.record.first_gid);
-            let hi = (g + b).min(clip.gids().end - 1);
-            around.extend(lo..=hi);
+    // Every frame within a moment of the best 2k moments, then the exact
+    // score (from the store) of the frames around the best 3k moments: the
+    // answer and its distances are exact.
+    let window = |g: u64, wide: u64| -> Vec<u64> {
+        match snap.locate(g) {
+            Some((clip, _)) => {
+                let b = wide * bucket(clip) as u64;
+                let lo = g.saturating_sub(b).max(clip.record.first_gid);
+                let hi = (g + b).min(clip.gids().end - 1);
+                (lo..=hi).collect()
+            }
+            None => Vec::new(),
         }
+    };
+    let around: Vec<u32> = top(&approx, 2 * k)
+        .into_iter()
+        .flat_map(|(_, g)| window(g, 2))
+        .filter_map(|g| index.item_of(g))
+        .collect();
+    add_items(&mut approx, around);
+    let mut finalists: Vec<u64> = Vec::new();
+    for (_, g) in top(&approx, 3 * k) {
+        let Some((clip, frame)) = snap.locate(g) else {
+            continue;
+        };
+        // The compact copy can move a moment's best frame by a frame or two.
+        let lo = frame.saturating_sub(3) as u64 + clip.record.first_gid;
+        let hi = (frame as u64 + 3).min(clip.record.frame_count as u64 - 1) + clip.record.first_gid;
+        finalists.extend((lo..=hi).filter(|x| !exact.contains_key(x)));
     }
-    add(&mut pool, around)?;
-    let candidates = pool.len();
-    let mut v: Vec<(f32, u64)> = pool.into_iter().map(|(g, d)| (d, g)).collect();
-    let kept = collapse(snap, &mut v, k, opts.collapse);
+    finalists.sort_unstable();
+    finalists.dedup();
+    for (d, g) in eval_batch(snap, &pose.cloud, &opts.weights, &finalists)? {
+        exact.insert(g, d);
+    }
+    // The moment collapse must see every frame that could suppress a listed
+    // one: score each listed match's whole window exactly, until no new
+    // frame is needed (usually once).
+    let mut kept = top(&exact, k);
+    for _ in 0..4 {
+        let mut need: Vec<u64> = kept
+            .iter()
+            .flat_map(|&(_, g)| window(g, 2))
+            .filter(|g| !exact.contains_key(g))
+            .collect();
+        if need.is_empty() {
+            break;
+        }
+        need.sort_unstable();
+        need.dedup();
+        for (d, g) in eval_batch(snap, &pose.cloud, &opts.weights, &need)? {
+            exact.insert(g, d);
+        }
+        kept = top(&exact, k);
+    }
+    let candidates = approx.len().max(exact.len());
     Ok(SearchResult {
         matches: to_matches(snap, &kept),
         candidates,

@@ -96,29 +96,33 @@ pub fn read_u32(bytes: &[u8], what: &'static str) -> Result<u32, CodecError> {
     Ok(u32::from_le_bytes(a))
 }
 
-/// Bytes per stored frame: 38 directions, two `u16` each.
-pub const FRAME_BYTES: usize = POINTS * 4;
+/// Bits per octahedral coordinate of a stored frame.
+pub const STORE_BITS: u32 = 12;
+/// Bits per coordinate of the compact copy kept in the index file.
+pub const INDEX_BITS: u32 = 10;
 
-/// Frames per descriptor chunk (one redb value).
-pub const CHUNK_FRAMES: usize = 107;
-
-const Q: f32 = 65534.0;
-
-fn q(x: f32) -> u16 {
-    (((x.clamp(-1.0, 1.0) + 1.0) * 0.5 * Q).round() as u16) + 1
+/// Bytes of a frame packed at `bits` per coordinate (38 directions, two
+/// coordinates each, bit-packed little-endian).
+pub const fn frame_bytes(bits: u32) -> usize {
+    (POINTS * 2 * bits as usize).div_ceil(8)
 }
 
-fn unq(v: u16) -> f32 {
-    (v - 1) as f32 / Q * 2.0 - 1.0
-}
+/// Bytes per stored frame (114).
+pub const FRAME_BYTES: usize = frame_bytes(STORE_BITS);
+/// Bytes per frame of the index file's copy (95).
+pub const INDEX_FRAME_BYTES: usize = frame_bytes(INDEX_BITS);
+
+/// Frames per descriptor chunk (one redb value): 128 * 114 = 14,592 bytes,
+/// with room for redb's own bytes within four 4 KiB pages.
+pub const CHUNK_FRAMES: usize = 128;
 
 fn sign(x: f32) -> f32 {
     if x >= 0.0 { 1.0 } else { -1.0 }
 }
 
-/// Octahedral encoding of a unit vector in two `u16` (1..=65535 each); the
-/// zero vector is `(0, 0)`.
-pub fn encode_direction(v: Vec3) -> [u16; 2] {
+/// Octahedral encoding of a unit vector in two integers of `bits` bits
+/// (1 ..= 2^bits - 1 each); the zero vector is `(0, 0)`.
+pub fn encode_direction(v: Vec3, bits: u32) -> [u32; 2] {
     let l1 = v.x.abs() + v.y.abs() + v.z.abs();
     if l1.is_nan() || l1 <= 1e-12 {
         return [0, 0];
@@ -129,14 +133,18 @@ pub fn encode_direction(v: Vec3) -> [u16; 2] {
     } else {
         ((1.0 - n.y.abs()) * sign(n.x), (1.0 - n.x.abs()) * sign(n.y))
     };
-    [q(a), q(b)]
+    let q = ((1u32 << bits) - 2) as f32;
+    let enc = |x: f32| ((x.clamp(-1.0, 1.0) + 1.0) * 0.5 * q).round() as u32 + 1;
+    [enc(a), enc(b)]
 }
 
-pub fn decode_direction(c: [u16; 2]) -> Vec3 {
+pub fn decode_direction(c: [u32; 2], bits: u32) -> Vec3 {
     if c[0] == 0 || c[1] == 0 {
         return Vec3::ZERO;
     }
-    let (mut a, mut b) = (unq(c[0]), unq(c[1]));
+    let q = ((1u32 << bits) - 2) as f32;
+    let dec = |v: u32| (v - 1) as f32 / q * 2.0 - 1.0;
+    let (mut a, mut b) = (dec(c[0]), dec(c[1]));
     let z = 1.0 - a.abs() - b.abs();
     if z < 0.0 {
         let (oa, ob) = (a, b);
@@ -146,25 +154,57 @@ pub fn decode_direction(c: [u16; 2]) -> Vec3 {
     Vec3::new(a, b, z).normalize()
 }
 
-/// Appends one frame's 38 directions (little-endian `u16` pairs).
-pub fn encode_frame(dirs: &[Vec3], out: &mut Vec<u8>) {
+/// Appends one frame's 38 directions packed at `bits` per coordinate.
+pub fn encode_frame_bits(dirs: &[Vec3], bits: u32, out: &mut Vec<u8>) {
     debug_assert_eq!(dirs.len(), POINTS);
+    let (mut acc, mut n) = (0u64, 0u32);
     for d in dirs {
-        for c in encode_direction(*d) {
-            out.extend_from_slice(&c.to_le_bytes());
+        for c in encode_direction(*d, bits) {
+            acc |= (c as u64) << n;
+            n += bits;
+            while n >= 8 {
+                out.push(acc as u8);
+                acc >>= 8;
+                n -= 8;
+            }
         }
+    }
+    if n > 0 {
+        out.push(acc as u8);
     }
 }
 
-/// Decodes one frame (`FRAME_BYTES` bytes) into `out` (38 directions).
-pub fn decode_frame(bytes: &[u8], out: &mut Vec<Vec3>) {
+/// Decodes one frame packed at `bits` per coordinate into `out`.
+pub fn decode_frame_bits(bytes: &[u8], bits: u32, out: &mut Vec<Vec3>) {
     out.clear();
-    for k in 0..POINTS {
-        let o = 4 * k;
-        let a = u16::from_le_bytes([bytes[o], bytes[o + 1]]);
-        let b = u16::from_le_bytes([bytes[o + 2], bytes[o + 3]]);
-        out.push(decode_direction([a, b]));
+    let mask = (1u64 << bits) - 1;
+    let (mut acc, mut n, mut i) = (0u64, 0u32, 0usize);
+    let mut next = || {
+        while n < bits {
+            acc |= (bytes[i] as u64) << n;
+            i += 1;
+            n += 8;
+        }
+        let v = (acc & mask) as u32;
+        acc >>= bits;
+        n -= bits;
+        v
+    };
+    for _ in 0..POINTS {
+        let a = next();
+        let b = next();
+        out.push(decode_direction([a, b], bits));
     }
+}
+
+/// Appends one frame in the store's packing (`STORE_BITS`).
+pub fn encode_frame(dirs: &[Vec3], out: &mut Vec<u8>) {
+    encode_frame_bits(dirs, STORE_BITS, out)
+}
+
+/// Decodes one stored frame (`FRAME_BYTES` bytes) into `out`.
+pub fn decode_frame(bytes: &[u8], out: &mut Vec<Vec3>) {
+    decode_frame_bits(bytes, STORE_BITS, out)
 }
 
 /// The directions a frame has once stored (quantised): queries use this too,
@@ -188,21 +228,49 @@ mod tests {
             let v = Vec3::new(x, y, z);
             prop_assume!(v.length() > 1e-3);
             let v = v.normalize();
-            let back = decode_direction(encode_direction(v));
-            // 16 bits per octahedral coordinate: better than 1e-4 rad.
-            // Chord length (= angle for small angles; acos is too coarse in f32).
-            prop_assert!((back - v).length() < 1e-4, "{} -> {}", v, back);
+            // Chord length (= angle for small angles; acos is too coarse in
+            // f32): 12 bits per coordinate stay within 2e-3, 10 bits 8e-3.
+            for (bits, tol) in [(STORE_BITS, 2e-3f32), (INDEX_BITS, 8e-3)] {
+                let back = decode_direction(encode_direction(v, bits), bits);
+                prop_assert!((back - v).length() < tol, "{} bits: {} -> {}", bits, v, back);
+            }
+        }
+
+        #[test]
+        fn frames_pack_and_unpack(seed in 0u64..1000) {
+            let mut rng = crate::variants::Rng::new(seed);
+            let dirs: Vec<Vec3> = (0..POINTS)
+                .map(|i| if i % 9 == 0 { Vec3::ZERO } else {
+                    Vec3::new(rng.range(-1.0, 1.0) as f32, rng.range(-1.0, 1.0) as f32, rng.range(-1.0, 1.0) as f32).normalize_or_zero()
+                })
+                .collect();
+            for bits in [STORE_BITS, INDEX_BITS] {
+                let mut bytes = Vec::new();
+                encode_frame_bits(&dirs, bits, &mut bytes);
+                prop_assert_eq!(bytes.len(), frame_bytes(bits));
+                let mut back = Vec::new();
+                decode_frame_bits(&bytes, bits, &mut back);
+                for (a, b) in dirs.iter().zip(&back) {
+                    let single = decode_direction(encode_direction(*a, bits), bits);
+                    prop_assert_eq!(single, *b);
+                }
+            }
         }
     }
 
     #[test]
     fn zero_and_axes() {
-        assert_eq!(decode_direction(encode_direction(Vec3::ZERO)), Vec3::ZERO);
-        for v in [Vec3::X, Vec3::Y, Vec3::Z, -Vec3::X, -Vec3::Y, -Vec3::Z] {
-            assert!(
-                decode_direction(encode_direction(v)).abs_diff_eq(v, 1e-4),
-                "{v}"
+        for bits in [STORE_BITS, INDEX_BITS] {
+            assert_eq!(
+                decode_direction(encode_direction(Vec3::ZERO, bits), bits),
+                Vec3::ZERO
             );
+            for v in [Vec3::X, Vec3::Y, Vec3::Z, -Vec3::X, -Vec3::Y, -Vec3::Z] {
+                assert!(
+                    decode_direction(encode_direction(v, bits), bits).abs_diff_eq(v, 2e-3),
+                    "{v}"
+                );
+            }
         }
     }
 
