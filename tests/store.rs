@@ -145,7 +145,7 @@ fn indexed_search_agrees_with_the_exact_scan() {
         "{checked} queries: recall {recall:.4}, {candidates} candidates of {frames_total} frames"
     );
     assert!(checked > 150, "{checked}");
-    // Measured 0.954 with 200 candidates on this small, hard set (20 clips,
+    // Measured 0.966 with 200 candidates on this small, hard set (20 clips,
     // the 10th moment far away, legs-heavy weights the key ignores); a
     // regression below 0.94 fails. The 1M-frame benchmark reports the
     // recall at scale.
