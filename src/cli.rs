@@ -283,10 +283,8 @@ fn ingest_cmd(
     let report = pdb.ingest(paths, &mut |p| match p {
         Progress::Found { files } => bar.set_length(files as u64),
         Progress::File { found, outcome } => match outcome {
-            FileOutcome::Skipped { reason } => {
-                if !quiet {
-                    bar.suspend(|| eprintln!("skipped: {reason}"));
-                }
+            // Skipped files are listed in the summary.
+            FileOutcome::Skipped { .. } => {
                 if found.path.is_file() {
                     bar.inc(1);
                 }
