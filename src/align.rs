@@ -40,7 +40,7 @@
 
 use crate::descriptor::Cloud;
 use crate::skeleton::Group;
-use glam::{Mat3, Vec3};
+use glam::Vec3;
 
 /// The distance at which similarity is 1/e (see schema.md).
 pub const SIMILARITY_SCALE: f32 = 0.1;
@@ -142,10 +142,6 @@ impl YawTransform {
             p.y,
             -p.x * s + p.z * c + self.z0,
         )
-    }
-
-    pub fn matrix(&self) -> Mat3 {
-        Mat3::from_rotation_y(self.theta)
     }
 }
 
@@ -325,6 +321,7 @@ pub fn distance_global(a: &[Vec3], b: &[Vec3], offsets: &[usize; 7], weights: &W
 #[cfg(test)]
 mod tests {
     use super::*;
+    use glam::Mat3;
     use proptest::prelude::*;
 
     fn arb_cloud(n: usize) -> impl Strategy<Value = Vec<Vec3>> {

@@ -169,10 +169,6 @@ impl Kinematics {
         &self.ignored
     }
 
-    pub fn node_count(&self) -> usize {
-        self.plan.len()
-    }
-
     /// Global positions of every node (joints and End Sites) for one frame
     /// line, written into `out` (resized to the node count).
     pub fn positions(&self, frame: &[f32], out: &mut Vec<Vec3>) {

@@ -210,11 +210,6 @@ pub struct Analysis {
     /// Size measure: mean leg length + spine length + head length, along the
     /// chains, in file units.
     pub size: f32,
-    /// Where each group's chain attaches along the spine chain, as a
-    /// fraction of its arc length (legs 0, head 1).
-    pub attach_fraction: [f32; 6],
-    /// Canonical length of each chain as a fraction of `size`.
-    pub length_fraction: [f32; 6],
     pub side_cue: SideCue,
     /// |sum of per-frame side votes| / sum of their magnitudes, for the legs
     /// (best of knees and feet) and the arms: 1 = every frame agrees.
@@ -1062,34 +1057,6 @@ pub fn analyse_samples(
     chains[Group::Spine.index()] = spine_path.clone();
 
     let size = leg_len + spine_len + head_len;
-    let mut attach_fraction = [0.0f32; 6];
-    {
-        // Arc position of each attachment along the spine chain (rest of
-        // frame 0 lengths).
-        let s0 = &samples[0];
-        let total: f32 = spine_path
-            .windows(2)
-            .map(|w| s0[w[0]].distance(s0[w[1]]))
-            .sum();
-        let mut acc = vec![0.0f32; spine_path.len()];
-        for k in 1..spine_path.len() {
-            acc[k] = acc[k - 1] + s0[spine_path[k - 1]].distance(s0[spine_path[k]]);
-        }
-        for g in [Group::LeftArm, Group::RightArm, Group::Head] {
-            let at = chains[g.index()][0];
-            attach_fraction[g.index()] = match spine_path.iter().position(|&v| v == at) {
-                Some(k) if total > 0.0 => acc[k] / total,
-                _ => 1.0,
-            };
-        }
-    }
-    let mut length_fraction = [0.0f32; 6];
-    length_fraction[Group::LeftLeg.index()] = limbs[ll].length / size;
-    length_fraction[Group::RightLeg.index()] = limbs[rl].length / size;
-    length_fraction[Group::LeftArm.index()] = limbs[la].length / size;
-    length_fraction[Group::RightArm.index()] = limbs[ra].length / size;
-    length_fraction[Group::Head.index()] = head_len / size;
-    length_fraction[Group::Spine.index()] = spine_len / size;
 
     let facing_can = facing0.normalize_or_zero();
     let facing = to_can.transpose() * facing_can;
@@ -1102,8 +1069,6 @@ pub fn analyse_samples(
         to_canonical: to_can,
         facing,
         size,
-        attach_fraction,
-        length_fraction,
         side_cue,
         side_confidence,
     })

@@ -511,10 +511,6 @@ impl Snapshot {
             .then(|| (c, (gid - c.record.first_gid) as u32))
     }
 
-    pub fn clip_by_name(&self, name: &str) -> Option<&StoredClip> {
-        self.clips.iter().find(|c| c.record.name == name)
-    }
-
     /// Calls `f(bytes)` with the descriptor bytes of chunk `chunk` of clip
     /// `clip_id`, without copying them.
     pub fn with_chunk<R>(
