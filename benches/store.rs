@@ -138,7 +138,7 @@ fn main() {
     let db_path = work.join(format!("store-{target}.redb"));
     let _ = std::fs::remove_file(&db_path);
     let _ = std::fs::remove_file(posedb::index::index_path(&db_path));
-    let db = PoseDb::open(&db_path).unwrap();
+    let mut db = PoseDb::open(&db_path).unwrap();
     let report = db.ingest(std::slice::from_ref(&lib), &mut |_| {}).unwrap();
     drop(db);
     // Sizes once the writer has closed (redb trims its file on close).

@@ -13,7 +13,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         _ => return Err("usage: embed FOLDER QUERY.bvh FRAME".into()),
     };
     let dir = tempfile::tempdir()?;
-    let db = PoseDb::open(&dir.path().join("poses.redb"))?;
+    let mut db = PoseDb::open(&dir.path().join("poses.redb"))?;
     let report = db.ingest(&[folder], &mut |p| {
         if let Progress::File { found, outcome } = p {
             eprintln!("{}: {outcome:?}", found.name);

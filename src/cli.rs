@@ -266,7 +266,7 @@ fn ingest_cmd(
     quiet: bool,
     out: &mut impl Write,
 ) -> Result<i32> {
-    let pdb = PoseDb::open(db)?;
+    let mut pdb = PoseDb::open(db)?;
     let bar = if quiet {
         ProgressBar::hidden()
     } else {

@@ -83,9 +83,10 @@ impl PoseDb {
         index::index_path(self.store.path())
     }
 
-    /// Ingests files and folders, then brings the index up to date.
+    /// Ingests files and folders, then brings the index up to date and
+    /// compacts the store file if anything changed.
     pub fn ingest(
-        &self,
+        &mut self,
         roots: &[PathBuf],
         progress: &mut dyn FnMut(Progress<'_>),
     ) -> Result<IngestReport, Error> {
@@ -104,6 +105,12 @@ impl PoseDb {
             self.write_index(&snap)?;
             report.index_seconds = t.elapsed().as_secs_f64();
         }
+        drop(snap);
+        if report.changed() {
+            // Pages freed by the per-file transactions go back; skipped
+            // (not an error) while another process reads.
+            self.store.compact()?;
+        }
         report.seconds = start.elapsed().as_secs_f64();
         Ok(report)
     }
@@ -112,6 +119,11 @@ impl PoseDb {
         let built = index::build(snap)?;
         index::write(&self.index_path(), &built, snap.generation)?;
         Ok(())
+    }
+
+    /// Compacts the store file (see [`Store::compact`]).
+    pub fn compact(&mut self) -> Result<bool, Error> {
+        Ok(self.store.compact()?)
     }
 
     /// Rebuilds the index file from the store.

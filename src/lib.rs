@@ -14,7 +14,7 @@
 //!
 //! let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
 //! let dir = tempfile::tempdir()?;
-//! let db = PoseDb::open(&dir.path().join("poses.redb"))?;
+//! let mut db = PoseDb::open(&dir.path().join("poses.redb"))?;
 //!
 //! // Ingest a file (or a folder, recursively), with a progress callback.
 //! let report = db.ingest(&[data.join("cmu_01_01_3dsmax.bvh")], &mut |_| {})?;

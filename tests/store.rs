@@ -86,7 +86,7 @@ fn indexed_search_agrees_with_the_exact_scan() {
             std::fs::remove_file(lib.join(format!("copy{c}")).join(name)).unwrap();
         }
     }
-    let db = PoseDb::open(&dir.path().join("s.redb")).unwrap();
+    let mut db = PoseDb::open(&dir.path().join("s.redb")).unwrap();
     let report = db.ingest(&[lib], &mut |_| {}).unwrap();
     assert_eq!(report.added, 20);
     assert!(report.skipped.is_empty(), "{:?}", report.skipped);
@@ -166,7 +166,7 @@ fn clip_names_never_collide() {
         std::fs::create_dir_all(d).unwrap();
         std::fs::copy(data("cmu_12_01_walk.bvh"), d.join("walk.bvh")).unwrap();
     }
-    let db = PoseDb::open(&dir.path().join("s.redb")).unwrap();
+    let mut db = PoseDb::open(&dir.path().join("s.redb")).unwrap();
     // Two files of one ingest with the same name: the second is skipped.
     let r = db.ingest(&[a.clone(), b.clone()], &mut |_| {}).unwrap();
     assert_eq!((r.added, r.skipped.len()), (1, 1));
@@ -190,7 +190,7 @@ fn clip_names_never_collide() {
 #[test]
 fn collapsed_matches_are_distinct_moments() {
     let dir = tempfile::tempdir().unwrap();
-    let db = PoseDb::open(&dir.path().join("s.redb")).unwrap();
+    let mut db = PoseDb::open(&dir.path().join("s.redb")).unwrap();
     db.ingest(&[data("cmu_12_01_walk.bvh")], &mut |_| {})
         .unwrap();
     let opts = SearchOptions::default();
@@ -238,7 +238,7 @@ fn reingest_is_a_no_op_and_changes_replace() {
     std::fs::copy(data("rotation_first_root.bvh"), lib.join("bad.BVH")).unwrap();
     std::fs::write(lib.join("notes.txt"), "not a bvh").unwrap();
     let path = dir.path().join("s.redb");
-    let db = PoseDb::open(&path).unwrap();
+    let mut db = PoseDb::open(&path).unwrap();
     let r1 = db.ingest(std::slice::from_ref(&lib), &mut |_| {}).unwrap();
     assert_eq!((r1.files, r1.added, r1.skipped.len()), (3, 2, 1));
     assert!(r1.skipped[0].reason.contains("bad.BVH") && r1.skipped[0].reason.contains("humanoid"));
@@ -283,7 +283,7 @@ fn a_stale_index_still_gives_exact_answers() {
     // frames in the index are skipped.
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("s.redb");
-    let db = PoseDb::open(&path).unwrap();
+    let mut db = PoseDb::open(&path).unwrap();
     db.ingest(
         &[data("cmu_12_01_walk.bvh"), data("fair_dab_zup.bvh")],
         &mut |_| {},

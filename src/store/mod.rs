@@ -382,6 +382,23 @@ impl Store {
         Ok(outcome)
     }
 
+    /// Compacts the file (redb releases pages freed by earlier
+    /// transactions). Returns `false` when another handle is reading and
+    /// compaction was skipped; the store is intact either way.
+    pub fn compact(&mut self) -> Result<bool, StoreError> {
+        let path = self.path.clone();
+        match &mut self.db {
+            Handle::Write(db) => match db.compact(redb::CompactionMode::default()) {
+                Ok(done) => Ok(done),
+                Err(redb::CompactionError::TransactionInProgress)
+                | Err(redb::CompactionError::PersistentSavepointExists)
+                | Err(redb::CompactionError::EphemeralSavepointExists) => Ok(false),
+                Err(e) => Err(damaged(&path, e)),
+            },
+            Handle::Read(_) => Ok(false),
+        }
+    }
+
     /// Removes a clip (and its descriptors) by name; `false` if absent.
     pub fn remove_clip(&self, name: &str) -> Result<bool, StoreError> {
         let db = self.writer()?;
