@@ -39,6 +39,11 @@ use std::collections::HashMap;
 /// 0.957 against 10.1 ms 0.976).
 pub const STABLE_ROUNDS: usize = 2;
 
+/// A k-th match farther than this (size units) marks a query without close
+/// matches, which gets one more stable round. Measured at 1M frames, 250
+/// candidates: recall@10 0.932 -> 0.948, median 5.0 -> 6.5 ms.
+pub const FAR_MATCH: f32 = 0.015;
+
 /// The candidate rounds stop at this many times the budget.
 pub const MAX_ROUNDS_FACTOR: usize = 64;
 
@@ -309,13 +314,20 @@ pub fn search(
             .map(|(_, it)| it)
             .collect();
         add_items(&mut approx, items);
-        let now: Vec<u64> = top(&approx, k).into_iter().map(|(_, g)| g).collect();
+        let ranked = top(&approx, k);
+        // A query with no close match (its k-th match farther than
+        // FAR_MATCH) has many near-ties among its neighbours: one more round.
+        let needed = match ranked.last() {
+            Some(&(d, _)) if ranked.len() == k && d > FAR_MATCH => STABLE_ROUNDS + 1,
+            _ => STABLE_ROUNDS,
+        };
+        let now: Vec<u64> = ranked.into_iter().map(|(_, g)| g).collect();
         stable = if now.len() == k && now == last {
             stable + 1
         } else {
             0
         };
-        if stable >= STABLE_ROUNDS || n >= index.len() || n >= MAX_ROUNDS_FACTOR * budget {
+        if stable >= needed || n >= index.len() || n >= MAX_ROUNDS_FACTOR * budget {
             break;
         }
         last = now;

@@ -145,11 +145,10 @@ fn indexed_search_agrees_with_the_exact_scan() {
         "{checked} queries: recall {recall:.4}, {candidates} candidates of {frames_total} frames"
     );
     assert!(checked > 150, "{checked}");
-    // Measured 0.966 with 200 candidates on this small, hard set (20 clips,
-    // the 10th moment far away, legs-heavy weights the key ignores); a
-    // regression below 0.94 fails. The 1M-frame benchmark reports the
-    // recall at scale.
-    assert!(recall >= 0.94, "recall@k {recall}");
+    // Measured 1.000 with 200 candidates on this small set (20 clips); the
+    // 1M-frame benchmark reports the recall at scale (0.948), so this guard
+    // is set below it.
+    assert!(recall >= 0.95, "recall@k {recall}");
     // The index prunes (on a store this small, not by much: it takes up to
     // 64 times the budget while the answer still changes).
     assert!(
