@@ -407,3 +407,31 @@ fn a_second_writer_is_told_the_store_is_busy() {
         String::from_utf8_lossy(&out.stderr)
     );
 }
+
+#[test]
+fn a_committed_store_of_schema_version_1_still_opens_and_answers() {
+    // tests/data/store_v1.redb was written by `posedb ingest
+    // tests/data/pybvh_test1_zup.bvh` at schema version 1. If the format
+    // changes, this test fails until the version is bumped and the fixture
+    // regenerated (schema.md's log says how).
+    let dir = tempfile::tempdir().unwrap();
+    let copy = dir.path().join("store_v1.redb");
+    std::fs::copy(data("store_v1.redb"), &copy).unwrap();
+    let db = PoseDb::open_read_only(&copy).unwrap();
+    let info = db.info().unwrap();
+    assert_eq!((info.clips, info.frames, info.skeletons, info.schema_version), (1, 75, 1, 1));
+    let clips = db.clips().unwrap();
+    assert_eq!(clips[0].name, "pybvh_test1_zup.bvh");
+    // The stored bytes are what today's code computes for the same file.
+    let clip = Clip::open(&data("pybvh_test1_zup.bvh")).unwrap();
+    let fresh = posedb::ingest::describe_frames(&clip);
+    let snap = db.snapshot().unwrap();
+    let mut stored = Vec::new();
+    snap.for_each_chunk(|_, _, b| stored.extend_from_slice(b)).unwrap();
+    assert_eq!(stored, fresh, "descriptor bytes changed: bump the schema version");
+    // And it answers (the index is rebuilt in memory: none is committed).
+    let r = db
+        .query_file(&data("pybvh_test1_zup.bvh"), 30, &SearchOptions::default())
+        .unwrap();
+    assert_eq!((r.matches[0].frame, r.matches[0].distance), (30, 0.0));
+}
