@@ -419,7 +419,10 @@ fn a_committed_store_of_schema_version_1_still_opens_and_answers() {
     std::fs::copy(data("store_v1.redb"), &copy).unwrap();
     let db = PoseDb::open_read_only(&copy).unwrap();
     let info = db.info().unwrap();
-    assert_eq!((info.clips, info.frames, info.skeletons, info.schema_version), (1, 75, 1, 1));
+    assert_eq!(
+        (info.clips, info.frames, info.skeletons, info.schema_version),
+        (1, 75, 1, 1)
+    );
     let clips = db.clips().unwrap();
     assert_eq!(clips[0].name, "pybvh_test1_zup.bvh");
     // The stored bytes are what today's code computes for the same file.
@@ -427,8 +430,12 @@ fn a_committed_store_of_schema_version_1_still_opens_and_answers() {
     let fresh = posedb::ingest::describe_frames(&clip);
     let snap = db.snapshot().unwrap();
     let mut stored = Vec::new();
-    snap.for_each_chunk(|_, _, b| stored.extend_from_slice(b)).unwrap();
-    assert_eq!(stored, fresh, "descriptor bytes changed: bump the schema version");
+    snap.for_each_chunk(|_, _, b| stored.extend_from_slice(b))
+        .unwrap();
+    assert_eq!(
+        stored, fresh,
+        "descriptor bytes changed: bump the schema version"
+    );
     // And it answers (the index is rebuilt in memory: none is committed).
     let r = db
         .query_file(&data("pybvh_test1_zup.bvh"), 30, &SearchOptions::default())
