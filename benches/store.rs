@@ -31,19 +31,10 @@ fn arg(name: &str) -> Option<String> {
         .and_then(|i| a.get(i + 1).cloned())
 }
 
+/// Every `.bvh` file below `dir`, sorted: the walk `ingest` uses.
 fn bvh_files(dir: &Path) -> Vec<PathBuf> {
-    let mut out = Vec::new();
-    let mut stack = vec![dir.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).unwrap().flatten() {
-            let p = e.path();
-            if p.is_dir() {
-                stack.push(p);
-            } else if p.extension().is_some_and(|x| x.eq_ignore_ascii_case("bvh")) {
-                out.push(p);
-            }
-        }
-    }
+    let (found, _) = posedb::ingest::walk(&[dir.to_path_buf()]);
+    let mut out: Vec<PathBuf> = found.into_iter().map(|f| f.path).collect();
     out.sort();
     out
 }

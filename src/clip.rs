@@ -41,11 +41,12 @@ impl Clip {
 
     /// Analyses an already parsed file; `path` names it in errors.
     pub fn from_bvh(bvh: Bvh, path: &Path) -> Result<Clip, ClipError> {
-        let analysis = skeleton::analyse(&bvh).map_err(|error| ClipError::Analysis {
-            file: path.to_path_buf(),
-            error,
-        })?;
         let kinematics = Kinematics::for_motion(&bvh.hierarchy, &bvh.motion);
+        let analysis =
+            skeleton::analyse_with(&bvh, &kinematics).map_err(|error| ClipError::Analysis {
+                file: path.to_path_buf(),
+                error,
+            })?;
         let describer = Describer::new(&bvh.hierarchy, &analysis);
         Ok(Clip {
             path: path.to_path_buf(),

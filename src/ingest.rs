@@ -8,7 +8,6 @@
 
 use crate::bvh;
 use crate::clip::Clip;
-use crate::descriptor::POINTS;
 use crate::kinematics::Kinematics;
 use crate::store::codec::{ClipRecord, FRAME_BYTES, SkeletonRecord, encode_frame};
 use crate::store::{NewClip, PutOutcome, Store, StoreError};
@@ -186,25 +185,19 @@ pub fn fingerprint(h: &bvh::Hierarchy) -> [u8; 32] {
 pub fn describe_frames(clip: &Clip) -> Vec<u8> {
     let m = &clip.bvh.motion;
     let kin: &Kinematics = &clip.kinematics;
-    let per: Vec<Vec<u8>> = (0..m.frame_count)
-        .into_par_iter()
+    let mut out = vec![0u8; m.frame_count * FRAME_BYTES];
+    out.par_chunks_mut(FRAME_BYTES)
+        .enumerate()
         .with_min_len(256)
-        .map_init(
-            || (Vec::new(), Vec::new()),
-            |(pos, rots), f| {
+        .for_each_init(
+            || (Vec::new(), Vec::new(), Vec::with_capacity(FRAME_BYTES)),
+            |(pos, rots, bytes), (f, slot)| {
                 kin.positions_with(m.frame(f), pos, rots);
-                let dirs = clip.describer.directions(pos);
-                let mut out = Vec::with_capacity(FRAME_BYTES);
-                encode_frame(&dirs, &mut out);
-                out
+                bytes.clear();
+                encode_frame(&clip.describer.directions(pos), bytes);
+                slot.copy_from_slice(bytes);
             },
-        )
-        .collect();
-    let mut out = Vec::with_capacity(m.frame_count * FRAME_BYTES);
-    for p in per {
-        out.extend_from_slice(&p);
-    }
-    debug_assert_eq!(out.len(), m.frame_count * POINTS * 4);
+        );
     out
 }
 

@@ -25,9 +25,9 @@
 //! kept distance cannot change the answer.
 
 use crate::align::{Weights, distance_global, similarity};
-use crate::descriptor::{POINTS, layout_offsets, rebuild, rebuild_into};
-use crate::index::KeyIndex;
-use crate::store::codec::{CHUNK_FRAMES, FRAME_BYTES, decode_frame, quantise};
+use crate::descriptor::{POINTS, layout_offsets, rebuild};
+use crate::index::{KeyIndex, frame_cloud};
+use crate::store::codec::{CHUNK_FRAMES, FRAME_BYTES, quantise};
 use crate::store::{Snapshot, StoreError};
 use glam::Vec3;
 use rayon::prelude::*;
@@ -99,7 +99,8 @@ pub struct Match {
 #[derive(Clone, Debug, PartialEq)]
 pub struct SearchResult {
     pub matches: Vec<Match>,
-    /// Frames whose exact distance was computed.
+    /// Frames scored: from the index's compact copies or exactly from the
+    /// store (every frame for the exhaustive scan).
     pub candidates: usize,
     /// Frames not covered by the index, scanned exhaustively.
     pub unindexed: usize,
@@ -153,8 +154,7 @@ fn eval_batch(
                         .filter_map(|&(_, _, f, gid)| {
                             let o = f as usize * FRAME_BYTES;
                             let frame = bytes.get(o..o + FRAME_BYTES)?;
-                            decode_frame(frame, dirs);
-                            rebuild_into(dirs, cloud);
+                            frame_cloud(frame, dirs, cloud);
                             Some((distance_global(query, cloud, &off, weights), gid))
                         })
                         .collect()
@@ -336,32 +336,28 @@ pub fn search(
     // Every frame within a moment of the best 2k moments, then the exact
     // score (from the store) of the frames around the best 3k moments: the
     // answer and its distances are exact.
-    let window = |g: u64, wide: u64| -> Vec<u64> {
+    // The gids of `g`'s clip within `radius` frames of it.
+    let near = |g: u64, radius: u64| -> std::ops::Range<u64> {
         match snap.locate(g) {
             Some((clip, _)) => {
-                let b = wide * bucket(clip) as u64;
-                let lo = g.saturating_sub(b).max(clip.record.first_gid);
-                let hi = (g + b).min(clip.gids().end - 1);
-                (lo..=hi).collect()
+                let gids = clip.gids();
+                g.saturating_sub(radius).max(gids.start)..(g + radius + 1).min(gids.end)
             }
-            None => Vec::new(),
+            None => 0..0,
         }
     };
+    // A whole collapse window (two buckets either side).
+    let window = |g: u64| near(g, 2 * snap.locate(g).map_or(1, |(c, _)| bucket(c)) as u64);
     let around: Vec<u32> = top(&approx, 2 * k)
         .into_iter()
-        .flat_map(|(_, g)| window(g, 2))
+        .flat_map(|(_, g)| window(g))
         .filter_map(|g| index.item_of(g))
         .collect();
     add_items(&mut approx, around);
     let mut finalists: Vec<u64> = Vec::new();
     for (_, g) in top(&approx, 3 * k) {
-        let Some((clip, frame)) = snap.locate(g) else {
-            continue;
-        };
         // The compact copy can move a moment's best frame by a frame or two.
-        let lo = frame.saturating_sub(3) as u64 + clip.record.first_gid;
-        let hi = (frame as u64 + 3).min(clip.record.frame_count as u64 - 1) + clip.record.first_gid;
-        finalists.extend((lo..=hi).filter(|x| !exact.contains_key(x)));
+        finalists.extend(near(g, 3).filter(|x| !exact.contains_key(x)));
     }
     finalists.sort_unstable();
     finalists.dedup();
@@ -375,7 +371,7 @@ pub fn search(
     for _ in 0..4 {
         let mut need: Vec<u64> = kept
             .iter()
-            .flat_map(|&(_, g)| window(g, 2))
+            .flat_map(|&(_, g)| window(g))
             .filter(|g| !exact.contains_key(g))
             .collect();
         if need.is_empty() {
@@ -388,7 +384,7 @@ pub fn search(
         }
         kept = top(&exact, k);
     }
-    let candidates = approx.len().max(exact.len());
+    let candidates = approx.len() + exact.keys().filter(|g| !approx.contains_key(g)).count();
     Ok(SearchResult {
         matches: to_matches(snap, &kept),
         candidates,
@@ -418,8 +414,7 @@ pub fn scan(
         .map_init(
             || (Vec::with_capacity(POINTS), Vec::with_capacity(POINTS)),
             |(dirs, cloud), (frame, &gid)| {
-                decode_frame(frame, dirs);
-                rebuild_into(dirs, cloud);
+                frame_cloud(frame, dirs, cloud);
                 (distance_global(&pose.cloud, cloud, &off, &weights), gid)
             },
         )

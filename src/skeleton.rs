@@ -221,7 +221,11 @@ pub const SAMPLE_FRAMES: usize = 64;
 
 /// Analyses a parsed file.
 pub fn analyse(bvh: &Bvh) -> Result<Analysis, AnalysisError> {
-    let kin = Kinematics::for_motion(&bvh.hierarchy, &bvh.motion);
+    analyse_with(bvh, &Kinematics::for_motion(&bvh.hierarchy, &bvh.motion))
+}
+
+/// As [`analyse`], with the file's forward kinematics already built.
+pub fn analyse_with(bvh: &Bvh, kin: &Kinematics) -> Result<Analysis, AnalysisError> {
     let m = &bvh.motion;
     let mut samples: Vec<Vec<Vec3>> = Vec::new();
     if m.frame_count == 0 {
