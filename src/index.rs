@@ -15,7 +15,7 @@
 //! aligned pose distance closely for similar poses; the search
 //! (`crate::query`) takes the nearest keys as candidates and reranks them by
 //! the exact aligned distance. The candidate count was chosen by
-//! measurement against the exhaustive scan (`benches/store.rs`).
+//! measurement against the exhaustive scan (`benches/eval`).
 //!
 use crate::descriptor::{POINTS, rebuild_into};
 use crate::store::codec::{
@@ -29,9 +29,14 @@ use kiddo::{Eytzinger, SquaredEuclidean};
 use std::num::NonZero;
 use std::path::{Path, PathBuf};
 
-/// Dimensions of the key: measured at 1M frames (`benches/store.rs`, 250
-/// candidates): 8 dimensions 3.3 ms and recall@10 0.921; 12: 4.9 ms, 0.932;
-/// 16: 10.5 ms, 0.950 (the kd-tree's leaf scans dominate above 12).
+/// Dimensions of the key: measured at 1M frames (`cargo bench --bench eval
+/// -- --sizes 1000000 --sweep 250,500,1000` with this constant changed; 100
+/// queries, 250 candidates): 8 dimensions 3.3 ms and recall@10 0.921; 12:
+/// 6.1 ms, 0.948; 16: 13.5 ms, 0.961; 24: 18.3 ms, 0.966 (the kd-tree's leaf
+/// scans dominate above 12, and recall barely moves: the misses are queries
+/// without a close match, whose exact top 10 lies 40,000 to 140,000 keys
+/// deep because the key is an L2 projection and the score a sum of point
+/// distances; `examples/key_depth.rs` measures that depth).
 pub const KEY_DIMS: usize = 12;
 pub type Key = [f32; KEY_DIMS];
 /// Coordinates of a canonical-heading cloud.
@@ -150,6 +155,11 @@ impl Projection {
     /// Principal components of `flats` (Jacobi eigen-decomposition of the
     /// covariance, in f64); the reference is the mean.
     pub fn fit(flats: &[Flat]) -> Projection {
+        Projection::fit_rows(flats, KEY_DIMS)
+    }
+
+    /// Like [`Projection::fit`] with `rows` principal axes.
+    pub fn fit_rows(flats: &[Flat], rows: usize) -> Projection {
         let n = flats.len().max(1) as f64;
         let mut mean = vec![0.0f64; FLAT];
         for f in flats {
@@ -184,8 +194,8 @@ impl Projection {
         let (values, vectors) = jacobi_eigen(cov, FLAT);
         let mut order: Vec<usize> = (0..FLAT).collect();
         order.sort_by(|&a, &b| values[b].total_cmp(&values[a]));
-        let mut basis = Vec::with_capacity(KEY_DIMS * FLAT);
-        for &c in order.iter().take(KEY_DIMS) {
+        let mut basis = Vec::with_capacity(rows * FLAT);
+        for &c in order.iter().take(rows) {
             for r in 0..FLAT {
                 basis.push(vectors[r * FLAT + c] as f32);
             }
@@ -394,6 +404,11 @@ impl MappedIndex {
         // process never changes and which no writer truncates (index files
         // are replaced by rename, never rewritten in place).
         unsafe { rkyv::access_unchecked::<ArchivedTree>(bytes) }
+    }
+
+    /// The map from clouds to keys.
+    pub fn projection(&self) -> &Projection {
+        &self.projection
     }
 
     /// The store generation the index was built at.

@@ -41,6 +41,7 @@ pub mod cli;
 pub mod clip;
 pub mod db;
 pub mod descriptor;
+pub mod eval;
 pub mod index;
 pub mod ingest;
 pub mod kinematics;

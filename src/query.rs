@@ -11,7 +11,7 @@
 //! the frames around the best 3k moments exactly from the store: every
 //! distance it reports is exact. Frames of clips stored after the index was
 //! built are all scored exactly. The
-//! default candidate count was chosen from `benches/store.rs` (recall@10
+//! default candidate count was chosen from `benches/eval` (recall@10
 //! against the scan).
 //!
 //! # Near-duplicates
@@ -64,7 +64,7 @@ pub struct SearchOptions {
     pub candidates: usize,
 }
 
-/// The default candidate count (see `benches/store.rs`).
+/// The default candidate count (see `benches/eval`).
 pub const DEFAULT_CANDIDATES: usize = 250;
 
 impl Default for SearchOptions {
@@ -119,6 +119,11 @@ impl QueryPose {
         QueryPose {
             cloud: rebuild(&quantise(dirs)).points,
         }
+    }
+
+    /// The canonical cloud the search compares.
+    pub fn cloud(&self) -> &[Vec3] {
+        &self.cloud
     }
 }
 

@@ -26,7 +26,8 @@ pub enum Transform {
     InsertJoint(usize),
     /// The `k`-th side leaf (mod their count) removed, with its channels: a
     /// leaf whose parent keeps another child (an End Site beside a finger, a
-    /// thumb, an eye, a twist bone). Without side leaves, any leaf.
+    /// thumb, an eye, a twist bone). Without side leaves, the last joint of
+    /// a chain (a toe, a head top); without those, any leaf.
     RemoveLeaf(usize),
     /// Every `n`-th frame kept (frame time times `n`).
     FrameRate(usize),
@@ -49,6 +50,27 @@ impl Transform {
     }
 }
 
+/// Removes node `gone` (a leaf) and its channels.
+fn remove_node(t: &mut Table, gone: usize) {
+    let n = t.nodes.len();
+    let keep: Vec<usize> = (0..n).filter(|&i| i != gone).collect();
+    let mut remap = vec![usize::MAX; n];
+    for (ni, &i) in keep.iter().enumerate() {
+        remap[i] = ni;
+    }
+    t.nodes = keep
+        .iter()
+        .map(|&i| {
+            let mut node = t.nodes[i].clone();
+            node.parent = node.parent.map(|p| remap[p]);
+            node
+        })
+        .collect();
+    for f in &mut t.frames {
+        *f = keep.iter().map(|&i| f[i]).collect();
+    }
+}
+
 /// Per-node local transform of one frame.
 #[derive(Clone, Copy, Debug)]
 struct Local {
@@ -56,6 +78,7 @@ struct Local {
     r: DQuat,
 }
 
+#[derive(Clone)]
 struct Table {
     nodes: Vec<Node>,
     frames: Vec<Vec<Local>>,
@@ -356,44 +379,49 @@ pub fn apply(b: &Bvh, up: DVec3, tr: &Transform) -> Variant {
         }
         Transform::RemoveLeaf(k) => {
             let n = t.nodes.len();
-            let mut has_child = vec![false; n];
-            for node in &t.nodes {
-                if let Some(p) = node.parent {
-                    has_child[p] = true;
-                }
-            }
             let mut child_count = vec![0usize; n];
             for node in &t.nodes {
                 if let Some(p) = node.parent {
                     child_count[p] += 1;
                 }
             }
-            let leaf = |i: usize| !has_child[i] && t.nodes[i].parent.is_some();
+            let leaf = |i: usize| child_count[i] == 0 && t.nodes[i].parent.is_some();
             let side: Vec<usize> = (0..n)
                 .filter(|&i| leaf(i) && t.nodes[i].parent.is_some_and(|p| child_count[p] >= 2))
                 .collect();
-            let leaves = if side.is_empty() {
-                (0..n).filter(|&i| leaf(i)).collect()
-            } else {
-                side
-            };
-            if !leaves.is_empty() {
-                let gone = leaves[k % leaves.len()];
-                let keep: Vec<usize> = (0..n).filter(|&i| i != gone).collect();
-                let mut remap = vec![usize::MAX; n];
-                for (ni, &i) in keep.iter().enumerate() {
-                    remap[i] = ni;
+            // A chain's last joint (the chain gets shorter but stays).
+            let chain_ends: Vec<usize> = (0..n)
+                .filter(|&i| {
+                    leaf(i)
+                        && t.nodes[i]
+                            .parent
+                            .is_some_and(|p| child_count[p] == 1 && t.nodes[p].parent.is_some())
+                })
+                .collect();
+            // Side leaves first, then chain ends, then any leaf; each class
+            // from its k-th member on.
+            let mut leaves: Vec<usize> = Vec::new();
+            let any: Vec<usize> = (0..n).filter(|&i| leaf(i)).collect();
+            for class in [side, chain_ends, any] {
+                for r in 0..class.len() {
+                    let c = class[(k + r) % class.len()];
+                    if !leaves.contains(&c) {
+                        leaves.push(c);
+                    }
                 }
-                t.nodes = keep
-                    .iter()
-                    .map(|&i| {
-                        let mut node = t.nodes[i].clone();
-                        node.parent = node.parent.map(|p| remap[p]);
-                        node
-                    })
-                    .collect();
-                for f in &mut t.frames {
-                    *f = keep.iter().map(|&i| f[i]).collect();
+            }
+            // The first candidate whose removal leaves an analysable
+            // humanoid (a head that is a single leaf joint is a side leaf
+            // of the chest, but removing it removes the head).
+            for (r, &gone) in leaves.iter().enumerate() {
+                let mut trial = t.clone();
+                remove_node(&mut trial, gone);
+                let ok =
+                    crate::clip::Clip::from_bvh(encode(trial.clone()), std::path::Path::new(""))
+                        .is_ok();
+                if ok || r + 1 == leaves.len() {
+                    t = trial;
+                    break;
                 }
             }
         }

@@ -87,26 +87,32 @@ fn transformed_copies_find_their_source_frame() {
             // Through text and back, as a user's file would be.
             let text = bvh::write::to_string(&v.bvh);
             let parsed = bvh::parse(text.as_bytes(), Path::new("variant.bvh")).unwrap();
-            let variant = match Clip::from_bvh(parsed, Path::new("variant.bvh")) {
-                Ok(v) => v,
-                // The ASF-style rig has no End Sites: its only side leaf is
-                // the head joint itself, and without a head the skeleton is
-                // (rightly) refused.
-                Err(e)
-                    if matches!(tr, Transform::RemoveLeaf(_))
-                        && path.ends_with("asf_dance.bvh") =>
-                {
-                    assert!(e.to_string().contains("4 end point(s)"), "{e}");
-                    continue;
-                }
-                Err(e) => panic!("{} {:?}: {e}", path.display(), tr),
-            };
+            let variant = Clip::from_bvh(parsed, Path::new("variant.bvh"))
+                .unwrap_or_else(|e| panic!("{} {:?}: {e}", path.display(), tr));
+            // The ASF-style rig has no End Sites: its only side leaf is the
+            // head joint itself (removing it leaves no head), so a toe goes,
+            // and with it the foot's direction: the copy is no longer the
+            // exact pose. There the found frame must be no farther from the
+            // truth than the copy is (the evaluation's hit rule).
+            let inexact = matches!(tr, Transform::RemoveLeaf(_)) && path.ends_with("asf_dance.bvh");
+            let opts = CompareOptions::default();
             for (truth, best, dt, db) in
                 check(&original, &variant, &v.source_frame, Form::Directions)
             {
                 checked += 1;
                 // Ties (a held pose) are fine: the truth must be a best match.
-                if dt > db + 1e-5 {
+                let ok = if inexact {
+                    let same = compare(
+                        &original.cloud(best, Form::Directions),
+                        &original.cloud(truth, Form::Directions),
+                        &opts,
+                    )
+                    .distance;
+                    same <= posedb::eval::SAME_POSE.max(dt)
+                } else {
+                    dt <= db + 1e-5
+                };
+                if !ok {
                     failures.push(format!(
                         "{} {:?}: frame {truth} found {best} (d_truth {dt:.5} > d_best {db:.5})",
                         path.file_name().unwrap().to_string_lossy(),

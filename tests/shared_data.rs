@@ -2,7 +2,7 @@
 //! Their names start with `shared_data_`. Without that folder they skip with
 //! a message, except under CI (`CI=true`), where a missing folder fails.
 
-use posedb::align::{CompareOptions, compare};
+use posedb::align::CompareOptions;
 use posedb::bvh;
 use posedb::clip::Clip;
 use posedb::descriptor::Form;
@@ -141,81 +141,29 @@ fn shared_data_groups_match_the_joint_names() {
     assert!(problems.is_empty(), "{}", problems.join("\n"));
 }
 
-/// For sampled frames of `a`, scan `b`: share within 2 frames of the truth
-/// and the median error.
-fn pair(a: &Path, b: &Path, truth: impl Fn(usize) -> i64) -> (f64, i64, usize) {
-    let ca = Clip::open(a).unwrap();
-    let cb = Clip::open(b).unwrap();
-    let (qa, tb) = (ca.clouds(Form::Directions), cb.clouds(Form::Directions));
-    let opts = CompareOptions::default();
-    let step = (ca.frame_count() / 80).max(1);
-    let mut errs = Vec::new();
-    for f in (0..ca.frame_count()).step_by(step) {
-        let t = truth(f);
-        if t < 0 || t as usize >= cb.frame_count() {
-            continue;
-        }
-        let best = tb
-            .iter()
-            .enumerate()
-            .map(|(k, c)| (compare(&qa[f], c, &opts).distance, k))
-            .min_by(|x, y| x.0.total_cmp(&y.0))
-            .unwrap()
-            .1;
-        errs.push((best as i64 - t).abs());
-    }
-    errs.sort();
-    let within = errs.iter().filter(|&&e| e <= 2).count() as f64 / errs.len() as f64;
-    (within, errs[errs.len() / 2], errs.len())
-}
-
 #[test]
 fn shared_data_cross_skeleton_pairs_find_the_matching_frame() {
     let Some(d) = shared() else { return };
-    type Truth = Box<dyn Fn(usize) -> i64>;
-    let cases: Vec<(&str, &str, Truth)> = vec![
-        // INDEX.txt 1: cgspeed line k == 3dsMax line k-1.
-        (
-            "cmu_asfamc_fairmotion/01_01.bvh",
-            "animated_drawings/hist/cmu/01_01.bvh",
-            Box::new(|f| f as i64 - 1),
-        ),
-        (
-            "animated_drawings/hist/cmu/01_01.bvh",
-            "cmu_asfamc_fairmotion/01_01.bvh",
-            Box::new(|f| f as i64 + 1),
-        ),
-        // INDEX.txt 2: 43 vs 165 joints, same frames.
-        (
-            "cmu_daz_makehuman_rgbdacq/02_03_dazfriendly_2018.bvh",
-            "cmu_daz_makehuman_rgbdacq/02_03_makehuman_hybrid.bvh",
-            Box::new(|f| f as i64),
-        ),
-        (
-            "cmu_daz_makehuman_rgbdacq/02_03_makehuman_hybrid.bvh",
-            "cmu_daz_makehuman_rgbdacq/02_03_dazfriendly_2018.bvh",
-            Box::new(|f| f as i64),
-        ),
-        // INDEX.txt 3: CMU units vs metres.
-        (
-            "cmu_3dsmax_bvh11/scaled_131_02.bvh",
-            "cmu_3dsmax_bvh11/131_02.bvh",
-            Box::new(|f| f as i64),
-        ),
-        // INDEX.txt 4: 30 fps == every 4th frame of 120 fps.
-        (
-            "animated_drawings/head/cmu1/jumping_jacks.bvh",
-            "animated_drawings/hist/cmu/jumpingjacks.bvh",
-            Box::new(|f| 4 * f as i64),
-        ),
-    ];
     let mut report = Vec::new();
-    for (a, b, t) in &cases {
-        let (within, median, n) = pair(&d.join(a), &d.join(b), t);
+    for p in posedb::eval::index_pairs() {
+        let a = Clip::open(&d.join(p.a)).unwrap();
+        let b = Clip::open(&d.join(p.b)).unwrap();
+        let s = posedb::eval::score_pair(
+            &a,
+            &b,
+            p.truth,
+            Form::Directions,
+            &CompareOptions::default(),
+        );
         report.push(format!(
-            "{a} -> {b}: within2 {within:.3} median {median} ({n} queries)"
+            "{}: within2 {:.3} median {} ({} queries)",
+            p.name, s.within2, s.median_error, s.queries
         ));
-        assert!(within >= 0.95 && median <= 1, "{}", report.join("\n"));
+        assert!(
+            s.within2 >= 0.95 && s.median_error <= 1 && s.queries >= 60,
+            "{}",
+            report.join("\n")
+        );
     }
     eprintln!("{}", report.join("\n"));
 }

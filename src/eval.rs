@@ -1,0 +1,331 @@
+//! The measuring kit of the evaluation (`cargo bench --bench eval`) and the
+//! tests that share its definitions: grown libraries, composed exact
+//! transforms with their known answers, what counts as a hit, and the
+//! same-capture pairs of `../shared/data/bvh/INDEX.txt`.
+
+use crate::align::{CompareOptions, compare};
+use crate::bvh;
+use crate::clip::Clip;
+use crate::descriptor::{Cloud, Form};
+use crate::query::Match;
+use crate::variants::{Rng, Transform, Variant, apply};
+use std::path::{Path, PathBuf};
+
+/// Two poses closer than this (size units) are the same pose: a held pose,
+/// or the same capture stored in another file. A hit may land on either.
+pub const SAME_POSE: f32 = 0.002;
+
+/// A match within this many frames of the truth is a hit.
+pub const FRAME_TOLERANCE: i64 = 2;
+
+/// Folders of `../shared/data/bvh` kept out of grown stores, so that queries
+/// from them have a skeleton the store has never seen.
+pub const HELD_OUT: [&str; 2] = ["cmu_daz_makehuman_rgbdacq", "perception_neuron_meifeng3"];
+
+/// The `p`-quantile (0..=1, nearest rank) of `v` (sorted in place).
+pub fn quantile(v: &mut [f64], p: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * p).round() as usize]
+}
+
+/// A clip of the evaluation's folder with its stored name.
+pub struct Source {
+    /// Path relative to the folder (what `ingest` stores).
+    pub name: String,
+    pub clip: Clip,
+    /// Whether the clip comes from a [`HELD_OUT`] folder.
+    pub held_out: bool,
+}
+
+/// Every humanoid clip (at least 2 frames) below `dir`, sorted by name, and
+/// the files that did not analyse (with the reason).
+pub fn sources(dir: &Path) -> (Vec<Source>, Vec<String>) {
+    let (found, skipped) = crate::ingest::walk(&[dir.to_path_buf()]);
+    let mut out = Vec::new();
+    let mut refused: Vec<String> = skipped.into_iter().map(|s| s.reason).collect();
+    for f in found {
+        match Clip::open(&f.path) {
+            Ok(clip) if clip.frame_count() >= 2 => out.push(Source {
+                held_out: HELD_OUT.iter().any(|h| f.name.contains(h)),
+                name: f.name,
+                clip,
+            }),
+            Ok(_) => refused.push(format!("{}: fewer than 2 frames", f.path.display())),
+            Err(e) => refused.push(e.to_string()),
+        }
+    }
+    out.sort_by(|a, b| a.name.cmp(&b.name));
+    (out, refused)
+}
+
+/// The transform of one replica of the grown library: random heading and
+/// floor position, size 0.5..2 and 1 degree rotation noise.
+pub fn replica(clip: &Clip, copy: u64, index: usize) -> bvh::Bvh {
+    let mut rng = Rng::new(copy.wrapping_mul(1_000_003).wrapping_add(index as u64));
+    let up = clip.analysis.up.vec().as_dvec3();
+    let steps = [
+        Transform::Heading {
+            degrees: rng.range(-180.0, 180.0),
+            shift: [rng.range(-500.0, 500.0), rng.range(-500.0, 500.0)],
+        },
+        Transform::Scale(rng.range(0.5, 2.0)),
+        Transform::Noise {
+            degrees: 1.0,
+            seed: copy * 10_000 + index as u64,
+        },
+    ];
+    compose(&clip.bvh, up, &steps).bvh
+}
+
+/// Writes `copies` replicas of `clips` under `dir/copyNNNN/` (reused when a
+/// copy folder is complete), and returns the copy folders.
+pub fn grow_library(clips: &[&Clip], copies: u64, dir: &Path) -> std::io::Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    for c in 0..copies {
+        let copy = dir.join(format!("copy{c:04}"));
+        let done = copy.join(".complete");
+        if !done.exists() {
+            let _ = std::fs::remove_dir_all(&copy);
+            std::fs::create_dir_all(&copy)?;
+            for (i, clip) in clips.iter().enumerate() {
+                let text = bvh::write::to_string(&replica(clip, c, i));
+                std::fs::write(copy.join(format!("{i:03}.bvh")), text)?;
+            }
+            std::fs::write(&done, b"")?;
+        }
+        out.push(copy);
+    }
+    Ok(out)
+}
+
+/// Applies transforms in turn; `source_frame` maps each frame of the result
+/// to the frame of `b` it shows.
+pub fn compose(b: &bvh::Bvh, up: glam::DVec3, steps: &[Transform]) -> Variant {
+    let mut cur = Variant {
+        bvh: b.clone(),
+        source_frame: (0..b.motion.frame_count).collect(),
+    };
+    for t in steps {
+        let next = apply(&cur.bvh, up, t);
+        cur = Variant {
+            source_frame: next
+                .source_frame
+                .iter()
+                .map(|&f| cur.source_frame[f])
+                .collect(),
+            bvh: next.bvh,
+        };
+    }
+    cur
+}
+
+/// The single transforms of the invariance evaluation, with random
+/// parameters, and `all` of them at once.
+pub fn invariance_transforms(rng: &mut Rng) -> Vec<(&'static str, Vec<Transform>)> {
+    let heading = Transform::Heading {
+        degrees: rng.range(-180.0, 180.0),
+        shift: [rng.range(-300.0, 300.0), rng.range(-300.0, 300.0)],
+    };
+    // Log-uniform over 0.3..3.
+    let scale = Transform::Scale((rng.range(0.3f64.ln(), 3f64.ln())).exp());
+    let insert = Transform::InsertJoint(rng.next_u64() as usize % 1000);
+    let remove = Transform::RemoveLeaf(rng.next_u64() as usize % 1000);
+    let rate = Transform::FrameRate(2 + rng.next_u64() as usize % 3);
+    let noise = Transform::Noise {
+        degrees: 2.0,
+        seed: rng.next_u64(),
+    };
+    let single = vec![
+        ("rename", vec![Transform::Rename]),
+        ("scale", vec![scale.clone()]),
+        ("heading_floor", vec![heading.clone()]),
+        ("euler_orders", vec![Transform::EulerOrders]),
+        ("insert_joint", vec![insert.clone()]),
+        ("remove_leaf", vec![remove.clone()]),
+        ("frame_rate", vec![rate.clone()]),
+        ("noise", vec![noise.clone()]),
+    ];
+    let all = vec![
+        Transform::Rename,
+        scale,
+        heading,
+        Transform::EulerOrders,
+        insert,
+        remove,
+        rate,
+        noise,
+    ];
+    let mut v = single;
+    v.push(("all", all));
+    v
+}
+
+/// Whether `m` shows the truth: the source clip within
+/// [`FRAME_TOLERANCE`] frames of the source frame, or a pose of any clip
+/// within [`hit_tolerance`] of the source pose (`cloud_of` gives the clouds
+/// of stored clips by name).
+pub fn is_hit(
+    m: &Match,
+    source: &str,
+    frame: usize,
+    truth: &Cloud,
+    tolerance: f32,
+    cloud_of: &dyn Fn(&str, usize) -> Option<Cloud>,
+) -> bool {
+    if m.clip == source && (m.frame as i64 - frame as i64).abs() <= FRAME_TOLERANCE {
+        return true;
+    }
+    cloud_of(&m.clip, m.frame as usize)
+        .is_some_and(|c| compare(truth, &c, &CompareOptions::default()).distance <= tolerance)
+}
+
+/// How close to the source pose a match must be to count as the same pose:
+/// [`SAME_POSE`], or the distance the transform itself put between the
+/// query and its source (rotation noise), whichever is larger. A pose no
+/// farther from the source than the query is cannot be told apart from it.
+pub fn hit_tolerance(query: &Cloud, truth: &Cloud) -> f32 {
+    SAME_POSE.max(compare(query, truth, &CompareOptions::default()).distance)
+}
+
+/// One same-capture pair of INDEX.txt: frames of `a` looked up in `b`.
+pub struct Pair {
+    pub name: &'static str,
+    pub a: &'static str,
+    pub b: &'static str,
+    /// The frame of `b` that shows frame `f` of `a`.
+    pub truth: fn(usize) -> i64,
+}
+
+/// The same-capture pairs of `../shared/data/bvh/INDEX.txt`, both ways.
+pub fn index_pairs() -> Vec<Pair> {
+    vec![
+        // 1: cgspeed line k == 3dsMax line k-1.
+        Pair {
+            name: "01_01 cgspeed -> 3dsMax",
+            a: "cmu_asfamc_fairmotion/01_01.bvh",
+            b: "animated_drawings/hist/cmu/01_01.bvh",
+            truth: |f| f as i64 - 1,
+        },
+        Pair {
+            name: "01_01 3dsMax -> cgspeed",
+            a: "animated_drawings/hist/cmu/01_01.bvh",
+            b: "cmu_asfamc_fairmotion/01_01.bvh",
+            truth: |f| f as i64 + 1,
+        },
+        // 2: 43 vs 165 joints, same frames.
+        Pair {
+            name: "02_03 43 -> 165 joints",
+            a: "cmu_daz_makehuman_rgbdacq/02_03_dazfriendly_2018.bvh",
+            b: "cmu_daz_makehuman_rgbdacq/02_03_makehuman_hybrid.bvh",
+            truth: |f| f as i64,
+        },
+        Pair {
+            name: "02_03 165 -> 43 joints",
+            a: "cmu_daz_makehuman_rgbdacq/02_03_makehuman_hybrid.bvh",
+            b: "cmu_daz_makehuman_rgbdacq/02_03_dazfriendly_2018.bvh",
+            truth: |f| f as i64,
+        },
+        // 3: metres vs CMU units.
+        Pair {
+            name: "131_02 metres -> CMU units",
+            a: "cmu_3dsmax_bvh11/scaled_131_02.bvh",
+            b: "cmu_3dsmax_bvh11/131_02.bvh",
+            truth: |f| f as i64,
+        },
+        // 4: 30 fps == every 4th frame of 120 fps.
+        Pair {
+            name: "jumping jacks 30 -> 120 fps",
+            a: "animated_drawings/head/cmu1/jumping_jacks.bvh",
+            b: "animated_drawings/hist/cmu/jumpingjacks.bvh",
+            truth: |f| 4 * f as i64,
+        },
+    ]
+}
+
+/// How a pair scored.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PairScore {
+    /// Share of queries whose best frame is within 2 frames of the truth.
+    pub within2: f64,
+    pub median_error: i64,
+    pub queries: usize,
+}
+
+/// About 80 evenly spaced frames of `a`, each the best frame of a scan of
+/// `b` under `form` and `opts`, against the truth.
+pub fn score_pair(
+    a: &Clip,
+    b: &Clip,
+    truth: fn(usize) -> i64,
+    form: Form,
+    opts: &CompareOptions,
+) -> PairScore {
+    let (qa, tb) = (a.clouds(form), b.clouds(form));
+    let step = (a.frame_count() / 80).max(1);
+    let mut errs = Vec::new();
+    for f in (0..a.frame_count()).step_by(step) {
+        let t = truth(f);
+        if t < 0 || t as usize >= b.frame_count() {
+            continue;
+        }
+        let best = tb
+            .iter()
+            .enumerate()
+            .map(|(k, c)| (compare(&qa[f], c, opts).distance, k))
+            .min_by(|x, y| x.0.total_cmp(&y.0))
+            .map_or(0, |x| x.1);
+        errs.push((best as i64 - t).abs());
+    }
+    errs.sort_unstable();
+    PairScore {
+        within2: errs.iter().filter(|&&e| e <= FRAME_TOLERANCE).count() as f64
+            / errs.len().max(1) as f64,
+        median_error: errs.get(errs.len() / 2).copied().unwrap_or(-1),
+        queries: errs.len(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn quantile_is_nearest_rank() {
+        let mut v = vec![5.0, 1.0, 3.0, 2.0, 4.0];
+        assert_eq!(quantile(&mut v, 0.5), 3.0);
+        assert_eq!(quantile(&mut v, 0.0), 1.0);
+        assert_eq!(quantile(&mut v, 1.0), 5.0);
+        assert!(quantile(&mut [], 0.5).is_nan());
+    }
+
+    #[test]
+    fn composed_transforms_map_frames_to_the_source() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/cmu_12_01_walk.bvh");
+        let clip = Clip::open(&path).unwrap();
+        let up = clip.analysis.up.vec().as_dvec3();
+        let v = compose(
+            &clip.bvh,
+            up,
+            &[Transform::FrameRate(2), Transform::FrameRate(3)],
+        );
+        assert_eq!(v.source_frame[0], 0);
+        assert_eq!(v.source_frame[1], 6);
+        assert_eq!(v.source_frame[2], 12);
+        assert_eq!(v.bvh.motion.frame_count, v.source_frame.len());
+        // The composed copy shows the source pose at each mapped frame.
+        let copy = Clip::from_bvh(v.bvh.clone(), &path).unwrap();
+        let opts = CompareOptions::default();
+        for (f, &s) in v.source_frame.iter().enumerate().step_by(7) {
+            let d = compare(
+                &copy.cloud(f, Form::Directions),
+                &clip.cloud(s, Form::Directions),
+                &opts,
+            )
+            .distance;
+            assert!(d < 1e-4, "frame {f} -> {s}: {d}");
+        }
+    }
+}
