@@ -68,9 +68,19 @@ pub fn walk(roots: &[PathBuf]) -> (Vec<Found>, Vec<Skipped>) {
         while let Some((dir, prefix)) = stack.pop() {
             match std::fs::canonicalize(&dir) {
                 Ok(c) => {
-                    if !seen.insert(c) {
+                    if seen.contains(&c) {
+                        // A symlink loop, or a second link to one folder.
+                        skipped.push(Skipped {
+                            reason: format!(
+                                "{}: a link to a folder already walked ({}); not walked twice",
+                                dir.display(),
+                                c.display()
+                            ),
+                            path: dir.clone(),
+                        });
                         continue;
                     }
+                    seen.insert(c);
                 }
                 Err(e) => {
                     skipped.push(Skipped {

@@ -174,6 +174,7 @@ pub enum ParseErrorKind {
     TooDeep,
     NameTooLong { len: usize },
     TooManyNodes,
+    DuplicateName { name: String, first_line: usize },
     ValueCount { expected: usize, found: usize },
     FrameCount { declared: usize, found: usize },
     BadFrameTime { value: f64 },
@@ -223,6 +224,10 @@ impl fmt::Display for ParseErrorKind {
                 )
             }
             TooManyNodes => write!(f, "the hierarchy has more than {MAX_NODES} nodes"),
+            DuplicateName { name, first_line } => write!(
+                f,
+                "joint name `{name}` is already used on line {first_line}; expected unique joint names"
+            ),
             ValueCount { expected, found } => write!(
                 f,
                 "a frame line has {found} values; the hierarchy's channels expect {expected}"
@@ -233,7 +238,7 @@ impl fmt::Display for ParseErrorKind {
             ),
             BadFrameTime { value } => write!(
                 f,
-                "`Frame Time:` is {value}; expected a positive number of seconds per frame"
+                "`Frame Time:` is {value:e}; expected a positive number of seconds per frame, at most 3600"
             ),
         }
     }
@@ -421,6 +426,8 @@ impl<'a> Parser<'a> {
 
     fn hierarchy(&mut self) -> Result<Hierarchy, ParseError> {
         let mut nodes: Vec<Node> = Vec::new();
+        // Joint names and the line each was declared on.
+        let mut names: std::collections::HashMap<String, usize> = std::collections::HashMap::new();
         // Open blocks: index of the node each `{` belongs to.
         let mut stack: Vec<usize> = Vec::new();
         // A node whose `{` has not been seen yet.
@@ -536,6 +543,12 @@ impl<'a> Parser<'a> {
                                 },
                             ));
                         }
+                        if let Some(&first_line) = names.get(&name) {
+                            return Err(
+                                self.err(no, ParseErrorKind::DuplicateName { name, first_line })
+                            );
+                        }
+                        names.insert(name.clone(), no);
                     }
                     if nodes.len() >= MAX_NODES {
                         return Err(self.err(no, ParseErrorKind::TooManyNodes));
