@@ -117,6 +117,37 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Write the frames of a stored clip around a frame as a BVH file (same
+    /// skeleton, same channels), read back from the file it was ingested
+    /// from (which must not have changed since).
+    #[command(
+        after_help = "Example:\n  posedb export cmu_01_01_3dsmax.bvh --frame 199 --before 1 --after 2 -o match.bvh --db samples.redb"
+    )]
+    Export {
+        /// The clip's name, as `list` and `query` show it.
+        clip: String,
+        /// The frame to cut around (0-based).
+        #[arg(long, default_value_t = 0)]
+        frame: u32,
+        /// Seconds of motion before the frame.
+        #[arg(long, default_value_t = 0.0)]
+        before: f64,
+        /// Seconds of motion after the frame.
+        #[arg(long, default_value_t = 0.0)]
+        after: f64,
+        /// The BVH file to write.
+        #[arg(long, short)]
+        out: PathBuf,
+        #[arg(long)]
+        db: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Print a shell completion script.
+    #[command(
+        after_help = "Example:\n  posedb completions bash > ~/.local/share/bash-completion/completions/posedb"
+    )]
+    Completions { shell: clap_complete::Shell },
     /// Show a file's hierarchy with the group of each joint, the up axis,
     /// the facing direction and the size measure.
     #[command(after_help = "Example:\n  posedb skeleton tests/data/cmu_walk.bvh --json")]
@@ -228,6 +259,20 @@ fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
         Command::List { db, json } => list_cmd(&db_path(db), json, out),
         Command::Remove { clip, db, json } => remove_cmd(&clip, &db_path(db), json, out),
         Command::Skeleton { file, json } => skeleton(&file, json, out),
+        Command::Export {
+            clip,
+            frame,
+            before,
+            after,
+            out: file,
+            db,
+            json,
+        } => export_cmd(&clip, frame, before, after, &file, &db_path(db), json, out),
+        Command::Completions { shell } => {
+            use clap::CommandFactory;
+            clap_complete::generate(shell, &mut Cli::command(), "posedb", out);
+            Ok(exit::OK)
+        }
         Command::Compare {
             a,
             b,
@@ -250,6 +295,48 @@ fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
             compare_cmd(&a, &b, frame_a, frame_b, k, opts, form, json, out)
         }
     }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn export_cmd(
+    clip: &str,
+    frame: u32,
+    before: f64,
+    after: f64,
+    file: &Path,
+    db: &Path,
+    json: bool,
+    out: &mut impl Write,
+) -> Result<i32> {
+    let pdb = PoseDb::open_read_only(db)?;
+    let ex = pdb.export(clip, frame, before, after)?;
+    // Written beside the target, then renamed: never a half-written file.
+    let tmp = file.with_extension("bvh.partial");
+    std::fs::write(&tmp, crate::bvh::write::to_string(&ex.bvh))
+        .with_context(|| format!("{}: cannot write", tmp.display()))?;
+    std::fs::rename(&tmp, file).with_context(|| format!("{}: cannot write", file.display()))?;
+    let frames = ex.bvh.motion.frame_count;
+    if json {
+        let v = json!({
+            "clip": clip,
+            "source": ex.source.to_string_lossy(),
+            "first_frame": ex.first_frame,
+            "frames": frames,
+            "frame_time": ex.bvh.motion.frame_time,
+            "out": file.to_string_lossy(),
+        });
+        writeln!(out, "{}", serde_json::to_string_pretty(&v)?)?;
+    } else {
+        writeln!(
+            out,
+            "{}: frames {}..{} of {clip} ({frames} frames, from {})",
+            file.display(),
+            ex.first_frame,
+            ex.first_frame + frames - 1,
+            ex.source.display()
+        )?;
+    }
+    Ok(exit::OK)
 }
 
 fn parse_weights(w: Option<String>) -> Result<Weights> {
@@ -324,6 +411,7 @@ fn ingest_cmd(
             "frames": info.frames,
             "skeletons": info.skeletons,
             "bytes": info.bytes,
+            "peak_rss_bytes": peak_rss_bytes(),
         });
         writeln!(out, "{}", serde_json::to_string_pretty(&v)?)?;
     } else {
@@ -362,6 +450,14 @@ fn ingest_cmd(
     })
 }
 
+/// The process's peak resident memory (Linux `VmHWM`), if known.
+pub fn peak_rss_bytes() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024)
+}
+
 fn query_cmd(
     file: &Path,
     frame: usize,
@@ -390,6 +486,7 @@ fn query_cmd(
             "candidates": r.candidates,
             "indexed": r.indexed,
             "elapsed_ms": elapsed,
+            "peak_rss_bytes": peak_rss_bytes(),
         });
         writeln!(out, "{}", serde_json::to_string_pretty(&v)?)?;
     } else {

@@ -18,6 +18,21 @@ pub enum Error {
     Clip(#[from] ClipError),
     #[error(transparent)]
     Index(#[from] IndexError),
+    #[error(transparent)]
+    Read(#[from] crate::bvh::ReadError),
+    /// A request the store cannot answer (unknown clip, frame out of range,
+    /// a source file changed since it was ingested); the message says why.
+    #[error("{0}")]
+    Request(String),
+}
+
+/// Frames cut from a stored clip's source (see [`PoseDb::export`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Excerpt {
+    pub bvh: crate::bvh::Bvh,
+    /// The source frame the excerpt's frame 0 is.
+    pub first_frame: usize,
+    pub source: PathBuf,
 }
 
 /// One stored clip, as `list` shows it.
@@ -202,6 +217,72 @@ impl PoseDb {
             .collect();
         out.sort_by(|a, b| a.name.cmp(&b.name));
         Ok(out)
+    }
+
+    /// The frames of stored clip `name` from `before` seconds before frame
+    /// `frame` to `after` seconds after it, as a BVH file of the same
+    /// skeleton and channels. The store keeps descriptors, not channel
+    /// values: the frames are read back from the file the clip was ingested
+    /// from, after checking that its content hash is still the one stored.
+    pub fn export(
+        &self,
+        name: &str,
+        frame: u32,
+        before: f64,
+        after: f64,
+    ) -> Result<Excerpt, Error> {
+        let snap = self.store.snapshot()?;
+        let clip = snap
+            .clips
+            .iter()
+            .find(|c| c.record.name == name)
+            .ok_or_else(|| {
+                Error::Request(format!(
+                    "no clip named `{name}` in the store; `posedb list` shows the names"
+                ))
+            })?;
+        let r = &clip.record;
+        if frame >= r.frame_count {
+            return Err(Error::Request(format!(
+                "`{name}` has {} frames (0..{}); frame {frame} does not exist",
+                r.frame_count,
+                r.frame_count.saturating_sub(1)
+            )));
+        }
+        if !(before.is_finite() && after.is_finite() && before >= 0.0 && after >= 0.0) {
+            return Err(Error::Request(format!(
+                "--before and --after are seconds >= 0; got {before} and {after}"
+            )));
+        }
+        let source = PathBuf::from(&r.source);
+        let bytes = crate::bvh::read_bytes(&source)?;
+        if blake3::hash(&bytes).as_bytes() != &r.content_hash {
+            return Err(Error::Request(format!(
+                "{}: the file changed since `{name}` was ingested from it; ingest it again to export from it",
+                source.display()
+            )));
+        }
+        let full = crate::bvh::parse(&bytes, &source).map_err(crate::bvh::ReadError::from)?;
+        let m = &full.motion;
+        let steps = |s: f64| (s / m.frame_time).round().min(u32::MAX as f64) as usize;
+        let first = (frame as usize).saturating_sub(steps(before));
+        let last = (frame as usize)
+            .saturating_add(steps(after))
+            .min(m.frame_count.saturating_sub(1));
+        let values = m.values[first * m.stride..(last + 1) * m.stride].to_vec();
+        Ok(Excerpt {
+            bvh: crate::bvh::Bvh {
+                hierarchy: full.hierarchy,
+                motion: crate::bvh::Motion {
+                    frame_count: last + 1 - first,
+                    frame_time: m.frame_time,
+                    stride: m.stride,
+                    values,
+                },
+            },
+            first_frame: first,
+            source,
+        })
     }
 
     /// Removes a clip (by the name `clips` shows) and updates the index.

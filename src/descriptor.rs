@@ -305,8 +305,9 @@ impl Describer {
             self.sample_group(pos, gi, &mut buf);
             for w in buf.windows(2) {
                 let d = self.to_canonical * (w[1] - w[0]);
-                // Rounding-level lengths are zero-length spans, not directions.
-                let d = if d.length() * self.inv_size > 1e-6 {
+                // Rounding-level lengths are zero-length spans, not
+                // directions; so are overflowed (non-finite) ones.
+                let d = if d.is_finite() && d.length() * self.inv_size > 1e-6 {
                     d.normalize()
                 } else {
                     Vec3::ZERO

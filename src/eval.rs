@@ -9,6 +9,7 @@ use crate::clip::Clip;
 use crate::descriptor::{Cloud, Form};
 use crate::query::Match;
 use crate::variants::{Rng, Transform, Variant, apply};
+use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 
 /// Two poses closer than this (size units) are the same pose: a held pose,
@@ -90,10 +91,10 @@ pub fn grow_library(clips: &[&Clip], copies: u64, dir: &Path) -> std::io::Result
         if !done.exists() {
             let _ = std::fs::remove_dir_all(&copy);
             std::fs::create_dir_all(&copy)?;
-            for (i, clip) in clips.iter().enumerate() {
+            clips.par_iter().enumerate().try_for_each(|(i, clip)| {
                 let text = bvh::write::to_string(&replica(clip, c, i));
-                std::fs::write(copy.join(format!("{i:03}.bvh")), text)?;
-            }
+                std::fs::write(copy.join(format!("{i:03}.bvh")), text)
+            })?;
             std::fs::write(&done, b"")?;
         }
         out.push(copy);

@@ -396,9 +396,9 @@ pub fn ingest(
 }
 
 fn prepare_file(f: &Found, stored_hash: Option<&[u8; 32]>) -> Prepared {
-    let bytes = match std::fs::read(&f.path) {
+    let bytes = match bvh::read_bytes(&f.path) {
         Ok(b) => b,
-        Err(e) => return Prepared::Bad(format!("{}: cannot read: {e}", f.path.display()), 0),
+        Err(e) => return Prepared::Bad(e.to_string(), 0),
     };
     let n = bytes.len() as u64;
     let hash = *blake3::hash(&bytes).as_bytes();

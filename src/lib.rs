@@ -42,6 +42,8 @@ pub mod clip;
 pub mod db;
 pub mod descriptor;
 pub mod eval;
+#[doc(hidden)]
+pub mod fuzz_checks;
 pub mod index;
 pub mod ingest;
 pub mod kinematics;

@@ -273,9 +273,11 @@ impl Tree {
             pred[s] = s;
             stack.push(s);
         }
+        // Visited is `pred`, not a finite distance: a sum of huge lengths
+        // can overflow to infinity.
         while let Some(u) = stack.pop() {
             for &(v, w) in &self.adj[u] {
-                if dist[v].is_infinite() {
+                if pred[v] == usize::MAX {
                     dist[v] = dist[u] + w;
                     pred[v] = u;
                     stack.push(v);
@@ -505,6 +507,10 @@ fn horizontal(v: Vec3) -> Vec3 {
     Vec3::new(v.x, 0.0, v.z)
 }
 
+/// Joint coordinates beyond this refuse the analysis (their squares and
+/// sums would overflow `f32`).
+const MAX_COORDINATE: f32 = 1e15;
+
 /// The analysis on given positions: `rest` is the OFFSET-only pose, `samples`
 /// are sampled frames (at least one).
 pub fn analyse_samples(
@@ -515,6 +521,15 @@ pub fn analyse_samples(
     let n = h.nodes.len();
     if samples.is_empty() {
         return refuse("no frames to analyse");
+    }
+    if rest
+        .iter()
+        .chain(samples.iter().flatten())
+        .any(|p| !p.is_finite() || p.abs().max_element() > MAX_COORDINATE)
+    {
+        return refuse(
+            "joint positions beyond 1e15 (absurd OFFSET or position values): not a skeleton",
+        );
     }
     // Bone lengths, measured in the motion.
     let mut len = vec![0.0f32; n];

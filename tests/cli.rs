@@ -167,3 +167,111 @@ fn bad_files_give_one_clear_line_and_exit_1() {
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent/x.bvh: cannot read"));
 }
+
+#[test]
+fn export_writes_the_frames_around_a_match_value_for_value() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = dir.path().join("walk.bvh");
+    std::fs::copy(data("cmu_12_01_walk.bvh"), &src).unwrap();
+    let db = dir.path().join("s.redb");
+    let dbs = db.to_str().unwrap();
+    posedb()
+        .args(["ingest", src.to_str().unwrap(), "--db", dbs])
+        .assert()
+        .success();
+    let out = dir.path().join("cut.bvh");
+    let v = json(&[
+        "export",
+        "walk.bvh",
+        "--frame",
+        "100",
+        "--before",
+        "0.25",
+        "--after",
+        "0.5",
+        "-o",
+        out.to_str().unwrap(),
+        "--db",
+        dbs,
+        "--json",
+    ]);
+    // 120 fps: 30 frames before, 60 after.
+    assert_eq!(v["first_frame"], 70);
+    assert_eq!(v["frames"], 91);
+    let original = posedb::bvh::read_file(&src).unwrap();
+    let cut = posedb::bvh::read_file(&out).unwrap();
+    assert_eq!(cut.hierarchy, original.hierarchy);
+    assert_eq!(cut.motion.frame_time, original.motion.frame_time);
+    for f in 0..91 {
+        assert_eq!(
+            cut.motion.frame(f),
+            original.motion.frame(70 + f),
+            "frame {f}"
+        );
+    }
+    // Another reader takes it too.
+    let other = bvh_anim::from_bytes(&std::fs::read(&out).unwrap()[..]).unwrap();
+    assert_eq!(other.frames().len(), 91);
+    // Near the ends the excerpt is cut short, not refused.
+    let v = json(&[
+        "export",
+        "walk.bvh",
+        "--frame",
+        "2",
+        "--before",
+        "1",
+        "-o",
+        out.to_str().unwrap(),
+        "--db",
+        dbs,
+        "--json",
+    ]);
+    assert_eq!(
+        (v["first_frame"].as_u64(), v["frames"].as_u64()),
+        (Some(0), Some(3))
+    );
+    // A source changed since ingest is refused, naming the file.
+    let mut text = std::fs::read_to_string(&src).unwrap();
+    text.push('\n');
+    std::fs::write(&src, text).unwrap();
+    let o = posedb()
+        .args([
+            "export",
+            "walk.bvh",
+            "-o",
+            out.to_str().unwrap(),
+            "--db",
+            dbs,
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("walk.bvh: the file changed since"), "{err}");
+    // Unknown clip, frame out of range.
+    let o = posedb()
+        .args([
+            "export",
+            "nope.bvh",
+            "-o",
+            out.to_str().unwrap(),
+            "--db",
+            dbs,
+        ])
+        .output()
+        .unwrap();
+    assert!(String::from_utf8_lossy(&o.stderr).contains("no clip named `nope.bvh`"));
+}
+
+#[test]
+fn completions_are_printed_for_each_shell() {
+    for shell in ["bash", "zsh", "fish"] {
+        let out = posedb().args(["completions", shell]).output().unwrap();
+        assert!(out.status.success());
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert!(
+            text.contains("posedb") && text.contains("ingest"),
+            "{shell}"
+        );
+    }
+}

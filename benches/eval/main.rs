@@ -631,6 +631,7 @@ fn speed(
                 r["bytes_per_frame"] = json!(info.bytes as f64 / info.frames.max(1) as f64);
                 r["store_bytes"] = json!(info.store_bytes);
                 r["index_bytes"] = json!(info.index_bytes);
+                r["query_peak_rss_bytes"] = json!(cli_peak_rss(&store, &srcs[0]));
                 rows.push(r);
             }
         }
@@ -677,6 +678,20 @@ fn naive_peer(snap: &posedb::store::Snapshot, queries: &[SpeedQuery], exact_med:
     }
     let med = quantile(&mut ms, 0.5);
     json!({"naive_ms_median": med, "queries": ms.len(), "exact_ms_median": exact_med, "naive_over_exact": med / exact_med})
+}
+
+/// The peak resident memory of one `posedb query --json` on `store`.
+fn cli_peak_rss(store: &Path, src: &Source) -> Option<u64> {
+    let bin = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/release/posedb");
+    let out = std::process::Command::new(&bin)
+        .arg("query")
+        .arg(&src.clip.path)
+        .args(["--json", "--db"])
+        .arg(store)
+        .output()
+        .ok()?;
+    let v: Value = serde_json::from_slice(&out.stdout).ok()?;
+    v["peak_rss_bytes"].as_u64()
 }
 
 /// `posedb query` from start to printed answer (needs the release binary).
@@ -963,11 +978,11 @@ fn markdown(report: &Value, plots: &[(String, String)], link_dir: &str) -> Strin
         }
     }
     s += "\n## Speed and index quality vs store size (default candidate budget)\n\n";
-    s += "| frames | bytes/frame | ingest frames/s | ingest MB/s | exact median ms | exact p95 | indexed median ms | indexed p95 | speedup | recall@1 | recall@10 | recall@10 held-out | frames scored |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+    s += "| frames | bytes/frame | ingest frames/s | ingest MB/s | exact median ms | exact p95 | indexed median ms | indexed p95 | speedup | recall@1 | recall@10 | recall@10 held-out | frames scored | `posedb query` peak RSS MB (index file MB) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
     if let Some(rows) = report["sizes"].as_array() {
         for r in rows {
             s += &format!(
-                "| {} | {:.0} | {:.0} | {:.1} | {:.1} | {:.1} | {:.2} | {:.2} | {:.0}x | {:.3} | {:.3} | {} | {:.0} |\n",
+                "| {} | {:.0} | {:.0} | {:.1} | {:.1} | {:.1} | {:.2} | {:.2} | {:.0}x | {:.3} | {:.3} | {} | {:.0} | {} ({:.0}) |\n",
                 r["frames"],
                 f(&r["bytes_per_frame"]),
                 f(&r["ingest_frames_per_second"]),
@@ -983,6 +998,10 @@ fn markdown(report: &Value, plots: &[(String, String)], link_dir: &str) -> Strin
                     .as_f64()
                     .map_or("-".into(), |x| format!("{x:.3}")),
                 f(&r["candidates_median"]),
+                r["query_peak_rss_bytes"]
+                    .as_f64()
+                    .map_or("-".into(), |x| format!("{:.0}", x / 1e6)),
+                f(&r["index_bytes"]) / 1e6,
             );
         }
     }

@@ -275,8 +275,15 @@ pub enum ReadError {
     Parse(#[from] ParseError),
 }
 
-/// Reads and parses one BVH file.
-pub fn read_file(path: &Path) -> Result<Bvh, ReadError> {
+/// Files larger than this are refused before they are read: parsing holds a
+/// file's text and its values (4 bytes each) in memory at once, about 1.5
+/// times the file (2 GiB is some 2.5 million frames of a 31-joint skeleton,
+/// six hours at 120 fps).
+pub const MAX_FILE_BYTES: u64 = 2 << 30;
+
+/// Reads a file's bytes for parsing: a clear error for folders, unreadable
+/// files and files over [`MAX_FILE_BYTES`].
+pub fn read_bytes(path: &Path) -> Result<Vec<u8>, ReadError> {
     let io = |error| ReadError::Io {
         file: path.to_path_buf(),
         error,
@@ -287,7 +294,19 @@ pub fn read_file(path: &Path) -> Result<Bvh, ReadError> {
             "it is a directory, not a BVH file",
         )));
     }
-    let bytes = std::fs::read(path).map_err(io)?;
+    if meta.len() > MAX_FILE_BYTES {
+        return Err(io(std::io::Error::other(format!(
+            "the file is {} bytes; files over {} bytes (2 GiB) are refused: split the take into shorter clips",
+            meta.len(),
+            MAX_FILE_BYTES
+        ))));
+    }
+    std::fs::read(path).map_err(io)
+}
+
+/// Reads and parses one BVH file.
+pub fn read_file(path: &Path) -> Result<Bvh, ReadError> {
+    let bytes = read_bytes(path)?;
     Ok(parse(&bytes, path)?)
 }
 
@@ -381,6 +400,10 @@ impl<'a> Parser<'a> {
                 let hint = " (Latin-1 or another 8-bit encoding? save it as UTF-8)";
                 self.err(no, ParseErrorKind::NotUtf8 { hint })
             })?;
+            if raw.contains(&0) {
+                let hint = " (it holds NUL bytes: binary data, not a BVH text file)";
+                return Err(self.err(no, ParseErrorKind::NotUtf8 { hint }));
+            }
             let t = text.trim_matches(|c: char| c.is_ascii_whitespace());
             if !t.is_empty() {
                 return Ok((no, t));
@@ -531,6 +554,17 @@ impl<'a> Parser<'a> {
                             return Err(
                                 self.err(no, ParseErrorKind::NameTooLong { len: name.len() })
                             );
+                        }
+                        if name.contains(['{', '}']) {
+                            return Err(self.err(
+                                no,
+                                ParseErrorKind::Expected {
+                                    expected: format!(
+                                        "a name after {kw} (without braces), then `{{`"
+                                    ),
+                                    found: describe(&name),
+                                },
+                            ));
                         }
                         if let Some(&parent) = stack.last()
                             && nodes[parent].end_site

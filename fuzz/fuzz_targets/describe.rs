@@ -1,0 +1,4 @@
+//! Parse, analyse, describe and compare on arbitrary bytes (see
+//! `posedb::fuzz_checks`).
+#![no_main]
+libfuzzer_sys::fuzz_target!(|data: &[u8]| posedb::fuzz_checks::parse_analyse_describe(data));

@@ -1,0 +1,59 @@
+//! The properties the fuzz targets (`fuzz/`) check on arbitrary bytes, kept
+//! here so that the committed fuzz corpus replays in the normal test suite
+//! (`tests/fuzz_corpus.rs`). Each function panics when a property fails;
+//! an `Err` from the reader or the analysis is a correct answer to bad
+//! input, never a failure.
+
+use crate::bvh;
+use crate::clip::Clip;
+use crate::descriptor::Form;
+use crate::query::QueryPose;
+use std::path::Path;
+
+/// The reader never panics; what it accepts, the writer writes and the
+/// reader reads back to the same file.
+pub fn parse_and_write(data: &[u8]) {
+    let Ok(b) = bvh::parse(data, Path::new("fuzz.bvh")) else {
+        return;
+    };
+    let text = bvh::write::to_string(&b);
+    let back = bvh::parse(text.as_bytes(), Path::new("written.bvh"))
+        .unwrap_or_else(|e| panic!("a file the reader accepted, once written, fails: {e}"));
+    assert_eq!(back.hierarchy.nodes.len(), b.hierarchy.nodes.len());
+    assert_eq!(back.hierarchy.channel_count, b.hierarchy.channel_count);
+    assert_eq!(back.motion.frame_count, b.motion.frame_count);
+    assert_eq!(
+        back.motion.values, b.motion.values,
+        "values change in a round trip"
+    );
+}
+
+/// Parse, analyse, describe and compare never panic, and every accepted
+/// pose has finite descriptors and distance 0 to itself.
+pub fn parse_analyse_describe(data: &[u8]) {
+    let Ok(b) = bvh::parse(data, Path::new("fuzz.bvh")) else {
+        return;
+    };
+    let Ok(clip) = Clip::from_bvh(b, Path::new("fuzz.bvh")) else {
+        return;
+    };
+    let n = clip.frame_count();
+    for f in [0, n / 2, n.saturating_sub(1)] {
+        if f >= n {
+            continue;
+        }
+        let dirs = clip.describer.directions(&clip.positions(f));
+        assert!(
+            dirs.iter().all(|d| d.is_finite()),
+            "non-finite direction in frame {f}"
+        );
+        let pose = QueryPose::new(&dirs);
+        assert!(pose.cloud().iter().all(|p| p.is_finite()));
+        for form in [Form::Directions, Form::Positions, Form::Joints] {
+            let c = clip.cloud(f, form);
+            assert!(c.points.iter().all(|p| p.is_finite()), "{form:?}");
+            let d = crate::align::compare(&c, &c, &Default::default()).distance;
+            assert!(d.is_finite() && d < 1e-3, "{form:?}: self-distance {d}");
+        }
+    }
+}

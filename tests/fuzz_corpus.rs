@@ -1,0 +1,37 @@
+//! The fuzz corpus (`fuzz/corpus/`, minimised after the long runs, with
+//! every input that once failed kept as `regression-*`) replayed through the
+//! fuzz targets' own checks (`posedb::fuzz_checks`), so that nothing the
+//! fuzzer found can come back unnoticed.
+
+use std::path::Path;
+
+fn replay(target: &str, check: fn(&[u8])) -> usize {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("fuzz/corpus")
+        .join(target);
+    let mut n = 0;
+    let mut entries: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
+        .map(|e| e.unwrap().path())
+        .collect();
+    entries.sort();
+    for p in entries {
+        let data = std::fs::read(&p).unwrap();
+        let r = std::panic::catch_unwind(|| check(&data));
+        assert!(r.is_ok(), "{} fails the {target} check", p.display());
+        n += 1;
+    }
+    n
+}
+
+#[test]
+fn the_parse_corpus_passes_the_reader_checks() {
+    let n = replay("parse", posedb::fuzz_checks::parse_and_write);
+    assert!(n >= 30, "only {n} inputs");
+}
+
+#[test]
+fn the_describe_corpus_passes_the_end_to_end_checks() {
+    let n = replay("describe", posedb::fuzz_checks::parse_analyse_describe);
+    assert!(n >= 30, "only {n} inputs");
+}
