@@ -72,8 +72,12 @@ enum Command {
     Query {
         file: PathBuf,
         /// Frame of FILE (0-based data line of its MOTION section).
-        #[arg(long, default_value_t = 0)]
+        #[arg(long, default_value_t = 0, conflicts_with = "frames")]
         frame: usize,
+        /// Several frames of FILE, searched one by one against one open
+        /// store: `A..B` (B excluded), `A..B:STEP`, or a list `3,17,40`.
+        #[arg(long, value_name = "A..B[:STEP]")]
+        frames: Option<String>,
         /// How many matches.
         #[arg(long, default_value_t = 10)]
         k: usize,
@@ -92,8 +96,23 @@ enum Command {
         /// than 0.25 s in one clip count as one moment).
         #[arg(long)]
         all_frames: bool,
+        /// Also draw the query beside its matches (SVG stick figures).
+        #[arg(long, value_name = "OUT.svg")]
+        render: Option<PathBuf>,
         #[arg(long)]
         json: bool,
+    },
+    /// Draw frame N of FILE as the stick figure the score compares (SVG).
+    #[command(
+        after_help = "Example:\n  posedb render tests/data/fair_dab_zup.bvh --frame 40 -o dab.svg"
+    )]
+    Render {
+        file: PathBuf,
+        #[arg(long, default_value_t = 0)]
+        frame: usize,
+        /// The SVG file to write.
+        #[arg(long, short)]
+        out: PathBuf,
     },
     /// Counts and sizes of a store.
     Info {
@@ -235,14 +254,19 @@ fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
         Command::Query {
             file,
             frame,
+            frames,
             k,
             db,
             weights,
             exact,
             candidates,
             all_frames,
+            render,
             json,
         } => {
+            if frames.is_some() && render.is_some() {
+                bail!("--render draws one query: use --frame, not --frames");
+            }
             if k == 0 {
                 bail!("--k must be at least 1");
             }
@@ -253,7 +277,29 @@ fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
                 exact,
                 candidates,
             };
-            query_cmd(&file, frame, &db_path(db), &opts, json, out)
+            let q = QueryArgs {
+                file: &file,
+                frame,
+                frames: frames.as_deref(),
+                db: &db_path(db),
+                render: render.as_deref(),
+                json,
+            };
+            query_cmd(&q, &opts, out)
+        }
+        Command::Render {
+            file,
+            frame,
+            out: svg,
+        } => {
+            let pose = pose_of_file(&file, frame)?;
+            let fig = crate::render::Figure {
+                cloud: pose.cloud().to_vec(),
+                label: vec![format!("{}", file.display()), format!("frame {frame}")],
+            };
+            write_atomically(&svg, crate::render::svg(&[fig]).as_bytes())?;
+            writeln!(out, "{}", svg.display())?;
+            Ok(exit::OK)
         }
         Command::Info { db, json } => info_cmd(&db_path(db), json, out),
         Command::List { db, json } => list_cmd(&db_path(db), json, out),
@@ -310,11 +356,7 @@ fn export_cmd(
 ) -> Result<i32> {
     let pdb = PoseDb::open_read_only(db)?;
     let ex = pdb.export(clip, frame, before, after)?;
-    // Written beside the target, then renamed: never a half-written file.
-    let tmp = file.with_extension("bvh.partial");
-    std::fs::write(&tmp, crate::bvh::write::to_string(&ex.bvh))
-        .with_context(|| format!("{}: cannot write", tmp.display()))?;
-    std::fs::rename(&tmp, file).with_context(|| format!("{}: cannot write", file.display()))?;
+    write_atomically(file, crate::bvh::write::to_string(&ex.bvh).as_bytes())?;
     let frames = ex.bvh.motion.frame_count;
     if json {
         let v = json!({
@@ -458,73 +500,213 @@ pub fn peak_rss_bytes() -> Option<u64> {
     Some(kib * 1024)
 }
 
-fn query_cmd(
+/// Writes beside the target, then renames: never a half-written file.
+fn write_atomically(file: &Path, bytes: &[u8]) -> Result<()> {
+    let mut tmp = file.as_os_str().to_owned();
+    tmp.push(".partial");
+    let tmp = PathBuf::from(tmp);
+    std::fs::write(&tmp, bytes).with_context(|| format!("{}: cannot write", tmp.display()))?;
+    std::fs::rename(&tmp, file).with_context(|| format!("{}: cannot write", file.display()))?;
+    Ok(())
+}
+
+/// The query beside its matches, each aligned onto it as the score did.
+fn render_matches(
+    pdb: &PoseDb,
     file: &Path,
     frame: usize,
-    db: &Path,
-    opts: &SearchOptions,
+    pose: &crate::query::QueryPose,
+    r: &crate::query::SearchResult,
+    weights: &Weights,
+    svg: &Path,
+) -> Result<()> {
+    let mut figs = vec![crate::render::Figure {
+        cloud: pose.cloud().to_vec(),
+        label: vec![
+            "query".into(),
+            format!(
+                "{} frame {frame}",
+                file.file_name().map_or_else(
+                    || file.display().to_string(),
+                    |n| n.to_string_lossy().into_owned()
+                )
+            ),
+        ],
+    }];
+    for (i, m) in r.matches.iter().enumerate() {
+        let Some(cloud) = pdb.stored_cloud(m.gid)? else {
+            continue;
+        };
+        let t = crate::render::alignment(pose.cloud(), &cloud, weights);
+        figs.push(crate::render::Figure {
+            cloud: cloud.iter().map(|&p| t.apply(p)).collect(),
+            label: vec![
+                format!("{}. {}", i + 1, m.clip),
+                format!("frame {} ({:.2} s)", m.frame, m.time),
+                format!("similarity {:.3}", m.similarity),
+            ],
+        });
+    }
+    write_atomically(svg, crate::render::svg(&figs).as_bytes())
+}
+
+/// The frames of a `--frames` spec, each checked against `count`.
+pub fn parse_frames(spec: &str, count: usize) -> Result<Vec<usize>> {
+    let num = |t: &str| -> Result<usize> {
+        t.trim()
+            .parse()
+            .map_err(|_| anyhow::anyhow!("--frames `{spec}`: `{t}` is not a frame number"))
+    };
+    let frames: Vec<usize> = if let Some((a, rest)) = spec.split_once("..") {
+        let (b, step) = match rest.split_once(':') {
+            Some((b, st)) => (b, num(st)?),
+            None => (rest, 1),
+        };
+        if step == 0 {
+            bail!("--frames `{spec}`: the step must be at least 1");
+        }
+        let (a, b) = (num(a)?, if b.trim().is_empty() { count } else { num(b)? });
+        (a..b).step_by(step).collect()
+    } else {
+        spec.split(',').map(num).collect::<Result<_>>()?
+    };
+    if frames.is_empty() {
+        bail!("--frames `{spec}` names no frame");
+    }
+    if let Some(&f) = frames.iter().find(|&&f| f >= count) {
+        bail!(
+            "--frames `{spec}`: frame {f} does not exist (the file has {count} frames, 0..{})",
+            count.saturating_sub(1)
+        );
+    }
+    Ok(frames)
+}
+
+struct QueryArgs<'a> {
+    file: &'a Path,
+    frame: usize,
+    frames: Option<&'a str>,
+    db: &'a Path,
+    render: Option<&'a Path>,
     json: bool,
-    out: &mut impl Write,
-) -> Result<i32> {
+}
+
+fn matches_json(r: &crate::query::SearchResult) -> Vec<Value> {
+    r.matches
+        .iter()
+        .enumerate()
+        .map(|(i, m)| {
+            json!({"rank": i + 1, "clip": m.clip, "frame": m.frame, "time": m.time,
+                   "distance": m.distance, "similarity": m.similarity})
+        })
+        .collect()
+}
+
+fn print_table(r: &crate::query::SearchResult, out: &mut impl Write) -> Result<()> {
+    let w = r
+        .matches
+        .iter()
+        .map(|m| m.clip.len())
+        .max()
+        .unwrap_or(4)
+        .max(4);
+    writeln!(
+        out,
+        "{:>4}  {:<w$}  {:>6}  {:>8}  {:>10}  {:>9}",
+        "rank", "clip", "frame", "time_s", "similarity", "distance"
+    )?;
+    for (i, m) in r.matches.iter().enumerate() {
+        writeln!(
+            out,
+            "{:>4}  {:<w$}  {:>6}  {:>8.3}  {:>10.4}  {:>9.5}",
+            i + 1,
+            m.clip,
+            m.frame,
+            m.time,
+            m.similarity,
+            m.distance
+        )?;
+    }
+    Ok(())
+}
+
+fn query_cmd(q: &QueryArgs<'_>, opts: &SearchOptions, out: &mut impl Write) -> Result<i32> {
     let start = Instant::now();
-    let pose = pose_of_file(file, frame)?;
-    let pdb = PoseDb::open_read_only(db)?;
-    let r = pdb.query(&pose, opts)?;
+    let clip = Clip::open(q.file)?;
+    let frames = match q.frames {
+        Some(spec) => parse_frames(spec, clip.frame_count())?,
+        None => {
+            clip.check_frame(q.frame)?;
+            vec![q.frame]
+        }
+    };
+    let poses: Vec<crate::query::QueryPose> = frames
+        .iter()
+        .map(|&f| crate::query::QueryPose::new(&clip.describer.directions(&clip.positions(f))))
+        .collect();
+    let pdb = PoseDb::open_read_only(q.db)?;
+    let results = pdb.query_many(&poses, opts)?;
     let elapsed = start.elapsed().as_secs_f64() * 1e3;
-    if json {
-        let matches: Vec<Value> = r
-            .matches
+    if let Some(svg) = q.render {
+        render_matches(
+            &pdb,
+            q.file,
+            frames[0],
+            &poses[0],
+            &results[0],
+            &opts.weights,
+            svg,
+        )?;
+    }
+    let how = |r: &crate::query::SearchResult| {
+        if r.indexed {
+            "kd-tree"
+        } else {
+            "exhaustive scan"
+        }
+    };
+    if q.frames.is_none() {
+        let r = &results[0];
+        if q.json {
+            let v = json!({
+                "matches": matches_json(r),
+                "candidates": r.candidates,
+                "indexed": r.indexed,
+                "elapsed_ms": elapsed,
+                "peak_rss_bytes": peak_rss_bytes(),
+            });
+            writeln!(out, "{}", serde_json::to_string_pretty(&v)?)?;
+        } else {
+            print_table(r, out)?;
+            writeln!(
+                out,
+                "{} candidates ({}), {:.1} ms",
+                r.candidates,
+                how(r),
+                elapsed
+            )?;
+        }
+        return Ok(exit::OK);
+    }
+    if q.json {
+        let queries: Vec<Value> = frames
             .iter()
-            .enumerate()
-            .map(|(i, m)| {
-                json!({"rank": i + 1, "clip": m.clip, "frame": m.frame, "time": m.time,
-                       "distance": m.distance, "similarity": m.similarity})
-            })
+            .zip(&results)
+            .map(|(f, r)| json!({"frame": f, "matches": matches_json(r), "candidates": r.candidates}))
             .collect();
         let v = json!({
-            "matches": matches,
-            "candidates": r.candidates,
-            "indexed": r.indexed,
+            "queries": queries,
             "elapsed_ms": elapsed,
             "peak_rss_bytes": peak_rss_bytes(),
         });
         writeln!(out, "{}", serde_json::to_string_pretty(&v)?)?;
     } else {
-        let w = r
-            .matches
-            .iter()
-            .map(|m| m.clip.len())
-            .max()
-            .unwrap_or(4)
-            .max(4);
-        writeln!(
-            out,
-            "{:>4}  {:<w$}  {:>6}  {:>8}  {:>10}  {:>9}",
-            "rank", "clip", "frame", "time_s", "similarity", "distance"
-        )?;
-        for (i, m) in r.matches.iter().enumerate() {
-            writeln!(
-                out,
-                "{:>4}  {:<w$}  {:>6}  {:>8.3}  {:>10.4}  {:>9.5}",
-                i + 1,
-                m.clip,
-                m.frame,
-                m.time,
-                m.similarity,
-                m.distance
-            )?;
+        for (f, r) in frames.iter().zip(&results) {
+            writeln!(out, "frame {f} of {}:", q.file.display())?;
+            print_table(r, out)?;
+            writeln!(out)?;
         }
-        writeln!(
-            out,
-            "{} candidates ({}), {:.1} ms",
-            r.candidates,
-            if r.indexed {
-                "kd-tree"
-            } else {
-                "exhaustive scan"
-            },
-            elapsed
-        )?;
+        writeln!(out, "{} queries in {:.1} ms", frames.len(), elapsed)?;
     }
     Ok(exit::OK)
 }

@@ -185,6 +185,25 @@ impl PoseDb {
         Ok(query::search(&snap, index.as_deref(), pose, opts)?)
     }
 
+    /// [`PoseDb::query`] for several poses against one snapshot and one
+    /// loaded index.
+    pub fn query_many(
+        &self,
+        poses: &[QueryPose],
+        opts: &SearchOptions,
+    ) -> Result<Vec<SearchResult>, Error> {
+        let snap = self.store.snapshot()?;
+        let index = if opts.exact {
+            None
+        } else {
+            Some(self.index_for(&snap)?)
+        };
+        poses
+            .iter()
+            .map(|p| Ok(query::search(&snap, index.as_deref(), p, opts)?))
+            .collect()
+    }
+
     /// Finds the stored frames most like frame `frame` of a file (any
     /// skeleton).
     pub fn query_file(
@@ -283,6 +302,26 @@ impl PoseDb {
             first_frame: first,
             source,
         })
+    }
+
+    /// The canonical cloud of a stored frame (by global frame id), decoded
+    /// from the store; `None` for a frame no longer stored.
+    pub fn stored_cloud(&self, gid: u64) -> Result<Option<Vec<glam::Vec3>>, Error> {
+        use crate::store::codec::{CHUNK_FRAMES, FRAME_BYTES};
+        let snap = self.store.snapshot()?;
+        let Some((clip, frame)) = snap.locate(gid) else {
+            return Ok(None);
+        };
+        let chunk = frame / CHUNK_FRAMES as u32;
+        let o = (frame % CHUNK_FRAMES as u32) as usize * FRAME_BYTES;
+        let cloud = snap.with_chunk(clip.id, chunk, |bytes| {
+            bytes.get(o..o + FRAME_BYTES).map(|f| {
+                let (mut dirs, mut cloud) = (Vec::new(), Vec::new());
+                index::frame_cloud(f, &mut dirs, &mut cloud);
+                cloud
+            })
+        })?;
+        Ok(cloud)
     }
 
     /// Removes a clip (by the name `clips` shows) and updates the index.

@@ -48,6 +48,7 @@ pub mod index;
 pub mod ingest;
 pub mod kinematics;
 pub mod query;
+pub mod render;
 pub mod skeleton;
 pub mod store;
 pub mod variants;

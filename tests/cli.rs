@@ -275,3 +275,105 @@ fn completions_are_printed_for_each_shell() {
         );
     }
 }
+
+#[test]
+fn query_render_draws_the_query_beside_each_match() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("s.redb");
+    let dbs = db.to_str().unwrap();
+    for f in ["cmu_01_01_cgspeed.bvh", "cmu_01_01_3dsmax.bvh"] {
+        posedb()
+            .args(["ingest", data(f).to_str().unwrap(), "--db", dbs])
+            .assert()
+            .success();
+    }
+    let svg = dir.path().join("m.svg");
+    posedb()
+        .args([
+            "query",
+            data("cmu_01_01_cgspeed.bvh").to_str().unwrap(),
+            "--frame",
+            "200",
+            "--k",
+            "3",
+            "--db",
+            dbs,
+            "--render",
+        ])
+        .arg(&svg)
+        .assert()
+        .success();
+    let text = std::fs::read_to_string(&svg).unwrap();
+    assert!(text.starts_with("<svg"));
+    // Query plus 3 matches, six groups each.
+    assert_eq!(text.matches("<polyline").count(), 4 * 6);
+    assert!(text.contains("1. cmu_01_01_cgspeed.bvh") && text.contains("2. cmu_01_01_3dsmax.bvh"));
+    assert!(text.contains("frame 199"));
+    let single = dir.path().join("one.svg");
+    posedb()
+        .args([
+            "render",
+            data("fair_dab_zup.bvh").to_str().unwrap(),
+            "--frame",
+            "40",
+            "-o",
+        ])
+        .arg(&single)
+        .assert()
+        .success();
+    assert_eq!(
+        std::fs::read_to_string(&single)
+            .unwrap()
+            .matches("<polyline")
+            .count(),
+        6
+    );
+}
+
+#[test]
+fn query_frames_searches_each_frame_against_one_open_store() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("s.redb");
+    let dbs = db.to_str().unwrap();
+    let file = data("cmu_01_01_3dsmax.bvh");
+    let f = file.to_str().unwrap();
+    posedb().args(["ingest", f, "--db", dbs]).assert().success();
+    let v = json(&[
+        "query",
+        f,
+        "--frames",
+        "10..300:70",
+        "--k",
+        "3",
+        "--db",
+        dbs,
+        "--json",
+    ]);
+    let qs = v["queries"].as_array().unwrap();
+    let frames: Vec<u64> = qs.iter().map(|q| q["frame"].as_u64().unwrap()).collect();
+    assert_eq!(frames, vec![10, 80, 150, 220, 290]);
+    for q in qs {
+        // Each stored frame finds itself first.
+        assert_eq!(q["matches"][0]["frame"], q["frame"]);
+        assert_eq!(q["matches"].as_array().unwrap().len(), 3);
+    }
+    let v = json(&[
+        "query", f, "--frames", "5,7", "--k", "1", "--db", dbs, "--json",
+    ]);
+    assert_eq!(v["queries"].as_array().unwrap().len(), 2);
+    for (spec, want) in [
+        ("10..9999", "frame 360 does not exist"),
+        ("0..10:0", "the step must be at least 1"),
+        ("a..b", "`a` is not a frame number"),
+    ] {
+        let out = posedb()
+            .args(["query", f, "--frames", spec, "--db", dbs])
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(1), "{spec}");
+        assert!(
+            String::from_utf8_lossy(&out.stderr).contains(want),
+            "{spec}"
+        );
+    }
+}
