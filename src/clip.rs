@@ -22,6 +22,15 @@ pub enum ClipError {
     },
 }
 
+/// Reads a motion file: BVH, or AMC (with the ASF beside it).
+pub fn read_motion(path: &Path) -> Result<Bvh, ReadError> {
+    if crate::asf::is_amc(path) {
+        Ok(crate::asf::read_amc(path)?.0)
+    } else {
+        bvh::read_file(path)
+    }
+}
+
 /// A parsed and analysed clip.
 #[derive(Clone, Debug)]
 pub struct Clip {
@@ -33,9 +42,10 @@ pub struct Clip {
 }
 
 impl Clip {
-    /// Reads and analyses a BVH file.
+    /// Reads and analyses a BVH file, or an AMC file with its ASF skeleton
+    /// (`crate::asf`).
     pub fn open(path: &Path) -> Result<Clip, ClipError> {
-        let bvh = bvh::read_file(path)?;
+        let bvh = read_motion(path)?;
         Clip::from_bvh(bvh, path)
     }
 

@@ -207,6 +207,13 @@ impl Describer {
             if s.len() != want {
                 s = vec![chain.clone(); want];
             }
+            // Arms and the head start at their own first joint, not at the
+            // chest joint they hang from: rigs differ in where on the chest
+            // bone they attach (CMU's ASF hangs them at the end of the
+            // thorax bone, its BVH exports at its start).
+            if matches!(g, Group::LeftArm | Group::RightArm | Group::Head) && s[0].len() > 2 {
+                s[0].remove(0);
+            }
             spans[gi] = s;
         }
         let mut members: [Vec<usize>; 6] = Default::default();

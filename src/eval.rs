@@ -216,6 +216,19 @@ pub fn index_pairs() -> Vec<Pair> {
             b: "cmu_asfamc_fairmotion/01_01.bvh",
             truth: |f| f as i64 + 1,
         },
+        // 1 again: AMC frame k (1-based) == cgspeed line k (0-based).
+        Pair {
+            name: "01_01 ASF/AMC -> cgspeed BVH",
+            a: "cmu_asfamc_fairmotion/01_01.amc",
+            b: "cmu_asfamc_fairmotion/01_01.bvh",
+            truth: |f| f as i64 + 1,
+        },
+        Pair {
+            name: "01_01 cgspeed BVH -> ASF/AMC",
+            a: "cmu_asfamc_fairmotion/01_01.bvh",
+            b: "cmu_asfamc_fairmotion/01_01.amc",
+            truth: |f| f as i64 - 1,
+        },
         // 2: 43 vs 165 joints, same frames.
         Pair {
             name: "02_03 43 -> 165 joints",

@@ -32,8 +32,9 @@ pub struct Skipped {
     pub reason: String,
 }
 
+/// A motion file: `.bvh`, or `.amc` (read with its `.asf`), any case.
 fn is_bvh(p: &Path) -> bool {
-    p.extension().is_some_and(|e| e.eq_ignore_ascii_case("bvh"))
+    p.extension().is_some_and(|e| e.eq_ignore_ascii_case("bvh")) || crate::asf::is_amc(p)
 }
 
 /// Walks the given paths: folders recursively (following symbolic links,
@@ -396,20 +397,30 @@ pub fn ingest(
 }
 
 fn prepare_file(f: &Found, stored_hash: Option<&[u8; 32]>) -> Prepared {
-    let bytes = match bvh::read_bytes(&f.path) {
-        Ok(b) => b,
-        Err(e) => return Prepared::Bad(e.to_string(), 0),
+    // An AMC is read with its ASF; the hash covers both files.
+    let (parsed, n, hash) = if crate::asf::is_amc(&f.path) {
+        match crate::asf::read_amc(&f.path) {
+            Ok((b, bytes)) => (b, bytes.len() as u64, *blake3::hash(&bytes).as_bytes()),
+            Err(e) => return Prepared::Bad(e.to_string(), 0),
+        }
+    } else {
+        let bytes = match bvh::read_bytes(&f.path) {
+            Ok(b) => b,
+            Err(e) => return Prepared::Bad(e.to_string(), 0),
+        };
+        let n = bytes.len() as u64;
+        let hash = *blake3::hash(&bytes).as_bytes();
+        if stored_hash == Some(&hash) {
+            return Prepared::Unchanged(n);
+        }
+        match bvh::parse(&bytes, &f.path) {
+            Ok(b) => (b, n, hash),
+            Err(e) => return Prepared::Bad(e.to_string(), n),
+        }
     };
-    let n = bytes.len() as u64;
-    let hash = *blake3::hash(&bytes).as_bytes();
     if stored_hash == Some(&hash) {
         return Prepared::Unchanged(n);
     }
-    let parsed = match bvh::parse(&bytes, &f.path) {
-        Ok(b) => b,
-        Err(e) => return Prepared::Bad(e.to_string(), n),
-    };
-    drop(bytes);
     let clip = match Clip::from_bvh(parsed, &f.path) {
         Ok(c) => c,
         Err(e) => return Prepared::Bad(e.to_string(), n),

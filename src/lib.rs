@@ -36,6 +36,7 @@
 //! The command-line tool `posedb` is a thin layer over this API.
 
 pub mod align;
+pub mod asf;
 pub mod bvh;
 pub mod cli;
 pub mod clip;

@@ -172,6 +172,20 @@ fn full_rotations(nodes: &mut [Node]) {
     }
 }
 
+/// A file from per-node local transforms: `frames[f][i]` is node `i`'s
+/// translation (used by its position channels) and rotation in frame `f`.
+/// Nodes with rotation channels must have three of them.
+pub fn from_locals(nodes: Vec<Node>, frames: Vec<Vec<(DVec3, DQuat)>>, frame_time: f64) -> Bvh {
+    encode(Table {
+        nodes,
+        frames: frames
+            .into_iter()
+            .map(|f| f.into_iter().map(|(t, r)| Local { t, r }).collect())
+            .collect(),
+        frame_time,
+    })
+}
+
 fn encode(t: Table) -> Bvh {
     // Depth-first order with parents first; recompute channel offsets.
     let n = t.nodes.len();

@@ -377,3 +377,64 @@ fn query_frames_searches_each_frame_against_one_open_store() {
         );
     }
 }
+
+#[test]
+fn asf_amc_pairs_are_ingested_and_queried_like_bvh_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("s.redb");
+    let dbs = db.to_str().unwrap();
+    let v = json(&[
+        "ingest",
+        data("asfamc").to_str().unwrap(),
+        "--db",
+        dbs,
+        "--json",
+    ]);
+    assert_eq!(v["added"], 1, "{v}");
+    assert_eq!(v["frames"], 120);
+    let amc = data("asfamc/01_01.amc");
+    let s = json(&["skeleton", amc.to_str().unwrap(), "--json"]);
+    assert_eq!(s["frames"], 120);
+    assert_eq!(s["groups"]["left_leg"][1], "lfemur");
+    // The AMC is queried as a file too, and the BVH of the same capture
+    // (cgspeed export: AMC frame k is its line k + 1) finds the same frame.
+    let q = json(&[
+        "query",
+        amc.to_str().unwrap(),
+        "--frame",
+        "60",
+        "--k",
+        "1",
+        "--db",
+        dbs,
+        "--json",
+    ]);
+    assert_eq!(q["matches"][0]["clip"], "01_01.amc");
+    assert_eq!(q["matches"][0]["frame"], 60);
+    let q = json(&[
+        "query",
+        data("cmu_01_01_cgspeed.bvh").to_str().unwrap(),
+        "--frame",
+        "61",
+        "--k",
+        "1",
+        "--db",
+        dbs,
+        "--json",
+    ]);
+    assert_eq!(q["matches"][0]["frame"], 60, "{q}");
+    assert!(q["matches"][0]["distance"].as_f64().unwrap() < 0.003, "{q}");
+    // Without its ASF, an AMC is a clear error.
+    let lone = dir.path().join("lone");
+    std::fs::create_dir(&lone).unwrap();
+    std::fs::copy(&amc, lone.join("02_01.amc")).unwrap();
+    let out = posedb()
+        .args(["skeleton", lone.join("02_01.amc").to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    assert!(
+        String::from_utf8_lossy(&out.stderr)
+            .contains("cannot find its skeleton: expected `02.asf`")
+    );
+}

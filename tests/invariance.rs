@@ -89,12 +89,12 @@ fn transformed_copies_find_their_source_frame() {
             let parsed = bvh::parse(text.as_bytes(), Path::new("variant.bvh")).unwrap();
             let variant = Clip::from_bvh(parsed, Path::new("variant.bvh"))
                 .unwrap_or_else(|e| panic!("{} {:?}: {e}", path.display(), tr));
-            // The ASF-style rig has no End Sites: its only side leaf is the
-            // head joint itself (removing it leaves no head), so a toe goes,
-            // and with it the foot's direction: the copy is no longer the
-            // exact pose. There the found frame must be no farther from the
-            // truth than the copy is (the evaluation's hit rule).
-            let inexact = matches!(tr, Transform::RemoveLeaf(_)) && path.ends_with("asf_dance.bvh");
+            // Removing a leaf can remove a chain's tip (the ASF-style rig
+            // has no End Sites, so a toe goes; a head's End Site beside
+            // its eyes is a side leaf): the copy is then not the exact
+            // pose, and the found frame must be no farther from the truth
+            // than the copy is (the evaluation's hit rule).
+            let inexact = matches!(tr, Transform::RemoveLeaf(_));
             let opts = CompareOptions::default();
             for (truth, best, dt, db) in
                 check(&original, &variant, &v.source_frame, Form::Directions)

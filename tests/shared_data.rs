@@ -3,7 +3,6 @@
 //! a message, except under CI (`CI=true`), where a missing folder fails.
 
 use posedb::align::CompareOptions;
-use posedb::bvh;
 use posedb::clip::Clip;
 use posedb::descriptor::Form;
 use posedb::skeleton::{Group, name_side};
@@ -61,7 +60,7 @@ fn shared_data_every_file_parses_except_the_broken_one() {
     assert!(files.len() >= 140, "{} files", files.len());
     let mut failed = Vec::new();
     for f in &files {
-        if let Err(e) = bvh::read_file(f) {
+        if let Err(e) = posedb::clip::read_motion(f) {
             failed.push((f.clone(), e.to_string()));
         }
     }
@@ -166,4 +165,23 @@ fn shared_data_cross_skeleton_pairs_find_the_matching_frame() {
         );
     }
     eprintln!("{}", report.join("\n"));
+}
+
+#[test]
+fn shared_data_an_amc_frame_and_the_bvh_frame_of_the_same_capture_agree() {
+    let Some(d) = shared() else { return };
+    let dir = d.join("cmu_asfamc_fairmotion");
+    let amc = Clip::open(&dir.join("01_01.amc")).unwrap();
+    let bvh = Clip::open(&dir.join("01_01.bvh")).unwrap();
+    assert_eq!(amc.frame_count() + 1, bvh.frame_count());
+    let opts = CompareOptions::default();
+    let mut worst = 0.0f32;
+    for k in (0..amc.frame_count()).step_by(97) {
+        let a = amc.cloud(k, Form::Directions);
+        let b = bvh.cloud(k + 1, Form::Directions);
+        worst = worst.max(posedb::compare(&a, &b, &opts).distance);
+    }
+    // The remaining difference: the BVH's hand and head End Sites are not
+    // the ASF's bone ends.
+    assert!(worst < 0.003, "worst distance {worst}");
 }

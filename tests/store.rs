@@ -364,14 +364,14 @@ fn bad_stores_are_clear_errors() {
     match Store::open_read_only(&future) {
         Err(StoreError::Version {
             found: 99,
-            supported: 1,
+            supported: 2,
             ..
         }) => {}
         other => panic!("{:?}", other.err()),
     }
     let e = PoseDb::open(&future).err().unwrap().to_string();
     assert!(
-        e.contains("schema version 99") && e.contains("version 1"),
+        e.contains("schema version 99") && e.contains("version 2"),
         "{e}"
     );
 }
@@ -409,19 +409,19 @@ fn a_second_writer_is_told_the_store_is_busy() {
 }
 
 #[test]
-fn a_committed_store_of_schema_version_1_still_opens_and_answers() {
-    // tests/data/store_v1.redb was written by `posedb ingest
-    // tests/data/pybvh_test1_zup.bvh` at schema version 1. If the format
+fn a_committed_store_of_schema_version_2_still_opens_and_answers() {
+    // tests/data/store_v2.redb was written by `posedb ingest
+    // tests/data/pybvh_test1_zup.bvh` at schema version 2. If the format
     // changes, this test fails until the version is bumped and the fixture
     // regenerated (schema.md's log says how).
     let dir = tempfile::tempdir().unwrap();
-    let copy = dir.path().join("store_v1.redb");
-    std::fs::copy(data("store_v1.redb"), &copy).unwrap();
+    let copy = dir.path().join("store_v2.redb");
+    std::fs::copy(data("store_v2.redb"), &copy).unwrap();
     let db = PoseDb::open_read_only(&copy).unwrap();
     let info = db.info().unwrap();
     assert_eq!(
         (info.clips, info.frames, info.skeletons, info.schema_version),
-        (1, 75, 1, 1)
+        (1, 75, 1, 2)
     );
     let clips = db.clips().unwrap();
     assert_eq!(clips[0].name, "pybvh_test1_zup.bvh");
@@ -441,4 +441,18 @@ fn a_committed_store_of_schema_version_1_still_opens_and_answers() {
         .query_file(&data("pybvh_test1_zup.bvh"), 30, &SearchOptions::default())
         .unwrap();
     assert_eq!((r.matches[0].frame, r.matches[0].distance), (30, 0.0));
+}
+
+#[test]
+fn a_store_of_schema_version_1_is_refused_by_version() {
+    // tests/data/store_v1.redb: the same file ingested at schema version 1
+    // (before the arms and head started at their own first joint).
+    let dir = tempfile::tempdir().unwrap();
+    let copy = dir.path().join("store_v1.redb");
+    std::fs::copy(data("store_v1.redb"), &copy).unwrap();
+    let e = PoseDb::open_read_only(&copy).err().unwrap().to_string();
+    assert!(
+        e.contains("store_v1.redb: the store has schema version 1; this posedb reads version 2"),
+        "{e}"
+    );
 }

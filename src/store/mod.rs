@@ -23,7 +23,7 @@ use std::path::{Path, PathBuf};
 
 /// Format version of the store (tables and encodings). A store of another
 /// version is refused with both versions named.
-pub const SCHEMA_VERSION: u32 = 1;
+pub const SCHEMA_VERSION: u32 = 2;
 
 const META: TableDefinition<&str, &[u8]> = TableDefinition::new("meta");
 const SKELETONS: TableDefinition<u64, &[u8]> = TableDefinition::new("skeletons");
@@ -42,7 +42,7 @@ const K_GENERATION: &str = "generation";
 const K_NEXT_SKELETON: &str = "next_skeleton_id";
 
 /// Version of the descriptor layout (schema.md section 2).
-pub const DESCRIPTOR_VERSION: u32 = 1;
+pub const DESCRIPTOR_VERSION: u32 = 2;
 
 /// Opening, reading or writing the store failed.
 #[derive(Debug, thiserror::Error)]
