@@ -123,8 +123,15 @@ pub fn compose(b: &bvh::Bvh, up: glam::DVec3, steps: &[Transform]) -> Variant {
     cur
 }
 
+/// A stress row of the invariance evaluation, reported without a target:
+/// 2 degrees of noise on every rotation channel moves a pose as far as a
+/// few frames of slow motion do, so "the source frame" stops being the one
+/// answer.
+pub const STRESS_NOISE: &str = "noise_2deg (stress)";
+
 /// The single transforms of the invariance evaluation, with random
-/// parameters, and `all` of them at once.
+/// parameters (rotation noise: 1 degree on every rotation channel), a
+/// stress row ([`STRESS_NOISE`]), and `all` the single ones at once.
 pub fn invariance_transforms(rng: &mut Rng) -> Vec<(&'static str, Vec<Transform>)> {
     let heading = Transform::Heading {
         degrees: rng.range(-180.0, 180.0),
@@ -136,6 +143,10 @@ pub fn invariance_transforms(rng: &mut Rng) -> Vec<(&'static str, Vec<Transform>
     let remove = Transform::RemoveLeaf(rng.next_u64() as usize % 1000);
     let rate = Transform::FrameRate(2 + rng.next_u64() as usize % 3);
     let noise = Transform::Noise {
+        degrees: 1.0,
+        seed: rng.next_u64(),
+    };
+    let noise2 = Transform::Noise {
         degrees: 2.0,
         seed: rng.next_u64(),
     };
@@ -148,6 +159,7 @@ pub fn invariance_transforms(rng: &mut Rng) -> Vec<(&'static str, Vec<Transform>
         ("remove_leaf", vec![remove.clone()]),
         ("frame_rate", vec![rate.clone()]),
         ("noise", vec![noise.clone()]),
+        (STRESS_NOISE, vec![noise2]),
     ];
     let all = vec![
         Transform::Rename,

@@ -64,8 +64,13 @@ pub struct SearchOptions {
     pub candidates: usize,
 }
 
-/// The default candidate count (see `benches/eval`).
-pub const DEFAULT_CANDIDATES: usize = 250;
+/// The default candidate count, from the evaluation's sweep (`cargo bench
+/// --bench eval -- --small --sweep 250,300,350,400,500`, 60 queries, half
+/// of them of skeletons not in the store): at 144,630 frames recall@10 is
+/// 0.982 with 250, 0.997 with 300, 1.000 with 400 and 500; at a million
+/// frames (the full evaluation) 0.958 with 250 at 6.4 ms and 0.964 with
+/// 500 at 9.8 ms. BENCHMARKS.md has the current figures.
+pub const DEFAULT_CANDIDATES: usize = 400;
 
 impl Default for SearchOptions {
     fn default() -> Self {
