@@ -96,6 +96,10 @@ enum Command {
         /// than 0.25 s in one clip count as one moment).
         #[arg(long)]
         all_frames: bool,
+        /// Search stretches of motion like frames A..B of FILE (pose and
+        /// velocity; needs --frames A..B).
+        #[arg(long, requires = "frames")]
+        motion: bool,
         /// Also draw the query beside its matches (SVG stick figures).
         #[arg(long, value_name = "OUT.svg")]
         render: Option<PathBuf>,
@@ -261,6 +265,7 @@ fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
             exact,
             candidates,
             all_frames,
+            motion,
             render,
             json,
         } => {
@@ -277,6 +282,10 @@ fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
                 exact,
                 candidates,
             };
+            if motion {
+                let spec = frames.as_deref().unwrap_or_default();
+                return motion_cmd(&file, spec, &db_path(db), &opts, json, out);
+            }
             let q = QueryArgs {
                 file: &file,
                 frame,
@@ -580,6 +589,72 @@ pub fn parse_frames(spec: &str, count: usize) -> Result<Vec<usize>> {
         );
     }
     Ok(frames)
+}
+
+fn motion_cmd(
+    file: &Path,
+    spec: &str,
+    db: &Path,
+    opts: &SearchOptions,
+    json: bool,
+    out: &mut impl Write,
+) -> Result<i32> {
+    let start = Instant::now();
+    let clip = Clip::open(file)?;
+    if !spec.contains("..") {
+        bail!("--motion takes a stretch: --frames A..B");
+    }
+    let frames = parse_frames(spec, clip.frame_count())?;
+    let (a, b) = (frames[0], *frames.last().expect("non-empty"));
+    if b <= a {
+        bail!("--frames `{spec}`: a stretch needs at least two frames");
+    }
+    let ft = clip.bvh.motion.frame_time;
+    let seconds = (b - a) as f64 * ft;
+    let sampled = crate::motion::sample_frames(a, seconds, ft, clip.frame_count())
+        .context("the stretch runs past the end of the file")?;
+    let poses = sampled
+        .iter()
+        .map(|&f| crate::query::QueryPose::new(&clip.describer.directions(&clip.positions(f))))
+        .collect();
+    let q = crate::motion::Stretch::new(poses, seconds);
+    let pdb = PoseDb::open_read_only(db)?;
+    let found = pdb.query_motion(&q, opts)?;
+    let elapsed = start.elapsed().as_secs_f64() * 1e3;
+    if json {
+        let m: Vec<Value> = found
+            .iter()
+            .enumerate()
+            .map(|(i, m)| json!({"rank": i + 1, "clip": m.clip, "frame": m.frame, "time": m.time, "distance": m.distance}))
+            .collect();
+        let v = json!({"matches": m, "seconds": seconds, "elapsed_ms": elapsed});
+        writeln!(out, "{}", serde_json::to_string_pretty(&v)?)?;
+    } else {
+        let w = found.iter().map(|m| m.clip.len()).max().unwrap_or(4).max(4);
+        writeln!(
+            out,
+            "stretches like frames {a}..{b} of {} ({seconds:.2} s):",
+            file.display()
+        )?;
+        writeln!(
+            out,
+            "{:>4}  {:<w$}  {:>6}  {:>8}  {:>9}",
+            "rank", "clip", "frame", "time_s", "distance"
+        )?;
+        for (i, m) in found.iter().enumerate() {
+            writeln!(
+                out,
+                "{:>4}  {:<w$}  {:>6}  {:>8.3}  {:>9.5}",
+                i + 1,
+                m.clip,
+                m.frame,
+                m.time,
+                m.distance
+            )?;
+        }
+        writeln!(out, "{:.1} ms", elapsed)?;
+    }
+    Ok(exit::OK)
 }
 
 struct QueryArgs<'a> {

@@ -204,6 +204,21 @@ impl PoseDb {
             .collect()
     }
 
+    /// The stored stretches of motion most like `q` (see `crate::motion`).
+    pub fn query_motion(
+        &self,
+        q: &crate::motion::Stretch,
+        opts: &SearchOptions,
+    ) -> Result<Vec<crate::motion::MotionMatch>, Error> {
+        let snap = self.store.snapshot()?;
+        let index = if opts.exact {
+            None
+        } else {
+            Some(self.index_for(&snap)?)
+        };
+        Ok(crate::motion::search(&snap, index.as_deref(), q, opts)?)
+    }
+
     /// Finds the stored frames most like frame `frame` of a file (any
     /// skeleton).
     pub fn query_file(

@@ -48,6 +48,7 @@ pub mod fuzz_checks;
 pub mod index;
 pub mod ingest;
 pub mod kinematics;
+pub mod motion;
 pub mod query;
 pub mod render;
 pub mod skeleton;

@@ -126,6 +126,11 @@ impl QueryPose {
         }
     }
 
+    /// From a canonical cloud (`POINTS` points, as [`QueryPose::cloud`]).
+    pub fn from_cloud(cloud: Vec<Vec3>) -> QueryPose {
+        QueryPose { cloud }
+    }
+
     /// The canonical cloud the search compares.
     pub fn cloud(&self) -> &[Vec3] {
         &self.cloud

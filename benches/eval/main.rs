@@ -442,6 +442,153 @@ fn invariance(args: &Args, srcs: &[Source], work: &Path) -> (Value, Vec<Value>, 
     (Value::Object(inv), variants, quantile(&mut ms, 0.5))
 }
 
+/// Motion search on transformed copies of 1-second stretches of the stored
+/// originals: top-1 and top-5 of the motion search (indexed, and its
+/// exhaustive oracle's agreement), against the pose search of the
+/// stretch's middle frame on the same queries.
+fn motion_eval(args: &Args, srcs: &[Source], work: &Path) -> Value {
+    use posedb::motion::{SAMPLES, Stretch, sample_frames};
+    let store = work.join("originals.redb");
+    let db = PoseDb::open_read_only(&store).expect("originals store");
+    let seconds = 1.0;
+    let by_name: HashMap<&str, &Source> = srcs.iter().map(|s| (s.name.as_str(), s)).collect();
+    let long: Vec<&Source> = srcs
+        .iter()
+        .filter(|s| s.clip.frame_count() as f64 * s.clip.bvh.motion.frame_time > seconds + 0.5)
+        .collect();
+    let mut rng = Rng::new(args.seed ^ 0x0a11);
+    let opts = SearchOptions {
+        k: 5,
+        ..SearchOptions::default()
+    };
+    let exact = SearchOptions {
+        exact: true,
+        ..opts.clone()
+    };
+    let n = args.queries.min(40);
+    let mut rows = serde_json::Map::new();
+    let (mut t_idx, mut t_exact) = (Vec::new(), Vec::new());
+    let mut agree = (0usize, 0usize);
+    for name in [
+        "rename",
+        "scale",
+        "heading_floor",
+        "frame_rate",
+        "noise",
+        "all",
+    ] {
+        let (mut m1, mut m5, mut p1, mut total) = (0usize, 0usize, 0usize, 0usize);
+        for _ in 0..n {
+            let per = invariance_transforms(&mut rng);
+            let steps = &per.iter().find(|t| t.0 == name).expect("a transform").1;
+            let src = long[(rng.next_u64() % long.len() as u64) as usize];
+            let c = &src.clip;
+            let ft = c.bvh.motion.frame_time;
+            let span = (seconds / ft).round() as usize;
+            let start = (rng.next_u64() % (c.frame_count() - span) as u64) as usize;
+            let up = c.analysis.up.vec().as_dvec3();
+            let v = compose(&c.bvh, up, steps);
+            let Ok(copy) = Clip::from_bvh(v.bvh, &c.path) else {
+                continue;
+            };
+            // The copy's frame showing the source start (or the first after).
+            let Some(vs) = v.source_frame.iter().position(|&f| f >= start) else {
+                continue;
+            };
+            let truth_start = v.source_frame[vs];
+            let cft = copy.bvh.motion.frame_time;
+            let Some(frames) = sample_frames(vs, seconds, cft, copy.frame_count()) else {
+                continue;
+            };
+            let poses: Vec<QueryPose> = frames
+                .iter()
+                .map(|&f| QueryPose::new(&copy.describer.directions(&copy.positions(f))))
+                .collect();
+            let mid = QueryPose::from_cloud(poses[SAMPLES / 2].cloud().to_vec());
+            let q = Stretch::new(poses, seconds);
+            total += 1;
+            let t = Instant::now();
+            let got = db.query_motion(&q, &opts).expect("motion search");
+            t_idx.push(t.elapsed().as_secs_f64() * 1e3);
+            let t = Instant::now();
+            let oracle = db.query_motion(&q, &exact).expect("motion scan");
+            t_exact.push(t.elapsed().as_secs_f64() * 1e3);
+            agree.1 += 1;
+            agree.0 += usize::from(
+                got.first().map(|m| (&m.clip, m.frame))
+                    == oracle.first().map(|m| (&m.clip, m.frame)),
+            );
+            let hit = |clip: &str, f: u32, truth: usize| {
+                clip == src.name && (f as i64 - truth as i64).abs() <= posedb::eval::FRAME_TOLERANCE
+            };
+            // Or a stretch no farther from the source stretch than the query
+            // is (the same capture in another file, a repeated cycle).
+            let stretch_of = |clip: &Clip, start: usize| -> Option<Vec<Vec<glam::Vec3>>> {
+                let fr = sample_frames(
+                    start,
+                    seconds,
+                    clip.bvh.motion.frame_time,
+                    clip.frame_count(),
+                )?;
+                Some(
+                    fr.iter()
+                        .map(|&f| {
+                            QueryPose::new(&clip.describer.directions(&clip.positions(f)))
+                                .cloud()
+                                .to_vec()
+                        })
+                        .collect(),
+                )
+            };
+            let truth = stretch_of(c, truth_start);
+            let tol = truth.as_ref().map_or(SAME_POSE, |t| {
+                SAME_POSE.max(posedb::motion::distance(&q.poses, t))
+            });
+            let same = |m: &posedb::motion::MotionMatch| {
+                hit(&m.clip, m.frame, truth_start)
+                    || (|| {
+                        let other = &by_name.get(m.clip.as_str())?.clip;
+                        let x = stretch_of(other, m.frame as usize)?;
+                        Some(posedb::motion::distance(truth.as_ref()?, &x) <= tol)
+                    })()
+                    .unwrap_or(false)
+            };
+            m1 += usize::from(got.first().is_some_and(same));
+            m5 += usize::from(got.iter().take(5).any(same));
+            let truth_mid = frames[SAMPLES / 2];
+            let truth_mid = v.source_frame[truth_mid];
+            let r = db.query(&mid, &opts).expect("pose search");
+            // The pose search under its own hit rule (invariance's).
+            let truth_cloud = c.cloud(truth_mid, Form::Directions);
+            let ptol = hit_tolerance(
+                &copy.cloud(frames[SAMPLES / 2], Form::Directions),
+                &truth_cloud,
+            );
+            let cloud_of = |name: &str, f: usize| -> Option<Cloud> {
+                let s = by_name.get(name)?;
+                (f < s.clip.frame_count()).then(|| s.clip.cloud(f, Form::Directions))
+            };
+            p1 +=
+                usize::from(r.matches.first().is_some_and(|m| {
+                    is_hit(m, &src.name, truth_mid, &truth_cloud, ptol, &cloud_of)
+                }));
+        }
+        let d = total.max(1) as f64;
+        rows.insert(
+            name.to_string(),
+            json!({"top1": m1 as f64 / d, "top5": m5 as f64 / d, "pose_top1": p1 as f64 / d, "queries": total}),
+        );
+    }
+    say!("motion: {} queries", agree.1);
+    json!({
+        "seconds": seconds,
+        "transforms": rows,
+        "indexed_ms_median": quantile(&mut t_idx, 0.5),
+        "exact_ms_median": quantile(&mut t_exact, 0.5),
+        "top1_agrees_with_exhaustive": agree.0 as f64 / agree.1.max(1) as f64,
+    })
+}
+
 fn pairs(dir: &Path, variants: &mut [Value]) -> Value {
     let configs = variant_configs();
     let mut out = serde_json::Map::new();
@@ -576,7 +723,13 @@ fn speed(
         }
         let exact_med = quantile(&mut t_exact, 0.5);
         let counts: Vec<usize> = if target == largest {
-            args.sweep.clone()
+            // The sweep, with the default among it (the size rows use it).
+            let mut c = args.sweep.clone();
+            if !c.contains(&posedb::query::DEFAULT_CANDIDATES) {
+                c.push(posedb::query::DEFAULT_CANDIDATES);
+                c.sort_unstable();
+            }
+            c
         } else {
             vec![posedb::query::DEFAULT_CANDIDATES]
         };
@@ -988,6 +1141,29 @@ fn markdown(report: &Value, plots: &[(String, String)], link_dir: &str) -> Strin
             );
         }
     }
+    let mo = &report["motion"];
+    if let Some(rows) = mo["transforms"].as_object() {
+        s += &format!(
+            "\n## Motion search (`query --frames A..B --motion`; {:.0}-second stretches of the stored originals, transformed; a hit is the source clip within +-2 frames of the stretch's start, or a stretch no farther from the source stretch than the query is)\n\n| transform | motion top-1 | motion top-5 | pose of the middle frame, top-1 | queries |\n|---|---|---|---|---|\n",
+            f(&mo["seconds"])
+        );
+        for (k, v) in rows {
+            s += &format!(
+                "| {k} | {:.3} | {:.3} | {:.3} | {} |\n",
+                f(&v["top1"]),
+                f(&v["top5"]),
+                f(&v["pose_top1"]),
+                v["queries"]
+            );
+        }
+        s += &format!(
+            "\nMotion query median {:.1} ms indexed, {:.1} ms exhaustive ({} frames); the indexed top-1 equals the exhaustive one in {:.3} of the queries.\n",
+            f(&mo["indexed_ms_median"]),
+            f(&mo["exact_ms_median"]),
+            report["source_frames"],
+            f(&mo["top1_agrees_with_exhaustive"])
+        );
+    }
     s += "\n## Speed and index quality vs store size (default candidate budget)\n\n";
     s += "| frames | bytes/frame | ingest frames/s | ingest MB/s | exact median ms | exact p95 | indexed median ms | indexed p95 | speedup | recall@1 | recall@10 | recall@10 held-out | frames scored | `posedb query` peak RSS MB (index file MB) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
     if let Some(rows) = report["sizes"].as_array() {
@@ -1098,6 +1274,7 @@ fn main() {
     let parse = parse_peers(&srcs);
     let (inv, mut variants, inv_ms) = invariance(&args, &srcs, &work);
     let pairs = pairs(&args.dir, &mut variants);
+    let motion = motion_eval(&args, &srcs, &work);
     let (sizes, sweep, peer, cli) = speed(&args, &srcs, &work);
     let last = sizes.last().cloned().unwrap_or(json!({}));
     let mut command = "cargo bench --bench eval --".to_string();
@@ -1120,6 +1297,7 @@ fn main() {
         "invariance_query_ms_median": inv_ms,
         "pairs": pairs,
         "variants": variants,
+        "motion": motion,
         "sizes": sizes,
         "sweep": sweep,
         "recall_at_10": last["recall_at_10"],

@@ -1,0 +1,108 @@
+//! Motion search: a stretch of a walk finds the walk, not a clip holding the
+//! walk's middle pose still (which the pose search alone cannot tell from
+//! it), across a renamed, rescaled and turned copy; the indexed motion
+//! search returns what the exhaustive one does.
+
+use assert_cmd::Command;
+use posedb::bvh;
+use posedb::variants::{Transform, apply};
+use serde_json::Value;
+use std::path::PathBuf;
+
+fn data(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data")
+        .join(name)
+}
+
+fn json(args: &[&str]) -> Value {
+    let out = Command::cargo_bin("posedb")
+        .unwrap()
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+#[test]
+fn a_walk_stretch_finds_the_walk_not_its_middle_pose_held_still() {
+    let dir = tempfile::tempdir().unwrap();
+    let lib = dir.path().join("lib");
+    std::fs::create_dir(&lib).unwrap();
+    let walk = bvh::read_file(&data("cmu_12_01_walk.bvh")).unwrap();
+    std::fs::copy(data("cmu_12_01_walk.bvh"), lib.join("walk.bvh")).unwrap();
+    // The walk's frame 120 held for 200 frames.
+    let mut frozen = walk.clone();
+    let f = walk.motion.frame(120).to_vec();
+    frozen.motion.values = f.iter().copied().cycle().take(f.len() * 200).collect();
+    frozen.motion.frame_count = 200;
+    std::fs::write(lib.join("held.bvh"), bvh::write::to_string(&frozen)).unwrap();
+    let db = dir.path().join("s.redb");
+    let dbs = db.to_str().unwrap();
+    json(&["ingest", lib.to_str().unwrap(), "--db", dbs, "--json"]);
+    // The query: a renamed, rescaled, turned copy of the walk.
+    let clip = posedb::Clip::open(&data("cmu_12_01_walk.bvh")).unwrap();
+    let up = clip.analysis.up.vec().as_dvec3();
+    let mut b = apply(&walk, up, &Transform::Rename).bvh;
+    b = apply(&b, up, &Transform::Scale(2.3)).bvh;
+    b = apply(
+        &b,
+        up,
+        &Transform::Heading {
+            degrees: 70.0,
+            shift: [40.0, -10.0],
+        },
+    )
+    .bvh;
+    let q = dir.path().join("query.bvh");
+    std::fs::write(&q, bvh::write::to_string(&b)).unwrap();
+    let qs = q.to_str().unwrap();
+    // The pose alone: the held clip (every one of its moments) is as good a
+    // match as the walk.
+    let pose = json(&[
+        "query", qs, "--frame", "120", "--k", "10", "--db", dbs, "--json",
+    ]);
+    let d_walk = pose["matches"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|m| m["clip"] == "walk.bvh")
+        .unwrap()["distance"]
+        .as_f64()
+        .unwrap();
+    let d_held = pose["matches"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|m| m["clip"] == "held.bvh")
+        .unwrap()["distance"]
+        .as_f64()
+        .unwrap();
+    assert!((d_walk - d_held).abs() < 1e-3, "{pose}");
+    // The stretch: the walk first, at the right frame; the held clip far.
+    let mut answers = Vec::new();
+    for exact in [false, true] {
+        let mut args = vec![
+            "query", qs, "--frames", "100..141", "--motion", "--k", "3", "--db", dbs, "--json",
+        ];
+        if exact {
+            args.push("--exact");
+        }
+        let m = json(&args);
+        let ms = m["matches"].as_array().unwrap().clone();
+        assert_eq!(ms[0]["clip"], "walk.bvh", "{m}");
+        assert!((ms[0]["frame"].as_i64().unwrap() - 100).abs() <= 2, "{m}");
+        let best = ms[0]["distance"].as_f64().unwrap();
+        if let Some(h) = ms.iter().find(|x| x["clip"] == "held.bvh") {
+            assert!(h["distance"].as_f64().unwrap() > best + 0.02, "{m}");
+        }
+        answers.push(ms);
+    }
+    // Indexed and exhaustive agree.
+    assert_eq!(answers[0], answers[1]);
+}
