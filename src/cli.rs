@@ -39,11 +39,27 @@ fn db_path(arg: Option<PathBuf>) -> PathBuf {
     name = "posedb",
     version,
     about = "Find the same pose across motion-capture files with different skeletons",
-    after_help = "Examples:\n  posedb ingest tests/data --db poses.redb\n  posedb query tests/data/fair_dab_zup.bvh --frame 40 --k 10 --db poses.redb\n  posedb compare tests/data/cmu_01_01_cgspeed.bvh tests/data/cmu_01_01_3dsmax.bvh --frame-a 200"
+    after_help = "Examples:\n  posedb ingest tests/data/*.bvh tests/data/asfamc --db poses.redb\n  posedb query tests/data/fair_dab_zup.bvh --frame 40 --k 10 --db poses.redb\n  posedb compare tests/data/cmu_01_01_cgspeed.bvh tests/data/cmu_01_01_3dsmax.bvh --frame-a 200"
 )]
 struct Cli {
     #[command(subcommand)]
     command: Command,
+    /// Print only the answer: no progress bar, no per-file lines, no
+    /// timing line.
+    #[arg(long, short, global = true, conflicts_with = "verbose")]
+    quiet: bool,
+    /// Also print what happened to each file (ingest) and how the search
+    /// went (query).
+    #[arg(long, short, global = true)]
+    verbose: bool,
+}
+
+/// How much the commands say besides their answer.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Talk {
+    Quiet,
+    Normal,
+    Verbose,
 }
 
 #[derive(Subcommand, Debug)]
@@ -61,13 +77,10 @@ enum Command {
         /// Print the summary as JSON.
         #[arg(long)]
         json: bool,
-        /// No progress bar and no per-file lines.
-        #[arg(long, short)]
-        quiet: bool,
     },
     /// Find the stored frames most like frame N of FILE (any skeleton).
     #[command(
-        after_help = "Example:\n  posedb query tests/data/fair_dab_zup.bvh --frame 40 --k 10 --db poses.redb"
+        after_help = "Examples:\n  posedb query tests/data/fair_dab_zup.bvh --frame 40 --k 10 --db poses.redb\n  posedb query tests/data/fair_dab_zup.bvh --frames 0..200:20 --db poses.redb\n  posedb query tests/data/cmu_12_01_walk.bvh --frames 60..180 --motion --db poses.redb\n  posedb query tests/data/fair_dab_zup.bvh --frame 40 --render matches.svg --db poses.redb"
     )]
     Query {
         file: PathBuf,
@@ -119,6 +132,7 @@ enum Command {
         out: PathBuf,
     },
     /// Counts and sizes of a store.
+    #[command(after_help = "Example:\n  posedb info --db poses.redb --json")]
     Info {
         #[arg(long)]
         db: Option<PathBuf>,
@@ -126,6 +140,7 @@ enum Command {
         json: bool,
     },
     /// The stored clips.
+    #[command(after_help = "Example:\n  posedb list --db poses.redb")]
     List {
         #[arg(long)]
         db: Option<PathBuf>,
@@ -133,6 +148,7 @@ enum Command {
         json: bool,
     },
     /// Remove a clip (by the name `list` shows), from the store and the index.
+    #[command(after_help = "Example:\n  posedb remove cmu_01_01_3dsmax.bvh --db poses.redb")]
     Remove {
         clip: String,
         #[arg(long)]
@@ -173,7 +189,7 @@ enum Command {
     Completions { shell: clap_complete::Shell },
     /// Show a file's hierarchy with the group of each joint, the up axis,
     /// the facing direction and the size measure.
-    #[command(after_help = "Example:\n  posedb skeleton tests/data/cmu_walk.bvh --json")]
+    #[command(after_help = "Example:\n  posedb skeleton tests/data/cmu_12_01_walk.bvh --json")]
     Skeleton {
         file: PathBuf,
         /// Print JSON instead of text.
@@ -248,13 +264,15 @@ fn is_broken_pipe(e: &anyhow::Error) -> bool {
 }
 
 fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
+    let talk = if cli.quiet {
+        Talk::Quiet
+    } else if cli.verbose {
+        Talk::Verbose
+    } else {
+        Talk::Normal
+    };
     match cli.command {
-        Command::Ingest {
-            paths,
-            db,
-            json,
-            quiet,
-        } => ingest_cmd(&paths, &db_path(db), json, quiet, out),
+        Command::Ingest { paths, db, json } => ingest_cmd(&paths, &db_path(db), json, talk, out),
         Command::Query {
             file,
             frame,
@@ -284,9 +302,10 @@ fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
             };
             if motion {
                 let spec = frames.as_deref().unwrap_or_default();
-                return motion_cmd(&file, spec, &db_path(db), &opts, json, out);
+                return motion_cmd(&file, spec, &db_path(db), &opts, json, talk, out);
             }
             let q = QueryArgs {
+                talk,
                 file: &file,
                 frame,
                 frames: frames.as_deref(),
@@ -307,7 +326,9 @@ fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
                 label: vec![format!("{}", file.display()), format!("frame {frame}")],
             };
             write_atomically(&svg, crate::render::svg(&[fig]).as_bytes())?;
-            writeln!(out, "{}", svg.display())?;
+            if talk != Talk::Quiet {
+                writeln!(out, "{}", svg.display())?;
+            }
             Ok(exit::OK)
         }
         Command::Info { db, json } => info_cmd(&db_path(db), json, out),
@@ -322,7 +343,23 @@ fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
             out: file,
             db,
             json,
-        } => export_cmd(&clip, frame, before, after, &file, &db_path(db), json, out),
+        } => {
+            let json_or_quiet = if talk == Talk::Quiet && !json {
+                None
+            } else {
+                Some(json)
+            };
+            export_cmd(
+                &clip,
+                frame,
+                before,
+                after,
+                &file,
+                &db_path(db),
+                json_or_quiet,
+                out,
+            )
+        }
         Command::Completions { shell } => {
             use clap::CommandFactory;
             clap_complete::generate(shell, &mut Cli::command(), "posedb", out);
@@ -360,11 +397,16 @@ fn export_cmd(
     after: f64,
     file: &Path,
     db: &Path,
-    json: bool,
+    json: Option<bool>,
     out: &mut impl Write,
 ) -> Result<i32> {
     let pdb = PoseDb::open_read_only(db)?;
     let ex = pdb.export(clip, frame, before, after)?;
+    // `None`: quiet, nothing to print.
+    let Some(json) = json else {
+        write_atomically(file, crate::bvh::write::to_string(&ex.bvh).as_bytes())?;
+        return Ok(exit::OK);
+    };
     write_atomically(file, crate::bvh::write::to_string(&ex.bvh).as_bytes())?;
     let frames = ex.bvh.motion.frame_count;
     if json {
@@ -401,11 +443,11 @@ fn ingest_cmd(
     paths: &[PathBuf],
     db: &Path,
     json: bool,
-    quiet: bool,
+    talk: Talk,
     out: &mut impl Write,
 ) -> Result<i32> {
     let mut pdb = PoseDb::open(db)?;
-    let bar = if quiet {
+    let bar = if talk == Talk::Quiet {
         ProgressBar::hidden()
     } else {
         let b = ProgressBar::with_draw_target(None, ProgressDrawTarget::stderr());
@@ -420,20 +462,31 @@ fn ingest_cmd(
     let mut frames = 0u64;
     let report = pdb.ingest(paths, &mut |p| match p {
         Progress::Found { files } => bar.set_length(files as u64),
-        Progress::File { found, outcome } => match outcome {
-            // Skipped files are listed in the summary.
-            FileOutcome::Skipped { .. } => {
-                if found.path.is_file() {
-                    bar.inc(1);
+        Progress::File { found, outcome } => {
+            if talk == Talk::Verbose {
+                let what = match outcome {
+                    FileOutcome::Added { frames } => format!("added ({frames} frames)"),
+                    FileOutcome::Replaced { frames } => format!("replaced ({frames} frames)"),
+                    FileOutcome::Unchanged => "unchanged".into(),
+                    FileOutcome::Skipped { reason } => format!("skipped: {reason}"),
+                };
+                bar.suspend(|| eprintln!("{}: {what}", found.name));
+            }
+            match outcome {
+                // Skipped files are listed in the summary.
+                FileOutcome::Skipped { .. } => {
+                    if found.path.is_file() {
+                        bar.inc(1);
+                    }
                 }
+                FileOutcome::Added { frames: f } | FileOutcome::Replaced { frames: f } => {
+                    frames += *f as u64;
+                    bar.inc(1);
+                    bar.set_message(format!("{frames} frames"));
+                }
+                FileOutcome::Unchanged => bar.inc(1),
             }
-            FileOutcome::Added { frames: f } | FileOutcome::Replaced { frames: f } => {
-                frames += *f as u64;
-                bar.inc(1);
-                bar.set_message(format!("{frames} frames"));
-            }
-            FileOutcome::Unchanged => bar.inc(1),
-        },
+        }
         Progress::Indexing { frames } => bar.set_message(format!("indexing {frames} frames")),
     })?;
     bar.finish_and_clear();
@@ -597,6 +650,7 @@ fn motion_cmd(
     db: &Path,
     opts: &SearchOptions,
     json: bool,
+    talk: Talk,
     out: &mut impl Write,
 ) -> Result<i32> {
     let start = Instant::now();
@@ -652,12 +706,15 @@ fn motion_cmd(
                 m.distance
             )?;
         }
-        writeln!(out, "{:.1} ms", elapsed)?;
+        if talk != Talk::Quiet {
+            writeln!(out, "{:.1} ms", elapsed)?;
+        }
     }
     Ok(exit::OK)
 }
 
 struct QueryArgs<'a> {
+    talk: Talk,
     file: &'a Path,
     frame: usize,
     frames: Option<&'a str>,
@@ -753,13 +810,24 @@ fn query_cmd(q: &QueryArgs<'_>, opts: &SearchOptions, out: &mut impl Write) -> R
             writeln!(out, "{}", serde_json::to_string_pretty(&v)?)?;
         } else {
             print_table(r, out)?;
-            writeln!(
-                out,
-                "{} candidates ({}), {:.1} ms",
-                r.candidates,
-                how(r),
-                elapsed
-            )?;
+            if q.talk != Talk::Quiet {
+                writeln!(
+                    out,
+                    "{} candidates ({}), {:.1} ms",
+                    r.candidates,
+                    how(r),
+                    elapsed
+                )?;
+            }
+            if q.talk == Talk::Verbose {
+                writeln!(
+                    out,
+                    "store {}: frames scored from the index's copies or the store: {}; frames stored after the index was built (scanned): {}",
+                    q.db.display(),
+                    r.candidates,
+                    r.unindexed
+                )?;
+            }
         }
         return Ok(exit::OK);
     }
@@ -781,7 +849,9 @@ fn query_cmd(q: &QueryArgs<'_>, opts: &SearchOptions, out: &mut impl Write) -> R
             print_table(r, out)?;
             writeln!(out)?;
         }
-        writeln!(out, "{} queries in {:.1} ms", frames.len(), elapsed)?;
+        if q.talk != Talk::Quiet {
+            writeln!(out, "{} queries in {:.1} ms", frames.len(), elapsed)?;
+        }
     }
     Ok(exit::OK)
 }

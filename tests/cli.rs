@@ -438,3 +438,38 @@ fn asf_amc_pairs_are_ingested_and_queried_like_bvh_files() {
             .contains("cannot find its skeleton: expected `02.asf`")
     );
 }
+
+#[test]
+fn quiet_and_verbose_change_only_the_talk() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("s.redb");
+    let dbs = db.to_str().unwrap();
+    let f = data("cmu_12_01_walk.bvh");
+    let fs = f.to_str().unwrap();
+    let out = posedb()
+        .args(["ingest", fs, "--db", dbs, "--verbose"])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("cmu_12_01_walk.bvh: added (240 frames)")
+    );
+    let quiet = posedb()
+        .args(["query", fs, "--frame", "9", "--k", "2", "--db", dbs, "-q"])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&quiet.stdout);
+    assert_eq!(text.lines().count(), 3, "{text}");
+    assert!(!text.contains(" ms"));
+    let loud = posedb()
+        .args(["query", fs, "--frame", "9", "--k", "2", "--db", dbs, "-v"])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&loud.stdout);
+    assert!(text.contains(" ms") && text.contains("scanned"), "{text}");
+    let both = posedb()
+        .args(["query", fs, "--db", dbs, "-q", "-v"])
+        .output()
+        .unwrap();
+    assert_eq!(both.status.code(), Some(2));
+}
