@@ -44,6 +44,12 @@ pub const STABLE_ROUNDS: usize = 2;
 /// candidates: recall@10 0.932 -> 0.948, median 5.0 -> 6.5 ms.
 pub const FAR_MATCH: f32 = 0.015;
 
+/// Extra stable rounds for a query without close matches. Measured at 1M
+/// frames, 400 candidates, 100 queries (`cargo bench --bench eval --
+/// --sizes 1000000 --sweep 400,800`): 1 round 8.1 ms and recall@10 0.962,
+/// 2 rounds 11.3 ms and 0.973 (800 candidates with 1 round: 12.1 ms, 0.974).
+pub const FAR_EXTRA_ROUNDS: usize = 1;
+
 /// The candidate rounds stop at this many times the budget.
 pub const MAX_ROUNDS_FACTOR: usize = 64;
 
@@ -322,18 +328,24 @@ pub fn search(
     let mut n = budget.min(index.len().max(1));
     let mut last: Vec<u64> = Vec::new();
     let mut stable = 0;
+    // Nearest keys, fetched ahead: the first m of the n nearest are the m
+    // nearest, so one tree query serves this round and the next two.
+    let mut fetched: Vec<u32> = Vec::new();
+    let cap = (MAX_ROUNDS_FACTOR * budget).min(index.len());
     loop {
-        let items: Vec<u32> = index
-            .nearest(&qkey, n)
-            .into_iter()
-            .map(|(_, it)| it)
-            .collect();
-        add_items(&mut approx, items);
+        if n > fetched.len() && fetched.len() < cap {
+            fetched = index
+                .nearest(&qkey, (4 * n).min(cap).max(n))
+                .into_iter()
+                .map(|(_, it)| it)
+                .collect();
+        }
+        add_items(&mut approx, fetched[..n.min(fetched.len())].to_vec());
         let ranked = top(&approx, k);
         // A query with no close match (its k-th match farther than
         // FAR_MATCH) has many near-ties among its neighbours: one more round.
         let needed = match ranked.last() {
-            Some(&(d, _)) if ranked.len() == k && d > FAR_MATCH => STABLE_ROUNDS + 1,
+            Some(&(d, _)) if ranked.len() == k && d > FAR_MATCH => STABLE_ROUNDS + FAR_EXTRA_ROUNDS,
             _ => STABLE_ROUNDS,
         };
         let now: Vec<u64> = ranked.into_iter().map(|(_, g)| g).collect();

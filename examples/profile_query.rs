@@ -1,0 +1,40 @@
+//! Runs the indexed search over many queries on a store, for a profiler:
+//!
+//! perf record -g target/release/examples/profile_query STORE.redb [N]
+//!
+//! (a grown store: `cargo bench --bench eval` leaves them in
+//! target/posedb-eval-work/). Prints the mean time and frames scored.
+use posedb::db::PoseDb;
+use posedb::query::{QueryPose, SearchOptions};
+use std::path::Path;
+
+fn main() {
+    let store = std::env::args().nth(1).expect("STORE.redb");
+    let n: usize = std::env::args()
+        .nth(2)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(200);
+    let (srcs, _) = posedb::eval::sources(Path::new("../shared/data/bvh"));
+    let db = PoseDb::open_read_only(Path::new(&store)).unwrap();
+    let snap = db.snapshot().unwrap();
+    let index = db.index_for(&snap).unwrap();
+    let mut rng = posedb::variants::Rng::new(5);
+    let poses: Vec<QueryPose> = (0..n)
+        .map(|_| {
+            let s = &srcs[(rng.next_u64() % srcs.len() as u64) as usize].clip;
+            let f = (rng.next_u64() % s.frame_count() as u64) as usize;
+            QueryPose::new(&s.describer.directions(&s.positions(f)))
+        })
+        .collect();
+    let t = std::time::Instant::now();
+    let mut scored = 0;
+    for p in &poses {
+        let r = posedb::query::search(&snap, Some(index.as_ref()), p, &SearchOptions::default());
+        scored += r.unwrap().candidates;
+    }
+    eprintln!(
+        "{n} queries, {:.2} ms each, {} frames scored each",
+        t.elapsed().as_secs_f64() * 1e3 / n as f64,
+        scored / n
+    );
+}
