@@ -290,6 +290,9 @@ fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
             if frames.is_some() && render.is_some() {
                 bail!("--render draws one query: use --frame, not --frames");
             }
+            if let Some(svg) = &render {
+                check_svg(svg)?;
+            }
             if k == 0 {
                 bail!("--k must be at least 1");
             }
@@ -320,6 +323,7 @@ fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
             frame,
             out: svg,
         } => {
+            check_svg(&svg)?;
             let pose = pose_of_file(&file, frame)?;
             let fig = crate::render::Figure {
                 cloud: pose.cloud().to_vec(),
@@ -560,6 +564,20 @@ pub fn peak_rss_bytes() -> Option<u64> {
     let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
     let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
     Some(kib * 1024)
+}
+
+/// Pictures are SVG; a name that promises another format is refused.
+fn check_svg(file: &Path) -> Result<()> {
+    if !file
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("svg"))
+    {
+        bail!(
+            "{}: pictures are written as SVG; give a name ending in .svg (no PNG rasteriser is built in)",
+            file.display()
+        );
+    }
+    Ok(())
 }
 
 /// Writes beside the target, then renames: never a half-written file.

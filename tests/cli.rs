@@ -473,3 +473,17 @@ fn quiet_and_verbose_change_only_the_talk() {
         .unwrap();
     assert_eq!(both.status.code(), Some(2));
 }
+
+#[test]
+fn pictures_must_be_named_svg() {
+    let dir = tempfile::tempdir().unwrap();
+    let png = dir.path().join("x.png");
+    let out = posedb()
+        .args(["render", data("fair_dab_zup.bvh").to_str().unwrap(), "-o"])
+        .arg(&png)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("pictures are written as SVG"));
+    assert!(!png.exists());
+}
