@@ -1,8 +1,11 @@
 //! How deep in key order the exact top 10 lies: for queries against a grown
 //! store, the rank (by key distance) of the worst of the exhaustive scan's
-//! 10 answers, for several keys (PCA of 8 to 24 dimensions, L2 or L1, and
-//! L1 over all 114 coordinates). A key that ranks the true answers shallow
-//! lets the kd-tree stop early. Run `cargo bench --bench eval` first (it
+//! 10 answers, for several keys: the principal axes of the whole pose (12
+//! and 24 dimensions), of the lower body (legs and spine) and of the upper
+//! body (arms and head) alone, and the union of the two halves (a true
+//! answer counts at the better of its two ranks: what a search taking
+//! candidates from two trees would need). A key that ranks the true answers
+//! shallow lets the kd-tree stop early. Run `cargo bench --bench eval` first (it
 //! writes the store), then
 //!
 //! cargo run --release --example key_depth -- STORE.redb [QUERIES]
@@ -55,16 +58,37 @@ fn main() {
         .nth(2)
         .and_then(|s| s.parse().ok())
         .unwrap_or(40);
-    let variants: Vec<(&str, usize, bool)> = vec![
-        ("pca12 L2", 12, false),
-        ("pca12 L1", 12, true),
-        ("pca8 L2", 8, false),
-        ("pca16 L2", 16, false),
-        ("pca24 L2", 24, false),
-        ("pca16 L1", 16, true),
-        ("pca24 L1", 24, true),
-        ("flat L1", 0, true),
+    // Points of each half (legs 0..16 and spine 32..35; arms 16..32 and
+    // head 35..38).
+    let lower = |p: usize| p < 16 || (32..35).contains(&p);
+    let masked = |keep: &dyn Fn(usize) -> bool| -> (Vec<f32>, Vec<Vec<f32>>) {
+        let m: Vec<[f32; 114]> = sample
+            .iter()
+            .map(|f| {
+                let mut g = *f;
+                for (k, x) in g.iter_mut().enumerate() {
+                    if !keep(k / 3) {
+                        *x = 0.0;
+                    }
+                }
+                g
+            })
+            .collect();
+        full_pca(&m)
+    };
+    let low = masked(&lower);
+    let up = masked(&|p| !lower(p));
+    let keys: Vec<(&str, &(Vec<f32>, Vec<Vec<f32>>), usize)> = vec![
+        ("whole pca12", &full, 12),
+        ("whole pca24", &full, 24),
+        ("lower pca12", &low, 12),
+        ("upper pca12", &up, 12),
     ];
+    let variants: Vec<&str> = keys
+        .iter()
+        .map(|k| k.0)
+        .chain(["lower+upper", "whole+lower+upper"])
+        .collect();
     let mut need: Vec<Vec<usize>> = vec![Vec::new(); variants.len()];
     for q in 0..nq {
         let pool = if q % 2 == 1 { &hc } else { &sc };
@@ -89,36 +113,48 @@ fn main() {
             f,
             exact.matches.last().unwrap().distance
         );
-        for (vi, &(_, dims, l1)) in variants.iter().enumerate() {
+        // Per key, the rank of each true answer.
+        let mut ranks: Vec<Vec<usize>> = Vec::new();
+        for &(_, basis, dims) in &keys {
             let project = |x: &[f32; 114]| -> Vec<f32> {
-                if dims == 0 {
-                    return x.to_vec();
-                }
                 (0..dims)
-                    .map(|j| (0..114).map(|i| full.1[j][i] * (x[i] - full.0[i])).sum())
+                    .map(|j| (0..114).map(|i| basis.1[j][i] * (x[i] - basis.0[i])).sum())
                     .collect()
             };
             let qk = project(&qf);
             let d: Vec<f32> = flats
                 .par_iter()
                 .map(|x| {
-                    let k = project(x);
-                    k.iter()
+                    project(x)
+                        .iter()
                         .zip(&qk)
-                        .map(|(a, b)| if l1 { (a - b).abs() } else { (a - b) * (a - b) })
+                        .map(|(a, b)| (a - b) * (a - b))
                         .sum()
                 })
                 .collect();
-            let worst = tgids
-                .iter()
-                .map(|g| {
-                    let i = gids.binary_search(g).unwrap();
-                    d.iter().filter(|&&x| x < d[i]).count()
-                })
+            ranks.push(
+                tgids
+                    .iter()
+                    .map(|g| {
+                        let i = gids.binary_search(g).unwrap();
+                        d.iter().filter(|&&x| x < d[i]).count()
+                    })
+                    .collect(),
+            );
+        }
+        let union = |ks: &[usize]| -> usize {
+            (0..tgids.len())
+                .map(|t| ks.iter().map(|&k| ranks[k][t]).min().unwrap())
                 .max()
-                .unwrap();
-            need[vi].push(worst);
-            line += &format!(" {worst}");
+                .unwrap()
+        };
+        let worst: Vec<usize> = (0..keys.len())
+            .map(|k| union(&[k]))
+            .chain([union(&[2, 3]), union(&[0, 2, 3])])
+            .collect();
+        for (vi, w) in worst.into_iter().enumerate() {
+            need[vi].push(w);
+            line += &format!(" {w}");
         }
         println!("{line}");
     }
@@ -126,8 +162,8 @@ fn main() {
         let mut x = need[vi].clone();
         x.sort();
         println!(
-            "{:10} median {} p90 {} max {}",
-            v.0,
+            "{:18} median {} p90 {} max {}",
+            v,
             x[x.len() / 2],
             x[x.len() * 9 / 10],
             x[x.len() - 1]
