@@ -61,7 +61,7 @@ fn main() {
     // Points of each half (legs 0..16 and spine 32..35; arms 16..32 and
     // head 35..38).
     let lower = |p: usize| p < 16 || (32..35).contains(&p);
-    let masked = |keep: &dyn Fn(usize) -> bool| -> (Vec<f32>, Vec<Vec<f32>>) {
+    let masked = |keep: &dyn Fn(usize) -> bool| -> Basis {
         let m: Vec<[f32; 114]> = sample
             .iter()
             .map(|f| {
@@ -78,7 +78,7 @@ fn main() {
     };
     let low = masked(&lower);
     let up = masked(&|p| !lower(p));
-    let keys: Vec<(&str, &(Vec<f32>, Vec<Vec<f32>>), usize)> = vec![
+    let keys: Vec<(&str, &Basis, usize)> = vec![
         ("whole pca12", &full, 12),
         ("whole pca24", &full, 24),
         ("lower pca12", &low, 12),
@@ -171,7 +171,10 @@ fn main() {
     }
 }
 
-fn full_pca(flats: &[[f32; 114]]) -> (Vec<f32>, Vec<Vec<f32>>) {
+/// A mean and principal axes (rows).
+type Basis = (Vec<f32>, Vec<Vec<f32>>);
+
+fn full_pca(flats: &[[f32; 114]]) -> Basis {
     let v: Vec<posedb::index::Flat> = flats.to_vec();
     let p = Projection::fit_rows(&v, 24);
     let rows = p.basis.chunks(114).map(|r| r.to_vec()).collect();
