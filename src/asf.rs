@@ -66,10 +66,19 @@ fn err(
     }
 }
 
+/// Numbers beyond this are refused: positions and angles become `f32`
+/// channel values, and their squares must stay finite.
+const MAX_NUMBER: f64 = 1e15;
+
 fn number(file: &Path, line: usize, tok: &str) -> Result<f64, ParseError> {
     match tok.parse::<f64>() {
-        Ok(v) if v.is_finite() => Ok(v),
-        _ => Err(err(file, line, "a finite number", format!("`{tok}`"))),
+        Ok(v) if v.is_finite() && v.abs() <= MAX_NUMBER => Ok(v),
+        _ => Err(err(
+            file,
+            line,
+            "a finite number below 1e15",
+            format!("`{tok}`"),
+        )),
     }
 }
 

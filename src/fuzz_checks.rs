@@ -57,3 +57,29 @@ pub fn parse_analyse_describe(data: &[u8]) {
         }
     }
 }
+
+/// The ASF/AMC reader never panics: `data` is an ASF, a NUL byte, then an
+/// AMC; what both accept analyses or is refused, and an accepted pose is
+/// finite.
+pub fn asf_amc(data: &[u8]) {
+    let (asf, amc) = match data.iter().position(|&b| b == 0) {
+        Some(i) => (&data[..i], &data[i + 1..]),
+        None => (data, &[][..]),
+    };
+    let Ok(skeleton) = crate::asf::parse_asf(asf, Path::new("fuzz.asf")) else {
+        return;
+    };
+    let Ok(b) = crate::asf::parse_amc(amc, Path::new("fuzz.amc"), &skeleton) else {
+        return;
+    };
+    // The converted file is a BVH the reader takes back.
+    let text = bvh::write::to_string(&b);
+    let back = bvh::parse(text.as_bytes(), Path::new("converted.bvh"))
+        .unwrap_or_else(|e| panic!("a converted AMC, once written, fails: {e}"));
+    assert_eq!(back.motion.frame_count, b.motion.frame_count);
+    let Ok(clip) = Clip::from_bvh(b, Path::new("fuzz.amc")) else {
+        return;
+    };
+    let dirs = clip.describer.directions(&clip.positions(0));
+    assert!(dirs.iter().all(|d| d.is_finite()));
+}

@@ -35,3 +35,9 @@ fn the_describe_corpus_passes_the_end_to_end_checks() {
     let n = replay("describe", posedb::fuzz_checks::parse_analyse_describe);
     assert!(n >= 30, "only {n} inputs");
 }
+
+#[test]
+fn the_asf_corpus_passes_the_asf_amc_checks() {
+    let n = replay("asf", posedb::fuzz_checks::asf_amc);
+    assert!(n >= 1, "only {n} inputs");
+}
