@@ -595,19 +595,6 @@ pub fn skeleton_of(amc: &Path) -> Result<PathBuf, ReadError> {
     })
 }
 
-/// Reads an AMC file and its ASF (see [`skeleton_of`]); returns the motion
-/// as a BVH and the bytes of both files (ASF first), for hashing.
-pub fn read_amc(amc: &Path) -> Result<(Bvh, Vec<u8>), ReadError> {
-    let asf_path = skeleton_of(amc)?;
-    let asf_bytes = crate::bvh::read_bytes(&asf_path)?;
-    let asf = parse_asf(&asf_bytes, &asf_path)?;
-    let amc_bytes = crate::bvh::read_bytes(amc)?;
-    let bvh = parse_amc(&amc_bytes, amc, &asf)?;
-    let mut both = asf_bytes;
-    both.extend_from_slice(&amc_bytes);
-    Ok((bvh, both))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -22,13 +22,56 @@ pub enum ClipError {
     },
 }
 
+/// A motion file's bytes as ingest hashes them: a BVH's own bytes, or an
+/// AMC's ASF (`crate::asf::skeleton_of`) followed by the AMC, so that a
+/// changed skeleton changes the hash too.
+pub struct MotionBytes {
+    path: PathBuf,
+    /// For an AMC: its ASF and the ASF's length (the start of `bytes`).
+    asf: Option<(PathBuf, usize)>,
+    pub bytes: Vec<u8>,
+}
+
+impl MotionBytes {
+    pub fn read(path: &Path) -> Result<MotionBytes, ReadError> {
+        if !crate::asf::is_amc(path) {
+            return Ok(MotionBytes {
+                path: path.to_path_buf(),
+                asf: None,
+                bytes: bvh::read_bytes(path)?,
+            });
+        }
+        let asf = crate::asf::skeleton_of(path)?;
+        let mut bytes = bvh::read_bytes(&asf)?;
+        let len = bytes.len();
+        bytes.extend_from_slice(&bvh::read_bytes(path)?);
+        Ok(MotionBytes {
+            path: path.to_path_buf(),
+            asf: Some((asf, len)),
+            bytes,
+        })
+    }
+
+    /// blake3 of the bytes (the stored content hash).
+    pub fn hash(&self) -> [u8; 32] {
+        *blake3::hash(&self.bytes).as_bytes()
+    }
+
+    /// The motion, as a BVH.
+    pub fn parse(&self) -> Result<Bvh, ReadError> {
+        Ok(match &self.asf {
+            None => bvh::parse(&self.bytes, &self.path)?,
+            Some((asf_path, len)) => {
+                let asf = crate::asf::parse_asf(&self.bytes[..*len], asf_path)?;
+                crate::asf::parse_amc(&self.bytes[*len..], &self.path, &asf)?
+            }
+        })
+    }
+}
+
 /// Reads a motion file: BVH, or AMC (with the ASF beside it).
 pub fn read_motion(path: &Path) -> Result<Bvh, ReadError> {
-    if crate::asf::is_amc(path) {
-        Ok(crate::asf::read_amc(path)?.0)
-    } else {
-        bvh::read_file(path)
-    }
+    MotionBytes::read(path)?.parse()
 }
 
 /// A parsed and analysed clip.

@@ -289,20 +289,14 @@ impl PoseDb {
             )));
         }
         let source = PathBuf::from(&r.source);
-        // Hashed as ingest hashed it (an AMC with its ASF).
-        let (full, bytes) = if crate::asf::is_amc(&source) {
-            crate::asf::read_amc(&source)?
-        } else {
-            let bytes = crate::bvh::read_bytes(&source)?;
-            let b = crate::bvh::parse(&bytes, &source).map_err(crate::bvh::ReadError::from)?;
-            (b, bytes)
-        };
-        if blake3::hash(&bytes).as_bytes() != &r.content_hash {
+        let bytes = crate::clip::MotionBytes::read(&source)?;
+        if bytes.hash() != r.content_hash {
             return Err(Error::Request(format!(
                 "{}: the file changed since `{name}` was ingested from it; ingest it again to export from it",
                 source.display()
             )));
         }
+        let full = bytes.parse()?;
         let m = &full.motion;
         let steps = |s: f64| (s / m.frame_time).round().min(u32::MAX as f64) as usize;
         let first = (frame as usize).saturating_sub(steps(before));

@@ -397,30 +397,22 @@ pub fn ingest(
 }
 
 fn prepare_file(f: &Found, stored_hash: Option<&[u8; 32]>) -> Prepared {
-    // An AMC is read with its ASF; the hash covers both files.
-    let (parsed, n, hash) = if crate::asf::is_amc(&f.path) {
-        match crate::asf::read_amc(&f.path) {
-            Ok((b, bytes)) => (b, bytes.len() as u64, *blake3::hash(&bytes).as_bytes()),
-            Err(e) => return Prepared::Bad(e.to_string(), 0),
-        }
-    } else {
-        let bytes = match bvh::read_bytes(&f.path) {
-            Ok(b) => b,
-            Err(e) => return Prepared::Bad(e.to_string(), 0),
-        };
-        let n = bytes.len() as u64;
-        let hash = *blake3::hash(&bytes).as_bytes();
-        if stored_hash == Some(&hash) {
-            return Prepared::Unchanged(n);
-        }
-        match bvh::parse(&bytes, &f.path) {
-            Ok(b) => (b, n, hash),
-            Err(e) => return Prepared::Bad(e.to_string(), n),
-        }
+    let m = match crate::clip::MotionBytes::read(&f.path) {
+        Ok(m) => m,
+        Err(e) => return Prepared::Bad(e.to_string(), 0),
     };
+    let n = m.bytes.len() as u64;
+    let hash = m.hash();
     if stored_hash == Some(&hash) {
         return Prepared::Unchanged(n);
     }
+    let parsed = match m.parse() {
+        Ok(b) => b,
+        Err(e) => return Prepared::Bad(e.to_string(), n),
+    };
+    // The text is not needed past parsing (memory: one file's text and
+    // values at once, not its text, values and clip).
+    drop(m);
     let clip = match Clip::from_bvh(parsed, &f.path) {
         Ok(c) => c,
         Err(e) => return Prepared::Bad(e.to_string(), n),
