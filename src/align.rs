@@ -136,12 +136,13 @@ impl YawTransform {
     };
 
     pub fn apply(&self, p: Vec3) -> Vec3 {
+        self.rotate(p) + Vec3::new(self.x0, 0.0, self.z0)
+    }
+
+    /// The rotation part alone (for differences of points: velocities).
+    pub fn rotate(&self, p: Vec3) -> Vec3 {
         let (s, c) = self.theta.sin_cos();
-        Vec3::new(
-            p.x * c + p.z * s + self.x0,
-            p.y,
-            -p.x * s + p.z * c + self.z0,
-        )
+        Vec3::new(p.x * c + p.z * s, p.y, -p.x * s + p.z * c)
     }
 }
 
@@ -290,10 +291,15 @@ pub fn compare(a: &Cloud, b: &Cloud, opts: &CompareOptions) -> Comparison {
     }
 }
 
-/// Distance only, for scans: the global alignment on the fixed 38-point
-/// layout, no per-group detail. Equals `compare(a, b, opts).distance` for
-/// `Align::Global` (tested).
-pub fn distance_global(a: &[Vec3], b: &[Vec3], offsets: &[usize; 7], weights: &Weights) -> f32 {
+/// The whole-pose alignment `distance_global` uses: the closed-form yaw and
+/// floor shift taking `b` onto `a`, each point weighted by its group's
+/// weight (groups as in `offsets`).
+pub fn align_global(
+    a: &[Vec3],
+    b: &[Vec3],
+    offsets: &[usize; 7],
+    weights: &Weights,
+) -> YawTransform {
     let mut sums = AlignSums::default();
     for gi in 0..6 {
         let w = weights.0[gi];
@@ -301,7 +307,14 @@ pub fn distance_global(a: &[Vec3], b: &[Vec3], offsets: &[usize; 7], weights: &W
             sums.add(a[k], b[k], w);
         }
     }
-    let t = sums.solve();
+    sums.solve()
+}
+
+/// Distance only, for scans: the global alignment on the fixed 38-point
+/// layout, no per-group detail. Equals `compare(a, b, opts).distance` for
+/// `Align::Global` (tested).
+pub fn distance_global(a: &[Vec3], b: &[Vec3], offsets: &[usize; 7], weights: &Weights) -> f32 {
+    let t = align_global(a, b, offsets, weights);
     let (mut num, mut den) = (0.0f32, 0.0f32);
     for gi in 0..6 {
         let w = weights.0[gi];

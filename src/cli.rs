@@ -617,7 +617,12 @@ fn render_matches(
         let Some(cloud) = pdb.stored_cloud(m.gid)? else {
             continue;
         };
-        let t = crate::render::alignment(pose.cloud(), &cloud, weights);
+        let t = crate::align::align_global(
+            pose.cloud(),
+            &cloud,
+            &crate::descriptor::layout_offsets(),
+            weights,
+        );
         figs.push(crate::render::Figure {
             cloud: cloud.iter().map(|&p| t.apply(p)).collect(),
             label: vec![

@@ -33,7 +33,7 @@ use crate::store::codec::{CHUNK_FRAMES, FRAME_BYTES};
 use crate::store::{Snapshot, StoreError, StoredClip};
 use glam::Vec3;
 use rayon::prelude::*;
-use std::collections::HashMap;
+use std::collections::{BTreeSet, HashMap};
 
 /// Poses per stretch.
 pub const SAMPLES: usize = 8;
@@ -81,34 +81,31 @@ pub fn sample_frames(
 }
 
 /// The distance of two stretches of `SAMPLES` canonical clouds each.
-pub fn distance(q: &[Vec<Vec3>], x: &[Vec<Vec3>]) -> f32 {
+pub fn distance<A: AsRef<[Vec3]>, B: AsRef<[Vec3]>>(q: &[A], x: &[B]) -> f32 {
     let mut sums = AlignSums::default();
     for (a, b) in q.iter().zip(x) {
-        for (pa, pb) in a.iter().zip(b) {
+        for (pa, pb) in a.as_ref().iter().zip(b.as_ref()) {
             sums.add(*pa, *pb, 1.0);
         }
     }
     let t = sums.solve();
-    let (s, c) = t.theta.sin_cos();
-    let turn = |p: Vec3| Vec3::new(p.x * c + p.z * s, p.y, -p.x * s + p.z * c);
     let n = POINTS as f32;
     let mut pose = 0.0f32;
     for (a, b) in q.iter().zip(x) {
         pose += a
+            .as_ref()
             .iter()
-            .zip(b)
+            .zip(b.as_ref())
             .map(|(pa, pb)| pa.distance(t.apply(*pb)))
             .sum::<f32>()
             / n;
     }
     let mut vel = 0.0f32;
     for j in 0..q.len().saturating_sub(1) {
+        let (q0, q1) = (q[j].as_ref(), q[j + 1].as_ref());
+        let (x0, x1) = (x[j].as_ref(), x[j + 1].as_ref());
         vel += (0..POINTS)
-            .map(|k| {
-                let dq = q[j + 1][k] - q[j][k];
-                let dx = turn(x[j + 1][k] - x[j][k]);
-                dq.distance(dx)
-            })
+            .map(|k| (q1[k] - q0[k]).distance(t.rotate(x1[k] - x0[k])))
             .sum::<f32>()
             / n;
     }
@@ -157,9 +154,12 @@ fn all_clouds(snap: &Snapshot, clip: &StoredClip) -> Result<Vec<Vec<Vec3>>, Stor
 }
 
 /// Best first, then one match per moment, at most `k`.
-fn collapse(snap: &Snapshot, mut scored: Vec<(f32, u64, u32)>, k: usize) -> Vec<MotionMatch> {
+fn collapse(
+    by_id: &HashMap<u64, &StoredClip>,
+    mut scored: Vec<Scored>,
+    k: usize,
+) -> Vec<MotionMatch> {
     scored.sort_by(|a, b| a.0.total_cmp(&b.0).then((a.1, a.2).cmp(&(b.1, b.2))));
-    let by_id: HashMap<u64, &StoredClip> = snap.clips.iter().map(|c| (c.id, c)).collect();
     let mut kept: Vec<MotionMatch> = Vec::new();
     for (d, id, f) in scored {
         if kept.len() == k {
@@ -194,12 +194,13 @@ pub fn search(
     opts: &SearchOptions,
 ) -> Result<Vec<MotionMatch>, StoreError> {
     let k = opts.k.max(1);
-    let scored: Vec<(f32, u64, u32)> = match (index, opts.exact) {
+    let by_id: HashMap<u64, &StoredClip> = snap.clips.iter().map(|c| (c.id, c)).collect();
+    let scored: Vec<Scored> = match (index, opts.exact) {
         (Some(index), false) => {
-            // Candidate starts: the best moments of each of three query
-            // samples by the pose search, each turned into the start it
-            // implies, give or take `START_SLACK` frames.
-            let mut starts: HashMap<(u64, u32), ()> = HashMap::new();
+            // Candidate starts per clip: the best moments of each of three
+            // query samples by the pose search, each turned into the start
+            // it implies, give or take `START_SLACK` frames.
+            let mut starts: HashMap<u64, BTreeSet<u32>> = HashMap::new();
             let pose_opts = SearchOptions {
                 k: ANCHORS.max(k),
                 collapse: true,
@@ -211,26 +212,21 @@ pub fn search(
                 let pose = QueryPose::from_cloud(q.poses[j].clone());
                 let r = crate::query::search(snap, Some(index), &pose, &pose_opts)?;
                 for m in r.matches {
-                    let Some((clip, _)) = snap.locate(m.gid) else {
+                    let Some(clip) = by_id.get(&m.clip_id) else {
                         continue;
                     };
                     let back = (offset / clip.record.frame_time).round() as i64;
-                    for d in -START_SLACK..=START_SLACK {
-                        let s = m.frame as i64 - back + d;
-                        if s >= 0 {
-                            starts.insert((clip.id, s as u32), ());
-                        }
-                    }
+                    let first = m.frame as i64 - back;
+                    starts.entry(clip.id).or_default().extend(
+                        (first - START_SLACK..=first + START_SLACK)
+                            .filter(|&s| s >= 0)
+                            .map(|s| s as u32),
+                    );
                 }
             }
-            let by_id: HashMap<u64, &StoredClip> = snap.clips.iter().map(|c| (c.id, c)).collect();
-            // Per clip: its candidate starts, the chunks they read decoded
-            // once, then every start scored.
-            let mut per_clip: HashMap<u64, Vec<u32>> = HashMap::new();
-            for (id, s) in starts.into_keys() {
-                per_clip.entry(id).or_default().push(s);
-            }
-            let groups: Vec<(u64, Vec<u32>)> = per_clip.into_iter().collect();
+            // Per clip: the chunks its starts read, decoded once, then every
+            // start scored.
+            let groups: Vec<(u64, BTreeSet<u32>)> = starts.into_iter().collect();
             let scored: Result<Vec<Vec<Scored>>, StoreError> = groups
                 .par_iter()
                 .map(|(id, starts)| {
@@ -256,9 +252,9 @@ pub fn search(
                     Ok(plans
                         .into_iter()
                         .map(|(s, fr)| {
-                            let x: Vec<Vec<Vec3>> = fr
+                            let x: Vec<&[Vec3]> = fr
                                 .iter()
-                                .map(|&f| decoded[&(f / CHUNK_FRAMES)][f % CHUNK_FRAMES].clone())
+                                .map(|&f| decoded[&(f / CHUNK_FRAMES)][f % CHUNK_FRAMES].as_slice())
                                 .collect();
                             (distance(&q.poses, &x), *id, s)
                         })
@@ -272,11 +268,11 @@ pub fn search(
             for clip in &snap.clips {
                 let all = all_clouds(snap, clip)?;
                 let n = all.len();
-                let part: Vec<(f32, u64, u32)> = (0..n)
+                let part: Vec<Scored> = (0..n)
                     .into_par_iter()
                     .filter_map(|s| {
                         let frames = sample_frames(s, q.seconds, clip.record.frame_time, n)?;
-                        let x: Vec<Vec<Vec3>> = frames.iter().map(|&f| all[f].clone()).collect();
+                        let x: Vec<&[Vec3]> = frames.iter().map(|&f| all[f].as_slice()).collect();
                         Some((distance(&q.poses, &x), clip.id, s as u32))
                     })
                     .collect();
@@ -285,7 +281,7 @@ pub fn search(
             out
         }
     };
-    Ok(collapse(snap, scored, k))
+    Ok(collapse(&by_id, scored, k))
 }
 
 #[cfg(test)]

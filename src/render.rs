@@ -5,7 +5,6 @@
 //! distance used, all drawn from one camera: a three-quarter view of the
 //! query. Plain SVG text, no system libraries.
 
-use crate::align::{AlignSums, Weights, YawTransform};
 use crate::descriptor::{POINTS, layout_offsets};
 use crate::index::HIPS;
 use crate::skeleton::Group;
@@ -35,19 +34,6 @@ const FIGURE_H: f64 = 250.0;
 const SCALE: f64 = 220.0;
 /// Longer label lines keep their end (the file name) behind an ellipsis.
 const LABEL_CHARS: usize = 32;
-
-/// The transform taking `b` onto `a` under `weights` (what
-/// `align::distance_global` uses).
-pub fn alignment(a: &[Vec3], b: &[Vec3], weights: &Weights) -> YawTransform {
-    let off = layout_offsets();
-    let mut sums = AlignSums::default();
-    for g in 0..6 {
-        for k in off[g]..off[g + 1] {
-            sums.add(a[k], b[k], weights.0[g]);
-        }
-    }
-    sums.solve()
-}
 
 /// The camera: a turn about +Y putting the query's hip line 30 degrees off
 /// the picture plane, so that left and right stay apart.
@@ -204,6 +190,7 @@ pub fn svg(figures: &[Figure]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::align::{Weights, YawTransform, align_global};
     use crate::descriptor::rebuild;
 
     fn pose() -> Vec<Vec3> {
@@ -228,7 +215,7 @@ mod tests {
     }
 
     #[test]
-    fn alignment_undoes_a_turn_and_a_shift() {
+    fn the_drawing_alignment_undoes_a_turn_and_a_shift() {
         let a = pose();
         let t = YawTransform {
             theta: 0.9,
@@ -236,7 +223,7 @@ mod tests {
             z0: -0.2,
         };
         let b: Vec<Vec3> = a.iter().map(|&p| t.apply(p)).collect();
-        let back = alignment(&a, &b, &Weights::default());
+        let back = align_global(&a, &b, &layout_offsets(), &Weights::default());
         for (p, q) in a.iter().zip(&b) {
             assert!(p.distance(back.apply(*q)) < 1e-4);
         }
