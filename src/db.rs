@@ -174,14 +174,21 @@ impl PoseDb {
         Ok(Box::new(built))
     }
 
-    /// Finds the stored frames most like `pose`.
-    pub fn query(&self, pose: &QueryPose, opts: &SearchOptions) -> Result<SearchResult, Error> {
+    /// A snapshot and, unless the search is exhaustive, its index: what
+    /// every query reads.
+    fn view(&self, exact: bool) -> Result<(Snapshot, Option<Box<dyn KeyIndex>>), Error> {
         let snap = self.store.snapshot()?;
-        let index = if opts.exact {
+        let index = if exact {
             None
         } else {
             Some(self.index_for(&snap)?)
         };
+        Ok((snap, index))
+    }
+
+    /// Finds the stored frames most like `pose`.
+    pub fn query(&self, pose: &QueryPose, opts: &SearchOptions) -> Result<SearchResult, Error> {
+        let (snap, index) = self.view(opts.exact)?;
         Ok(query::search(&snap, index.as_deref(), pose, opts)?)
     }
 
@@ -192,12 +199,7 @@ impl PoseDb {
         poses: &[QueryPose],
         opts: &SearchOptions,
     ) -> Result<Vec<SearchResult>, Error> {
-        let snap = self.store.snapshot()?;
-        let index = if opts.exact {
-            None
-        } else {
-            Some(self.index_for(&snap)?)
-        };
+        let (snap, index) = self.view(opts.exact)?;
         poses
             .iter()
             .map(|p| Ok(query::search(&snap, index.as_deref(), p, opts)?))
@@ -210,12 +212,7 @@ impl PoseDb {
         q: &crate::motion::Stretch,
         opts: &SearchOptions,
     ) -> Result<Vec<crate::motion::MotionMatch>, Error> {
-        let snap = self.store.snapshot()?;
-        let index = if opts.exact {
-            None
-        } else {
-            Some(self.index_for(&snap)?)
-        };
+        let (snap, index) = self.view(opts.exact)?;
         Ok(crate::motion::search(&snap, index.as_deref(), q, opts)?)
     }
 
