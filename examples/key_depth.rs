@@ -94,7 +94,7 @@ fn main() {
         let pool = if q % 2 == 1 { &hc } else { &sc };
         let c = &pool[(rng.next_u64() % pool.len() as u64) as usize];
         let f = (rng.next_u64() % c.frame_count() as u64) as usize;
-        let pose = QueryPose::new(&c.describer.directions(&c.positions(f)));
+        let pose = QueryPose::of_frame(c, f);
         let exact = posedb::query::search(
             &snap,
             None,

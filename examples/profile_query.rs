@@ -23,7 +23,7 @@ fn main() {
         .map(|_| {
             let s = &srcs[(rng.next_u64() % srcs.len() as u64) as usize].clip;
             let f = (rng.next_u64() % s.frame_count() as u64) as usize;
-            QueryPose::new(&s.describer.directions(&s.positions(f)))
+            QueryPose::of_frame(s, f)
         })
         .collect();
     let t = std::time::Instant::now();

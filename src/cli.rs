@@ -692,7 +692,7 @@ fn motion_cmd(
         .context("the stretch runs past the end of the file")?;
     let poses = sampled
         .iter()
-        .map(|&f| crate::query::QueryPose::new(&clip.describer.directions(&clip.positions(f))))
+        .map(|&f| crate::query::QueryPose::of_frame(&clip, f))
         .collect();
     let q = crate::motion::Stretch::new(poses, seconds);
     let pdb = PoseDb::open_read_only(db)?;
@@ -797,7 +797,7 @@ fn query_cmd(q: &QueryArgs<'_>, opts: &SearchOptions, out: &mut impl Write) -> R
     };
     let poses: Vec<crate::query::QueryPose> = frames
         .iter()
-        .map(|&f| crate::query::QueryPose::new(&clip.describer.directions(&clip.positions(f))))
+        .map(|&f| crate::query::QueryPose::of_frame(&clip, f))
         .collect();
     let pdb = PoseDb::open_read_only(q.db)?;
     let results = pdb.query_many(&poses, opts)?;

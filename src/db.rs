@@ -372,7 +372,5 @@ impl PoseDb {
 pub fn pose_of_file(file: &Path, frame: usize) -> Result<QueryPose, Error> {
     let clip = Clip::open(file)?;
     clip.check_frame(frame)?;
-    Ok(QueryPose::new(
-        &clip.describer.directions(&clip.positions(frame)),
-    ))
+    Ok(QueryPose::of_frame(&clip, frame))
 }

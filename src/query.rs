@@ -132,6 +132,11 @@ impl QueryPose {
         }
     }
 
+    /// Frame `frame` (which must exist) of a clip.
+    pub fn of_frame(clip: &crate::clip::Clip, frame: usize) -> QueryPose {
+        QueryPose::new(&clip.describer.directions(&clip.positions(frame)))
+    }
+
     /// From a canonical cloud (`POINTS` points, as [`QueryPose::cloud`]).
     pub fn from_cloud(cloud: Vec<Vec3>) -> QueryPose {
         QueryPose { cloud }

@@ -95,7 +95,7 @@ fn indexed_search_agrees_with_the_exact_scan() {
     for name in HUMANOIDS {
         let clip = Clip::open(&data(name)).unwrap();
         for f in (0..clip.frame_count()).step_by(23) {
-            let pose = QueryPose::new(&clip.describer.directions(&clip.positions(f)));
+            let pose = QueryPose::of_frame(&clip, f);
             for (k, collapse, weights) in [
                 (10, true, Weights::default()),
                 (5, false, Weights::default()),

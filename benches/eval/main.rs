@@ -354,7 +354,7 @@ fn invariance(args: &Args, srcs: &[Source], work: &Path) -> (Value, Vec<Value>, 
             let vf = (rng.next_u64() % copy.frame_count() as u64) as usize;
             let truth_frame = v.source_frame[vf];
             let truth = src.clip.cloud(truth_frame, Form::Directions);
-            let pose = QueryPose::new(&copy.describer.directions(&copy.positions(vf)));
+            let pose = QueryPose::of_frame(&copy, vf);
             let t = Instant::now();
             let res = db.query(&pose, &opts).expect("query");
             ms.push(t.elapsed().as_secs_f64() * 1e3);
@@ -502,7 +502,7 @@ fn motion_eval(args: &Args, srcs: &[Source], work: &Path) -> Value {
             };
             let poses: Vec<QueryPose> = frames
                 .iter()
-                .map(|&f| QueryPose::new(&copy.describer.directions(&copy.positions(f))))
+                .map(|&f| QueryPose::of_frame(&copy, f))
                 .collect();
             let mid = QueryPose::from_cloud(poses[SAMPLES / 2].cloud().to_vec());
             let q = Stretch::new(poses, seconds);
@@ -532,11 +532,7 @@ fn motion_eval(args: &Args, srcs: &[Source], work: &Path) -> Value {
                 )?;
                 Some(
                     fr.iter()
-                        .map(|&f| {
-                            QueryPose::new(&clip.describer.directions(&clip.positions(f)))
-                                .cloud()
-                                .to_vec()
-                        })
+                        .map(|&f| QueryPose::of_frame(clip, f).cloud().to_vec())
                         .collect(),
                 )
             };
@@ -676,7 +672,7 @@ fn speed(
             };
             let f = (rng.next_u64() % c.frame_count() as u64) as usize;
             SpeedQuery {
-                pose: QueryPose::new(&c.describer.directions(&c.positions(f))),
+                pose: QueryPose::of_frame(c, f),
                 held_out,
             }
         })
