@@ -297,6 +297,24 @@ struct Tally {
     failed: usize,
 }
 
+/// The sources by stored name, and the canonical cloud of a stored frame.
+struct ByName<'a>(HashMap<&'a str, &'a Source>);
+
+impl<'a> ByName<'a> {
+    fn new(srcs: &'a [Source]) -> Self {
+        ByName(srcs.iter().map(|s| (s.name.as_str(), s)).collect())
+    }
+
+    fn clip(&self, name: &str) -> Option<&'a Clip> {
+        self.0.get(name).map(|s| &s.clip)
+    }
+
+    fn cloud(&self, name: &str, f: usize) -> Option<Cloud> {
+        let c = self.clip(name)?;
+        (f < c.frame_count()).then(|| c.cloud(f, Form::Directions))
+    }
+}
+
 fn invariance(args: &Args, srcs: &[Source], work: &Path) -> (Value, Vec<Value>, f64) {
     let store = work.join("originals.redb");
     let _ = std::fs::remove_file(&store);
@@ -304,11 +322,8 @@ fn invariance(args: &Args, srcs: &[Source], work: &Path) -> (Value, Vec<Value>, 
     let mut db = PoseDb::open(&store).expect("store opens");
     db.ingest(std::slice::from_ref(&args.dir), &mut |_| {})
         .expect("ingest");
-    let by_name: HashMap<&str, &Source> = srcs.iter().map(|s| (s.name.as_str(), s)).collect();
-    let cloud_of = |name: &str, f: usize| -> Option<Cloud> {
-        let s = by_name.get(name)?;
-        (f < s.clip.frame_count()).then(|| s.clip.cloud(f, Form::Directions))
-    };
+    let by_name = ByName::new(srcs);
+    let cloud_of = |name: &str, f: usize| by_name.cloud(name, f);
     let configs = variant_configs();
     // Every frame of every clip, per form (for the variants' scans).
     let library: Vec<Vec<Vec<Cloud>>> = FORMS
@@ -451,7 +466,8 @@ fn motion_eval(args: &Args, srcs: &[Source], work: &Path) -> Value {
     let store = work.join("originals.redb");
     let db = PoseDb::open_read_only(&store).expect("originals store");
     let seconds = 1.0;
-    let by_name: HashMap<&str, &Source> = srcs.iter().map(|s| (s.name.as_str(), s)).collect();
+    let by_name = ByName::new(srcs);
+    let cloud_of = |name: &str, f: usize| by_name.cloud(name, f);
     let long: Vec<&Source> = srcs
         .iter()
         .filter(|s| s.clip.frame_count() as f64 * s.clip.bvh.motion.frame_time > seconds + 0.5)
@@ -543,7 +559,7 @@ fn motion_eval(args: &Args, srcs: &[Source], work: &Path) -> Value {
             let same = |m: &posedb::motion::MotionMatch| {
                 hit(&m.clip, m.frame, truth_start)
                     || (|| {
-                        let other = &by_name.get(m.clip.as_str())?.clip;
+                        let other = by_name.clip(&m.clip)?;
                         let x = stretch_of(other, m.frame as usize)?;
                         Some(posedb::motion::distance(truth.as_ref()?, &x) <= tol)
                     })()
@@ -560,10 +576,6 @@ fn motion_eval(args: &Args, srcs: &[Source], work: &Path) -> Value {
                 &copy.cloud(frames[SAMPLES / 2], Form::Directions),
                 &truth_cloud,
             );
-            let cloud_of = |name: &str, f: usize| -> Option<Cloud> {
-                let s = by_name.get(name)?;
-                (f < s.clip.frame_count()).then(|| s.clip.cloud(f, Form::Directions))
-            };
             p1 +=
                 usize::from(r.matches.first().is_some_and(|m| {
                     is_hit(m, &src.name, truth_mid, &truth_cloud, ptol, &cloud_of)
@@ -881,6 +893,11 @@ fn cli_latency(store: &Path, src: &Source) -> Option<f64> {
     Some(quantile(&mut wall, 0.5))
 }
 
+/// A table cell of an optional number, 3 decimals (`-` when absent).
+fn cell3(v: &Value) -> String {
+    v.as_f64().map_or("-".into(), |x| format!("{x:.3}"))
+}
+
 fn f(v: &Value) -> f64 {
     v.as_f64().unwrap_or(f64::NAN)
 }
@@ -1131,9 +1148,7 @@ fn markdown(report: &Value, plots: &[(String, String)], link_dir: &str) -> Strin
                 "| {} | {:.3} | {} |\n",
                 r["variant"].as_str().unwrap_or(""),
                 f(&r["invariance_top1"]),
-                r["pairs_within2_mean"]
-                    .as_f64()
-                    .map_or("-".into(), |x| format!("{x:.3}"))
+                cell3(&r["pairs_within2_mean"])
             );
         }
     }
@@ -1196,9 +1211,7 @@ fn markdown(report: &Value, plots: &[(String, String)], link_dir: &str) -> Strin
                 f(&r["speedup"]),
                 f(&r["recall_at_1"]),
                 f(&r["recall_at_10"]),
-                r["recall_at_10_held_out"]
-                    .as_f64()
-                    .map_or("-".into(), |x| format!("{x:.3}")),
+                cell3(&r["recall_at_10_held_out"]),
                 f(&r["candidates_median"]),
                 r["query_peak_rss_bytes"]
                     .as_f64()
@@ -1218,9 +1231,7 @@ fn markdown(report: &Value, plots: &[(String, String)], link_dir: &str) -> Strin
                 f(&r["speedup"]),
                 f(&r["recall_at_1"]),
                 f(&r["recall_at_10"]),
-                r["recall_at_10_held_out"]
-                    .as_f64()
-                    .map_or("-".into(), |x| format!("{x:.3}")),
+                cell3(&r["recall_at_10_held_out"]),
                 f(&r["candidates_median"]),
             );
         }
