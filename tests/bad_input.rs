@@ -5,21 +5,10 @@
 //! stores the good file, names each bad one and exits 3. No input makes a
 //! command panic or hang (each run has a time limit).
 
-use assert_cmd::Command;
+mod common;
+use common::{data, posedb};
+
 use std::path::{Path, PathBuf};
-use std::time::Duration;
-
-fn data(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/data")
-        .join(name)
-}
-
-fn posedb() -> Command {
-    let mut c = Command::cargo_bin("posedb").unwrap();
-    c.timeout(Duration::from_secs(60));
-    c
-}
 
 /// Each bad file and what its one error line must say (after the file
 /// name; `:N:` is the line).

@@ -1,28 +1,9 @@
 //! The command line, end to end, on the shipped fixtures.
 
-use assert_cmd::Command;
+mod common;
+use common::{data, json, posedb};
+
 use serde_json::Value;
-use std::path::PathBuf;
-
-fn data(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/data")
-        .join(name)
-}
-
-fn posedb() -> Command {
-    Command::cargo_bin("posedb").unwrap()
-}
-
-fn json(args: &[&str]) -> Value {
-    let out = posedb().args(args).output().unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).unwrap()
-}
 
 #[test]
 fn skeleton_json_lists_every_joint_with_its_group() {
@@ -248,7 +229,7 @@ fn export_writes_the_frames_around_a_match_value_for_value() {
     assert_eq!(o.status.code(), Some(1));
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("walk.bvh: the file changed since"), "{err}");
-    // Unknown clip, frame out of range.
+    // An unknown clip.
     let o = posedb()
         .args([
             "export",

@@ -3,21 +3,10 @@
 //! exit 0 (the damage missed what they read) or 1 with a message naming the
 //! store, and never crash (exit 101 or a signal) or hang.
 
-use assert_cmd::Command;
-use std::path::{Path, PathBuf};
-use std::time::Duration;
+mod common;
+use common::{data, posedb};
 
-fn data(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/data")
-        .join(name)
-}
-
-fn posedb() -> Command {
-    let mut c = Command::cargo_bin("posedb").unwrap();
-    c.timeout(Duration::from_secs(60));
-    c
-}
+use std::path::Path;
 
 /// Runs the read commands on `db`; returns a complaint if one crashed.
 fn survey(db: &Path, what: &str) -> Option<String> {

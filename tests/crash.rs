@@ -2,6 +2,9 @@
 //! with SIGKILL at seeded random moments, and queries from other processes
 //! while an ingest runs.
 
+mod common;
+use common::data;
+
 use posedb::bvh;
 use posedb::clip::Clip;
 use posedb::db::PoseDb;
@@ -12,12 +15,6 @@ use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
-
-fn data(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/data")
-        .join(name)
-}
 
 fn bin() -> PathBuf {
     PathBuf::from(env!("CARGO_BIN_EXE_posedb"))

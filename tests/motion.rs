@@ -3,31 +3,11 @@
 //! it), across a renamed, rescaled and turned copy; the indexed motion
 //! search returns what the exhaustive one does.
 
-use assert_cmd::Command;
+mod common;
+use common::{data, json};
+
 use posedb::bvh;
 use posedb::variants::{Transform, apply};
-use serde_json::Value;
-use std::path::PathBuf;
-
-fn data(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/data")
-        .join(name)
-}
-
-fn json(args: &[&str]) -> Value {
-    let out = Command::cargo_bin("posedb")
-        .unwrap()
-        .args(args)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).unwrap()
-}
 
 #[test]
 fn a_walk_stretch_finds_the_walk_not_its_middle_pose_held_still() {

@@ -4,15 +4,11 @@
 //! read. The peak resident memory comes from the command's own `--json`
 //! report (`peak_rss_bytes`, Linux `VmHWM`).
 
+mod common;
+use common::data;
+
 use assert_cmd::Command;
 use std::io::Write;
-use std::path::PathBuf;
-
-fn data(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/data")
-        .join(name)
-}
 
 #[test]
 fn a_1_gb_file_ingests_with_bounded_memory() {

@@ -1,6 +1,9 @@
 //! The database: ingest, incremental re-ingest, replacement, removal, and
 //! the indexed search against its oracle, the exhaustive exact scan.
 
+mod common;
+use common::data;
+
 use posedb::align::Weights;
 use posedb::bvh;
 use posedb::clip::Clip;
@@ -8,13 +11,7 @@ use posedb::db::{PoseDb, pose_of_file};
 use posedb::query::{QueryPose, SearchOptions};
 use posedb::store::{Store, StoreError};
 use posedb::variants::{Transform, apply};
-use std::path::{Path, PathBuf};
-
-fn data(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/data")
-        .join(name)
-}
+use std::path::Path;
 
 const HUMANOIDS: [&str; 7] = [
     "cmu_01_01_cgspeed.bvh",

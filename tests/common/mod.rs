@@ -1,0 +1,33 @@
+//! Helpers of the integration tests (each test file includes this module
+//! and uses a part of it).
+#![allow(dead_code)]
+
+use assert_cmd::Command;
+use serde_json::Value;
+use std::path::PathBuf;
+use std::time::Duration;
+
+/// A shipped fixture, `tests/data/NAME`.
+pub fn data(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data")
+        .join(name)
+}
+
+/// The `posedb` binary, with a time limit so that no input hangs a test.
+pub fn posedb() -> Command {
+    let mut c = Command::cargo_bin("posedb").unwrap();
+    c.timeout(Duration::from_secs(60));
+    c
+}
+
+/// Runs `posedb ARGS` (which must succeed) and parses its JSON output.
+pub fn json(args: &[&str]) -> Value {
+    let out = posedb().args(args).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
