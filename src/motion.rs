@@ -28,7 +28,7 @@
 use crate::align::AlignSums;
 use crate::descriptor::POINTS;
 use crate::index::{KeyIndex, frame_cloud};
-use crate::query::{MOMENT_SECONDS, QueryPose, SearchOptions};
+use crate::query::{QueryPose, SearchOptions};
 use crate::store::codec::{CHUNK_FRAMES, FRAME_BYTES};
 use crate::store::{Snapshot, StoreError, StoredClip};
 use glam::Vec3;
@@ -167,7 +167,7 @@ fn collapse(
         }
         let Some(clip) = by_id.get(&id) else { continue };
         let ft = clip.record.frame_time;
-        let window = (MOMENT_SECONDS / ft).round().max(1.0) as i64;
+        let window = crate::query::moment_frames(ft);
         if kept
             .iter()
             .any(|m| m.clip_id == id && (m.frame as i64 - f as i64).abs() <= window)

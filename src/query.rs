@@ -56,6 +56,11 @@ pub const MAX_ROUNDS_FACTOR: usize = 64;
 /// Two matches of one clip closer than this (seconds) are one moment.
 pub const MOMENT_SECONDS: f64 = 0.25;
 
+/// [`MOMENT_SECONDS`] in frames of a clip (at least 1).
+pub fn moment_frames(frame_time: f64) -> i64 {
+    (MOMENT_SECONDS / frame_time).round().max(1.0) as i64
+}
+
 /// Options of a search.
 #[derive(Clone, Debug)]
 pub struct SearchOptions {
@@ -225,7 +230,7 @@ fn collapse_sorted(snap: &Snapshot, scored: &[(f32, u64)], k: usize, on: bool) -
             continue;
         };
         if on {
-            let window = (MOMENT_SECONDS / clip.record.frame_time).round().max(1.0) as i64;
+            let window = moment_frames(clip.record.frame_time);
             let frames = by_clip.entry(clip.id).or_default();
             if frames
                 .iter()
