@@ -1,6 +1,6 @@
 //! Runs the indexed search over many queries on a store, for a profiler:
 //!
-//! perf record -g target/release/examples/profile_query STORE.redb [N]
+//! perf record -g target/release/examples/profile_query STORE.redb [N [BUDGET]]
 //!
 //! (a grown store: `cargo bench --bench eval` leaves them in
 //! target/posedb-eval-work/). Prints the mean time and frames scored.
@@ -14,6 +14,10 @@ fn main() {
         .nth(2)
         .and_then(|s| s.parse().ok())
         .unwrap_or(200);
+    let budget: usize = std::env::args()
+        .nth(3)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(posedb::query::DEFAULT_CANDIDATES);
     let (srcs, _) = posedb::eval::sources(Path::new("../shared/data/bvh"));
     let db = PoseDb::open_read_only(Path::new(&store)).unwrap();
     let snap = db.snapshot().unwrap();
@@ -26,10 +30,14 @@ fn main() {
             QueryPose::of_frame(s, f)
         })
         .collect();
+    let opts = SearchOptions {
+        candidates: budget,
+        ..SearchOptions::default()
+    };
     let t = std::time::Instant::now();
     let mut scored = 0;
     for p in &poses {
-        let r = posedb::query::search(&snap, Some(index.as_ref()), p, &SearchOptions::default());
+        let r = posedb::query::search(&snap, Some(index.as_ref()), p, &opts);
         scored += r.unwrap().candidates;
     }
     eprintln!(

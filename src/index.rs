@@ -1,22 +1,23 @@
-//! The index: a kd-tree over a 16-number key per frame, kept in a file
+//! The index: a kd-tree over a 12-number key per frame, kept in a file
 //! beside the store (`<store>.kdtree`), memory-mapped and read zero-copy.
 //! Derived state: rebuilt from the store, never the only copy of anything.
 //!
 //! # The key
 //!
-//! A frame's canonical cloud (38 points, `descriptor`) is turned about the
-//! up axis onto a reference pose (closed-form rotation; the reference is the
-//! mean of a sample of stored frames, each first turned so that its hip line
-//! points along +X): heading and floor position are gone (the cloud is
-//! pelvis-rooted), and the 114 coordinates have the same layout for every
-//! skeleton. The key is the projection of those 114 numbers onto their 12
-//! principal components, fitted on the same sample when the index is built
-//! and kept in the index file. Euclidean distance between keys tracks the
-//! aligned pose distance closely for similar poses; the search
-//! (`crate::query`) takes the nearest keys as candidates and reranks them by
-//! the exact aligned distance. The candidate count was chosen by
-//! measurement against the exhaustive scan (`benches/eval`).
-//!
+//! A frame's canonical cloud (38 points, `descriptor`) is moved along the
+//! floor so that the mean of its points is above the origin (the floor shift
+//! the alignment would find) and turned about the up axis onto a reference
+//! pose (closed-form rotation; the reference is the mean of a sample of
+//! stored frames, each first turned so that its hip line points along +X):
+//! heading and floor position are gone, and the 114 coordinates have the
+//! same layout for every skeleton. The key is the projection of those 114
+//! numbers onto their 12 principal components, fitted on the same sample
+//! when the index is built and kept in the index file. Euclidean distance
+//! between keys tracks the aligned pose distance closely for similar poses;
+//! the search (`crate::query`) takes the nearest keys as candidates and
+//! reranks them by the exact aligned distance. The candidate count was
+//! chosen by measurement against the exhaustive scan (`benches/eval`).
+
 use crate::descriptor::{POINTS, rebuild_into};
 use crate::store::codec::{
     FRAME_BYTES, INDEX_BITS, INDEX_FRAME_BYTES, decode_frame, decode_frame_bits, encode_frame_bits,
@@ -31,12 +32,12 @@ use std::path::{Path, PathBuf};
 
 /// Dimensions of the key: measured at 1M frames (`cargo bench --bench eval
 /// -- --sizes 1000000 --sweep 250,500,1000` with this constant changed; 100
-/// queries, 250 candidates): 8 dimensions 3.3 ms and recall@10 0.921; 12:
-/// 6.1 ms, 0.948; 16: 13.5 ms, 0.961; 24: 18.3 ms, 0.966 (the kd-tree's leaf
-/// scans dominate above 12, and recall barely moves: the misses are queries
-/// without a close match, whose exact top 10 lies 40,000 to 140,000 keys
-/// deep because the key is an L2 projection and the score a sum of point
-/// distances; `examples/key_depth.rs` measures that depth).
+/// queries, 250 candidates, the pelvis-rooted key of format 3): 8 dimensions
+/// 3.3 ms and recall@10 0.921; 12: 6.1 ms, 0.948; 16: 13.5 ms, 0.961; 24:
+/// 18.3 ms, 0.966 (the kd-tree's leaf scans dominate above 12). With the
+/// floor-centred key (format 4), budget 100 (`examples/miss_list.rs`, trees
+/// built in memory): 8 dimensions recall@10 0.977 at 4.3 ms, 10: 0.997 at
+/// 5.7 ms, 12: 0.999 at 5.8 ms.
 pub const KEY_DIMS: usize = 12;
 pub type Key = [f32; KEY_DIMS];
 /// Coordinates of a canonical-heading cloud.
@@ -89,9 +90,34 @@ pub fn reference_yaw(cloud: &[Vec3], reference: &[f32]) -> f32 {
     }
 }
 
-/// A cloud turned onto the reference (see [`reference_yaw`]).
+/// A cloud moved along the floor so that the mean of its points is above
+/// the origin: the floor shift the alignment finds (with equal weights) is
+/// the one between these means, so the key must not see it. Rooting at the
+/// pelvis instead left the pelvis' place under the body in the key (it
+/// varies with the pose and the rig) and put the exact top 10 of queries
+/// without a close match thousands of keys deep: at 1M frames, 40 queries
+/// (`examples/key_depth.rs`), the depth needed for all 10 fell from median
+/// 25 / p90 28,215 / max 86,671 to 17 / 683 / 2,772.
+pub fn floor_centred(cloud: &[Vec3]) -> [Vec3; POINTS] {
+    let mut out = [Vec3::ZERO; POINTS];
+    let n = cloud.len().min(POINTS);
+    let (mut x, mut z) = (0.0f32, 0.0f32);
+    for p in &cloud[..n] {
+        x += p.x;
+        z += p.z;
+    }
+    let (x, z) = (x / n.max(1) as f32, z / n.max(1) as f32);
+    for (o, p) in out.iter_mut().zip(&cloud[..n]) {
+        *o = Vec3::new(p.x - x, p.y, p.z - z);
+    }
+    out
+}
+
+/// A cloud centred on the floor ([`floor_centred`]) and turned onto the
+/// reference (see [`reference_yaw`]).
 pub fn aligned_flat(cloud: &[Vec3], reference: &[f32]) -> Flat {
-    turned_flat(cloud, reference_yaw(cloud, reference))
+    let c = floor_centred(cloud);
+    turned_flat(&c, reference_yaw(&c, reference))
 }
 
 /// A cloud turned about +Y by `theta` (glam's `from_rotation_y`).
@@ -139,7 +165,7 @@ impl Projection {
     pub fn fit_clouds(clouds: &[Vec<Vec3>]) -> Projection {
         let mut reference = vec![0.0f32; FLAT];
         for c in clouds {
-            for (r, x) in reference.iter_mut().zip(hip_flat(c)) {
+            for (r, x) in reference.iter_mut().zip(hip_flat(&floor_centred(c))) {
                 *r += x;
             }
         }
@@ -285,7 +311,7 @@ pub enum IndexError {
 }
 
 const MAGIC: &[u8; 8] = b"POSEDBKD";
-const FORMAT: u32 = 3;
+const FORMAT: u32 = 4;
 const KIDDO: &str = "kiddo-6.3";
 const HEADER: usize = 96;
 /// Projection floats after the header: mean, then the basis rows.
@@ -306,6 +332,9 @@ pub trait KeyIndex: Sync {
     /// The `n` keys nearest `q`: (squared key distance, item), nearest
     /// first.
     fn nearest(&self, q: &Key, n: usize) -> Vec<(f32, u32)>;
+    /// Every item whose key is within squared distance `radius2` of `q`,
+    /// nearest first (squared distances).
+    fn within(&self, q: &Key, radius2: f32) -> Vec<(f32, u32)>;
     /// The global frame id of an item.
     fn gid(&self, item: u32) -> u64;
     /// The item of a global frame id, if the index holds it.
@@ -352,6 +381,13 @@ pub struct MappedIndex {
     projection: Projection,
 }
 
+/// A radius query's results, nearest first (ties by item).
+fn sorted_within(found: impl Iterator<Item = (f32, u32)>) -> Vec<(f32, u32)> {
+    let mut v: Vec<(f32, u32)> = found.collect();
+    v.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    v
+}
+
 fn nonzero(n: usize) -> NonZero<usize> {
     NonZero::new(n.max(1)).expect("n >= 1")
 }
@@ -371,6 +407,20 @@ impl KeyIndex for OwnedIndex {
             .into_iter()
             .map(|r| (r.distance, r.item))
             .collect()
+    }
+    fn within(&self, q: &Key, radius2: f32) -> Vec<(f32, u32)> {
+        if self.gids.is_empty() {
+            return Vec::new();
+        }
+        sorted_within(
+            self.tree
+                .query(q)
+                .within::<SquaredEuclidean<f32>>(radius2)
+                .unsorted()
+                .execute()
+                .into_iter()
+                .map(|r| (r.distance, r.item)),
+        )
     }
     fn gid(&self, item: u32) -> u64 {
         self.gids[item as usize] as u64
@@ -432,6 +482,20 @@ impl KeyIndex for MappedIndex {
             .into_iter()
             .map(|r| (r.distance, r.item))
             .collect()
+    }
+    fn within(&self, q: &Key, radius2: f32) -> Vec<(f32, u32)> {
+        if self.n == 0 {
+            return Vec::new();
+        }
+        sorted_within(
+            self.tree()
+                .query(q)
+                .within::<SquaredEuclidean<f32>>(radius2)
+                .unsorted()
+                .execute()
+                .into_iter()
+                .map(|r| (r.distance, r.item)),
+        )
     }
     fn gid(&self, item: u32) -> u64 {
         self.gid_at(item as usize) as u64
@@ -678,7 +742,8 @@ mod tests {
         let c = rebuild(&dirs);
         for angle in [0.3f32, 1.1, 2.9, -2.0] {
             let r = glam::Mat3::from_rotation_y(angle);
-            let turned: Vec<Vec3> = c.points.iter().map(|p| r * *p).collect();
+            let shift = Vec3::new(angle * 0.4, 0.0, -0.7);
+            let turned: Vec<Vec3> = c.points.iter().map(|p| r * *p + shift).collect();
             let reference = hip_flat(&c.points);
             let (k1, k2) = (
                 aligned_flat(&c.points, &reference),

@@ -6,13 +6,15 @@
 //! and reranks them by the aligned distance computed from the index file's
 //! compact copy of each frame (10 bits per coordinate; no store reads), in
 //! rounds of twice as many until two rounds in a row leave the top k
-//! unchanged (at most 64 times the budget); then it reranks every frame
-//! within a moment of the best 2k moments the same way, and finally scores
-//! the frames around the best 3k moments exactly from the store: every
-//! distance it reports is exact. Frames of clips stored after the index was
-//! built are all scored exactly. The
-//! default candidate count was chosen from `benches/eval` (recall@10
-//! against the scan).
+//! unchanged (at most 64 times the budget); a query whose k-th match is far
+//! ([`FAR_MATCH`]) restarts its rounds at [`FAR_BUDGET_FACTOR`] budgets.
+//! Then it reranks every frame within a moment of the best 2k moments the
+//! same way, scores the frames around the best 3k moments exactly from the
+//! store, and also every frame whose compact distance is within
+//! [`COMPACT_MARGIN`] of the k-th exact one: every distance it reports is
+//! exact. Frames of clips stored after the index was built are all scored
+//! exactly. The default candidate count was chosen from `benches/eval`
+//! (recall@10 against the scan).
 //!
 //! # Near-duplicates
 //!
@@ -40,15 +42,26 @@ use std::collections::HashMap;
 pub const STABLE_ROUNDS: usize = 2;
 
 /// A k-th match farther than this (size units) marks a query without close
-/// matches, which gets one more stable round. Measured at 1M frames, 250
-/// candidates: recall@10 0.932 -> 0.948, median 5.0 -> 6.5 ms.
+/// matches (in the evaluation: nearly every query of a skeleton not in the
+/// store). Its exact top 10 lies deep in key order, among many near-ties:
+/// its rounds restart at [`FAR_BUDGET_FACTOR`] times the budget.
 pub const FAR_MATCH: f32 = 0.015;
 
-/// Extra stable rounds for a query without close matches. Measured at 1M
-/// frames, 400 candidates, 100 queries (`cargo bench --bench eval --
-/// --sizes 1000000 --sweep 400,800`): 1 round 8.1 ms and recall@10 0.962,
-/// 2 rounds 11.3 ms and 0.973 (800 candidates with 1 round: 12.1 ms, 0.974).
-pub const FAR_EXTRA_ROUNDS: usize = 1;
+/// Where a far query's rounds restart, in budgets. Measured at 1M frames,
+/// budget 100, 100 queries (`cargo run --release --example miss_list`):
+/// without the restart recall@10 0.988 (one far query with all ten answers
+/// 6,400 keys deep, found at none), restarting at 4 budgets with one more
+/// stable round 0.999, at 8 budgets 0.999 with a 2 ms lower median.
+pub const FAR_BUDGET_FACTOR: usize = 8;
+
+/// A bound on how far a distance from the index file's compact copy of a
+/// frame (10 bits per coordinate) can be from the exact one (12 bits):
+/// measured at most 0.00035 over 400,000 pairs of a query and one of its
+/// 2,000 nearest keys on the 1M-frame store, 0.00041 over the 28,832 pairs
+/// of `compact_distance_error_is_within_the_margin` (the shipped clips,
+/// which asserts the bound). Without this step 2 of 100 queries at 1M
+/// frames lost a true answer tied within 0.0002 with the one listed.
+pub const COMPACT_MARGIN: f32 = 0.001;
 
 /// The candidate rounds stop at this many times the budget.
 pub const MAX_ROUNDS_FACTOR: usize = 64;
@@ -81,7 +94,7 @@ pub struct SearchOptions {
 /// 0.982 with 250, 0.997 with 300, 1.000 with 400 and 500; at a million
 /// frames (the full evaluation) 0.958 with 250 at 6.4 ms and 0.964 with
 /// 500 at 9.8 ms. BENCHMARKS.md has the current figures.
-pub const DEFAULT_CANDIDATES: usize = 400;
+pub const DEFAULT_CANDIDATES: usize = 100;
 
 impl Default for SearchOptions {
     fn default() -> Self {
@@ -262,6 +275,35 @@ fn to_matches(snap: &Snapshot, kept: &[(f32, u64)]) -> Vec<Match> {
         .collect()
 }
 
+/// The `want` nearest keys (at least the `need` nearest), nearest first,
+/// given the nearest ones fetched before (`have`). The first fetch is a
+/// k-nearest query; later ones are radius queries (about twice as fast per
+/// item in kiddo, no heap), the radius extrapolated from how the count grew
+/// with the radius among `have` (count ~ radius^D); a radius that yields
+/// fewer than `need` falls back to the k-nearest query.
+fn fetch(
+    index: &dyn KeyIndex,
+    q: &crate::index::Key,
+    have: &[(f32, u32)],
+    need: usize,
+    want: usize,
+) -> Vec<(f32, u32)> {
+    let m = have.len();
+    if m >= 64 {
+        let (outer, inner) = (have[m - 1].0, have[m / 4 - 1].0);
+        if inner > 0.0 && outer > inner {
+            // Squared distances: count ~ r^D = s^(D/2).
+            let dim = (4.0 * std::f32::consts::LN_2 / (outer / inner).ln()).clamp(6.0, 10.0);
+            let r2 = outer * (want as f32 / m as f32).powf(2.0 / dim);
+            let got = index.within(q, r2);
+            if got.len() >= need.min(index.len()) {
+                return got;
+            }
+        }
+    }
+    index.nearest(q, want)
+}
+
 /// Searches a snapshot: with an index the two-stage search, without one
 /// (or with `exact`) the exhaustive scan.
 pub fn search(
@@ -339,36 +381,40 @@ pub fn search(
     let mut last: Vec<u64> = Vec::new();
     let mut stable = 0;
     // Nearest keys, fetched ahead: the first m of the n nearest are the m
-    // nearest, so one tree query serves this round and the next two.
-    let mut fetched: Vec<u32> = Vec::new();
+    // nearest, so one tree query serves this round and the next ones.
+    let mut fetched: Vec<(f32, u32)> = Vec::new();
     let cap = (MAX_ROUNDS_FACTOR * budget).min(index.len());
     loop {
         if n > fetched.len() && fetched.len() < cap {
-            fetched = index
-                .nearest(&qkey, (4 * n).min(cap).max(n))
-                .into_iter()
-                .map(|(_, it)| it)
-                .collect();
+            fetched = fetch(index, &qkey, &fetched, n, (4 * n).min(cap).max(n));
         }
-        add_items(&mut approx, fetched[..n.min(fetched.len())].to_vec());
+        add_items(
+            &mut approx,
+            fetched[..n.min(fetched.len())]
+                .iter()
+                .map(|&(_, it)| it)
+                .collect(),
+        );
         let ranked = top(&approx, k);
         // A query with no close match (its k-th match farther than
-        // FAR_MATCH) has many near-ties among its neighbours: one more round.
-        let needed = match ranked.last() {
-            Some(&(d, _)) if ranked.len() == k && d > FAR_MATCH => STABLE_ROUNDS + FAR_EXTRA_ROUNDS,
-            _ => STABLE_ROUNDS,
-        };
+        // FAR_MATCH) restarts its rounds deeper (FAR_BUDGET_FACTOR).
+        let far = matches!(ranked.last(), Some(&(d, _)) if ranked.len() == k && d > FAR_MATCH);
         let now: Vec<u64> = ranked.into_iter().map(|(_, g)| g).collect();
         stable = if now.len() == k && now == last {
             stable + 1
         } else {
             0
         };
-        if stable >= needed || n >= index.len() || n >= MAX_ROUNDS_FACTOR * budget {
+        if stable >= STABLE_ROUNDS || n >= index.len() || n >= MAX_ROUNDS_FACTOR * budget {
             break;
         }
         last = now;
         n = (n * 2).min(index.len());
+        if far && n < FAR_BUDGET_FACTOR * budget {
+            n = (FAR_BUDGET_FACTOR * budget).min(index.len());
+            stable = 0;
+            last.clear();
+        }
     }
     // Every frame within a moment of the best 2k moments, then the exact
     // score (from the store) of the frames around the best 3k moments: the
@@ -404,11 +450,18 @@ pub fn search(
     // The moment collapse must see every frame that could suppress a listed
     // one: score each listed match's whole window exactly, until no new
     // frame is needed (usually once).
+    // Every frame whose compact distance is within COMPACT_MARGIN of the
+    // k-th exact one could still beat it: those are scored exactly too.
     let mut kept = top(&exact, k);
     for _ in 0..4 {
+        let bar = match kept.last() {
+            Some(&(d, _)) if kept.len() == k => d + COMPACT_MARGIN,
+            _ => f32::INFINITY,
+        };
         let mut need: Vec<u64> = kept
             .iter()
             .flat_map(|&(_, g)| window(g))
+            .chain(approx.iter().filter(|&(_, &a)| a <= bar).map(|(&g, _)| g))
             .filter(|g| !exact.contains_key(g))
             .collect();
         if need.is_empty() {
@@ -464,4 +517,64 @@ pub fn scan(
         unindexed: 0,
         indexed: false,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::clip::Clip;
+    use crate::store::codec::{
+        INDEX_BITS, decode_frame, decode_frame_bits, encode_frame, encode_frame_bits,
+    };
+
+    /// The search ranks by distances to the index file's 10-bit copies and
+    /// scores exactly what could beat the k-th within COMPACT_MARGIN: the
+    /// copies must stay that close to the stored frames' distances.
+    #[test]
+    fn compact_distance_error_is_within_the_margin() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+        let clips: Vec<Clip> = [
+            "cmu_01_01_cgspeed.bvh",
+            "cmu_12_01_walk.bvh",
+            "fair_dab_zup.bvh",
+            "pybvh_test3_fingers.bvh",
+        ]
+        .iter()
+        .map(|f| Clip::open(&dir.join(f)).expect("fixture"))
+        .collect();
+        let off = layout_offsets();
+        let w = Weights::default();
+        let (mut worst, mut pairs) = (0.0f32, 0usize);
+        let (mut d12, mut d10) = (Vec::new(), Vec::new());
+        let mut queries = Vec::new();
+        for c in &clips {
+            for f in (0..c.frame_count()).step_by(c.frame_count().div_ceil(8)) {
+                queries.push(QueryPose::of_frame(c, f));
+            }
+        }
+        for c in &clips {
+            for f in 0..c.frame_count() {
+                let dirs = c.describer.directions(&c.positions(f));
+                let (mut b12, mut b10) = (Vec::new(), Vec::new());
+                encode_frame(&dirs, &mut b12);
+                encode_frame_bits(&dirs, INDEX_BITS, &mut b10);
+                decode_frame(&b12, &mut d12);
+                let exact = rebuild(&d12).points;
+                decode_frame_bits(&b10, INDEX_BITS, &mut d10);
+                let compact = rebuild(&d10).points;
+                for q in &queries {
+                    let a = distance_global(q.cloud(), &exact, &off, &w);
+                    let b = distance_global(q.cloud(), &compact, &off, &w);
+                    worst = worst.max((a - b).abs());
+                    pairs += 1;
+                }
+            }
+        }
+        assert!(pairs > 10_000, "{pairs} pairs");
+        assert!(
+            worst < COMPACT_MARGIN,
+            "compact copies move a distance by {worst} (margin {COMPACT_MARGIN}) over {pairs} pairs"
+        );
+        eprintln!("largest compact error {worst:.5} over {pairs} pairs");
+    }
 }

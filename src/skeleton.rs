@@ -946,9 +946,6 @@ pub fn analyse_samples(
         }
         let lln = ll.normalize_or_zero();
         knee.add(hinge.dot(lln), hinge.length());
-        if std::env::var("POSEDB_DEBUG").is_ok() {
-            eprintln!("frame {si} hinge {hinge:.3} lln {lln:.2} fwd {fwd:.2}");
-        }
         let left_dir = Vec3::Y.cross(fwd);
         foot.add(left_dir.dot(horizontal(lln)), left_dir.length());
         let la =
@@ -965,22 +962,6 @@ pub fn analyse_samples(
         }
     }
     flexion /= samples.len() as f32;
-    if std::env::var("POSEDB_DEBUG2").is_ok() {
-        let nm = {
-            let v: i32 = limbs[legs[0]]
-                .members
-                .iter()
-                .filter_map(|&m| name_side(&h.nodes[m].name))
-                .map(|l| if l { 1 } else { -1 })
-                .sum();
-            v
-        };
-        eprintln!(
-            "CUES names {nm} knee {:.3} foot {:.3} flex {flexion:.3}",
-            knee.sum / samples.len() as f32,
-            foot.sum / samples.len() as f32
-        );
-    }
     let name_vote = |limb: &Limb| -> i32 {
         limb.members
             .iter()

@@ -144,7 +144,12 @@ pub fn decode_direction(c: [u32; 2], bits: u32) -> Vec3 {
     }
     let q = ((1u32 << bits) - 2) as f32;
     let dec = |v: u32| (v - 1) as f32 / q * 2.0 - 1.0;
-    let (mut a, mut b) = (dec(c[0]), dec(c[1]));
+    unfold(dec(c[0]), dec(c[1]))
+}
+
+/// The unit vector of octahedral coordinates `(a, b)` in [-1, 1].
+#[inline]
+fn unfold(mut a: f32, mut b: f32) -> Vec3 {
     let z = 1.0 - a.abs() - b.abs();
     if z < 0.0 {
         let (oa, ob) = (a, b);
@@ -176,6 +181,76 @@ pub fn encode_frame_bits(dirs: &[Vec3], bits: u32, out: &mut Vec<u8>) {
 
 /// Decodes one frame packed at `bits` per coordinate into `out`.
 pub fn decode_frame_bits(bytes: &[u8], bits: u32, out: &mut Vec<Vec3>) {
+    match bits {
+        STORE_BITS => decode_packed::<STORE_BITS>(bytes, &DECODED_12, out),
+        INDEX_BITS => decode_packed::<INDEX_BITS>(bytes, &DECODED_10, out),
+        _ => decode_frame_slow(bytes, bits, out),
+    }
+}
+
+/// `decode_direction`'s coordinate values, by code, for one width.
+fn decoded_values(bits: u32) -> Vec<f32> {
+    let q = ((1u32 << bits) - 2) as f32;
+    (0..1u32 << bits)
+        .map(|v| {
+            if v == 0 {
+                0.0
+            } else {
+                (v - 1) as f32 / q * 2.0 - 1.0
+            }
+        })
+        .collect()
+}
+
+static DECODED_12: std::sync::LazyLock<Vec<f32>> =
+    std::sync::LazyLock::new(|| decoded_values(STORE_BITS));
+static DECODED_10: std::sync::LazyLock<Vec<f32>> =
+    std::sync::LazyLock::new(|| decoded_values(INDEX_BITS));
+
+/// The scans' decoder (the same values as `decode_frame_slow`, tested):
+/// each code read from a 4-byte window at its bit offset, its coordinate
+/// from a table.
+fn decode_packed<const BITS: u32>(bytes: &[u8], values: &[f32], out: &mut Vec<Vec3>) {
+    let len = frame_bytes(BITS);
+    let mut buf = [0u8; frame_bytes(STORE_BITS) + 4];
+    buf[..len].copy_from_slice(&bytes[..len]);
+    let mask = (1u32 << BITS) - 1;
+    let code = |j: usize| -> u32 {
+        let bit = j * BITS as usize;
+        let w = u32::from_le_bytes(buf[bit / 8..bit / 8 + 4].try_into().expect("4 bytes"));
+        (w >> (bit % 8)) & mask
+    };
+    // Branch-free over arrays (the compiler vectorises it): `unfold` and
+    // glam's `normalize`, operation for operation.
+    let (mut a, mut b, mut live) = ([0f32; POINTS], [0f32; POINTS], [0f32; POINTS]);
+    for p in 0..POINTS {
+        let (ca, cb) = (code(2 * p), code(2 * p + 1));
+        a[p] = values[ca as usize];
+        b[p] = values[cb as usize];
+        live[p] = if ca == 0 || cb == 0 { 0.0 } else { 1.0 };
+    }
+    let (mut x, mut y, mut z) = ([0f32; POINTS], [0f32; POINTS], [0f32; POINTS]);
+    for p in 0..POINTS {
+        let (pa, pb) = (a[p], b[p]);
+        let pz = 1.0 - pa.abs() - pb.abs();
+        let fold = pz < 0.0;
+        let sa = if pa >= 0.0 { 1.0 } else { -1.0 };
+        let sb = if pb >= 0.0 { 1.0 } else { -1.0 };
+        let fa = if fold { (1.0 - pb.abs()) * sa } else { pa };
+        let fb = if fold { (1.0 - pa.abs()) * sb } else { pb };
+        let r = 1.0 / (fa * fa + fb * fb + pz * pz).sqrt();
+        // 0 * finite = 0; a zero code never reaches `r` (its lanes are 0).
+        let keep = live[p] != 0.0;
+        x[p] = if keep { fa * r } else { 0.0 };
+        y[p] = if keep { fb * r } else { 0.0 };
+        z[p] = if keep { pz * r } else { 0.0 };
+    }
+    out.clear();
+    out.extend((0..POINTS).map(|p| Vec3::new(x[p], y[p], z[p])));
+}
+
+/// The plain bit-by-bit decoder (any width): the oracle of `decode_packed`.
+fn decode_frame_slow(bytes: &[u8], bits: u32, out: &mut Vec<Vec3>) {
     out.clear();
     let mask = (1u64 << bits) - 1;
     let (mut acc, mut n, mut i) = (0u64, 0u32, 0usize);
@@ -223,6 +298,22 @@ mod tests {
     use proptest::prelude::*;
 
     proptest! {
+        #[test]
+        fn table_decoder_equals_the_bit_by_bit_one(
+            bytes in proptest::collection::vec(any::<u8>(), frame_bytes(STORE_BITS)),
+        ) {
+            for bits in [STORE_BITS, INDEX_BITS] {
+                let b = &bytes[..frame_bytes(bits)];
+                let (mut fast, mut slow) = (Vec::new(), Vec::new());
+                decode_frame_bits(b, bits, &mut fast);
+                decode_frame_slow(b, bits, &mut slow);
+                let bits_of = |v: &[Vec3]| -> Vec<u32> {
+                    v.iter().flat_map(|p| p.to_array()).map(f32::to_bits).collect()
+                };
+                prop_assert_eq!(bits_of(&fast), bits_of(&slow));
+            }
+        }
+
         #[test]
         fn directions_survive_quantisation(x in -1.0f32..1.0, y in -1.0f32..1.0, z in -1.0f32..1.0) {
             let v = Vec3::new(x, y, z);
