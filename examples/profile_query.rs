@@ -1,9 +1,10 @@
 //! Runs the indexed search over many queries on a store, for a profiler:
 //!
-//! perf record -g target/release/examples/profile_query STORE.redb [N [BUDGET]]
+//! perf record -g target/release/examples/profile_query STORE.redb [N [BUDGET [held-out]]]
 //!
 //! (a grown store: `cargo bench --bench eval` leaves them in
-//! target/posedb-eval-work/). Prints the mean time and frames scored.
+//! target/posedb-eval-work/). `held-out`: only frames of skeletons not in
+//! the store. Prints the mean time and frames scored.
 use posedb::db::PoseDb;
 use posedb::query::{QueryPose, SearchOptions};
 use std::path::Path;
@@ -18,7 +19,10 @@ fn main() {
         .nth(3)
         .and_then(|s| s.parse().ok())
         .unwrap_or(posedb::query::DEFAULT_CANDIDATES);
-    let (srcs, _) = posedb::eval::sources(Path::new("../shared/data/bvh"));
+    let (mut srcs, _) = posedb::eval::sources(Path::new("../shared/data/bvh"));
+    if std::env::args().nth(4).as_deref() == Some("held-out") {
+        srcs.retain(|s| s.held_out);
+    }
     let db = PoseDb::open_read_only(Path::new(&store)).unwrap();
     let snap = db.snapshot().unwrap();
     let index = db.index_for(&snap).unwrap();

@@ -332,9 +332,7 @@ pub trait KeyIndex: Sync {
     /// The `n` keys nearest `q`: (squared key distance, item), nearest
     /// first.
     fn nearest(&self, q: &Key, n: usize) -> Vec<(f32, u32)>;
-    /// Every item whose key is within squared distance `radius2` of `q`,
-    /// nearest first (squared distances).
-    fn within(&self, q: &Key, radius2: f32) -> Vec<(f32, u32)>;
+
     /// The global frame id of an item.
     fn gid(&self, item: u32) -> u64;
     /// The item of a global frame id, if the index holds it.
@@ -381,13 +379,6 @@ pub struct MappedIndex {
     projection: Projection,
 }
 
-/// A radius query's results, nearest first (ties by item).
-fn sorted_within(found: impl Iterator<Item = (f32, u32)>) -> Vec<(f32, u32)> {
-    let mut v: Vec<(f32, u32)> = found.collect();
-    v.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-    v
-}
-
 fn nonzero(n: usize) -> NonZero<usize> {
     NonZero::new(n.max(1)).expect("n >= 1")
 }
@@ -407,20 +398,6 @@ impl KeyIndex for OwnedIndex {
             .into_iter()
             .map(|r| (r.distance, r.item))
             .collect()
-    }
-    fn within(&self, q: &Key, radius2: f32) -> Vec<(f32, u32)> {
-        if self.gids.is_empty() {
-            return Vec::new();
-        }
-        sorted_within(
-            self.tree
-                .query(q)
-                .within::<SquaredEuclidean<f32>>(radius2)
-                .unsorted()
-                .execute()
-                .into_iter()
-                .map(|r| (r.distance, r.item)),
-        )
     }
     fn gid(&self, item: u32) -> u64 {
         self.gids[item as usize] as u64
@@ -482,20 +459,6 @@ impl KeyIndex for MappedIndex {
             .into_iter()
             .map(|r| (r.distance, r.item))
             .collect()
-    }
-    fn within(&self, q: &Key, radius2: f32) -> Vec<(f32, u32)> {
-        if self.n == 0 {
-            return Vec::new();
-        }
-        sorted_within(
-            self.tree()
-                .query(q)
-                .within::<SquaredEuclidean<f32>>(radius2)
-                .unsorted()
-                .execute()
-                .into_iter()
-                .map(|r| (r.distance, r.item)),
-        )
     }
     fn gid(&self, item: u32) -> u64 {
         self.gid_at(item as usize) as u64

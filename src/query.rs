@@ -88,12 +88,13 @@ pub struct SearchOptions {
     pub candidates: usize,
 }
 
-/// The default candidate count, from the evaluation's sweep (`cargo bench
-/// --bench eval -- --small --sweep 250,300,350,400,500`, 60 queries, half
-/// of them of skeletons not in the store): at 144,630 frames recall@10 is
-/// 0.982 with 250, 0.997 with 300, 1.000 with 400 and 500; at a million
-/// frames (the full evaluation) 0.958 with 250 at 6.4 ms and 0.964 with
-/// 500 at 9.8 ms. BENCHMARKS.md has the current figures.
+/// The default candidate count, from the evaluation's sweep at 1,012,410
+/// frames (`cargo bench --bench eval -- ../shared/data/bvh --sizes 1000000
+/// --sweep 50,100,200,400`, 100 queries, half of them of skeletons not in
+/// the store): recall@10 0.989 with 50 at a 3.2-3.4 ms median, 0.999 with
+/// 100 at 4.9-6.4 ms (two runs), 0.999 with 200 at 8.7-9.1 ms, 1.000 with
+/// 400 at 14 ms; at 144,630 frames (CI's check) 0.997-1.000 with 100.
+/// BENCHMARKS.md has the current figures.
 pub const DEFAULT_CANDIDATES: usize = 100;
 
 impl Default for SearchOptions {
@@ -275,35 +276,6 @@ fn to_matches(snap: &Snapshot, kept: &[(f32, u64)]) -> Vec<Match> {
         .collect()
 }
 
-/// The `want` nearest keys (at least the `need` nearest), nearest first,
-/// given the nearest ones fetched before (`have`). The first fetch is a
-/// k-nearest query; later ones are radius queries (about twice as fast per
-/// item in kiddo, no heap), the radius extrapolated from how the count grew
-/// with the radius among `have` (count ~ radius^D); a radius that yields
-/// fewer than `need` falls back to the k-nearest query.
-fn fetch(
-    index: &dyn KeyIndex,
-    q: &crate::index::Key,
-    have: &[(f32, u32)],
-    need: usize,
-    want: usize,
-) -> Vec<(f32, u32)> {
-    let m = have.len();
-    if m >= 64 {
-        let (outer, inner) = (have[m - 1].0, have[m / 4 - 1].0);
-        if inner > 0.0 && outer > inner {
-            // Squared distances: count ~ r^D = s^(D/2).
-            let dim = (4.0 * std::f32::consts::LN_2 / (outer / inner).ln()).clamp(6.0, 10.0);
-            let r2 = outer * (want as f32 / m as f32).powf(2.0 / dim);
-            let got = index.within(q, r2);
-            if got.len() >= need.min(index.len()) {
-                return got;
-            }
-        }
-    }
-    index.nearest(q, want)
-}
-
 /// Searches a snapshot: with an index the two-stage search, without one
 /// (or with `exact`) the exhaustive scan.
 pub fn search(
@@ -386,7 +358,7 @@ pub fn search(
     let cap = (MAX_ROUNDS_FACTOR * budget).min(index.len());
     loop {
         if n > fetched.len() && fetched.len() < cap {
-            fetched = fetch(index, &qkey, &fetched, n, (4 * n).min(cap).max(n));
+            fetched = index.nearest(&qkey, (4 * n).min(cap).max(n));
         }
         add_items(
             &mut approx,

@@ -102,7 +102,6 @@ fn indexed_search_agrees_with_the_exact_scan() {
                     k,
                     weights,
                     collapse,
-                    candidates: 200,
                     ..SearchOptions::default()
                 };
                 let fast = db.query(&pose, &opts).unwrap();
@@ -142,10 +141,10 @@ fn indexed_search_agrees_with_the_exact_scan() {
         "{checked} queries: recall {recall:.4}, {candidates} candidates of {frames_total} frames"
     );
     assert!(checked > 150, "{checked}");
-    // Measured 1.000 with 200 candidates on this small set (20 clips); the
-    // 1M-frame benchmark reports the recall at scale (0.948), so this guard
-    // is set below it.
-    assert!(recall >= 0.95, "recall@k {recall}");
+    // The target, with the default budget, on queries of which two
+    // skeletons in seven are not in the store (measured 1.000 here; the
+    // 1M-frame evaluation reports it at scale, BENCHMARKS.md).
+    assert!(recall >= 0.99, "recall@k {recall}");
     // The index prunes (on a store this small, not by much: it takes up to
     // 64 times the budget while the answer still changes).
     assert!(

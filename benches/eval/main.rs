@@ -116,9 +116,9 @@ fn parse_args() -> Args {
         sweep: list(
             "--sweep",
             if small {
-                "250,500,1000"
+                "50,100,200"
             } else {
-                "250,500,1000,2000,4000"
+                "50,100,200,400,800"
             },
         )
         .into_iter()
@@ -747,12 +747,19 @@ fn speed(
                 ..SearchOptions::default()
             };
             let (mut t_idx, mut examined) = (Vec::new(), Vec::new());
+            let (mut t_stored, mut t_held) = (Vec::new(), Vec::new());
             let (mut h1, mut h10, mut t10, mut hh, mut th) = (0, 0, 0, 0, 0);
             for (q, truth) in queries.iter().zip(&truths) {
                 let t = Instant::now();
                 let r = posedb::query::search(&snap, Some(index.as_ref()), &q.pose, &opts)
                     .expect("search");
-                t_idx.push(t.elapsed().as_secs_f64() * 1e3);
+                let ms = t.elapsed().as_secs_f64() * 1e3;
+                t_idx.push(ms);
+                if q.held_out {
+                    t_held.push(ms);
+                } else {
+                    t_stored.push(ms);
+                }
                 examined.push(r.candidates as f64);
                 h1 += usize::from(r.matches.first().map(key) == truth.first().copied());
                 let h = r.matches.iter().filter(|m| truth.contains(&key(m))).count();
@@ -772,6 +779,8 @@ fn speed(
                 "exact_ms_p95": quantile(&mut t_exact, 0.95),
                 "indexed_ms_median": med,
                 "indexed_ms_p95": quantile(&mut t_idx, 0.95),
+                "indexed_ms_median_stored_rigs": quantile(&mut t_stored, 0.5),
+                "indexed_ms_median_held_out": if t_held.is_empty() { None } else { Some(quantile(&mut t_held, 0.5)) },
                 "speedup": exact_med / med,
                 "recall_at_1": h1 as f64 / queries.len().max(1) as f64,
                 "recall_at_10": h10 as f64 / t10.max(1) as f64,
@@ -1220,14 +1229,18 @@ fn markdown(report: &Value, plots: &[(String, String)], link_dir: &str) -> Strin
             );
         }
     }
-    s += "\n## Candidate budget at the largest store\n\n| budget | indexed median ms | p95 | speedup | recall@1 | recall@10 | recall@10 held-out | frames scored |\n|---|---|---|---|---|---|---|---|\n";
+    s += "\n## Candidate budget at the largest store\n\nHalf the queries are frames of skeletons not in the store; they rarely have a close match, are searched deeper (`query::FAR_BUDGET_FACTOR`) and are slower, so the median of all queries sits near the boundary of the two halves: each half's median is listed too.\n\n| budget | indexed median ms | p95 | median, stored skeletons | median, held-out skeletons | speedup | recall@1 | recall@10 | recall@10 held-out | frames scored |\n|---|---|---|---|---|---|---|---|---|---|\n";
     if let Some(rows) = report["sweep"].as_array() {
         for r in rows {
             s += &format!(
-                "| {} | {:.2} | {:.2} | {:.0}x | {:.3} | {:.3} | {} | {:.0} |\n",
+                "| {} | {:.2} | {:.2} | {:.2} | {} | {:.0}x | {:.3} | {:.3} | {} | {:.0} |\n",
                 r["candidates"],
                 f(&r["indexed_ms_median"]),
                 f(&r["indexed_ms_p95"]),
+                f(&r["indexed_ms_median_stored_rigs"]),
+                r["indexed_ms_median_held_out"]
+                    .as_f64()
+                    .map_or("-".into(), |x| format!("{x:.2}")),
                 f(&r["speedup"]),
                 f(&r["recall_at_1"]),
                 f(&r["recall_at_10"]),
