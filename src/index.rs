@@ -96,8 +96,9 @@ pub fn reference_yaw(cloud: &[Vec3], reference: &[f32]) -> f32 {
 /// pelvis instead left the pelvis' place under the body in the key (it
 /// varies with the pose and the rig) and put the exact top 10 of queries
 /// without a close match thousands of keys deep: at 1M frames, 40 queries
-/// (`examples/key_depth.rs`), the depth needed for all 10 fell from median
-/// 25 / p90 28,215 / max 86,671 to 17 / 683 / 2,772.
+/// (`cargo run --release --example key_depth -- STORE 40`), the depth
+/// needed for all 10 fell from median 16 / p90 6,146 / max 21,913 keys to
+/// 17 / 698 / 2,772.
 pub fn floor_centred(cloud: &[Vec3]) -> [Vec3; POINTS] {
     let mut out = [Vec3::ZERO; POINTS];
     let n = cloud.len().min(POINTS);
@@ -332,7 +333,6 @@ pub trait KeyIndex: Sync {
     /// The `n` keys nearest `q`: (squared key distance, item), nearest
     /// first.
     fn nearest(&self, q: &Key, n: usize) -> Vec<(f32, u32)>;
-
     /// The global frame id of an item.
     fn gid(&self, item: u32) -> u64;
     /// The item of a global frame id, if the index holds it.

@@ -50,8 +50,9 @@ pub const FAR_MATCH: f32 = 0.015;
 /// Where a far query's rounds restart, in budgets. Measured at 1M frames,
 /// budget 100, 100 queries (`cargo run --release --example miss_list`):
 /// without the restart recall@10 0.988 (one far query with all ten answers
-/// 6,400 keys deep, found at none), restarting at 4 budgets with one more
-/// stable round 0.999, at 8 budgets 0.999 with a 2 ms lower median.
+/// 6,400 keys deep, found at none); restarting at 4 budgets and asking one
+/// more stable round of far queries 0.999 at a 5.4-7.0 ms median (two
+/// runs), at 8 budgets without the extra round 0.999 at 5.5 ms.
 pub const FAR_BUDGET_FACTOR: usize = 8;
 
 /// A bound on how far a distance from the index file's compact copy of a
@@ -354,19 +355,17 @@ pub fn search(
     let mut stable = 0;
     // Nearest keys, fetched ahead: the first m of the n nearest are the m
     // nearest, so one tree query serves this round and the next ones.
-    let mut fetched: Vec<(f32, u32)> = Vec::new();
+    let mut fetched: Vec<u32> = Vec::new();
     let cap = (MAX_ROUNDS_FACTOR * budget).min(index.len());
     loop {
         if n > fetched.len() && fetched.len() < cap {
-            fetched = index.nearest(&qkey, (4 * n).min(cap).max(n));
+            fetched = index
+                .nearest(&qkey, (4 * n).min(cap).max(n))
+                .into_iter()
+                .map(|(_, it)| it)
+                .collect();
         }
-        add_items(
-            &mut approx,
-            fetched[..n.min(fetched.len())]
-                .iter()
-                .map(|&(_, it)| it)
-                .collect(),
-        );
+        add_items(&mut approx, fetched[..n.min(fetched.len())].to_vec());
         let ranked = top(&approx, k);
         // A query with no close match (its k-th match farther than
         // FAR_MATCH) restarts its rounds deeper (FAR_BUDGET_FACTOR).
@@ -420,10 +419,10 @@ pub fn search(
         exact.insert(g, d);
     }
     // The moment collapse must see every frame that could suppress a listed
-    // one: score each listed match's whole window exactly, until no new
-    // frame is needed (usually once).
-    // Every frame whose compact distance is within COMPACT_MARGIN of the
-    // k-th exact one could still beat it: those are scored exactly too.
+    // one: score each listed match's whole window exactly; and every frame
+    // whose compact distance is within COMPACT_MARGIN of the k-th exact one
+    // could still beat it: score those exactly too. Until no new frame is
+    // needed (usually once).
     let mut kept = top(&exact, k);
     for _ in 0..4 {
         let bar = match kept.last() {

@@ -239,7 +239,8 @@ fn decode_packed<const BITS: u32>(bytes: &[u8], values: &[f32], out: &mut Vec<Ve
         let fa = if fold { (1.0 - pb.abs()) * sa } else { pa };
         let fb = if fold { (1.0 - pa.abs()) * sb } else { pb };
         let r = 1.0 / (fa * fa + fb * fb + pz * pz).sqrt();
-        // 0 * finite = 0; a zero code never reaches `r` (its lanes are 0).
+        // A zero code (the zero vector) can make `r` infinite: its lanes
+        // are 0 whatever `r` is.
         let keep = live[p] != 0.0;
         x[p] = if keep { fa * r } else { 0.0 };
         y[p] = if keep { fb * r } else { 0.0 };
