@@ -1,7 +1,7 @@
 //! The command line, end to end, on the shipped fixtures.
 
 mod common;
-use common::{data, json, posedb};
+use common::{data, json, posedb, refused};
 
 use serde_json::Value;
 
@@ -103,9 +103,7 @@ fn options_are_validated() {
         ),
         (vec!["compare", a, b, "--k", "0"], "--k must be at least 1"),
     ] {
-        let out = posedb().args(&args).output().unwrap();
-        assert_eq!(out.status.code(), Some(1), "{args:?}");
-        let err = String::from_utf8_lossy(&out.stderr);
+        let err = refused(&args);
         assert!(err.contains(needle), "{args:?}: {err}");
         assert_eq!(err.lines().count(), 1, "one line: {err}");
     }
@@ -121,32 +119,19 @@ fn bad_files_give_one_clear_line_and_exit_1() {
     let dir = tempfile::tempdir().unwrap();
     let bad = dir.path().join("bad.bvh");
     std::fs::write(&bad, "HIERARCHY\nROOT a\n{\n OFFSET 0 0\n}\n").unwrap();
-    let out = posedb()
-        .args(["skeleton", bad.to_str().unwrap()])
-        .output()
-        .unwrap();
-    assert_eq!(out.status.code(), Some(1));
-    let err = String::from_utf8_lossy(&out.stderr);
+    let err = refused(&["skeleton", bad.to_str().unwrap()]);
     assert!(
         err.contains("bad.bvh:4:") && err.contains("3 numbers after OFFSET"),
         "{err}"
     );
     // Not a humanoid.
     let tiny = data("rotation_first_root.bvh");
-    let out = posedb()
-        .args(["skeleton", tiny.to_str().unwrap()])
-        .output()
-        .unwrap();
-    assert_eq!(out.status.code(), Some(1));
-    let err = String::from_utf8_lossy(&out.stderr);
+    let err = refused(&["skeleton", tiny.to_str().unwrap()]);
     assert!(err.contains("cannot analyse as a humanoid"), "{err}");
     // Missing file.
-    let out = posedb()
-        .args(["skeleton", "/nonexistent/x.bvh"])
-        .output()
-        .unwrap();
-    assert_eq!(out.status.code(), Some(1));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent/x.bvh: cannot read"));
+    assert!(
+        refused(&["skeleton", "/nonexistent/x.bvh"]).contains("/nonexistent/x.bvh: cannot read")
+    );
 }
 
 #[test]
@@ -215,33 +200,25 @@ fn export_writes_the_frames_around_a_match_value_for_value() {
     let mut text = std::fs::read_to_string(&src).unwrap();
     text.push('\n');
     std::fs::write(&src, text).unwrap();
-    let o = posedb()
-        .args([
-            "export",
-            "walk.bvh",
-            "-o",
-            out.to_str().unwrap(),
-            "--db",
-            dbs,
-        ])
-        .output()
-        .unwrap();
-    assert_eq!(o.status.code(), Some(1));
-    let err = String::from_utf8_lossy(&o.stderr);
+    let err = refused(&[
+        "export",
+        "walk.bvh",
+        "-o",
+        out.to_str().unwrap(),
+        "--db",
+        dbs,
+    ]);
     assert!(err.contains("walk.bvh: the file changed since"), "{err}");
     // An unknown clip.
-    let o = posedb()
-        .args([
-            "export",
-            "nope.bvh",
-            "-o",
-            out.to_str().unwrap(),
-            "--db",
-            dbs,
-        ])
-        .output()
-        .unwrap();
-    assert!(String::from_utf8_lossy(&o.stderr).contains("no clip named `nope.bvh`"));
+    let err = refused(&[
+        "export",
+        "nope.bvh",
+        "-o",
+        out.to_str().unwrap(),
+        "--db",
+        dbs,
+    ]);
+    assert!(err.contains("no clip named `nope.bvh`"), "{err}");
 }
 
 #[test]
@@ -347,13 +324,8 @@ fn query_frames_searches_each_frame_against_one_open_store() {
         ("0..10:0", "the step must be at least 1"),
         ("a..b", "`a` is not a frame number"),
     ] {
-        let out = posedb()
-            .args(["query", f, "--frames", spec, "--db", dbs])
-            .output()
-            .unwrap();
-        assert_eq!(out.status.code(), Some(1), "{spec}");
         assert!(
-            String::from_utf8_lossy(&out.stderr).contains(want),
+            refused(&["query", f, "--frames", spec, "--db", dbs]).contains(want),
             "{spec}"
         );
     }
@@ -409,13 +381,8 @@ fn asf_amc_pairs_are_ingested_and_queried_like_bvh_files() {
     let lone = dir.path().join("lone");
     std::fs::create_dir(&lone).unwrap();
     std::fs::copy(&amc, lone.join("02_01.amc")).unwrap();
-    let out = posedb()
-        .args(["skeleton", lone.join("02_01.amc").to_str().unwrap()])
-        .output()
-        .unwrap();
-    assert_eq!(out.status.code(), Some(1));
     assert!(
-        String::from_utf8_lossy(&out.stderr)
+        refused(&["skeleton", lone.join("02_01.amc").to_str().unwrap()])
             .contains("cannot find its skeleton: expected `02.asf`")
     );
 }
@@ -459,12 +426,12 @@ fn quiet_and_verbose_change_only_the_talk() {
 fn pictures_must_be_named_svg() {
     let dir = tempfile::tempdir().unwrap();
     let png = dir.path().join("x.png");
-    let out = posedb()
-        .args(["render", data("fair_dab_zup.bvh").to_str().unwrap(), "-o"])
-        .arg(&png)
-        .output()
-        .unwrap();
-    assert_eq!(out.status.code(), Some(1));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("pictures are written as SVG"));
+    let err = refused(&[
+        "render",
+        data("fair_dab_zup.bvh").to_str().unwrap(),
+        "-o",
+        png.to_str().unwrap(),
+    ]);
+    assert!(err.contains("pictures are written as SVG"));
     assert!(!png.exists());
 }

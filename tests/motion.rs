@@ -47,22 +47,17 @@ fn a_walk_stretch_finds_the_walk_not_its_middle_pose_held_still() {
     let pose = json(&[
         "query", qs, "--frame", "120", "--k", "10", "--db", dbs, "--json",
     ]);
-    let d_walk = pose["matches"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|m| m["clip"] == "walk.bvh")
-        .unwrap()["distance"]
-        .as_f64()
-        .unwrap();
-    let d_held = pose["matches"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|m| m["clip"] == "held.bvh")
-        .unwrap()["distance"]
-        .as_f64()
-        .unwrap();
+    let distance_of = |clip: &str| {
+        pose["matches"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|m| m["clip"] == clip)
+            .unwrap()["distance"]
+            .as_f64()
+            .unwrap()
+    };
+    let (d_walk, d_held) = (distance_of("walk.bvh"), distance_of("held.bvh"));
     assert!((d_walk - d_held).abs() < 1e-3, "{pose}");
     // The stretch: the walk first, at the right frame; the held clip far.
     let mut answers = Vec::new();

@@ -2,7 +2,7 @@
 //! the indexed search against its oracle, the exhaustive exact scan.
 
 mod common;
-use common::data;
+use common::{data, posedb, refused};
 
 use posedb::align::Weights;
 use posedb::bvh;
@@ -377,26 +377,14 @@ fn a_second_writer_is_told_the_store_is_busy() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("s.redb");
     let _writer = PoseDb::open(&path).unwrap();
-    let out = assert_cmd::Command::cargo_bin("posedb")
-        .unwrap()
-        .args([
-            "ingest",
-            data("cmu_12_01_walk.bvh").to_str().unwrap(),
-            "--db",
-        ])
-        .arg(&path)
-        .output()
-        .unwrap();
-    assert_eq!(out.status.code(), Some(1));
-    let err = String::from_utf8_lossy(&out.stderr);
+    let (walk, db) = (
+        data("cmu_12_01_walk.bvh"),
+        path.to_str().unwrap().to_owned(),
+    );
+    let err = refused(&["ingest", walk.to_str().unwrap(), "--db", &db]);
     assert!(err.contains("store is busy"), "{err}");
     // A reader may still open it while the writer holds it.
-    let out = assert_cmd::Command::cargo_bin("posedb")
-        .unwrap()
-        .args(["info", "--db"])
-        .arg(&path)
-        .output()
-        .unwrap();
+    let out = posedb().args(["info", "--db", &db]).output().unwrap();
     assert!(
         out.status.success(),
         "{}",

@@ -31,3 +31,11 @@ pub fn json(args: &[&str]) -> Value {
     );
     serde_json::from_slice(&out.stdout).unwrap()
 }
+
+/// Runs `posedb ARGS`, which must be refused with exit code 1; returns its
+/// standard error.
+pub fn refused(args: &[&str]) -> String {
+    let out = posedb().args(args).output().unwrap();
+    assert_eq!(out.status.code(), Some(1), "{args:?}");
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
