@@ -347,23 +347,17 @@ fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
             out: file,
             db,
             json,
-        } => {
-            let json_or_quiet = if talk == Talk::Quiet && !json {
-                None
-            } else {
-                Some(json)
-            };
-            export_cmd(
-                &clip,
-                frame,
-                before,
-                after,
-                &file,
-                &db_path(db),
-                json_or_quiet,
-                out,
-            )
-        }
+        } => export_cmd(
+            &clip,
+            frame,
+            before,
+            after,
+            &file,
+            &db_path(db),
+            json,
+            talk,
+            out,
+        ),
         Command::Completions { shell } => {
             use clap::CommandFactory;
             clap_complete::generate(shell, &mut Cli::command(), "posedb", out);
@@ -401,16 +395,12 @@ fn export_cmd(
     after: f64,
     file: &Path,
     db: &Path,
-    json: Option<bool>,
+    json: bool,
+    talk: Talk,
     out: &mut impl Write,
 ) -> Result<i32> {
     let pdb = PoseDb::open_read_only(db)?;
     let ex = pdb.export(clip, frame, before, after)?;
-    // `None`: quiet, nothing to print.
-    let Some(json) = json else {
-        write_atomically(file, crate::bvh::write::to_string(&ex.bvh).as_bytes())?;
-        return Ok(exit::OK);
-    };
     write_atomically(file, crate::bvh::write::to_string(&ex.bvh).as_bytes())?;
     let frames = ex.bvh.motion.frame_count;
     if json {
@@ -423,7 +413,7 @@ fn export_cmd(
             "out": file.to_string_lossy(),
         });
         writeln!(out, "{}", serde_json::to_string_pretty(&v)?)?;
-    } else {
+    } else if talk != Talk::Quiet {
         writeln!(
             out,
             "{}: frames {}..{} of {clip} ({frames} frames, from {})",

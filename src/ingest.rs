@@ -33,7 +33,7 @@ pub struct Skipped {
 }
 
 /// A motion file: `.bvh`, or `.amc` (read with its `.asf`), any case.
-fn is_bvh(p: &Path) -> bool {
+fn is_motion_file(p: &Path) -> bool {
     p.extension().is_some_and(|e| e.eq_ignore_ascii_case("bvh")) || crate::asf::is_amc(p)
 }
 
@@ -116,9 +116,9 @@ pub fn walk(roots: &[PathBuf]) -> (Vec<Found>, Vec<Skipped>) {
                 };
                 match std::fs::metadata(&p) {
                     Ok(m) if m.is_dir() => stack.push((p, name)),
-                    Ok(_) if is_bvh(&p) => found.push(Found { path: p, name }),
+                    Ok(_) if is_motion_file(&p) => found.push(Found { path: p, name }),
                     Ok(_) => {}
-                    Err(e) if is_bvh(&p) => skipped.push(Skipped {
+                    Err(e) if is_motion_file(&p) => skipped.push(Skipped {
                         reason: format!("{}: cannot read: {e}", p.display()),
                         path: p,
                     }),
