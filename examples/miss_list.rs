@@ -8,11 +8,9 @@
 //! first (it leaves the stores in target/posedb-eval-work/), then
 //!
 //! cargo run --release --example miss_list -- STORE.redb [BUDGET]
-use posedb::clip::Clip;
 use posedb::db::PoseDb;
 use posedb::index::{Key, item_cloud, key_distance};
 use posedb::query::{QueryPose, SearchOptions};
-use posedb::variants::Rng;
 use std::path::Path;
 
 fn main() {
@@ -28,16 +26,6 @@ fn main() {
     let snap = db.snapshot().expect("snapshot");
     let index = db.index_for(&snap).expect("index");
     let (srcs, _) = posedb::eval::sources(Path::new("../shared/data/bvh"));
-    let stored: Vec<&Clip> = srcs
-        .iter()
-        .filter(|s| !s.held_out)
-        .map(|s| &s.clip)
-        .collect();
-    let held: Vec<&Clip> = srcs
-        .iter()
-        .filter(|s| s.held_out)
-        .map(|s| &s.clip)
-        .collect();
     // Every item's key, for the ranks.
     let (mut dirs, mut cloud) = (Vec::new(), Vec::new());
     let keys: Vec<Key> = (0..index.len() as u32)
@@ -46,8 +34,6 @@ fn main() {
             index.key_of(&cloud)
         })
         .collect();
-    // As benches/eval's speed queries.
-    let mut rng = Rng::new(1 ^ 0x5eed);
     let opts = SearchOptions {
         candidates: budget,
         ..Default::default()
@@ -57,14 +43,10 @@ fn main() {
         ..Default::default()
     };
     let (mut hits, mut total, mut times) = (0, 0, Vec::new());
-    for q in 0..100 {
-        let held_out = q % 2 == 1;
-        let c: &Clip = if held_out {
-            held[(rng.next_u64() % held.len() as u64) as usize]
-        } else {
-            stored[(rng.next_u64() % stored.len() as u64) as usize]
-        };
-        let f = (rng.next_u64() % c.frame_count() as u64) as usize;
+    // benches/eval's speed queries (its default seed).
+    let queries = posedb::eval::speed_queries(&srcs, 100, 1 ^ posedb::eval::SPEED_SEED);
+    for (q, sq) in queries.iter().enumerate() {
+        let (c, f, held_out) = (sq.clip, sq.frame, sq.held_out);
         let pose = QueryPose::of_frame(c, f);
         let truth = posedb::query::search(&snap, None, &pose, &exact).expect("scan");
         let t = std::time::Instant::now();

@@ -41,6 +41,49 @@ pub struct Source {
     pub held_out: bool,
 }
 
+/// One query of the speed and recall measurement: a frame of a source clip.
+pub struct SpeedQuery<'a> {
+    pub clip: &'a Clip,
+    pub frame: usize,
+    /// Whether its skeleton is one of the held-out ones (not in the store).
+    pub held_out: bool,
+}
+
+/// Mixed into the evaluation's `--seed` (default 1) for the speed queries.
+pub const SPEED_SEED: u64 = 0x5eed;
+
+/// The speed queries: `n` random frames, every other one (odd indices) of
+/// a held-out clip when there are any, the others of stored clips.
+pub fn speed_queries(srcs: &[Source], n: usize, seed: u64) -> Vec<SpeedQuery<'_>> {
+    let stored: Vec<&Clip> = srcs
+        .iter()
+        .filter(|s| !s.held_out)
+        .map(|s| &s.clip)
+        .collect();
+    let held: Vec<&Clip> = srcs
+        .iter()
+        .filter(|s| s.held_out)
+        .map(|s| &s.clip)
+        .collect();
+    let mut rng = Rng::new(seed);
+    (0..n)
+        .filter_map(|q| {
+            let held_out = q % 2 == 1 && !held.is_empty();
+            let pool = if held_out { &held } else { &stored };
+            if pool.is_empty() {
+                return None;
+            }
+            let clip = pool[(rng.next_u64() % pool.len() as u64) as usize];
+            let frame = (rng.next_u64() % clip.frame_count() as u64) as usize;
+            Some(SpeedQuery {
+                clip,
+                frame,
+                held_out,
+            })
+        })
+        .collect()
+}
+
 /// Every humanoid clip (at least 2 frames) below `dir`, sorted by name, and
 /// the files that did not analyse (with the reason).
 pub fn sources(dir: &Path) -> (Vec<Source>, Vec<String>) {

@@ -646,7 +646,6 @@ fn speed(
         .filter(|s| !s.held_out)
         .map(|s| &s.clip)
         .collect();
-    let held: Vec<&Source> = srcs.iter().filter(|s| s.held_out).collect();
     let base: u64 = stored.iter().map(|c| c.frame_count() as u64).sum();
     let max_copies = args
         .sizes
@@ -673,22 +672,17 @@ fn speed(
         t.elapsed().as_secs_f64()
     );
     // Queries: originals of stored rigs and (every other one) held-out rigs.
-    let mut rng = Rng::new(args.seed ^ 0x5eed);
-    let queries: Vec<SpeedQuery> = (0..args.speed_queries)
-        .map(|q| {
-            let held_out = q % 2 == 1 && !held.is_empty();
-            let c: &Clip = if held_out {
-                &held[(rng.next_u64() % held.len() as u64) as usize].clip
-            } else {
-                stored[(rng.next_u64() % stored.len() as u64) as usize]
-            };
-            let f = (rng.next_u64() % c.frame_count() as u64) as usize;
-            SpeedQuery {
-                pose: QueryPose::of_frame(c, f),
-                held_out,
-            }
-        })
-        .collect();
+    let queries: Vec<SpeedQuery> = posedb::eval::speed_queries(
+        srcs,
+        args.speed_queries,
+        args.seed ^ posedb::eval::SPEED_SEED,
+    )
+    .into_iter()
+    .map(|q| SpeedQuery {
+        pose: QueryPose::of_frame(q.clip, q.frame),
+        held_out: q.held_out,
+    })
+    .collect();
     let mut rows = Vec::new();
     let mut sweep = Vec::new();
     let mut peer = json!(null);
