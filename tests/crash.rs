@@ -3,7 +3,7 @@
 //! while an ingest runs.
 
 mod common;
-use common::data;
+use common::{data, json_of};
 
 use posedb::bvh;
 use posedb::clip::Clip;
@@ -183,12 +183,7 @@ fn queries_from_other_processes_while_an_ingest_runs() {
             .arg(&db)
             .output()
             .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        let v = json_of(&out);
         let m = v["matches"].as_array().unwrap();
         assert!(!m.is_empty());
         // Every answer names a stored, whole clip.
@@ -197,8 +192,7 @@ fn queries_from_other_processes_while_an_ingest_runs() {
             .arg(&db)
             .output()
             .unwrap();
-        assert!(listed.status.success());
-        let l: serde_json::Value = serde_json::from_slice(&listed.stdout).unwrap();
+        let l = json_of(&listed);
         let clips = l["clips"].as_array().unwrap();
         for x in m {
             assert!(clips.iter().any(|c| c["clip"] == x["clip"]), "{x}");

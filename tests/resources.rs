@@ -5,7 +5,7 @@
 //! report (`peak_rss_bytes`, Linux `VmHWM`).
 
 mod common;
-use common::data;
+use common::{data, json_of};
 
 use assert_cmd::Command;
 use std::io::Write;
@@ -41,12 +41,7 @@ fn a_1_gb_file_ingests_with_bounded_memory() {
         .timeout(std::time::Duration::from_secs(600))
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = json_of(&out);
     assert_eq!(v["frames"].as_u64(), Some(frames as u64));
     let peak = v["peak_rss_bytes"].as_u64().expect("peak RSS on Linux");
     eprintln!(

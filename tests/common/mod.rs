@@ -23,7 +23,12 @@ pub fn posedb() -> Command {
 
 /// Runs `posedb ARGS` (which must succeed) and parses its JSON output.
 pub fn json(args: &[&str]) -> Value {
-    let out = posedb().args(args).output().unwrap();
+    json_of(&posedb().args(args).output().unwrap())
+}
+
+/// The JSON a finished command printed; it must have succeeded (its
+/// standard error is the failure message).
+pub fn json_of(out: &std::process::Output) -> Value {
     assert!(
         out.status.success(),
         "{}",
