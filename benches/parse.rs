@@ -21,7 +21,7 @@ fn parse(c: &mut Criterion) {
         let bytes = std::fs::read(fixture(name)).unwrap();
         g.throughput(Throughput::Bytes(bytes.len() as u64));
         g.bench_function(format!("posedb/{name}"), |b| {
-            b.iter(|| posedb::bvh::parse(black_box(&bytes), Path::new(name)).unwrap())
+            b.iter(|| posedb::format::bvh::parse(black_box(&bytes), Path::new(name)).unwrap())
         });
         // The peer: bvh_anim 0.4 (it cannot read every file; skip those).
         if bvh_anim::from_bytes(&bytes[..]).is_ok() {

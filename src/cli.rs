@@ -401,7 +401,10 @@ fn export_cmd(
 ) -> Result<i32> {
     let pdb = PoseDb::open_read_only(db)?;
     let ex = pdb.export(clip, frame, before, after)?;
-    write_atomically(file, crate::bvh::write::to_string(&ex.bvh).as_bytes())?;
+    write_atomically(
+        file,
+        crate::format::bvh::write::to_string(&ex.bvh).as_bytes(),
+    )?;
     let frames = ex.bvh.motion.frame_count;
     if json {
         let v = json!({

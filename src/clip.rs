@@ -1,7 +1,9 @@
 //! A motion file read and analysed: the unit every command works on.
+//! Holds only [`Clip`]; reading is [`crate::format`], analysis
+//! [`crate::skeleton`], description [`crate::descriptor`].
 
-use crate::bvh::{self, Bvh, ReadError};
 use crate::descriptor::{Cloud, Describer, Form};
+use crate::format::{Bvh, ReadError, read_motion};
 use crate::kinematics::Kinematics;
 use crate::skeleton::{self, Analysis, AnalysisError};
 use glam::Vec3;
@@ -22,58 +24,6 @@ pub enum ClipError {
     },
 }
 
-/// A motion file's bytes as ingest hashes them: a BVH's own bytes, or an
-/// AMC's ASF (`crate::asf::skeleton_of`) followed by the AMC, so that a
-/// changed skeleton changes the hash too.
-pub struct MotionBytes {
-    path: PathBuf,
-    /// For an AMC: its ASF and the ASF's length (the start of `bytes`).
-    asf: Option<(PathBuf, usize)>,
-    pub bytes: Vec<u8>,
-}
-
-impl MotionBytes {
-    pub fn read(path: &Path) -> Result<MotionBytes, ReadError> {
-        if !crate::asf::is_amc(path) {
-            return Ok(MotionBytes {
-                path: path.to_path_buf(),
-                asf: None,
-                bytes: bvh::read_bytes(path)?,
-            });
-        }
-        let asf = crate::asf::skeleton_of(path)?;
-        let mut bytes = bvh::read_bytes(&asf)?;
-        let len = bytes.len();
-        bytes.extend_from_slice(&bvh::read_bytes(path)?);
-        Ok(MotionBytes {
-            path: path.to_path_buf(),
-            asf: Some((asf, len)),
-            bytes,
-        })
-    }
-
-    /// blake3 of the bytes (the stored content hash).
-    pub fn hash(&self) -> [u8; 32] {
-        *blake3::hash(&self.bytes).as_bytes()
-    }
-
-    /// The motion, as a BVH.
-    pub fn parse(&self) -> Result<Bvh, ReadError> {
-        Ok(match &self.asf {
-            None => bvh::parse(&self.bytes, &self.path)?,
-            Some((asf_path, len)) => {
-                let asf = crate::asf::parse_asf(&self.bytes[..*len], asf_path)?;
-                crate::asf::parse_amc(&self.bytes[*len..], &self.path, &asf)?
-            }
-        })
-    }
-}
-
-/// Reads a motion file: BVH, or AMC (with the ASF beside it).
-pub fn read_motion(path: &Path) -> Result<Bvh, ReadError> {
-    MotionBytes::read(path)?.parse()
-}
-
 /// A parsed and analysed clip.
 #[derive(Clone, Debug)]
 pub struct Clip {
@@ -86,7 +36,7 @@ pub struct Clip {
 
 impl Clip {
     /// Reads and analyses a BVH file, or an AMC file with its ASF skeleton
-    /// (`crate::asf`).
+    /// (`crate::format::asf`).
     pub fn open(path: &Path) -> Result<Clip, ClipError> {
         let bvh = read_motion(path)?;
         Clip::from_bvh(bvh, path)

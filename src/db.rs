@@ -19,7 +19,7 @@ pub enum Error {
     #[error(transparent)]
     Index(#[from] IndexError),
     #[error(transparent)]
-    Read(#[from] crate::bvh::ReadError),
+    Read(#[from] crate::format::bvh::ReadError),
     /// A request the store cannot answer (unknown clip, frame out of range,
     /// a source file changed since it was ingested); the message says why.
     #[error("{0}")]
@@ -29,7 +29,7 @@ pub enum Error {
 /// Frames cut from a stored clip's source (see [`PoseDb::export`]).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Excerpt {
-    pub bvh: crate::bvh::Bvh,
+    pub bvh: crate::format::bvh::Bvh,
     /// The source frame the excerpt's frame 0 is.
     pub first_frame: usize,
     pub source: PathBuf,
@@ -286,7 +286,7 @@ impl PoseDb {
             )));
         }
         let source = PathBuf::from(&r.source);
-        let bytes = crate::clip::MotionBytes::read(&source)?;
+        let bytes = crate::format::MotionBytes::read(&source)?;
         if bytes.hash() != r.content_hash {
             return Err(Error::Request(format!(
                 "{}: the file changed since `{name}` was ingested from it; ingest it again to export from it",
@@ -302,9 +302,9 @@ impl PoseDb {
             .min(m.frame_count.saturating_sub(1));
         let values = m.values[first * m.stride..(last + 1) * m.stride].to_vec();
         Ok(Excerpt {
-            bvh: crate::bvh::Bvh {
+            bvh: crate::format::bvh::Bvh {
                 hierarchy: full.hierarchy,
-                motion: crate::bvh::Motion {
+                motion: crate::format::bvh::Motion {
                     frame_count: last + 1 - first,
                     frame_time: m.frame_time,
                     stride: m.stride,

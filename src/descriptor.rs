@@ -21,7 +21,7 @@
 //!   End Sites, in hierarchy order), root-relative and size-normalised; two
 //!   groups of different counts are matched by truncation at compare time.
 
-use crate::bvh::Hierarchy;
+use crate::format::bvh::Hierarchy;
 use crate::skeleton::{Analysis, Group};
 use glam::Vec3;
 

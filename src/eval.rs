@@ -4,9 +4,9 @@
 //! same-capture pairs of `../shared/data/bvh/INDEX.txt`.
 
 use crate::align::{CompareOptions, compare};
-use crate::bvh;
 use crate::clip::Clip;
 use crate::descriptor::{Cloud, Form};
+use crate::format::bvh;
 use crate::query::Match;
 use crate::variants::{Rng, Transform, Variant, apply};
 use rayon::prelude::*;

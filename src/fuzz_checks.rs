@@ -4,9 +4,9 @@
 //! an `Err` from the reader or the analysis is a correct answer to bad
 //! input, never a failure.
 
-use crate::bvh;
 use crate::clip::Clip;
 use crate::descriptor::Form;
+use crate::format::bvh;
 use crate::query::QueryPose;
 use std::path::Path;
 
@@ -66,10 +66,10 @@ pub fn asf_amc(data: &[u8]) {
         Some(i) => (&data[..i], &data[i + 1..]),
         None => (data, &[][..]),
     };
-    let Ok(skeleton) = crate::asf::parse_asf(asf, Path::new("fuzz.asf")) else {
+    let Ok(skeleton) = crate::format::asf::parse_asf(asf, Path::new("fuzz.asf")) else {
         return;
     };
-    let Ok(b) = crate::asf::parse_amc(amc, Path::new("fuzz.amc"), &skeleton) else {
+    let Ok(b) = crate::format::asf::parse_amc(amc, Path::new("fuzz.amc"), &skeleton) else {
         return;
     };
     // The converted file is a BVH the reader takes back.

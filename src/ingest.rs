@@ -6,8 +6,8 @@
 //! name is not parsed again; a changed file replaces its clip; a bad file is
 //! reported and skipped while the rest goes in.
 
-use crate::bvh;
 use crate::clip::Clip;
+use crate::format::bvh;
 use crate::kinematics::Kinematics;
 use crate::store::codec::{ClipRecord, FRAME_BYTES, SkeletonRecord, encode_frame};
 use crate::store::{NewClip, PutOutcome, Store, StoreError};
@@ -33,10 +33,6 @@ pub struct Skipped {
 }
 
 /// A motion file: `.bvh`, or `.amc` (read with its `.asf`), any case.
-fn is_motion_file(p: &Path) -> bool {
-    p.extension().is_some_and(|e| e.eq_ignore_ascii_case("bvh")) || crate::asf::is_amc(p)
-}
-
 /// Walks the given paths: folders recursively (following symbolic links,
 /// each real folder once, so link loops end), files as they are.
 pub fn walk(roots: &[PathBuf]) -> (Vec<Found>, Vec<Skipped>) {
@@ -116,9 +112,11 @@ pub fn walk(roots: &[PathBuf]) -> (Vec<Found>, Vec<Skipped>) {
                 };
                 match std::fs::metadata(&p) {
                     Ok(m) if m.is_dir() => stack.push((p, name)),
-                    Ok(_) if is_motion_file(&p) => found.push(Found { path: p, name }),
+                    Ok(_) if crate::format::is_motion_file(&p) => {
+                        found.push(Found { path: p, name })
+                    }
                     Ok(_) => {}
-                    Err(e) if is_motion_file(&p) => skipped.push(Skipped {
+                    Err(e) if crate::format::is_motion_file(&p) => skipped.push(Skipped {
                         reason: format!("{}: cannot read: {e}", p.display()),
                         path: p,
                     }),
@@ -397,7 +395,7 @@ pub fn ingest(
 }
 
 fn prepare_file(f: &Found, stored_hash: Option<&[u8; 32]>) -> Prepared {
-    let m = match crate::clip::MotionBytes::read(&f.path) {
+    let m = match crate::format::MotionBytes::read(&f.path) {
         Ok(m) => m,
         Err(e) => return Prepared::Bad(e.to_string(), 0),
     };

@@ -36,13 +36,12 @@
 //! The command-line tool `posedb` is a thin layer over this API.
 
 pub mod align;
-pub mod asf;
-pub mod bvh;
 pub mod cli;
 pub mod clip;
 pub mod db;
 pub mod descriptor;
 pub mod eval;
+pub mod format;
 #[doc(hidden)]
 pub mod fuzz_checks;
 pub mod index;

@@ -36,7 +36,7 @@
 //!    hang opposite the spine (a quadruped's legs are at right angles to its
 //!    spine). A skeleton that fails is refused with the reason.
 
-use crate::bvh::{Bvh, Hierarchy};
+use crate::format::bvh::{Bvh, Hierarchy};
 use crate::kinematics::Kinematics;
 use glam::{Mat3, Vec3};
 use std::fmt;

@@ -7,8 +7,9 @@
 //! changes the skeleton or the transforms, and encodes the frames again
 //! with each node's (possibly new) channel list.
 
-use crate::bvh::{Bvh, Channel, Hierarchy, Motion, Node};
-use glam::{DQuat, DVec3, EulerRot};
+use crate::format::bvh::{Bvh, Channel, Node};
+use crate::kinematics::locals::{Local, Locals, decode, encode, rot_channel, rotation_order};
+use glam::{DQuat, DVec3};
 
 /// One transform.
 #[derive(Clone, Debug, PartialEq)]
@@ -51,7 +52,7 @@ impl Transform {
 }
 
 /// Removes node `gone` (a leaf) and its channels.
-fn remove_node(t: &mut Table, gone: usize) {
+fn remove_node(t: &mut Locals, gone: usize) {
     let n = t.nodes.len();
     let keep: Vec<usize> = (0..n).filter(|&i| i != gone).collect();
     let mut remap = vec![usize::MAX; n];
@@ -68,188 +69,6 @@ fn remove_node(t: &mut Table, gone: usize) {
         .collect();
     for f in &mut t.frames {
         *f = keep.iter().map(|&i| f[i]).collect();
-    }
-}
-
-/// Per-node local transform of one frame.
-#[derive(Clone, Copy, Debug)]
-struct Local {
-    t: DVec3,
-    r: DQuat,
-}
-
-#[derive(Clone)]
-struct Table {
-    nodes: Vec<Node>,
-    frames: Vec<Vec<Local>>,
-    frame_time: f64,
-}
-
-fn axis(i: usize) -> DVec3 {
-    match i {
-        0 => DVec3::X,
-        1 => DVec3::Y,
-        _ => DVec3::Z,
-    }
-}
-
-/// Decodes every frame. Position channels that forward kinematics ignores
-/// (world positions written by some exporters) are dropped, so a transform
-/// cannot turn them into something else.
-fn decode(b: &Bvh) -> Table {
-    let m = &b.motion;
-    let ignored = crate::kinematics::Kinematics::for_motion(&b.hierarchy, m)
-        .ignored_position_channels()
-        .to_vec();
-    let frames = (0..m.frame_count)
-        .map(|f| {
-            let v = m.frame(f);
-            b.hierarchy
-                .nodes
-                .iter()
-                .enumerate()
-                .map(|(i, n)| {
-                    let mut t = DVec3::from_array(n.offset);
-                    let mut r = DQuat::IDENTITY;
-                    for (k, c) in n.channels.iter().enumerate() {
-                        let x = v[n.first_channel + k] as f64;
-                        if c.is_rotation() {
-                            r *= DQuat::from_axis_angle(axis(c.axis()), x.to_radians());
-                        } else if !ignored.contains(&i) {
-                            t[c.axis()] = x;
-                        }
-                    }
-                    Local { t, r }
-                })
-                .collect()
-        })
-        .collect();
-    let mut nodes = b.hierarchy.nodes.clone();
-    for &i in &ignored {
-        nodes[i].channels.retain(|c| c.is_rotation());
-    }
-    full_rotations(&mut nodes);
-    Table {
-        nodes,
-        frames,
-        frame_time: m.frame_time,
-    }
-}
-
-fn euler_of(order: [usize; 3]) -> EulerRot {
-    match order {
-        [0, 1, 2] => EulerRot::XYZ,
-        [0, 2, 1] => EulerRot::XZY,
-        [1, 0, 2] => EulerRot::YXZ,
-        [1, 2, 0] => EulerRot::YZX,
-        [2, 0, 1] => EulerRot::ZXY,
-        _ => EulerRot::ZYX,
-    }
-}
-
-fn rotation_order(n: &Node) -> Option<[usize; 3]> {
-    let r: Vec<usize> = n
-        .channels
-        .iter()
-        .filter(|c| c.is_rotation())
-        .map(|c| c.axis())
-        .collect();
-    (r.len() == 3).then(|| [r[0], r[1], r[2]])
-}
-
-fn rot_channel(a: usize) -> Channel {
-    [Channel::Xrotation, Channel::Yrotation, Channel::Zrotation][a]
-}
-
-/// Makes every node with any rotation channel carry three (`ZXY` when it
-/// had fewer), so any rotation can be encoded.
-fn full_rotations(nodes: &mut [Node]) {
-    for n in nodes.iter_mut().filter(|n| !n.end_site) {
-        if rotation_order(n).is_none() && n.channels.iter().any(|c| c.is_rotation()) {
-            n.channels.retain(|c| !c.is_rotation());
-            n.channels.extend([2, 0, 1].map(rot_channel));
-        }
-    }
-}
-
-/// A file from per-node local transforms: `frames[f][i]` is node `i`'s
-/// translation (used by its position channels) and rotation in frame `f`.
-/// Nodes with rotation channels must have three of them.
-pub fn from_locals(nodes: Vec<Node>, frames: Vec<Vec<(DVec3, DQuat)>>, frame_time: f64) -> Bvh {
-    encode(Table {
-        nodes,
-        frames: frames
-            .into_iter()
-            .map(|f| f.into_iter().map(|(t, r)| Local { t, r }).collect())
-            .collect(),
-        frame_time,
-    })
-}
-
-fn encode(t: Table) -> Bvh {
-    // Depth-first order with parents first; recompute channel offsets.
-    let n = t.nodes.len();
-    let mut children = vec![Vec::new(); n];
-    for (i, node) in t.nodes.iter().enumerate() {
-        if let Some(p) = node.parent {
-            children[p].push(i);
-        }
-    }
-    let mut order = Vec::with_capacity(n);
-    let mut stack: Vec<usize> = (0..n)
-        .filter(|&i| t.nodes[i].parent.is_none())
-        .rev()
-        .collect();
-    while let Some(i) = stack.pop() {
-        order.push(i);
-        stack.extend(children[i].iter().rev());
-    }
-    let mut new_index = vec![0usize; n];
-    for (k, &i) in order.iter().enumerate() {
-        new_index[i] = k;
-    }
-    let mut nodes: Vec<Node> = Vec::with_capacity(n);
-    let mut channel_count = 0;
-    for &i in &order {
-        let mut node = t.nodes[i].clone();
-        node.parent = node.parent.map(|p| new_index[p]);
-        node.first_channel = channel_count;
-        channel_count += node.channels.len();
-        nodes.push(node);
-    }
-    let mut values = Vec::with_capacity(t.frames.len() * channel_count);
-    for frame in &t.frames {
-        for &i in &order {
-            let node = &t.nodes[i];
-            let l = frame[i];
-            // Every node has 0 or 3 rotation channels (`full_rotations`).
-            let angles = rotation_order(node).map(|o| {
-                let (a, b, c) = l.r.to_euler(euler_of(o));
-                [a, b, c]
-            });
-            let mut rot_k = 0;
-            for c in &node.channels {
-                if c.is_rotation() {
-                    let v = angles.map_or(0.0, |a| a[rot_k].to_degrees());
-                    rot_k += 1;
-                    values.push(v as f32);
-                } else {
-                    values.push(l.t[c.axis()] as f32);
-                }
-            }
-        }
-    }
-    Bvh {
-        hierarchy: Hierarchy {
-            nodes,
-            channel_count,
-        },
-        motion: Motion {
-            frame_count: t.frames.len(),
-            frame_time: t.frame_time,
-            stride: channel_count,
-            values,
-        },
     }
 }
 

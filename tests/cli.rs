@@ -164,8 +164,8 @@ fn export_writes_the_frames_around_a_match_value_for_value() {
     // 120 fps: 30 frames before, 60 after.
     assert_eq!(v["first_frame"], 70);
     assert_eq!(v["frames"], 91);
-    let original = posedb::bvh::read_file(&src).unwrap();
-    let cut = posedb::bvh::read_file(&out).unwrap();
+    let original = posedb::format::bvh::read_file(&src).unwrap();
+    let cut = posedb::format::bvh::read_file(&out).unwrap();
     assert_eq!(cut.hierarchy, original.hierarchy);
     assert_eq!(cut.motion.frame_time, original.motion.frame_time);
     for f in 0..91 {

@@ -5,9 +5,9 @@
 mod common;
 use common::{data, json_of};
 
-use posedb::bvh;
 use posedb::clip::Clip;
 use posedb::db::PoseDb;
+use posedb::format::bvh;
 use posedb::store::Store;
 use posedb::store::codec::{CHUNK_FRAMES, FRAME_BYTES};
 use posedb::variants::{Rng, Transform, apply};

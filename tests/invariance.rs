@@ -3,9 +3,9 @@
 //! frame the copy was made from.
 
 use posedb::align::{CompareOptions, compare};
-use posedb::bvh;
 use posedb::clip::Clip;
 use posedb::descriptor::Form;
+use posedb::format::bvh;
 use posedb::variants::{Transform, apply};
 use std::path::{Path, PathBuf};
 

@@ -6,7 +6,7 @@
 mod common;
 use common::{data, json};
 
-use posedb::bvh;
+use posedb::format::bvh;
 use posedb::variants::{Transform, apply};
 
 #[test]

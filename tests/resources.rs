@@ -61,7 +61,7 @@ fn a_file_over_the_cap_is_refused_before_it_is_read() {
     let huge = dir.path().join("huge.bvh");
     // Sparse: no disk is used.
     let f = std::fs::File::create(&huge).unwrap();
-    f.set_len(posedb::bvh::MAX_FILE_BYTES + 1).unwrap();
+    f.set_len(posedb::format::bvh::MAX_FILE_BYTES + 1).unwrap();
     drop(f);
     let out = Command::cargo_bin("posedb")
         .unwrap()

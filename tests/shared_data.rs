@@ -60,7 +60,7 @@ fn shared_data_every_file_parses_except_the_broken_one() {
     assert!(files.len() >= 140, "{} files", files.len());
     let mut failed = Vec::new();
     for f in &files {
-        if let Err(e) = posedb::clip::read_motion(f) {
+        if let Err(e) = posedb::format::read_motion(f) {
             failed.push((f.clone(), e.to_string()));
         }
     }

@@ -5,9 +5,9 @@ mod common;
 use common::{data, posedb, refused};
 
 use posedb::align::Weights;
-use posedb::bvh;
 use posedb::clip::Clip;
 use posedb::db::{PoseDb, pose_of_file};
+use posedb::format::bvh;
 use posedb::query::{QueryPose, SearchOptions};
 use posedb::store::{Store, StoreError};
 use posedb::variants::{Transform, apply};

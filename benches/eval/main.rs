@@ -219,7 +219,7 @@ fn parse_peers(srcs: &[Source]) -> Value {
         mb / quantile(&mut t, 0.5)
     };
     let ours = time(&|| {
-        std::hint::black_box(posedb::bvh::parse(&bytes, path).expect("parses"));
+        std::hint::black_box(posedb::format::bvh::parse(&bytes, path).expect("parses"));
     });
     let peer = time(&|| {
         std::hint::black_box(bvh_anim::from_bytes(&bytes[..]).expect("parses"));
@@ -232,7 +232,7 @@ fn parse_peers(srcs: &[Source]) -> Value {
     let total: usize = all.iter().map(Vec::len).sum();
     let t = Instant::now();
     for b in &all {
-        std::hint::black_box(posedb::bvh::parse(b, Path::new("x")).ok());
+        std::hint::black_box(posedb::format::bvh::parse(b, Path::new("x")).ok());
     }
     let folder = total as f64 / 1e6 / t.elapsed().as_secs_f64();
     json!({

@@ -25,7 +25,9 @@
 //! A node's global transform is its parent's global transform times its local
 //! transform; an End Site is a point at its OFFSET in its parent's frame.
 
-use crate::bvh::Hierarchy;
+use crate::format::bvh::Hierarchy;
+
+pub mod locals;
 use glam::{Quat, Vec3};
 
 /// Per-node channel layout, precomputed once per hierarchy.
@@ -112,7 +114,7 @@ impl Kinematics {
     /// ignored. The test, per joint over up to 16 evenly spaced frames: the
     /// median distance of the values to the joint's world position (computed
     /// from OFFSETs) is smaller than their median distance to the OFFSET.
-    pub fn for_motion(h: &Hierarchy, m: &crate::bvh::Motion) -> Self {
+    pub fn for_motion(h: &Hierarchy, m: &crate::format::bvh::Motion) -> Self {
         let mut k = Kinematics::new(h);
         let suspects: Vec<usize> = (0..k.plan.len())
             .filter(|&i| {
@@ -302,7 +304,7 @@ mod tests {
     fn chain_positions_match_matrix_products() {
         // ROOT (6ch, Xpos Ypos Zpos Zrot Xrot Yrot) -> J1 (3ch ZYX) -> J2 (3ch YXZ,
         // plus positions) -> End Site.
-        let bvh = crate::bvh::parse(
+        let bvh = crate::format::bvh::parse(
             b"HIERARCHY\nROOT r\n{\n OFFSET 1 2 3\n CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n JOINT a\n {\n  OFFSET 0 5 0\n  CHANNELS 3 Zrotation Yrotation Xrotation\n  JOINT b\n  {\n   OFFSET 4 0 0\n   CHANNELS 6 Yrotation Xrotation Zrotation Xposition Yposition Zposition\n   End Site\n   {\n    OFFSET 0 0 2\n   }\n  }\n }\n}\nMOTION\nFrames: 1\nFrame Time: 0.1\n10 20 30 15 -40 70 25 35 -45 80 -10 5 7 8 9\n",
             std::path::Path::new("t.bvh"),
         )

@@ -16,7 +16,8 @@
 //! rest), so forward kinematics gives the ASF positions exactly. AMC files
 //! carry no frame rate: [`AMC_FRAME_TIME`] (CMU's 120 Hz) is used.
 
-use crate::bvh::{Bvh, Channel, Node, ParseError, ParseErrorKind, ReadError};
+use crate::format::bvh::{Bvh, Channel, Node, ParseError, ParseErrorKind, ReadError};
+use crate::kinematics::locals::{self, Local, Locals, euler_rotation_f64};
 use glam::{DQuat, DVec3};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -91,17 +92,10 @@ fn axis_of(c: char) -> Option<usize> {
     }
 }
 
-fn axis_vec(a: usize) -> DVec3 {
-    [DVec3::X, DVec3::Y, DVec3::Z][a]
-}
-
-/// Rotations about `axes` by `angles` (radians), the first applied first.
+/// Rotations about `axes` by `angles` (radians), the first applied first
+/// (ASF's order: `XYZ` is `Rz Ry Rx`, the BVH product of the reversed list).
 fn compose(axes: &[usize], angles: &[f64]) -> DQuat {
-    axes.iter()
-        .zip(angles)
-        .fold(DQuat::IDENTITY, |q, (&a, &t)| {
-            DQuat::from_axis_angle(axis_vec(a), t) * q
-        })
+    euler_rotation_f64(axes.iter().copied().zip(angles.iter().copied()).rev())
 }
 
 fn text(file: &Path, bytes: &[u8]) -> Result<String, ParseError> {
@@ -529,20 +523,30 @@ pub fn parse_amc(bytes: &[u8], file: &Path, asf: &Asf) -> Result<Bvh, ParseError
         });
     }
     let n_nodes = nodes.len();
-    let locals: Vec<Vec<(DVec3, DQuat)>> = frames
+    let frames: Vec<Vec<Local>> = frames
         .iter()
         .map(|(t, r, ms)| {
-            let mut v = vec![(DVec3::ZERO, DQuat::IDENTITY); n_nodes];
+            let mut v = vec![Local::IDENTITY; n_nodes];
             let c = asf.root_frame;
-            v[0] = (*t, c * *r * c.inverse());
+            v[0] = Local {
+                t: *t,
+                r: c * *r * c.inverse(),
+            };
             for k in 0..nb {
                 let c = asf.bones[k].frame;
-                v[k + 1] = (DVec3::from(nodes[k + 1].offset), c * ms[k] * c.inverse());
+                v[k + 1] = Local {
+                    t: DVec3::from(nodes[k + 1].offset),
+                    r: c * ms[k] * c.inverse(),
+                };
             }
             v
         })
         .collect();
-    Ok(crate::variants::from_locals(nodes, locals, AMC_FRAME_TIME))
+    Ok(locals::encode(Locals {
+        nodes,
+        frames,
+        frame_time: AMC_FRAME_TIME,
+    }))
 }
 
 /// Whether a path is an AMC motion file.
