@@ -9,7 +9,7 @@
 //!
 //! cargo run --release --example miss_list -- STORE.redb [BUDGET]
 use posedb::db::PoseDb;
-use posedb::index::{Key, item_cloud, key_distance};
+use posedb::index::{Key, key_distance};
 use posedb::query::{QueryPose, SearchOptions};
 use std::path::Path;
 
@@ -27,12 +27,8 @@ fn main() {
     let index = db.index_for(&snap).expect("index");
     let (srcs, _) = posedb::eval::sources(Path::new("../shared/data/bvh"));
     // Every item's key, for the ranks.
-    let (mut dirs, mut cloud) = (Vec::new(), Vec::new());
     let keys: Vec<Key> = (0..index.len() as u32)
-        .map(|it| {
-            item_cloud(index.as_ref(), it, &mut dirs, &mut cloud);
-            index.key_of(&cloud)
-        })
+        .map(|it| index.key_of(&index.directions(it)))
         .collect();
     let opts = SearchOptions {
         candidates: budget,
@@ -53,7 +49,7 @@ fn main() {
         let got = posedb::query::search(&snap, Some(index.as_ref()), &pose, &opts).expect("search");
         let ms = t.elapsed().as_secs_f64() * 1e3;
         times.push(ms);
-        let qk = index.key_of(pose.cloud());
+        let qk = index.key_of(pose.directions());
         let kd: Vec<f32> = keys.iter().map(|k| key_distance(k, &qk)).collect();
         let depth = truth
             .matches

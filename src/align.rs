@@ -24,31 +24,34 @@
 //! where unprimed is `a` and primed `b`. `atan2`, not `atan`: `atan` can
 //! return the angle of the worst alignment (tested against a dense search).
 //!
+//! Directions (the default descriptor) are turned, never shifted: a floor
+//! translation does not move a direction, so their optimum is the same
+//! closed form with the mean terms dropped,
+//! `theta = atan2(sum w (x z' - x' z), sum w (x x' + z z'))`, and
+//! `x0 = z0 = 0` (tested against a dense search too).
+//!
 //! # Distance
 //!
-//! Per group `k`, `s_k = sum_i ||a_i - T b_i||` over its matched points
-//! (truncated to the shorter group when counts differ). The pose distance is
-//! the weighted mean point distance
+//! Per group `k`, `s_k = sum_i w_i ||a_i - T b_i||` over its matched elements
+//! (truncated to the shorter group when counts differ), with `w_i` the
+//! element's weight (a direction's canonical bone length, 1 for a point).
+//! The pose distance is the weighted mean
 //!
 //! ```text
-//! d = sum_k W_k s_k / sum_k W_k n_k
+//! d = sum_k W_k s_k / sum_k W_k sum_i w_i
 //! ```
 //!
-//! in units of the skeleton size measure, so the number means the same for
-//! every pair of skeletons. The similarity is `exp(-d / SIMILARITY_SCALE)`:
-//! 1 for identical poses, falling towards 0.
+//! with `W_k` the group weights: for directions the mean chord between
+//! corresponding bone directions (0 to 2), for points the mean point
+//! distance in size units. The similarity is the share of a reference set
+//! of unrelated pose pairs that are farther apart
+//! ([`crate::descriptor::similarity`]).
 
-use crate::descriptor::Cloud;
+use crate::descriptor::{Cloud, CloudKind, DIRECTIONS, Directions, Form, LAYOUT};
 use crate::skeleton::Group;
 use glam::Vec3;
 
-/// The distance at which similarity is 1/e (see schema.md).
-pub const SIMILARITY_SCALE: f32 = 0.1;
-
-/// Distance -> similarity in (0, 1].
-pub fn similarity(distance: f32) -> f32 {
-    (-distance / SIMILARITY_SCALE).exp()
-}
+pub use crate::descriptor::similarity::similarity;
 
 /// One alignment for the whole pose, or one per group (the paper).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -169,6 +172,17 @@ impl AlignSums {
         self.dot += w * (a.x * b.x + a.z * b.z);
     }
 
+    /// The optimal rotation alone (no floor shift) of `b` onto `a`: for
+    /// directions, which a translation does not move. The same closed form
+    /// with the mean terms dropped.
+    pub fn solve_rotation(&self) -> f32 {
+        if self.cross == 0.0 && self.dot == 0.0 {
+            0.0
+        } else {
+            self.cross.atan2(self.dot)
+        }
+    }
+
     /// The optimal transform of `b` onto `a` (identity for no weight).
     pub fn solve(&self) -> YawTransform {
         if self.w <= 0.0 {
@@ -211,9 +225,9 @@ pub fn squared_error(a: &[Vec3], b: &[Vec3], w: &[f32], t: &YawTransform) -> f32
 /// Per-group part of a comparison.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct GroupScore {
-    /// Mean point distance of the group (size units).
+    /// Weighted mean distance of the group's elements.
     pub distance: f32,
-    /// Points matched.
+    /// Elements matched.
     pub points: usize,
     /// The alignment used for this group.
     pub transform: YawTransform,
@@ -236,25 +250,50 @@ impl Comparison {
     }
 }
 
-/// Matched point count of group `g` (truncation to the shorter group).
+/// Matched element count of group `g` (truncation to the shorter group).
 fn matched(a: &Cloud, b: &Cloud, g: Group) -> usize {
     a.group(g).len().min(b.group(g).len())
 }
 
-/// Compares two clouds: aligns `b` onto `a` and scores.
+/// The optimum of accumulated sums for a cloud kind: turn and shift for
+/// points, turn only for directions.
+fn solve(sums: &AlignSums, kind: CloudKind) -> YawTransform {
+    match kind {
+        CloudKind::Points => sums.solve(),
+        CloudKind::Directions => YawTransform {
+            theta: sums.solve_rotation(),
+            x0: 0.0,
+            z0: 0.0,
+        },
+    }
+}
+
+/// An element's weight in a comparison: directions skip missing bones
+/// ([`pair_weight`]).
+fn element_weight(kind: CloudKind, a: Vec3, b: Vec3, w: f32) -> f32 {
+    match kind {
+        CloudKind::Directions => pair_weight(a, b, w),
+        CloudKind::Points => w,
+    }
+}
+
+/// Compares two clouds (of one kind): aligns `b` onto `a` and scores.
 pub fn compare(a: &Cloud, b: &Cloud, opts: &CompareOptions) -> Comparison {
     let w = &opts.weights.0;
+    let kind = a.kind;
     let mut global = AlignSums::default();
     let mut per = [AlignSums::default(); 6];
     for g in Group::ALL {
         let n = matched(a, b, g);
-        let (ga, gb) = (&a.group(g)[..n], &b.group(g)[..n]);
-        for (pa, pb) in ga.iter().zip(gb) {
-            global.add(*pa, *pb, w[g.index()]);
-            per[g.index()].add(*pa, *pb, 1.0);
+        let o = a.offsets[g.index()];
+        for k in 0..n {
+            let (pa, pb) = (a.group(g)[k], b.group(g)[k]);
+            let wk = element_weight(kind, pa, pb, a.weights[o + k]);
+            global.add(pa, pb, w[g.index()] * wk);
+            per[g.index()].add(pa, pb, wk);
         }
     }
-    let t_global = global.solve();
+    let t_global = solve(&global, kind);
     let mut groups = [GroupScore {
         distance: 0.0,
         points: 0,
@@ -264,69 +303,81 @@ pub fn compare(a: &Cloud, b: &Cloud, opts: &CompareOptions) -> Comparison {
     for g in Group::ALL {
         let gi = g.index();
         let n = matched(a, b, g);
+        let o = a.offsets[gi];
         let t = match opts.align {
             Align::Global => t_global,
-            Align::PerGroup => per[gi].solve(),
+            Align::PerGroup => solve(&per[gi], kind),
         };
-        let (ga, gb) = (&a.group(g)[..n], &b.group(g)[..n]);
-        let s: f32 = ga
-            .iter()
-            .zip(gb)
-            .map(|(pa, pb)| pa.distance(t.apply(*pb)))
-            .sum();
+        let (mut s, mut ws) = (0.0f32, 0.0f32);
+        for k in 0..n {
+            let (pa, pb) = (a.group(g)[k], b.group(g)[k]);
+            let wk = element_weight(kind, pa, pb, a.weights[o + k]);
+            s += wk * pa.distance(t.apply(pb));
+            ws += wk;
+        }
         groups[gi] = GroupScore {
-            distance: if n > 0 { s / n as f32 } else { 0.0 },
+            distance: if ws > 0.0 { s / ws } else { 0.0 },
             points: n,
             transform: t,
         };
         num += w[gi] * s;
-        den += w[gi] * n as f32;
+        den += w[gi] * ws;
     }
     let distance = if den > 0.0 { num / den } else { 0.0 };
+    let form = match kind {
+        CloudKind::Directions => Form::Directions,
+        CloudKind::Points => Form::Positions,
+    };
     Comparison {
         distance,
-        similarity: similarity(distance),
+        similarity: crate::descriptor::similarity::similarity_of(form, distance),
         transform: t_global,
         groups,
     }
 }
 
-/// The whole-pose alignment `distance_global` uses: the closed-form yaw and
-/// floor shift taking `b` onto `a`, each point weighted by its group's
-/// weight (groups as in `offsets`).
-pub fn align_global(
-    a: &[Vec3],
-    b: &[Vec3],
-    offsets: &[usize; 7],
-    weights: &Weights,
-) -> YawTransform {
-    let mut sums = AlignSums::default();
-    for gi in 0..6 {
-        let w = weights.0[gi];
-        for k in offsets[gi]..offsets[gi + 1] {
-            sums.add(a[k], b[k], w);
-        }
-    }
-    sums.solve()
+/// The weight of each direction: its canonical length times its group's
+/// weight.
+pub fn direction_weights(weights: &Weights) -> [f32; DIRECTIONS] {
+    std::array::from_fn(|k| LAYOUT[k].weight * weights.0[LAYOUT[k].group.index()])
 }
 
-/// Distance only, for scans: the global alignment on the fixed 38-point
-/// layout, no per-group detail. Equals `compare(a, b, opts).distance` for
-/// `Align::Global` (tested).
-pub fn distance_global(a: &[Vec3], b: &[Vec3], offsets: &[usize; 7], weights: &Weights) -> f32 {
-    let t = align_global(a, b, offsets, weights);
+/// The weight of element `k` of a pair: 0 when either side is a zero
+/// vector (a bone the rig does not have, such as a hand with nothing below
+/// the wrist), else `w`. A missing bone is unknown, not different: it must
+/// not pull one rig family's poses ahead of another's.
+#[inline]
+pub fn pair_weight(a: Vec3, b: Vec3, w: f32) -> f32 {
+    if a == Vec3::ZERO || b == Vec3::ZERO {
+        0.0
+    } else {
+        w
+    }
+}
+
+/// The best turn about +Y of directions `b` onto `a` (closed form).
+pub fn yaw(a: &Directions, b: &Directions, w: &[f32; DIRECTIONS]) -> f32 {
+    let mut sums = AlignSums::default();
+    for k in 0..DIRECTIONS {
+        sums.add(a[k], b[k], pair_weight(a[k], b[k], w[k]));
+    }
+    sums.solve_rotation()
+}
+
+/// Distance only, for scans: the weighted mean chord after the best turn.
+/// Equals `compare(a, b, opts).distance` for `Align::Global` on the
+/// directions form (tested).
+pub fn distance(a: &Directions, b: &Directions, w: &[f32; DIRECTIONS]) -> f32 {
+    let t = YawTransform {
+        theta: yaw(a, b, w),
+        x0: 0.0,
+        z0: 0.0,
+    };
     let (mut num, mut den) = (0.0f32, 0.0f32);
-    for gi in 0..6 {
-        let w = weights.0[gi];
-        if w == 0.0 {
-            continue;
-        }
-        let mut s = 0.0;
-        for k in offsets[gi]..offsets[gi + 1] {
-            s += a[k].distance(t.apply(b[k]));
-        }
-        num += w * s;
-        den += w * (offsets[gi + 1] - offsets[gi]) as f32;
+    for k in 0..DIRECTIONS {
+        let wk = pair_weight(a[k], b[k], w[k]);
+        num += wk * a[k].distance(t.rotate(b[k]));
+        den += wk;
     }
     if den > 0.0 { num / den } else { 0.0 }
 }
@@ -336,6 +387,45 @@ mod tests {
     use super::*;
     use glam::Mat3;
     use proptest::prelude::*;
+
+    #[test]
+    fn one_turn_for_the_whole_pose_tells_arms_forward_from_arms_out() {
+        // Standing, arms held forward, against the same with the arms out
+        // to the sides: one turn per group (the paper) turns each arm onto
+        // the other and calls them one pose; one turn for the whole pose
+        // does not.
+        use crate::descriptor::{Bone, slot_of};
+        let pose = |arms_forward: bool| -> Directions {
+            let mut d = [Vec3::NEG_Y; DIRECTIONS];
+            for (bone, g) in [(Bone::Torso, Group::Spine), (Bone::Neck, Group::Head)] {
+                d[slot_of(bone, g)] = Vec3::Y;
+            }
+            d[slot_of(Bone::HipLine, Group::Spine)] = Vec3::X;
+            d[slot_of(Bone::ShoulderLine, Group::Spine)] = Vec3::X;
+            for (g, out) in [(Group::LeftArm, Vec3::X), (Group::RightArm, Vec3::NEG_X)] {
+                for bone in [Bone::UpperArm, Bone::Forearm, Bone::Hand] {
+                    d[slot_of(bone, g)] = if arms_forward { Vec3::Z } else { out };
+                }
+            }
+            d
+        };
+        let (a, b) = (
+            Cloud::of_directions(&pose(true)),
+            Cloud::of_directions(&pose(false)),
+        );
+        let global = compare(&a, &b, &CompareOptions::default()).distance;
+        let per_group = compare(
+            &a,
+            &b,
+            &CompareOptions {
+                align: Align::PerGroup,
+                weights: Weights::default(),
+            },
+        )
+        .distance;
+        assert!(per_group < 1e-5, "per group: {per_group}");
+        assert!(global > 0.3, "global: {global}");
+    }
 
     fn arb_cloud(n: usize) -> impl Strategy<Value = Vec<Vec3>> {
         proptest::collection::vec(
@@ -431,33 +521,65 @@ mod tests {
         );
     }
 
+    /// The oracle for directions: the best theta over a dense grid, no shift.
+    fn dense_turn(a: &[Vec3], b: &[Vec3], w: &[f32]) -> f32 {
+        let steps = 36_000;
+        (0..steps)
+            .map(|k| {
+                let theta = -std::f32::consts::PI + k as f32 * std::f32::consts::TAU / steps as f32;
+                let t = YawTransform {
+                    theta,
+                    x0: 0.0,
+                    z0: 0.0,
+                };
+                squared_error(a, b, w, &t)
+            })
+            .fold(f32::INFINITY, f32::min)
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+        #[test]
+        fn turn_alone_equals_dense_search(
+            a in arb_cloud(17),
+            noise in arb_cloud(17),
+            theta in -std::f32::consts::PI..std::f32::consts::PI,
+            w in proptest::collection::vec(0.05f32..0.3, 17),
+            noise_scale in 0.0f32..0.5,
+        ) {
+            let a: Vec<Vec3> = a.iter().map(|p| p.normalize_or(Vec3::X)).collect();
+            let r = Mat3::from_rotation_y(theta);
+            let b: Vec<Vec3> = a.iter().zip(&noise)
+                .map(|(p, n)| (r.transpose() * *p + *n * noise_scale).normalize_or(Vec3::Y))
+                .collect();
+            let mut sums = AlignSums::default();
+            for ((p, q), wi) in a.iter().zip(&b).zip(&w) {
+                sums.add(*p, *q, *wi);
+            }
+            let t = YawTransform { theta: sums.solve_rotation(), x0: 0.0, z0: 0.0 };
+            let closed = squared_error(&a, &b, &w, &t);
+            let dense = dense_turn(&a, &b, &w);
+            prop_assert!(closed <= dense * (1.0 + 1e-4) + 1e-5, "closed {} dense {}", closed, dense);
+        }
+    }
+
     #[test]
     fn fast_distance_equals_compare() {
-        let off = crate::descriptor::layout_offsets();
-        let a: Vec<Vec3> = (0..crate::descriptor::POINTS)
-            .map(|i| Vec3::new((i as f32).sin(), (i as f32 * 0.3).cos(), i as f32 * 0.01))
-            .collect();
+        use crate::descriptor::{Cloud, DIRECTIONS, Directions};
+        let a: Directions = std::array::from_fn(|i| {
+            Vec3::new((i as f32).sin(), (i as f32 * 0.3).cos(), i as f32 * 0.01).normalize()
+        });
         let r = Mat3::from_rotation_y(0.7);
-        let b: Vec<Vec3> = a
-            .iter()
-            .enumerate()
-            .map(|(i, p)| r * *p + Vec3::new(0.1, 0.0, -0.2) + Vec3::splat((i % 3) as f32 * 0.01))
-            .collect();
-        let ca = Cloud {
-            points: a.clone(),
-            offsets: off,
-        };
-        let cb = Cloud {
-            points: b.clone(),
-            offsets: off,
-        };
+        let b: Directions =
+            std::array::from_fn(|i| (r * a[i] + Vec3::splat((i % 3) as f32 * 0.05)).normalize());
         let w = Weights([2.0, 2.0, 1.0, 1.0, 0.5, 1.0]);
         let opts = CompareOptions {
             align: Align::Global,
             weights: w,
         };
-        let d1 = compare(&ca, &cb, &opts).distance;
-        let d2 = distance_global(&a, &b, &off, &w);
+        let d1 = compare(&Cloud::of_directions(&a), &Cloud::of_directions(&b), &opts).distance;
+        let d2 = distance(&a, &b, &direction_weights(&w));
         assert!((d1 - d2).abs() < 1e-6, "{d1} {d2}");
+        assert_eq!(a.len(), DIRECTIONS);
     }
 }

@@ -7,7 +7,7 @@ use crate::db::{PoseDb, pose_of_file};
 use crate::descriptor::Form;
 use crate::ingest::{FileOutcome, Progress};
 use crate::query::SearchOptions;
-use crate::skeleton::{Group, SideCue};
+use crate::skeleton::{AnalysisOptions, Group};
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
@@ -74,6 +74,12 @@ enum Command {
         /// The store (default: $POSEDB_DB, else ./posedb.redb).
         #[arg(long)]
         db: Option<PathBuf>,
+        /// Leave these joints (and everything below them) out of the
+        /// analysis: name patterns with `*` and `?`, comma-separated
+        /// (e.g. `Prop*,*_ik`), for a rig whose extra branches the
+        /// analysis cannot tell from limbs.
+        #[arg(long, value_name = "GLOB[,GLOB]", value_delimiter = ',')]
+        ignore_joints: Vec<String>,
         /// Print the summary as JSON.
         #[arg(long)]
         json: bool,
@@ -116,6 +122,12 @@ enum Command {
         /// Also draw the query beside its matches (SVG stick figures).
         #[arg(long, value_name = "OUT.svg")]
         render: Option<PathBuf>,
+        /// Leave these joints (and everything below them) out of the
+        /// analysis: name patterns with `*` and `?`, comma-separated
+        /// (e.g. `Prop*,*_ik`), for a rig whose extra branches the
+        /// analysis cannot tell from limbs.
+        #[arg(long, value_name = "GLOB[,GLOB]", value_delimiter = ',')]
+        ignore_joints: Vec<String>,
         #[arg(long)]
         json: bool,
     },
@@ -192,6 +204,12 @@ enum Command {
     #[command(after_help = "Example:\n  posedb skeleton tests/data/cmu_12_01_walk.bvh --json")]
     Skeleton {
         file: PathBuf,
+        /// Leave these joints (and everything below them) out of the
+        /// analysis: name patterns with `*` and `?`, comma-separated
+        /// (e.g. `Prop*,*_ik`), for a rig whose extra branches the
+        /// analysis cannot tell from limbs.
+        #[arg(long, value_name = "GLOB[,GLOB]", value_delimiter = ',')]
+        ignore_joints: Vec<String>,
         /// Print JSON instead of text.
         #[arg(long)]
         json: bool,
@@ -204,6 +222,12 @@ enum Command {
     Compare {
         a: PathBuf,
         b: PathBuf,
+        /// Leave these joints (and everything below them) out of the
+        /// analysis: name patterns with `*` and `?`, comma-separated
+        /// (e.g. `Prop*,*_ik`), for a rig whose extra branches the
+        /// analysis cannot tell from limbs.
+        #[arg(long, value_name = "GLOB[,GLOB]", value_delimiter = ',')]
+        ignore_joints: Vec<String>,
         /// Frame of A (0-based data line of its MOTION section).
         #[arg(long, default_value_t = 0)]
         frame_a: usize,
@@ -272,7 +296,19 @@ fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
         Talk::Normal
     };
     match cli.command {
-        Command::Ingest { paths, db, json } => ingest_cmd(&paths, &db_path(db), json, talk, out),
+        Command::Ingest {
+            paths,
+            db,
+            ignore_joints,
+            json,
+        } => ingest_cmd(
+            &paths,
+            &db_path(db),
+            &analysis_options(ignore_joints)?,
+            json,
+            talk,
+            out,
+        ),
         Command::Query {
             file,
             frame,
@@ -285,8 +321,10 @@ fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
             all_frames,
             motion,
             render,
+            ignore_joints,
             json,
         } => {
+            let analysis = analysis_options(ignore_joints)?;
             if frames.is_some() && render.is_some() {
                 bail!("--render draws one query: use --frame, not --frames");
             }
@@ -305,7 +343,7 @@ fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
             };
             if motion {
                 let spec = frames.as_deref().unwrap_or_default();
-                return motion_cmd(&file, spec, &db_path(db), &opts, json, talk, out);
+                return motion_cmd(&file, spec, &analysis, &db_path(db), &opts, json, talk, out);
             }
             let q = QueryArgs {
                 talk,
@@ -314,6 +352,7 @@ fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
                 frames: frames.as_deref(),
                 db: &db_path(db),
                 render: render.as_deref(),
+                analysis: &analysis,
                 json,
             };
             query_cmd(&q, &opts, out)
@@ -326,7 +365,7 @@ fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
             check_svg(&svg)?;
             let pose = pose_of_file(&file, frame)?;
             let fig = crate::render::Figure {
-                cloud: pose.cloud().to_vec(),
+                pose: *pose.directions(),
                 label: vec![format!("{}", file.display()), format!("frame {frame}")],
             };
             write_atomically(&svg, crate::render::svg(&[fig]).as_bytes())?;
@@ -338,7 +377,11 @@ fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
         Command::Info { db, json } => info_cmd(&db_path(db), json, out),
         Command::List { db, json } => list_cmd(&db_path(db), json, out),
         Command::Remove { clip, db, json } => remove_cmd(&clip, &db_path(db), json, out),
-        Command::Skeleton { file, json } => skeleton(&file, json, out),
+        Command::Skeleton {
+            file,
+            ignore_joints,
+            json,
+        } => skeleton(&file, &analysis_options(ignore_joints)?, json, out),
         Command::Export {
             clip,
             frame,
@@ -372,17 +415,27 @@ fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
             weights,
             align,
             form,
+            ignore_joints,
             json,
         } => {
-            let opts = CompareOptions {
-                align: Align::from_name(&align).context("--align")?,
-                weights: parse_weights(weights)?,
+            let c = CompareArgs {
+                a: &a,
+                b: &b,
+                frame_a,
+                frame_b,
+                k,
+                opts: CompareOptions {
+                    align: Align::from_name(&align).context("--align")?,
+                    weights: parse_weights(weights)?,
+                },
+                form: Form::from_name(&form).context("--form")?,
+                analysis: analysis_options(ignore_joints)?,
+                json,
             };
-            let form = Form::from_name(&form).context("--form")?;
             if k == 0 {
                 bail!("--k must be at least 1");
             }
-            compare_cmd(&a, &b, frame_a, frame_b, k, opts, form, json, out)
+            compare_cmd(&c, out)
         }
     }
 }
@@ -439,6 +492,7 @@ fn parse_weights(w: Option<String>) -> Result<Weights> {
 fn ingest_cmd(
     paths: &[PathBuf],
     db: &Path,
+    analysis: &AnalysisOptions,
     json: bool,
     talk: Talk,
     out: &mut impl Write,
@@ -457,7 +511,7 @@ fn ingest_cmd(
         b
     };
     let mut frames = 0u64;
-    let report = pdb.ingest(paths, &mut |p| match p {
+    let report = pdb.ingest_with(paths, analysis, &mut |p| match p {
         Progress::Found { files } => bar.set_length(files as u64),
         Progress::File { found, outcome } => {
             if talk == Talk::Verbose {
@@ -594,7 +648,7 @@ fn render_matches(
     svg: &Path,
 ) -> Result<()> {
     let mut figs = vec![crate::render::Figure {
-        cloud: pose.cloud().to_vec(),
+        pose: *pose.directions(),
         label: vec![
             "query".into(),
             format!(
@@ -607,17 +661,11 @@ fn render_matches(
         ],
     }];
     for (i, m) in r.matches.iter().enumerate() {
-        let Some(cloud) = pdb.stored_cloud(m.gid)? else {
+        let Some(stored) = pdb.stored_directions(m.gid)? else {
             continue;
         };
-        let t = crate::align::align_global(
-            pose.cloud(),
-            &cloud,
-            &crate::descriptor::layout_offsets(),
-            weights,
-        );
         figs.push(crate::render::Figure {
-            cloud: cloud.iter().map(|&p| t.apply(p)).collect(),
+            pose: crate::render::aligned_onto(pose.directions(), &stored, weights),
             label: vec![
                 format!("{}. {}", i + 1, m.clip),
                 format!("frame {} ({:.2} s)", m.frame, m.time),
@@ -660,9 +708,11 @@ pub fn parse_frames(spec: &str, count: usize) -> Result<Vec<usize>> {
     Ok(frames)
 }
 
+#[allow(clippy::too_many_arguments)]
 fn motion_cmd(
     file: &Path,
     spec: &str,
+    analysis: &AnalysisOptions,
     db: &Path,
     opts: &SearchOptions,
     json: bool,
@@ -670,7 +720,7 @@ fn motion_cmd(
     out: &mut impl Write,
 ) -> Result<i32> {
     let start = Instant::now();
-    let clip = Clip::open(file)?;
+    let clip = Clip::open_with(file, analysis)?;
     if !spec.contains("..") {
         bail!("--motion takes a stretch: --frames A..B");
     }
@@ -736,6 +786,7 @@ struct QueryArgs<'a> {
     frames: Option<&'a str>,
     db: &'a Path,
     render: Option<&'a Path>,
+    analysis: &'a AnalysisOptions,
     json: bool,
 }
 
@@ -780,7 +831,7 @@ fn print_table(r: &crate::query::SearchResult, out: &mut impl Write) -> Result<(
 
 fn query_cmd(q: &QueryArgs<'_>, opts: &SearchOptions, out: &mut impl Write) -> Result<i32> {
     let start = Instant::now();
-    let clip = Clip::open(q.file)?;
+    let clip = Clip::open_with(q.file, q.analysis)?;
     let frames = match q.frames {
         Some(spec) => parse_frames(spec, clip.frame_count())?,
         None => {
@@ -960,20 +1011,82 @@ fn remove_cmd(clip: &str, db: &Path, json: bool, out: &mut impl Write) -> Result
     Ok(exit::OK)
 }
 
-fn side_cue_name(c: SideCue) -> &'static str {
-    match c {
-        SideCue::Knees => "knees",
-        SideCue::Feet => "feet",
-        SideCue::Names => "names",
-        SideCue::Guess => "guess",
-    }
+/// The analysis options of `--ignore-joints` (blank patterns dropped).
+fn analysis_options(ignore_joints: Vec<String>) -> Result<AnalysisOptions> {
+    let ignore_joints: Vec<String> = ignore_joints
+        .into_iter()
+        .map(|g| g.trim().to_string())
+        .filter(|g| !g.is_empty())
+        .collect();
+    Ok(AnalysisOptions { ignore_joints })
 }
 
-fn skeleton(file: &Path, json: bool, out: &mut impl Write) -> Result<i32> {
-    let clip = Clip::open(file)?;
+fn skeleton(file: &Path, opts: &AnalysisOptions, json: bool, out: &mut impl Write) -> Result<i32> {
+    let clip = Clip::open_with(file, opts)?;
     let h = &clip.bvh.hierarchy;
     let an = &clip.analysis;
     let facing = crate::skeleton::Axis::nearest(an.facing);
+    let name = |i: usize| h.nodes[i].name.as_str();
+    let names = |v: &[usize]| -> Vec<&str> { v.iter().map(|&i| name(i)).collect() };
+    let l = &an.landmarks;
+    // Per group, the joints the score measures, as (role, joints).
+    type Roles<'a> = Vec<(&'a str, Vec<&'a str>)>;
+    let landmarks: Vec<(Group, Roles)> = Group::ALL
+        .iter()
+        .map(|&g| {
+            let roles: Vec<(&str, Vec<&str>)> = match g {
+                Group::LeftLeg | Group::RightLeg => {
+                    let s = g.index();
+                    vec![
+                        ("hip", vec![name(l.hips[s])]),
+                        ("knee", vec![name(l.knees[s])]),
+                        ("ankle", vec![name(l.ankles[s])]),
+                        ("foot end (mean of)", names(&l.feet[s])),
+                    ]
+                }
+                Group::LeftArm | Group::RightArm => {
+                    let s = g.index() - 2;
+                    vec![
+                        ("shoulder", vec![name(l.shoulders[s])]),
+                        ("elbow", vec![name(l.elbows[s])]),
+                        ("wrist", vec![name(l.wrists[s])]),
+                        ("hand end (mean of)", names(&l.hands[s])),
+                    ]
+                }
+                Group::Spine => vec![
+                    ("pelvis", vec![name(an.pelvis)]),
+                    ("chest", vec![name(an.chest)]),
+                ],
+                Group::Head => vec![
+                    ("neck base", vec![name(l.neck_base)]),
+                    ("skull", vec![name(l.skull)]),
+                ],
+            };
+            (g, roles)
+        })
+        .collect();
+    let sides = &an.sides;
+    let names_say = match (sides.cue, sides.names_agree) {
+        (crate::skeleton::SideCue::Names, _) => {
+            "the geometry was unsure and the joint names decided"
+        }
+        (_, Some(true)) => "the joint names agree",
+        (_, Some(false)) => "the joint names disagree (the geometry was sure and decided)",
+        (_, None) => "the joint names do not say",
+    };
+    // Nodes left out (each ignored branch's subtree; hierarchy order, so a
+    // parent is marked before its children).
+    let mut left_out = vec![false; h.nodes.len()];
+    for x in &an.ignored {
+        left_out[x.node] = true;
+    }
+    for i in 0..h.nodes.len() {
+        if let Some(p) = h.nodes[i].parent
+            && left_out[p]
+        {
+            left_out[i] = true;
+        }
+    }
     if json {
         let joints: Vec<Value> = h
             .joints()
@@ -982,26 +1095,56 @@ fn skeleton(file: &Path, json: bool, out: &mut impl Write) -> Result<i32> {
                     "name": n.name,
                     "parent": n.parent.map(|p| h.nodes[p].name.clone()),
                     "group": an.groups[i].name(),
+                    "ignored": left_out[i],
                 })
             })
             .collect();
+        // The groups the score uses: without the ignored branches.
         let mut groups = serde_json::Map::new();
         for g in Group::ALL {
             let names: Vec<&str> = h
                 .joints()
-                .filter(|(i, _)| an.groups[*i] == g)
+                .filter(|(i, _)| an.groups[*i] == g && !left_out[*i])
                 .map(|(_, n)| n.name.as_str())
                 .collect();
             groups.insert(g.name().into(), json!(names));
         }
+        let mut marks = serde_json::Map::new();
+        for (g, roles) in &landmarks {
+            let m: serde_json::Map<String, Value> = roles
+                .iter()
+                .map(|(role, j)| {
+                    let key = role.split(' ').take(2).collect::<Vec<_>>().join("_");
+                    (key, json!(j))
+                })
+                .collect();
+            marks.insert(g.name().into(), Value::Object(m));
+        }
+        let ignored: Vec<Value> = an
+            .ignored
+            .iter()
+            .map(|x| {
+                json!({
+                    "joint": name(x.node),
+                    "tip": name(x.tip),
+                    "why": x.kind.name(),
+                    "length": x.length,
+                })
+            })
+            .collect();
         let v = json!({
             "joints": joints,
             "groups": groups,
+            "landmarks": marks,
+            "ignored": ignored,
+            "ignore_joints": opts.ignore_joints,
             "up_axis": an.up.to_string(),
             "facing": facing.to_string(),
             "facing_vector": [an.facing.x, an.facing.y, an.facing.z],
             "size": an.size,
-            "side_cue": side_cue_name(an.side_cue),
+            "side_cue": sides.cue.name(),
+            "side_agreement": {"legs": sides.confidence[0], "arms": sides.confidence[1]},
+            "names_agree": sides.names_agree,
             "frames": clip.frame_count(),
             "fps": clip.bvh.motion.fps(),
         });
@@ -1024,11 +1167,39 @@ fn skeleton(file: &Path, json: bool, out: &mut impl Write) -> Result<i32> {
     )?;
     writeln!(
         out,
-        "left/right from: {} (agreement legs {:.2}, arms {:.2})",
-        side_cue_name(an.side_cue),
-        an.side_confidence[0],
-        an.side_confidence[1]
+        "left/right from: {} (agreement legs {:.2}, arms {:.2}; 1 = every frame agrees); {names_say}",
+        sides.cue.name(),
+        sides.confidence[0],
+        sides.confidence[1]
     )?;
+    writeln!(out, "landmarks (the joints the score measures):")?;
+    for (g, roles) in &landmarks {
+        let parts: Vec<String> = roles
+            .iter()
+            .map(|(role, j)| match j.as_slice() {
+                [] => format!("{role} none"),
+                [one] => format!("{role} {one}"),
+                many if many.len() <= 4 => format!("{role} {}", many.join(", ")),
+                many => format!("{role} {} nodes from {}", many.len(), many[0]),
+            })
+            .collect();
+        writeln!(out, "  {:<10} {}", g.name(), parts.join("; "))?;
+    }
+    if an.ignored.is_empty() {
+        writeln!(out, "ignored branches: none")?;
+    } else {
+        writeln!(out, "ignored branches (not used by the score):")?;
+        for x in &an.ignored {
+            writeln!(
+                out,
+                "  {} (to {}, {:.4} file units): {}",
+                name(x.node),
+                name(x.tip),
+                x.length,
+                x.kind.name()
+            )?;
+        }
+    }
     let mut depth = vec![0usize; h.nodes.len()];
     for (i, n) in h.nodes.iter().enumerate() {
         if let Some(p) = n.parent {
@@ -1038,30 +1209,45 @@ fn skeleton(file: &Path, json: bool, out: &mut impl Write) -> Result<i32> {
             continue;
         }
         let name = format!("{}{}", "  ".repeat(depth[i]), n.name);
-        writeln!(out, "{name:<40} {}", an.groups[i].name())?;
+        let mark = if left_out[i] { " (ignored)" } else { "" };
+        writeln!(out, "{name:<40} {}{mark}", an.groups[i].name())?;
     }
     Ok(exit::OK)
 }
 
-#[allow(clippy::too_many_arguments)]
-fn compare_cmd(
-    a: &Path,
-    b: &Path,
+/// What `compare` was asked.
+struct CompareArgs<'a> {
+    a: &'a Path,
+    b: &'a Path,
     frame_a: usize,
     frame_b: Option<usize>,
     k: usize,
     opts: CompareOptions,
     form: Form,
+    analysis: AnalysisOptions,
     json: bool,
-    out: &mut impl Write,
-) -> Result<i32> {
-    let ca = Clip::open(a)?;
-    let cb = Clip::open(b)?;
+}
+
+fn compare_cmd(c: &CompareArgs<'_>, out: &mut impl Write) -> Result<i32> {
+    let CompareArgs {
+        a,
+        b,
+        frame_a,
+        frame_b,
+        k,
+        opts,
+        form,
+        json,
+        ..
+    } = *c;
+    let opts = &opts;
+    let ca = Clip::open_with(a, &c.analysis)?;
+    let cb = Clip::open_with(b, &c.analysis)?;
     ca.check_frame(frame_a)?;
     let qa = ca.cloud(frame_a, form);
     if let Some(fb) = frame_b {
         cb.check_frame(fb)?;
-        let c = compare(&qa, &cb.cloud(fb, form), &opts);
+        let c = compare(&qa, &cb.cloud(fb, form), opts);
         if json {
             let mut groups = serde_json::Map::new();
             for g in Group::ALL {
@@ -1098,7 +1284,7 @@ fn compare_cmd(
     let mut scored: Vec<(usize, f32)> = clouds
         .iter()
         .enumerate()
-        .map(|(f, c)| (f, compare(&qa, c, &opts).distance))
+        .map(|(f, c)| (f, compare(&qa, c, opts).distance))
         .collect();
     scored.sort_by(|x, y| x.1.total_cmp(&y.1).then(x.0.cmp(&y.0)));
     scored.truncate(k);

@@ -2,10 +2,10 @@
 //! Holds only [`Clip`]; reading is [`crate::format`], analysis
 //! [`crate::skeleton`], description [`crate::descriptor`].
 
-use crate::descriptor::{Cloud, Describer, Form};
+use crate::descriptor::{Cloud, Describer, Directions, Form};
 use crate::format::{Bvh, ReadError, read_motion};
 use crate::kinematics::Kinematics;
-use crate::skeleton::{self, Analysis, AnalysisError};
+use crate::skeleton::{self, Analysis, AnalysisError, AnalysisOptions};
 use glam::Vec3;
 use std::path::{Path, PathBuf};
 
@@ -42,15 +42,28 @@ impl Clip {
         Clip::from_bvh(bvh, path)
     }
 
+    /// As [`Clip::open`], with analysis options (joints to ignore).
+    pub fn open_with(path: &Path, opts: &AnalysisOptions) -> Result<Clip, ClipError> {
+        let bvh = read_motion(path)?;
+        Clip::from_bvh_with(bvh, path, opts)
+    }
+
     /// Analyses an already parsed file; `path` names it in errors.
     pub fn from_bvh(bvh: Bvh, path: &Path) -> Result<Clip, ClipError> {
+        Clip::from_bvh_with(bvh, path, &AnalysisOptions::default())
+    }
+
+    /// As [`Clip::from_bvh`], with analysis options.
+    pub fn from_bvh_with(bvh: Bvh, path: &Path, opts: &AnalysisOptions) -> Result<Clip, ClipError> {
         let kinematics = Kinematics::for_motion(&bvh.hierarchy, &bvh.motion);
         let analysis =
-            skeleton::analyse_with(&bvh, &kinematics).map_err(|error| ClipError::Analysis {
-                file: path.to_path_buf(),
-                error,
+            skeleton::analyse_with_options(&bvh, &kinematics, opts).map_err(|error| {
+                ClipError::Analysis {
+                    file: path.to_path_buf(),
+                    error,
+                }
             })?;
-        let describer = Describer::new(&bvh.hierarchy, &analysis);
+        let describer = Describer::new(&analysis);
         Ok(Clip {
             path: path.to_path_buf(),
             bvh,
@@ -82,6 +95,11 @@ impl Clip {
         self.kinematics
             .positions(self.bvh.motion.frame(frame), &mut p);
         p
+    }
+
+    /// The directions of `frame` (which must exist).
+    pub fn directions(&self, frame: usize) -> Directions {
+        self.describer.directions(&self.positions(frame))
     }
 
     /// The cloud of `frame` (which must exist).

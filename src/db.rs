@@ -5,6 +5,7 @@ use crate::clip::{Clip, ClipError};
 use crate::index::{self, IndexError, KeyIndex};
 use crate::ingest::{self, IngestReport, Progress};
 use crate::query::{self, QueryPose, SearchOptions, SearchResult};
+use crate::skeleton::AnalysisOptions;
 use crate::store::{Snapshot, Store, StoreError};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -105,8 +106,20 @@ impl PoseDb {
         roots: &[PathBuf],
         progress: &mut dyn FnMut(Progress<'_>),
     ) -> Result<IngestReport, Error> {
+        self.ingest_with(roots, &AnalysisOptions::default(), progress)
+    }
+
+    /// As [`PoseDb::ingest`], analysing each file with `opts` (joints to
+    /// leave out). A stored file analysed with other options counts as
+    /// changed.
+    pub fn ingest_with(
+        &mut self,
+        roots: &[PathBuf],
+        opts: &AnalysisOptions,
+        progress: &mut dyn FnMut(Progress<'_>),
+    ) -> Result<IngestReport, Error> {
         let start = Instant::now();
-        let mut report = ingest::ingest(&self.store, roots, progress)?;
+        let mut report = ingest::ingest(&self.store, roots, opts, progress)?;
         let snap = self.store.snapshot()?;
         let current = match index::load(&self.index_path()) {
             Ok(Some(m)) => m.generation() == snap.generation,
@@ -316,24 +329,14 @@ impl PoseDb {
         })
     }
 
-    /// The canonical cloud of a stored frame (by global frame id), decoded
-    /// from the store; `None` for a frame no longer stored.
-    pub fn stored_cloud(&self, gid: u64) -> Result<Option<Vec<glam::Vec3>>, Error> {
-        use crate::store::codec::{CHUNK_FRAMES, FRAME_BYTES};
+    /// The stored directions of a frame (by global frame id); `None` for a
+    /// frame no longer stored.
+    pub fn stored_directions(
+        &self,
+        gid: u64,
+    ) -> Result<Option<crate::descriptor::Directions>, Error> {
         let snap = self.store.snapshot()?;
-        let Some((clip, frame)) = snap.locate(gid) else {
-            return Ok(None);
-        };
-        let chunk = frame / CHUNK_FRAMES as u32;
-        let o = (frame % CHUNK_FRAMES as u32) as usize * FRAME_BYTES;
-        let cloud = snap.with_chunk(clip.id, chunk, |bytes| {
-            bytes.get(o..o + FRAME_BYTES).map(|f| {
-                let (mut dirs, mut cloud) = (Vec::new(), Vec::new());
-                index::frame_cloud(f, &mut dirs, &mut cloud);
-                cloud
-            })
-        })?;
-        Ok(cloud)
+        Ok(snap.frames(&[gid])?.into_iter().next().map(|(_, d)| d))
     }
 
     /// Removes a clip (by the name `clips` shows) and updates the index.
@@ -370,7 +373,16 @@ impl PoseDb {
 
 /// The query pose of frame `frame` of a file.
 pub fn pose_of_file(file: &Path, frame: usize) -> Result<QueryPose, Error> {
-    let clip = Clip::open(file)?;
+    pose_of_file_with(file, frame, &AnalysisOptions::default())
+}
+
+/// As [`pose_of_file`], the file analysed with `opts`.
+pub fn pose_of_file_with(
+    file: &Path,
+    frame: usize,
+    opts: &AnalysisOptions,
+) -> Result<QueryPose, Error> {
+    let clip = Clip::open_with(file, opts)?;
     clip.check_frame(frame)?;
     Ok(QueryPose::of_frame(&clip, frame))
 }

@@ -48,7 +48,7 @@ pub fn parse_analyse_describe(data: &[u8]) {
             "non-finite direction in frame {f}"
         );
         let pose = QueryPose::new(&dirs);
-        assert!(pose.cloud().iter().all(|p| p.is_finite()));
+        assert!(pose.directions().iter().all(|p| p.is_finite()));
         for form in [Form::Directions, Form::Positions, Form::Joints] {
             let c = clip.cloud(f, form);
             assert!(c.points.iter().all(|p| p.is_finite()), "{form:?}");

@@ -4,48 +4,42 @@
 //!
 //! # The key
 //!
-//! A frame's canonical cloud (38 points, `descriptor`) is moved along the
-//! floor so that the mean of its points is above the origin (the floor shift
-//! the alignment would find) and turned about the up axis onto a reference
-//! pose (closed-form rotation; the reference is the mean of a sample of
-//! stored frames, each first turned so that its hip line points along +X):
-//! heading and floor position are gone, and the 114 coordinates have the
-//! same layout for every skeleton. The key is the projection of those 114
-//! numbers onto their 12 principal components, fitted on the same sample
-//! when the index is built and kept in the index file. Euclidean distance
-//! between keys tracks the aligned pose distance closely for similar poses;
-//! the search (`crate::query`) takes the nearest keys as candidates and
-//! reranks them by the exact aligned distance. The candidate count was
-//! chosen by measurement against the exhaustive scan (`benches/eval`).
+//! A frame's directions (`descriptor`) are turned about the up axis so that
+//! its hip line points along +X: heading is gone, and the 48 coordinates,
+//! each direction scaled by its weight (so that the key's Euclidean
+//! distance at that turn is at most the weighted chord sum), have the same
+//! layout for every skeleton. The key is the projection of those 48
+//! numbers onto their 12 principal components, fitted on a sample of stored
+//! frames when the index is built and kept in the index file. Euclidean
+//! distance between keys tracks the aligned pose distance closely for
+//! similar poses; the search (`crate::query`) takes the nearest keys as
+//! candidates and reranks them by the aligned distance. The turn, the
+//! weights and the candidate count were chosen by measurement against the
+//! exhaustive scan (`benches/eval`, `examples/miss_list.rs`; ARCHITECTURE.md
+//! "The index key").
 
-use crate::descriptor::{POINTS, rebuild_into};
-use crate::store::codec::{
-    FRAME_BYTES, INDEX_BITS, INDEX_FRAME_BYTES, decode_frame, decode_frame_bits, encode_frame_bits,
+use crate::descriptor::packing::{
+    INDEX_BITS, INDEX_FRAME_BYTES, decode_frame_bits, encode_frame_bits,
 };
+use crate::descriptor::{DIRECTIONS, Directions, HIP_LINE, base_weights, filled};
 use crate::store::{Snapshot, StoreError};
-use glam::Vec3;
 use kiddo::kd_tree::{ArchivedKdTree, KdTree};
 use kiddo::leaf_strategy::VecOfArenas;
 use kiddo::{Eytzinger, SquaredEuclidean};
 use std::num::NonZero;
 use std::path::{Path, PathBuf};
 
-/// Dimensions of the key: measured at 1M frames (`cargo bench --bench eval
-/// -- --sizes 1000000 --sweep 250,500,1000` with this constant changed; 100
-/// queries, 250 candidates, the pelvis-rooted key of format 3): 8 dimensions
-/// 3.3 ms and recall@10 0.921; 12: 6.1 ms, 0.948; 16: 13.5 ms, 0.961; 24:
-/// 18.3 ms, 0.966 (the kd-tree's leaf scans dominate above 12). With the
-/// floor-centred key (format 4), budget 100 (`examples/miss_list.rs`, trees
-/// built in memory): 8 dimensions recall@10 0.977 at 4.3 ms, 10: 0.997 at
-/// 5.7 ms, 12: 0.999 at 5.8 ms.
+/// Dimensions of the key. Measured with descriptor version 3 at 1M frames,
+/// 100 candidates, 100 queries (`cargo run --release --example miss_list
+/// -- STORE 100` with this constant changed): 8 dimensions recall@10 0.884
+/// at a 3.9 ms median, 12: 0.990 at 7.5 ms, 16: 0.980 at 9.3 ms (the
+/// kd-tree's leaf scans dominate above 12; version 2 measured the same
+/// order).
 pub const KEY_DIMS: usize = 12;
 pub type Key = [f32; KEY_DIMS];
-/// Coordinates of a canonical-heading cloud.
-pub const FLAT: usize = 3 * POINTS;
+/// Coordinates of a turned, weighted pose.
+pub const FLAT: usize = 3 * DIRECTIONS;
 pub type Flat = [f32; FLAT];
-
-/// The hip points that fix the heading (left, right).
-pub const HIPS: (usize, usize) = (0, 8);
 
 /// Frames sampled (evenly) to fit the projection.
 const FIT_SAMPLES: usize = 100_000;
@@ -54,91 +48,45 @@ type Tree = KdTree<f32, u32, Eytzinger, VecOfArenas<f32, u32, KEY_DIMS, 32>, KEY
 type ArchivedTree =
     ArchivedKdTree<f32, u32, Eytzinger, VecOfArenas<f32, u32, KEY_DIMS, 32>, KEY_DIMS, 32>;
 
-/// A canonical cloud turned so that its hip line points along +X.
-pub fn hip_flat(cloud: &[Vec3]) -> Flat {
-    let h = cloud[HIPS.0] - cloud[HIPS.1];
-    let (x, z) = (h.x, h.z);
-    let len = (x * x + z * z).sqrt();
-    // Rotation about +Y taking the hip line to +X (identity if degenerate).
-    let (c, s) = if len > 1e-6 {
-        (x / len, -z / len)
-    } else {
-        (1.0, 0.0)
-    };
-    let mut f = [0.0f32; FLAT];
-    for (i, p) in cloud.iter().enumerate().take(POINTS) {
-        f[3 * i] = c * p.x - s * p.z;
-        f[3 * i + 1] = p.y;
-        f[3 * i + 2] = s * p.x + c * p.z;
-    }
-    f
+/// Each direction's scale in the key: the square root of its weight, so
+/// that squared key distances weigh each bone's squared chord by the
+/// bone's weight, as the distance weighs its chord.
+fn key_scales() -> [f32; DIRECTIONS] {
+    base_weights()
 }
 
-/// The rotation about +Y (about the pelvis) that best turns `cloud` onto
-/// the reference cloud `reference` (a flat of 38 points), in closed form.
-pub fn reference_yaw(cloud: &[Vec3], reference: &[f32]) -> f32 {
-    let (mut cross, mut dot) = (0.0f32, 0.0f32);
-    for (i, p) in cloud.iter().enumerate().take(POINTS) {
-        let (rx, rz) = (reference[3 * i], reference[3 * i + 2]);
-        cross += rx * p.z - p.x * rz;
-        dot += rx * p.x + rz * p.z;
-    }
-    if cross == 0.0 && dot == 0.0 {
-        0.0
-    } else {
-        cross.atan2(dot)
-    }
-}
-
-/// A cloud moved along the floor so that the mean of its points is above
-/// the origin: the floor shift the alignment finds (with equal weights) is
-/// the one between these means, so the key must not see it. Rooting at the
-/// pelvis instead left the pelvis' place under the body in the key (it
-/// varies with the pose and the rig) and put the exact top 10 of queries
-/// without a close match thousands of keys deep: at 1M frames, 40 queries
-/// (`cargo run --release --example key_depth -- STORE 40`), the depth
-/// needed for all 10 fell from median 16 / p90 6,146 / max 21,913 keys to
-/// 17 / 698 / 2,772.
-pub fn floor_centred(cloud: &[Vec3]) -> [Vec3; POINTS] {
-    let mut out = [Vec3::ZERO; POINTS];
-    let n = cloud.len().min(POINTS);
-    let (mut x, mut z) = (0.0f32, 0.0f32);
-    for p in &cloud[..n] {
-        x += p.x;
-        z += p.z;
-    }
-    let (x, z) = (x / n.max(1) as f32, z / n.max(1) as f32);
-    for (o, p) in out.iter_mut().zip(&cloud[..n]) {
-        *o = Vec3::new(p.x - x, p.y, p.z - z);
-    }
-    out
-}
-
-/// A cloud centred on the floor ([`floor_centred`]) and turned onto the
-/// reference (see [`reference_yaw`]).
-pub fn aligned_flat(cloud: &[Vec3], reference: &[f32]) -> Flat {
-    let c = floor_centred(cloud);
-    turned_flat(&c, reference_yaw(&c, reference))
-}
-
-/// A cloud turned about +Y by `theta` (glam's `from_rotation_y`).
-pub fn turned_flat(cloud: &[Vec3], theta: f32) -> Flat {
+/// A pose's directions turned about +Y by `theta` (glam's
+/// `from_rotation_y`), each scaled by [`key_scales`], flattened.
+pub fn turned_flat(d: &Directions, theta: f32) -> Flat {
+    let d = &filled(d);
     let (s, c) = theta.sin_cos();
+    let w = key_scales();
     let mut f = [0.0f32; FLAT];
-    for (i, p) in cloud.iter().enumerate().take(POINTS) {
-        f[3 * i] = p.x * c + p.z * s;
-        f[3 * i + 1] = p.y;
-        f[3 * i + 2] = -p.x * s + p.z * c;
+    for (i, p) in d.iter().enumerate() {
+        f[3 * i] = w[i] * (p.x * c + p.z * s);
+        f[3 * i + 1] = w[i] * p.y;
+        f[3 * i + 2] = w[i] * (-p.x * s + p.z * c);
     }
     f
 }
 
-/// The linear map from a cloud to its key: turn onto the reference pose,
-/// subtract the mean, project on the principal axes.
+/// A pose turned so that its hip line points along +X.
+pub fn hip_flat(d: &Directions) -> Flat {
+    let h = d[HIP_LINE];
+    // With x' = x cos + z sin and z' = -x sin + z cos, the turn
+    // atan2(z, x) takes (x, z) onto +X.
+    let theta = if h.x * h.x + h.z * h.z > 1e-12 {
+        h.z.atan2(h.x)
+    } else {
+        0.0
+    };
+    turned_flat(d, theta)
+}
+
+/// The linear map from a turned pose to its key: subtract the mean,
+/// project on the principal axes.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Projection {
-    /// The reference pose (mean of the hip-aligned sample), 38 points.
-    pub reference: Vec<f32>,
     pub mean: Vec<f32>,
     /// `KEY_DIMS` rows of `FLAT`, orthonormal, by decreasing variance.
     pub basis: Vec<f32>,
@@ -158,29 +106,19 @@ impl Projection {
         k
     }
 
-    pub fn key_of(&self, cloud: &[Vec3]) -> Key {
-        self.key(&aligned_flat(cloud, &self.reference))
+    pub fn key_of(&self, d: &Directions) -> Key {
+        self.key(&hip_flat(d))
     }
 
-    /// Fits the reference pose and the principal axes on sample clouds.
-    pub fn fit_clouds(clouds: &[Vec<Vec3>]) -> Projection {
-        let mut reference = vec![0.0f32; FLAT];
-        for c in clouds {
-            for (r, x) in reference.iter_mut().zip(hip_flat(&floor_centred(c))) {
-                *r += x;
-            }
-        }
-        for r in reference.iter_mut() {
-            *r /= clouds.len().max(1) as f32;
-        }
-        let flats: Vec<Flat> = clouds.iter().map(|c| aligned_flat(c, &reference)).collect();
-        let mut p = Projection::fit(&flats);
-        p.reference = reference;
-        p
+    /// Fits the principal axes on sample poses (each turned by
+    /// [`hip_flat`]).
+    pub fn fit_poses(poses: &[Directions]) -> Projection {
+        let flats: Vec<Flat> = poses.iter().map(hip_flat).collect();
+        Projection::fit(&flats)
     }
 
     /// Principal components of `flats` (Jacobi eigen-decomposition of the
-    /// covariance, in f64); the reference is the mean.
+    /// covariance, in f64).
     pub fn fit(flats: &[Flat]) -> Projection {
         Projection::fit_rows(flats, KEY_DIMS)
     }
@@ -228,11 +166,7 @@ impl Projection {
             }
         }
         let mean: Vec<f32> = mean.into_iter().map(|m| m as f32).collect();
-        Projection {
-            reference: mean.clone(),
-            mean,
-            basis,
-        }
+        Projection { mean, basis }
     }
 }
 
@@ -294,12 +228,6 @@ pub fn key_distance(a: &Key, b: &Key) -> f32 {
     a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum()
 }
 
-/// Decodes a stored frame into its canonical cloud.
-pub fn frame_cloud(bytes: &[u8], dirs: &mut Vec<Vec3>, cloud: &mut Vec<Vec3>) {
-    decode_frame(bytes, dirs);
-    rebuild_into(dirs, cloud);
-}
-
 /// Reading or writing the index file failed.
 #[derive(Debug, thiserror::Error)]
 pub enum IndexError {
@@ -312,11 +240,11 @@ pub enum IndexError {
 }
 
 const MAGIC: &[u8; 8] = b"POSEDBKD";
-const FORMAT: u32 = 4;
+const FORMAT: u32 = 6;
 const KIDDO: &str = "kiddo-6.3";
 const HEADER: usize = 96;
 /// Projection floats after the header: mean, then the basis rows.
-const PROJ_FLOATS: usize = 2 * FLAT + KEY_DIMS * FLAT;
+const PROJ_FLOATS: usize = FLAT + KEY_DIMS * FLAT;
 const TREE_ALIGN: usize = 4096;
 
 /// The index file of a store.
@@ -328,8 +256,8 @@ pub fn index_path(store: &Path) -> PathBuf {
 
 /// What the search needs from an index.
 pub trait KeyIndex: Sync {
-    /// The key of a canonical cloud.
-    fn key_of(&self, cloud: &[Vec3]) -> Key;
+    /// The key of a pose.
+    fn key_of(&self, d: &Directions) -> Key;
     /// The `n` keys nearest `q`: (squared key distance, item), nearest
     /// first.
     fn nearest(&self, q: &Key, n: usize) -> Vec<(f32, u32)>;
@@ -339,6 +267,10 @@ pub trait KeyIndex: Sync {
     fn item_of(&self, gid: u64) -> Option<u32>;
     /// The compact copy (`INDEX_BITS` per coordinate) of an item's frame.
     fn frame(&self, item: u32) -> &[u8];
+    /// The compact copy of an item's frame, decoded.
+    fn directions(&self, item: u32) -> Directions {
+        decode_frame_bits(self.frame(item), INDEX_BITS)
+    }
     /// Items in the index.
     fn len(&self) -> usize;
     fn is_empty(&self) -> bool {
@@ -347,12 +279,6 @@ pub trait KeyIndex: Sync {
     /// `next_gid` of the store when the index was built: frames with a gid
     /// at or past it are not in the index.
     fn covers_below(&self) -> u64;
-}
-
-/// Decodes an item's compact copy into its canonical cloud.
-pub fn item_cloud(index: &dyn KeyIndex, item: u32, dirs: &mut Vec<Vec3>, cloud: &mut Vec<Vec3>) {
-    decode_frame_bits(index.frame(item), INDEX_BITS, dirs);
-    rebuild_into(dirs, cloud);
 }
 
 /// An index built in memory.
@@ -384,8 +310,8 @@ fn nonzero(n: usize) -> NonZero<usize> {
 }
 
 impl KeyIndex for OwnedIndex {
-    fn key_of(&self, cloud: &[Vec3]) -> Key {
-        self.projection.key_of(cloud)
+    fn key_of(&self, d: &Directions) -> Key {
+        self.projection.key_of(d)
     }
     fn nearest(&self, q: &Key, n: usize) -> Vec<(f32, u32)> {
         if self.gids.is_empty() {
@@ -445,8 +371,8 @@ impl MappedIndex {
 }
 
 impl KeyIndex for MappedIndex {
-    fn key_of(&self, cloud: &[Vec3]) -> Key {
-        self.projection.key_of(cloud)
+    fn key_of(&self, d: &Directions) -> Key {
+        self.projection.key_of(d)
     }
     fn nearest(&self, q: &Key, n: usize) -> Vec<(f32, u32)> {
         if self.n == 0 {
@@ -492,22 +418,19 @@ impl KeyIndex for MappedIndex {
 pub fn fit_projection(snap: &Snapshot) -> Result<Projection, StoreError> {
     let n = snap.frame_count() as usize;
     let step = n.div_ceil(FIT_SAMPLES).max(1);
-    let mut clouds = Vec::with_capacity(n.min(FIT_SAMPLES) + 1);
-    let (mut dirs, mut cloud) = (Vec::with_capacity(POINTS), Vec::with_capacity(POINTS));
+    let mut poses = Vec::with_capacity(n.min(FIT_SAMPLES) + 1);
     let mut k = 0usize;
-    snap.for_each_chunk(|_, _, bytes| {
-        for frame in bytes.chunks_exact(FRAME_BYTES) {
+    snap.for_each_chunk(|_, _, frames| {
+        for f in 0..frames.len() {
             if k.is_multiple_of(step) {
-                frame_cloud(frame, &mut dirs, &mut cloud);
-                clouds.push(cloud.clone());
+                poses.push(frames.get(f));
             }
             k += 1;
         }
     })?;
-    Ok(Projection::fit_clouds(&clouds))
+    Ok(Projection::fit_poses(&poses))
 }
 
-/// Keys and gids of every live frame of a snapshot.
 /// Keys, gids (ascending) and compact frame copies of every live frame.
 pub struct Collected {
     pub keys: Vec<Key>,
@@ -522,13 +445,11 @@ pub fn collect_keys(snap: &Snapshot, proj: &Projection) -> Result<Collected, Sto
     let mut keys = Vec::with_capacity(n);
     let mut gids = Vec::with_capacity(n);
     let mut frames = Vec::with_capacity(n * INDEX_FRAME_BYTES);
-    let (mut dirs, mut cloud) = (Vec::with_capacity(POINTS), Vec::with_capacity(POINTS));
-    snap.for_each_chunk(|clip, first, bytes| {
-        for (k, frame) in bytes.chunks_exact(FRAME_BYTES).enumerate() {
-            frame_cloud(frame, &mut dirs, &mut cloud);
-            keys.push(proj.key_of(&cloud));
+    snap.for_each_chunk(|clip, first, chunk| {
+        for (k, d) in chunk.iter().enumerate() {
+            keys.push(proj.key_of(&d));
             gids.push((clip.record.first_gid + first as u64 + k as u64) as u32);
-            encode_frame_bits(&dirs, INDEX_BITS, &mut frames);
+            encode_frame_bits(&d, INDEX_BITS, &mut frames);
         }
     })?;
     // Chunks come in (clip id, chunk) order; clip ids and first gids grow
@@ -590,7 +511,7 @@ pub fn write(path: &Path, index: &OwnedIndex, generation: u64) -> Result<(), Ind
     buf.extend_from_slice(&kid);
     buf.resize(HEADER, 0);
     let p = &index.projection;
-    for v in p.reference.iter().chain(&p.mean).chain(&p.basis) {
+    for v in p.mean.iter().chain(&p.basis) {
         buf.extend_from_slice(&v.to_le_bytes());
     }
     for g in &index.gids {
@@ -673,9 +594,8 @@ pub fn load(path: &Path) -> Result<Option<MappedIndex>, IndexError> {
         return Err(invalid("non-finite projection".into()));
     }
     let projection = Projection {
-        reference: floats[..FLAT].to_vec(),
-        mean: floats[FLAT..2 * FLAT].to_vec(),
-        basis: floats[2 * FLAT..].to_vec(),
+        mean: floats[..FLAT].to_vec(),
+        basis: floats[FLAT..].to_vec(),
     };
     rkyv::access::<ArchivedTree, rkyv::rancor::Error>(&map[tree_off..tree_off + tree_len])
         .map_err(|e| invalid(format!("kd-tree bytes: {e}")))?;
@@ -695,25 +615,24 @@ pub fn load(path: &Path) -> Result<Option<MappedIndex>, IndexError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::descriptor::{POINTS, rebuild};
 
     #[test]
-    fn key_ignores_heading_and_floor_position() {
-        let dirs: Vec<Vec3> = (0..POINTS)
-            .map(|i| Vec3::new((i as f32).sin(), (i as f32 * 0.7).cos(), 0.3).normalize())
-            .collect();
-        let c = rebuild(&dirs);
+    fn key_ignores_heading() {
+        use glam::Vec3;
+        let d: Directions = std::array::from_fn(|i| {
+            Vec3::new((i as f32).sin(), (i as f32 * 0.7).cos(), 0.3).normalize()
+        });
+        let hf = hip_flat(&d);
+        assert!(hf[3 * HIP_LINE + 2].abs() < 1e-6 && hf[3 * HIP_LINE] > 0.0);
         for angle in [0.3f32, 1.1, 2.9, -2.0] {
             let r = glam::Mat3::from_rotation_y(angle);
-            let shift = Vec3::new(angle * 0.4, 0.0, -0.7);
-            let turned: Vec<Vec3> = c.points.iter().map(|p| r * *p + shift).collect();
-            let reference = hip_flat(&c.points);
-            let (k1, k2) = (
-                aligned_flat(&c.points, &reference),
-                aligned_flat(&turned, &reference),
-            );
-            let d: f32 = k1.iter().zip(&k2).map(|(a, b)| (a - b).abs()).sum();
-            assert!(d < 1e-4, "{angle}");
+            let turned: Directions = std::array::from_fn(|i| r * d[i]);
+            let diff: f32 = hf
+                .iter()
+                .zip(&hip_flat(&turned))
+                .map(|(a, b)| (a - b).abs())
+                .sum();
+            assert!(diff < 1e-4, "{angle}: {diff}");
         }
     }
 
@@ -762,7 +681,6 @@ mod tests {
             .collect();
         let tree = Tree::new_from_slice(&keys).unwrap();
         let projection = Projection {
-            reference: vec![0.0; FLAT],
             mean: vec![0.0; FLAT],
             basis: vec![0.0; KEY_DIMS * FLAT],
         };

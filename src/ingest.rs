@@ -7,9 +7,11 @@
 //! reported and skipped while the rest goes in.
 
 use crate::clip::Clip;
+use crate::descriptor::packing::{FRAME_BYTES, encode_frame};
 use crate::format::bvh;
 use crate::kinematics::Kinematics;
-use crate::store::codec::{ClipRecord, FRAME_BYTES, SkeletonRecord, encode_frame};
+use crate::skeleton::AnalysisOptions;
+use crate::store::codec::{ClipRecord, SkeletonRecord};
 use crate::store::{NewClip, PutOutcome, Store, StoreError};
 use rayon::prelude::*;
 use std::collections::{HashMap, HashSet};
@@ -173,7 +175,7 @@ impl IngestReport {
 }
 
 /// The skeleton's deduplication key: its structure, not its name or file.
-pub fn fingerprint(h: &bvh::Hierarchy) -> [u8; 32] {
+pub fn fingerprint(h: &bvh::Hierarchy, opts: &AnalysisOptions) -> [u8; 32] {
     let mut hasher = blake3::Hasher::new();
     for n in &h.nodes {
         hasher.update(&(n.name.len() as u64).to_le_bytes());
@@ -186,6 +188,11 @@ pub fn fingerprint(h: &bvh::Hierarchy) -> [u8; 32] {
         for c in &n.channels {
             hasher.update(&[*c as u8]);
         }
+    }
+    // The same hierarchy analysed without some joints is another skeleton.
+    for g in &opts.ignore_joints {
+        hasher.update(&(g.len() as u64).to_le_bytes());
+        hasher.update(g.as_bytes());
     }
     *hasher.finalize().as_bytes()
 }
@@ -210,8 +217,14 @@ pub fn describe_frames(clip: &Clip) -> Vec<u8> {
     out
 }
 
-/// The stored form of an analysed clip.
-pub fn prepare(clip: &Clip, name: &str, content_hash: [u8; 32], file_bytes: u64) -> NewClip {
+/// The stored form of a clip analysed with `opts`.
+pub fn prepare(
+    clip: &Clip,
+    opts: &AnalysisOptions,
+    name: &str,
+    content_hash: [u8; 32],
+    file_bytes: u64,
+) -> NewClip {
     let h = &clip.bvh.hierarchy;
     let joints: Vec<usize> = h.joints().map(|(i, _)| i).collect();
     let mut joint_index = vec![u32::MAX; h.nodes.len()];
@@ -220,7 +233,7 @@ pub fn prepare(clip: &Clip, name: &str, content_hash: [u8; 32], file_bytes: u64)
     }
     let an = &clip.analysis;
     let skeleton = SkeletonRecord {
-        fingerprint: fingerprint(h),
+        fingerprint: fingerprint(h, opts),
         joints: joints.iter().map(|&i| h.nodes[i].name.clone()).collect(),
         parents: joints
             .iter()
@@ -247,6 +260,7 @@ pub fn prepare(clip: &Clip, name: &str, content_hash: [u8; 32], file_bytes: u64)
             .duration_since(std::time::UNIX_EPOCH)
             .map(|d| d.as_secs())
             .unwrap_or(0),
+        ignore_joints: opts.ignore_joints.clone(),
     };
     NewClip {
         record,
@@ -261,21 +275,25 @@ enum Prepared {
     Bad(String, u64),
 }
 
-/// Ingests `roots` into `store`. Errors are store errors only; bad files are
-/// reported in the summary.
+/// Ingests `roots` into `store`, analysing each file with `opts`. Errors
+/// are store errors only; bad files are reported in the summary.
 pub fn ingest(
     store: &Store,
     roots: &[PathBuf],
+    opts: &AnalysisOptions,
     progress: &mut dyn FnMut(Progress<'_>),
 ) -> Result<IngestReport, StoreError> {
     let start = Instant::now();
     let (found, walk_skipped) = walk(roots);
     progress(Progress::Found { files: found.len() });
-    let existing: HashMap<String, ([u8; 32], String)> = store
+    let existing: HashMap<String, ([u8; 32], String, Vec<String>)> = store
         .snapshot()?
         .clips
         .into_iter()
-        .map(|c| (c.record.name, (c.record.content_hash, c.record.source)))
+        .map(|c| {
+            let r = c.record;
+            (r.name, (r.content_hash, r.source, r.ignore_joints))
+        })
         .collect();
     let mut report = IngestReport {
         files: found.len(),
@@ -318,7 +336,7 @@ pub fn ingest(
                         ));
                     }
                     first_of.insert(&f.name, i);
-                    let (_, source) = existing_ref.get(&f.name)?;
+                    let (_, source, _) = existing_ref.get(&f.name)?;
                     let here = std::fs::canonicalize(&f.path).ok()?;
                     (Path::new(source) != here).then(|| {
                         format!(
@@ -336,7 +354,14 @@ pub fn ingest(
                 .for_each_with(tx, |tx, (i, f)| {
                     let p = match &conflict[i] {
                         Some(reason) => Prepared::Bad(reason.clone(), 0),
-                        None => prepare_file(f, existing_ref.get(&f.name).map(|(h, _)| h)),
+                        None => {
+                            // Unchanged: the same bytes analysed the same way.
+                            let same = existing_ref
+                                .get(&f.name)
+                                .filter(|(_, _, ignore)| *ignore == opts.ignore_joints)
+                                .map(|(h, _, _)| h);
+                            prepare_file(f, same, opts)
+                        }
                     };
                     let _ = tx.send((i, p));
                 });
@@ -394,7 +419,7 @@ pub fn ingest(
     Ok(report)
 }
 
-fn prepare_file(f: &Found, stored_hash: Option<&[u8; 32]>) -> Prepared {
+fn prepare_file(f: &Found, stored_hash: Option<&[u8; 32]>, opts: &AnalysisOptions) -> Prepared {
     let m = match crate::format::MotionBytes::read(&f.path) {
         Ok(m) => m,
         Err(e) => return Prepared::Bad(e.to_string(), 0),
@@ -411,12 +436,12 @@ fn prepare_file(f: &Found, stored_hash: Option<&[u8; 32]>) -> Prepared {
     // The text is not needed past parsing (memory: one file's text and
     // values at once, not its text, values and clip).
     drop(m);
-    let clip = match Clip::from_bvh(parsed, &f.path) {
+    let clip = match Clip::from_bvh_with(parsed, &f.path, opts) {
         Ok(c) => c,
         Err(e) => return Prepared::Bad(e.to_string(), n),
     };
     if clip.frame_count() == 0 {
         return Prepared::Bad(format!("{}: the file has no frames", f.path.display()), n);
     }
-    Prepared::Clip(Box::new(prepare(&clip, &f.name, hash, n)), n)
+    Prepared::Clip(Box::new(prepare(&clip, opts, &f.name, hash, n)), n)
 }

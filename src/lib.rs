@@ -44,6 +44,7 @@ pub mod eval;
 pub mod format;
 #[doc(hidden)]
 pub mod fuzz_checks;
+pub mod glob;
 pub mod index;
 pub mod ingest;
 pub mod kinematics;

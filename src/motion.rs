@@ -4,19 +4,21 @@
 //!
 //! A stretch of duration `T` is [`SAMPLES`] poses at evenly spaced times
 //! (each clip sampled at its own frame rate, nearest frame). Two stretches
-//! are aligned once, as a whole (the closed-form yaw and floor shift over
-//! every point of every sample, Kovar's alignment extended in time), and
-//! their distance is
+//! are turned once, as a whole (the closed-form turn about the up axis over
+//! every direction of every sample: the pose search's alignment extended in
+//! time), and their distance is
 //!
 //! ```text
-//! d = mean_j |q_j - T x_j|  +  VELOCITY_WEIGHT * mean_j |dq_j - R dx_j| * (SAMPLES - 1)
+//! d = (1 / S) sum_j |q_j - R x_j|  +  VELOCITY_WEIGHT (1 / S) sum_j |dq_j - R dx_j|
 //! ```
 //!
-//! where `|.|` is the mean point distance of a pose (size units) and `dq_j =
-//! q_{j+1} - q_j` the change between samples; the second term is the
-//! difference of velocities over the stretch, so a stretch held still and a
-//! moving one differ by how far the moving one travels even when their
-//! middle poses are the same.
+//! with `S` = [`SAMPLES`], `|.|` the pose distance (the weighted mean chord
+//! of the directions, `crate::align::distance`) and `dq_j = q_{j+1} - q_j`
+//! the change of each direction between samples (`S - 1` of them, summed
+//! and divided by `S` like the pose term); the second term is the difference
+//! of velocities over the stretch, so a stretch held still and a moving one
+//! differ by how far the moving one turns even when their middle poses are
+//! the same.
 //!
 //! The indexed search takes the [`ANCHORS`] best moments of each of three
 //! query samples (start, middle, end) by the pose search, turns each into
@@ -25,14 +27,13 @@
 //! start frame of every clip (the oracle).
 //! Matches of one clip closer than `MOMENT_SECONDS` are one moment.
 
-use crate::align::AlignSums;
-use crate::descriptor::POINTS;
-use crate::index::{KeyIndex, frame_cloud};
+use crate::align::{AlignSums, YawTransform, direction_weights, pair_weight};
+use crate::descriptor::{DIRECTIONS, Directions};
+use crate::index::KeyIndex;
 use crate::query::{QueryPose, SearchOptions};
-use crate::store::codec::{CHUNK_FRAMES, FRAME_BYTES};
 use crate::store::{Snapshot, StoreError, StoredClip};
-use glam::Vec3;
 use rayon::prelude::*;
+use std::borrow::Borrow;
 use std::collections::{BTreeSet, HashMap};
 
 /// Poses per stretch.
@@ -48,8 +49,9 @@ pub const START_SLACK: i64 = 3;
 pub const VELOCITY_WEIGHT: f32 = 1.0;
 
 /// A query stretch: its sampled poses and its duration.
+#[derive(Clone, Debug, PartialEq)]
 pub struct Stretch {
-    pub poses: Vec<Vec<Vec3>>,
+    pub poses: Vec<Directions>,
     pub seconds: f64,
 }
 
@@ -57,7 +59,7 @@ impl Stretch {
     /// From the sampled poses (`SAMPLES` of them) over `seconds`.
     pub fn new(poses: Vec<QueryPose>, seconds: f64) -> Stretch {
         Stretch {
-            poses: poses.into_iter().map(|p| p.cloud().to_vec()).collect(),
+            poses: poses.into_iter().map(|p| *p.directions()).collect(),
             seconds,
         }
     }
@@ -80,34 +82,48 @@ pub fn sample_frames(
         .collect()
 }
 
-/// The distance of two stretches of `SAMPLES` canonical clouds each.
-pub fn distance<A: AsRef<[Vec3]>, B: AsRef<[Vec3]>>(q: &[A], x: &[B]) -> f32 {
+/// The distance of two stretches of `SAMPLES` poses each (default
+/// weights).
+pub fn distance<A: Borrow<Directions>, B: Borrow<Directions>>(q: &[A], x: &[B]) -> f32 {
+    let w = direction_weights(&crate::align::Weights::default());
+    // A direction missing on either side (a bone the rig lacks) does not
+    // count, as in `align::distance`.
+    let pw = |a: &Directions, b: &Directions| -> [f32; DIRECTIONS] {
+        std::array::from_fn(|k| pair_weight(a[k], b[k], w[k]))
+    };
     let mut sums = AlignSums::default();
     for (a, b) in q.iter().zip(x) {
-        for (pa, pb) in a.as_ref().iter().zip(b.as_ref()) {
-            sums.add(*pa, *pb, 1.0);
+        let (a, b) = (a.borrow(), b.borrow());
+        for ((&p, &r), &wk) in a.iter().zip(b).zip(&pw(a, b)) {
+            sums.add(p, r, wk);
         }
     }
-    let t = sums.solve();
-    let n = POINTS as f32;
+    let t = YawTransform {
+        theta: sums.solve_rotation(),
+        x0: 0.0,
+        z0: 0.0,
+    };
+    let mean = |terms: &mut dyn Iterator<Item = (f32, f32)>| -> f32 {
+        let (num, den) = terms.fold((0.0f32, 0.0f32), |(n, d), (wk, c)| (n + wk * c, d + wk));
+        if den > 0.0 { num / den } else { 0.0 }
+    };
     let mut pose = 0.0f32;
     for (a, b) in q.iter().zip(x) {
-        pose += a
-            .as_ref()
-            .iter()
-            .zip(b.as_ref())
-            .map(|(pa, pb)| pa.distance(t.apply(*pb)))
-            .sum::<f32>()
-            / n;
+        let (a, b) = (a.borrow(), b.borrow());
+        let w = pw(a, b);
+        pose += mean(&mut (0..DIRECTIONS).map(|k| (w[k], a[k].distance(t.rotate(b[k])))));
     }
     let mut vel = 0.0f32;
     for j in 0..q.len().saturating_sub(1) {
-        let (q0, q1) = (q[j].as_ref(), q[j + 1].as_ref());
-        let (x0, x1) = (x[j].as_ref(), x[j + 1].as_ref());
-        vel += (0..POINTS)
-            .map(|k| (q1[k] - q0[k]).distance(t.rotate(x1[k] - x0[k])))
-            .sum::<f32>()
-            / n;
+        let (q0, q1) = (q[j].borrow(), q[j + 1].borrow());
+        let (x0, x1) = (x[j].borrow(), x[j + 1].borrow());
+        let (wa, wb) = (pw(q0, x0), pw(q1, x1));
+        vel += mean(&mut (0..DIRECTIONS).map(|k| {
+            (
+                wa[k].min(wb[k]),
+                (q1[k] - q0[k]).distance(t.rotate(x1[k] - x0[k])),
+            )
+        }));
     }
     let m = q.len().max(1) as f32;
     pose / m + VELOCITY_WEIGHT * vel / m
@@ -124,33 +140,6 @@ pub struct MotionMatch {
     pub frame: u32,
     pub time: f64,
     pub distance: f32,
-}
-
-/// The canonical clouds of chunk `chunk` of `clip`, from the store.
-fn chunk_clouds(
-    snap: &Snapshot,
-    clip: &StoredClip,
-    chunk: usize,
-) -> Result<Vec<Vec<Vec3>>, StoreError> {
-    let (mut dirs, mut cloud) = (Vec::with_capacity(POINTS), Vec::with_capacity(POINTS));
-    snap.with_chunk(clip.id, chunk as u32, |b| {
-        b.chunks_exact(FRAME_BYTES)
-            .map(|f| {
-                frame_cloud(f, &mut dirs, &mut cloud);
-                cloud.clone()
-            })
-            .collect()
-    })
-}
-
-/// Every frame of a clip decoded once (for the exhaustive search).
-fn all_clouds(snap: &Snapshot, clip: &StoredClip) -> Result<Vec<Vec<Vec3>>, StoreError> {
-    let n = clip.record.frame_count as usize;
-    let mut out = Vec::with_capacity(n);
-    for chunk in 0..n.div_ceil(CHUNK_FRAMES) {
-        out.extend(chunk_clouds(snap, clip, chunk)?);
-    }
-    Ok(out)
 }
 
 /// Best first, then one match per moment, at most `k`.
@@ -209,7 +198,7 @@ pub fn search(
             };
             for &j in &[0, SAMPLES / 2, SAMPLES - 1] {
                 let offset = q.seconds * j as f64 / (SAMPLES - 1) as f64;
-                let pose = QueryPose::from_cloud(q.poses[j].clone());
+                let pose = QueryPose::from_stored(q.poses[j]);
                 let r = crate::query::search(snap, Some(index), &pose, &pose_opts)?;
                 for m in r.matches {
                     let Some(clip) = by_id.get(&m.clip_id) else {
@@ -239,24 +228,22 @@ pub fn search(
                         .iter()
                         .filter_map(|&s| Some((s, sample_frames(s as usize, q.seconds, ft, n)?)))
                         .collect();
-                    let mut chunks: Vec<usize> = plans
+                    let mut needed: Vec<u64> = plans
                         .iter()
-                        .flat_map(|(_, fr)| fr.iter().map(|f| f / CHUNK_FRAMES))
+                        .flat_map(|(_, fr)| fr.iter().map(|&f| clip.record.first_gid + f as u64))
                         .collect();
-                    chunks.sort_unstable();
-                    chunks.dedup();
-                    let mut decoded: HashMap<usize, Vec<Vec<Vec3>>> = HashMap::new();
-                    for c in chunks {
-                        decoded.insert(c, chunk_clouds(snap, clip, c)?);
-                    }
+                    needed.sort_unstable();
+                    needed.dedup();
+                    let frames: HashMap<u64, Directions> =
+                        snap.frames(&needed)?.into_iter().collect();
                     Ok(plans
                         .into_iter()
-                        .map(|(s, fr)| {
-                            let x: Vec<&[Vec3]> = fr
+                        .filter_map(|(s, fr)| {
+                            let x: Vec<&Directions> = fr
                                 .iter()
-                                .map(|&f| decoded[&(f / CHUNK_FRAMES)][f % CHUNK_FRAMES].as_slice())
-                                .collect();
-                            (distance(&q.poses, &x), *id, s)
+                                .map(|&f| frames.get(&(clip.record.first_gid + f as u64)))
+                                .collect::<Option<_>>()?;
+                            Some((distance(&q.poses, &x), *id, s))
                         })
                         .collect())
                 })
@@ -266,13 +253,13 @@ pub fn search(
         _ => {
             let mut out = Vec::new();
             for clip in &snap.clips {
-                let all = all_clouds(snap, clip)?;
+                let all = snap.clip_frames(clip)?;
                 let n = all.len();
                 let part: Vec<Scored> = (0..n)
                     .into_par_iter()
                     .filter_map(|s| {
                         let frames = sample_frames(s, q.seconds, clip.record.frame_time, n)?;
-                        let x: Vec<&[Vec3]> = frames.iter().map(|&f| all[f].as_slice()).collect();
+                        let x: Vec<&Directions> = frames.iter().map(|&f| &all[f]).collect();
                         Some((distance(&q.poses, &x), clip.id, s as u32))
                     })
                     .collect();
@@ -288,22 +275,31 @@ pub fn search(
 mod tests {
     use super::*;
 
-    fn cloud(shift: f32) -> Vec<Vec3> {
-        (0..POINTS)
-            .map(|i| Vec3::new(i as f32 * 0.01 + shift, (i as f32 * 0.3).sin(), 0.1))
-            .collect()
+    fn pose(turn: f32) -> Directions {
+        std::array::from_fn(|i| {
+            let a = i as f32 * 0.4 + turn;
+            glam::Vec3::new(a.cos(), (i as f32 * 0.3).sin(), a.sin()).normalize()
+        })
     }
 
     #[test]
     fn a_moving_stretch_differs_from_its_middle_pose_held_still() {
-        let moving: Vec<Vec<Vec3>> = (0..SAMPLES).map(|j| cloud(j as f32 * 0.05)).collect();
-        let held: Vec<Vec<Vec3>> = (0..SAMPLES).map(|_| cloud(0.175)).collect();
+        // The limbs turn by 0.05 rad per sample about a tilted axis (not
+        // the up axis, which the whole-stretch turn would absorb).
+        let moving: Vec<Directions> = (0..SAMPLES)
+            .map(|j| {
+                let r = glam::Mat3::from_axis_angle(
+                    glam::Vec3::new(1.0, 0.3, 0.2).normalize(),
+                    j as f32 * 0.05,
+                );
+                pose(0.0).map(|d| r * d)
+            })
+            .collect();
+        let held: Vec<Directions> = (0..SAMPLES).map(|_| moving[SAMPLES / 2]).collect();
         assert!(distance(&moving, &moving) < 1e-6);
-        // Whole-stretch alignment may shift the held one to the middle, but
-        // not give it velocity.
         let d = distance(&moving, &held);
-        // The velocity term alone: 7 steps of 0.05 over 8 samples.
-        assert!(d > 0.35 / 8.0 + 0.01, "{d}");
+        // The velocity term alone: 7 steps of about 0.05 over 8 samples.
+        assert!(d > 0.5 * 7.0 * 0.05 / 8.0, "{d}");
     }
 
     #[test]

@@ -26,12 +26,11 @@
 //! only ever dropped for a better one, so the frames farther than the k-th
 //! kept distance cannot change the answer.
 
-use crate::align::{Weights, distance_global, similarity};
-use crate::descriptor::{POINTS, layout_offsets, rebuild};
-use crate::index::{KeyIndex, frame_cloud};
-use crate::store::codec::{CHUNK_FRAMES, FRAME_BYTES, quantise};
+use crate::align::{Weights, direction_weights, distance, similarity};
+use crate::descriptor::packing::quantise;
+use crate::descriptor::{DIRECTIONS, Directions};
+use crate::index::KeyIndex;
 use crate::store::{Snapshot, StoreError};
-use glam::Vec3;
 use rayon::prelude::*;
 use std::collections::HashMap;
 
@@ -41,11 +40,14 @@ use std::collections::HashMap;
 /// 0.957 against 10.1 ms 0.976).
 pub const STABLE_ROUNDS: usize = 2;
 
-/// A k-th match farther than this (size units) marks a query without close
-/// matches (in the evaluation: nearly every query of a skeleton not in the
-/// store). Its exact top 10 lies deep in key order, among many near-ties:
-/// its rounds restart at [`FAR_BUDGET_FACTOR`] times the budget.
-pub const FAR_MATCH: f32 = 0.015;
+/// A k-th match farther than this (mean chord) marks a query without close
+/// matches. Its exact top 10 lies deep in key order, among many near-ties:
+/// its rounds restart at [`FAR_BUDGET_FACTOR`] times the budget. At 1M
+/// frames (100 queries, `examples/miss_list.rs`) the 10th match of every
+/// query of a stored skeleton was within 0.016 and of every query of a
+/// skeleton not in the store beyond 0.125: this is between the two (a
+/// reference pair is closer with odds of 3 in 100,000).
+pub const FAR_MATCH: f32 = 0.05;
 
 /// Where a far query's rounds restart, in budgets. Measured at 1M frames,
 /// budget 100, 100 queries (`cargo run --release --example miss_list`):
@@ -56,13 +58,16 @@ pub const FAR_MATCH: f32 = 0.015;
 pub const FAR_BUDGET_FACTOR: usize = 8;
 
 /// A bound on how far a distance from the index file's compact copy of a
-/// frame (10 bits per coordinate) can be from the exact one (12 bits):
-/// measured at most 0.00035 over 400,000 pairs of a query and one of its
-/// 2,000 nearest keys on the 1M-frame store, 0.00041 over the 28,832 pairs
-/// of `compact_distance_error_is_within_the_margin` (the shipped clips,
-/// which asserts the bound). Without this step 2 of 100 queries at 1M
-/// frames lost a true answer tied within 0.0002 with the one listed.
-pub const COMPACT_MARGIN: f32 = 0.001;
+/// frame (10 bits per coordinate, chord error up to 0.0041 per direction)
+/// can be from the exact one (12 bits, up to 0.0010): measured at most
+/// 0.00165 over the 28,832 pairs of
+/// `compact_distance_error_is_within_the_margin` (the shipped clips, which
+/// asserts the bound). The distance is a mean of chords at the turn the
+/// closed form picks, so the sum of the two per-direction errors bounds it
+/// only up to that turn's own change; the margin is measured, with room.
+/// Without this step 2 of 100 queries at 1M frames lost a true answer tied
+/// within 0.0002 with the one listed (descriptor version 2).
+pub const COMPACT_MARGIN: f32 = 0.003;
 
 /// The candidate rounds stop at this many times the budget.
 pub const MAX_ROUNDS_FACTOR: usize = 64;
@@ -140,79 +145,48 @@ pub struct SearchResult {
 }
 
 /// The query pose as it will be compared: quantised like stored frames.
+#[derive(Clone, Debug, PartialEq)]
 pub struct QueryPose {
-    cloud: Vec<Vec3>,
+    dirs: Directions,
 }
 
 impl QueryPose {
-    /// From the 38 directions of a frame (`Describer::directions`).
-    pub fn new(dirs: &[Vec3]) -> QueryPose {
+    /// From a frame's directions (`Describer::directions`).
+    pub fn new(dirs: &Directions) -> QueryPose {
         QueryPose {
-            cloud: rebuild(&quantise(dirs)).points,
+            dirs: quantise(dirs),
         }
     }
 
     /// Frame `frame` (which must exist) of a clip.
     pub fn of_frame(clip: &crate::clip::Clip, frame: usize) -> QueryPose {
-        QueryPose::new(&clip.describer.directions(&clip.positions(frame)))
+        QueryPose::new(&clip.directions(frame))
     }
 
-    /// From a canonical cloud (`POINTS` points, as [`QueryPose::cloud`]).
-    pub fn from_cloud(cloud: Vec<Vec3>) -> QueryPose {
-        QueryPose { cloud }
+    /// From directions already quantised (a stored frame's).
+    pub fn from_stored(dirs: Directions) -> QueryPose {
+        QueryPose { dirs }
     }
 
-    /// The canonical cloud the search compares.
-    pub fn cloud(&self) -> &[Vec3] {
-        &self.cloud
+    /// The directions the search compares.
+    pub fn directions(&self) -> &Directions {
+        &self.dirs
     }
 }
 
-/// Exact distances of a batch of gids, grouped by descriptor chunk (one
-/// store read per chunk, no copy) and computed in parallel. Gids of removed
-/// clips are dropped.
+/// Exact distances of a batch of gids (read chunk by chunk from the
+/// store, in parallel). Gids of removed clips are dropped.
 fn eval_batch(
     snap: &Snapshot,
-    query: &[Vec3],
-    weights: &Weights,
+    query: &Directions,
+    w: &[f32; DIRECTIONS],
     gids: &[u64],
 ) -> Result<Vec<(f32, u64)>, StoreError> {
-    let mut located: Vec<(u64, u32, u32, u64)> = gids
-        .iter()
-        .filter_map(|&g| {
-            snap.locate(g)
-                .map(|(c, f)| (c.id, f / CHUNK_FRAMES as u32, f % CHUNK_FRAMES as u32, g))
-        })
-        .collect();
-    located.sort_unstable();
-    let groups: Vec<&[(u64, u32, u32, u64)]> =
-        located.chunk_by(|a, b| (a.0, a.1) == (b.0, b.1)).collect();
-    let off = layout_offsets();
-    let per: Vec<Result<Vec<(f32, u64)>, StoreError>> = groups
-        .par_iter()
-        .map_init(
-            || (Vec::with_capacity(POINTS), Vec::with_capacity(POINTS)),
-            |(dirs, cloud), group| {
-                let (clip, chunk) = (group[0].0, group[0].1);
-                snap.with_chunk(clip, chunk, |bytes| {
-                    group
-                        .iter()
-                        .filter_map(|&(_, _, f, gid)| {
-                            let o = f as usize * FRAME_BYTES;
-                            let frame = bytes.get(o..o + FRAME_BYTES)?;
-                            frame_cloud(frame, dirs, cloud);
-                            Some((distance_global(query, cloud, &off, weights), gid))
-                        })
-                        .collect()
-                })
-            },
-        )
-        .collect();
-    let mut out = Vec::with_capacity(gids.len());
-    for p in per {
-        out.extend(p?);
-    }
-    Ok(out)
+    Ok(snap
+        .frames(gids)?
+        .into_iter()
+        .map(|(g, d)| (distance(query, &d, w), g))
+        .collect())
 }
 
 /// Greedy moment collapse over `(distance, gid)`, best first; returns the
@@ -289,7 +263,8 @@ pub fn search(
     let (Some(index), false) = (index, opts.exact) else {
         return scan(snap, pose, opts);
     };
-    let off = layout_offsets();
+    let w = direction_weights(&opts.weights);
+    let q = pose.directions();
     // Approximate distances from the index file's compact copies (no store
     // reads): the rounds rank by these.
     let mut approx: HashMap<u64, f32> = HashMap::new();
@@ -301,14 +276,7 @@ pub fn search(
         let scored: Vec<(u64, f32)> = fresh
             .par_iter()
             .with_min_len(64)
-            .map_init(
-                || (Vec::with_capacity(POINTS), Vec::with_capacity(POINTS)),
-                |(dirs, cloud), &it| {
-                    crate::index::item_cloud(index, it, dirs, cloud);
-                    let d = distance_global(&pose.cloud, cloud, &off, &opts.weights);
-                    (index.gid(it), d)
-                },
-            )
+            .map(|&it| (index.gid(it), distance(q, &index.directions(it), &w)))
             .collect();
         for (g, d) in scored {
             // A removed clip's frames are still in an index built before.
@@ -326,14 +294,14 @@ pub fn search(
         .flat_map(|c| c.gids())
         .collect();
     let unindexed = late.len();
-    let mut exact: HashMap<u64, f32> = eval_batch(snap, &pose.cloud, &opts.weights, &late)?
+    let mut exact: HashMap<u64, f32> = eval_batch(snap, q, &w, &late)?
         .into_iter()
         .map(|(d, g)| (g, d))
         .collect();
     for (&g, &d) in &exact {
         approx.insert(g, d);
     }
-    let qkey = index.key_of(&pose.cloud);
+    let qkey = index.key_of(q);
     let bucket = |clip: &crate::store::StoredClip| -> u32 {
         if opts.collapse {
             ((MOMENT_SECONDS / clip.record.frame_time) / 2.0)
@@ -415,7 +383,7 @@ pub fn search(
     }
     finalists.sort_unstable();
     finalists.dedup();
-    for (d, g) in eval_batch(snap, &pose.cloud, &opts.weights, &finalists)? {
+    for (d, g) in eval_batch(snap, q, &w, &finalists)? {
         exact.insert(g, d);
     }
     // The moment collapse must see every frame that could suppress a listed
@@ -440,7 +408,7 @@ pub fn search(
         }
         need.sort_unstable();
         need.dedup();
-        for (d, g) in eval_batch(snap, &pose.cloud, &opts.weights, &need)? {
+        for (d, g) in eval_batch(snap, q, &w, &need)? {
             exact.insert(g, d);
         }
         kept = top(&exact, k);
@@ -460,25 +428,26 @@ pub fn scan(
     pose: &QueryPose,
     opts: &SearchOptions,
 ) -> Result<SearchResult, StoreError> {
-    let mut bytes: Vec<u8> = Vec::with_capacity(snap.frame_count() as usize * FRAME_BYTES);
+    // The packed frames copied out of the store (a fast sequential read),
+    // then decoded and scored in parallel.
+    let mut packed: Vec<u8> = Vec::new();
     let mut gids: Vec<u64> = Vec::with_capacity(snap.frame_count() as usize);
     snap.for_each_chunk(|clip, first, chunk| {
-        bytes.extend_from_slice(chunk);
-        let n = chunk.len() / FRAME_BYTES;
-        gids.extend((0..n as u64).map(|k| clip.record.first_gid + first as u64 + k));
+        packed.extend_from_slice(chunk.bytes());
+        gids.extend((0..chunk.len() as u64).map(|k| clip.record.first_gid + first as u64 + k));
     })?;
-    let off = layout_offsets();
-    let weights = opts.weights;
-    let mut scored: Vec<(f32, u64)> = bytes
-        .par_chunks_exact(FRAME_BYTES)
+    let w = direction_weights(&opts.weights);
+    let q = pose.directions();
+    let frame_bytes = crate::descriptor::packing::FRAME_BYTES;
+    let mut scored: Vec<(f32, u64)> = packed
+        .par_chunks_exact(frame_bytes)
         .zip(gids.par_iter())
-        .map_init(
-            || (Vec::with_capacity(POINTS), Vec::with_capacity(POINTS)),
-            |(dirs, cloud), (frame, &gid)| {
-                frame_cloud(frame, dirs, cloud);
-                (distance_global(&pose.cloud, cloud, &off, &weights), gid)
-            },
-        )
+        .map(|(f, &gid)| {
+            (
+                distance(q, &crate::descriptor::packing::decode_frame(f), &w),
+                gid,
+            )
+        })
         .collect();
     let candidates = scored.len();
     let kept = collapse(snap, &mut scored, opts.k.max(1), opts.collapse);
@@ -494,9 +463,7 @@ pub fn scan(
 mod tests {
     use super::*;
     use crate::clip::Clip;
-    use crate::store::codec::{
-        INDEX_BITS, decode_frame, decode_frame_bits, encode_frame, encode_frame_bits,
-    };
+    use crate::descriptor::packing::{INDEX_BITS, decode_frame_bits, encode_frame_bits};
 
     /// The search ranks by distances to the index file's 10-bit copies and
     /// scores exactly what could beat the k-th within COMPACT_MARGIN: the
@@ -513,10 +480,8 @@ mod tests {
         .iter()
         .map(|f| Clip::open(&dir.join(f)).expect("fixture"))
         .collect();
-        let off = layout_offsets();
-        let w = Weights::default();
+        let w = direction_weights(&Weights::default());
         let (mut worst, mut pairs) = (0.0f32, 0usize);
-        let (mut d12, mut d10) = (Vec::new(), Vec::new());
         let mut queries = Vec::new();
         for c in &clips {
             for f in (0..c.frame_count()).step_by(c.frame_count().div_ceil(8)) {
@@ -525,17 +490,14 @@ mod tests {
         }
         for c in &clips {
             for f in 0..c.frame_count() {
-                let dirs = c.describer.directions(&c.positions(f));
-                let (mut b12, mut b10) = (Vec::new(), Vec::new());
-                encode_frame(&dirs, &mut b12);
+                let dirs = c.directions(f);
+                let exact = quantise(&dirs);
+                let mut b10 = Vec::new();
                 encode_frame_bits(&dirs, INDEX_BITS, &mut b10);
-                decode_frame(&b12, &mut d12);
-                let exact = rebuild(&d12).points;
-                decode_frame_bits(&b10, INDEX_BITS, &mut d10);
-                let compact = rebuild(&d10).points;
+                let compact = decode_frame_bits(&b10, INDEX_BITS);
                 for q in &queries {
-                    let a = distance_global(q.cloud(), &exact, &off, &w);
-                    let b = distance_global(q.cloud(), &compact, &off, &w);
+                    let a = distance(q.directions(), &exact, &w);
+                    let b = distance(q.directions(), &compact, &w);
                     worst = worst.max((a - b).abs());
                     pairs += 1;
                 }

@@ -1,21 +1,27 @@
-//! Pictures of poses: SVG stick figures of the canonical clouds the score
-//! compares (38 points, canonical proportions, up = +Y), one figure per pose
-//! in a row, each group in its own colour (left limbs blue, right limbs red),
-//! every match turned and shifted onto the query by the alignment the
+//! Pictures of poses: SVG stick figures of what the score compares (the
+//! landmark bone directions walked with canonical lengths, up = +Y), one
+//! figure per pose in a row, each group in its own colour (left limbs blue,
+//! right limbs red), every match turned onto the query by the turn its
 //! distance used, all drawn from one camera: a three-quarter view of the
 //! query. Plain SVG text, no system libraries.
 
-use crate::descriptor::{POINTS, layout_offsets};
-use crate::index::HIPS;
+use crate::align::{Weights, direction_weights, yaw};
+use crate::descriptor::{Directions, HIP_LINE, stick_figure};
 use crate::skeleton::Group;
-use glam::Vec3;
+use glam::{Mat3, Vec3};
 use std::fmt::Write;
 
 /// One pose to draw and the lines under it.
 pub struct Figure {
-    /// A canonical cloud (`POINTS` points, the layout of `rebuild`).
-    pub cloud: Vec<Vec3>,
+    /// The pose (turn it onto the first figure with [`aligned_onto`]).
+    pub pose: Directions,
     pub label: Vec<String>,
+}
+
+/// `pose` turned onto `query` by the turn the distance uses.
+pub fn aligned_onto(query: &Directions, pose: &Directions, weights: &Weights) -> Directions {
+    let r = Mat3::from_rotation_y(yaw(query, pose, &direction_weights(weights)));
+    pose.map(|d| r * d)
 }
 
 /// Colour of each group (by `Group::index`).
@@ -37,8 +43,8 @@ const LABEL_CHARS: usize = 32;
 
 /// The camera: a turn about +Y putting the query's hip line 30 degrees off
 /// the picture plane, so that left and right stay apart.
-fn camera(query: &[Vec3]) -> f32 {
-    let h = query[HIPS.0] - query[HIPS.1];
+fn camera(query: &Directions) -> f32 {
+    let h = query[HIP_LINE];
     let heading = h.z.atan2(h.x);
     heading + 30f32.to_radians()
 }
@@ -64,27 +70,9 @@ fn esc(s: &str) -> String {
         .replace('>', "&gt;")
 }
 
-/// The polylines of a cloud: each group from where it hangs (legs and spine
-/// from the pelvis, arms and head from the top of the spine).
-fn strokes(cloud: &[Vec3]) -> Vec<(usize, Vec<Vec3>)> {
-    let off = layout_offsets();
-    let pelvis = Vec3::ZERO;
-    let chest = cloud[off[Group::Spine.index() + 1] - 1];
-    (0..6)
-        .map(|g| {
-            let start = if g == Group::LeftArm.index()
-                || g == Group::RightArm.index()
-                || g == Group::Head.index()
-            {
-                chest
-            } else {
-                pelvis
-            };
-            let mut pts = vec![start];
-            pts.extend_from_slice(&cloud[off[g]..off[g + 1]]);
-            (g, pts)
-        })
-        .collect()
+/// The polylines of a pose, per group.
+fn strokes(pose: &Directions) -> Vec<(usize, Vec<Vec3>)> {
+    stick_figure(pose).into_iter().enumerate().collect()
 }
 
 /// A group's screen polyline with its mean depth.
@@ -101,10 +89,7 @@ pub fn svg(figures: &[Figure]) -> String {
         r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{CELL_H}" viewBox="0 0 {w} {CELL_H}" font-family="sans-serif" font-size="12">
 <rect width="{w}" height="{CELL_H}" fill="white"/>"#
     );
-    let turn = figures
-        .first()
-        .filter(|f| f.cloud.len() == POINTS)
-        .map_or(0.0, |f| camera(&f.cloud));
+    let turn = figures.first().map_or(0.0, |f| camera(&f.pose));
     for (i, f) in figures.iter().enumerate() {
         let cx = CELL_W * (i as f64 + 0.5);
         let floor = FIGURE_H - 10.0;
@@ -117,9 +102,10 @@ pub fn svg(figures: &[Figure]) -> String {
                 CELL_H - 10.0
             );
         }
-        if f.cloud.len() == POINTS {
+        {
+            let figure = stick_figure(&f.pose);
             // The lowest point stands on the floor line.
-            let lowest = f.cloud.iter().map(|p| p.y).fold(0.0f32, f32::min) as f64;
+            let lowest = figure.iter().flatten().map(|p| p.y).fold(0.0f32, f32::min) as f64;
             let to_screen = |p: Vec3| {
                 let (x, y, z) = project(p, turn);
                 (cx + x * SCALE, floor - (y - lowest) * SCALE, z)
@@ -131,7 +117,7 @@ pub fn svg(figures: &[Figure]) -> String {
                 cx + 80.0
             );
             // Far groups first.
-            let mut groups: Vec<Stroke> = strokes(&f.cloud)
+            let mut groups: Vec<Stroke> = strokes(&f.pose)
                 .into_iter()
                 .map(|(g, pts)| {
                     let scr: Vec<(f64, f64, f64)> = pts.into_iter().map(to_screen).collect();
@@ -150,7 +136,8 @@ pub fn svg(figures: &[Figure]) -> String {
                     Group::ALL[g].name()
                 );
             }
-            let (hx, hy, _) = to_screen(f.cloud[layout_offsets()[Group::Head.index() + 1] - 1]);
+            let top = *figure[Group::Head.index()].last().expect("a head");
+            let (hx, hy, _) = to_screen(top);
             let _ = writeln!(
                 s,
                 r#"<circle cx="{hx:.1}" cy="{hy:.1}" r="6" fill="{}"/>"#,
@@ -190,20 +177,17 @@ pub fn svg(figures: &[Figure]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::align::{Weights, YawTransform, align_global};
-    use crate::descriptor::rebuild;
 
-    fn pose() -> Vec<Vec3> {
-        let dirs: Vec<Vec3> = (0..POINTS)
-            .map(|i| Vec3::new((i as f32 * 0.7).sin(), -1.0, (i as f32 * 0.3).cos()).normalize())
-            .collect();
-        rebuild(&dirs).points
+    fn pose() -> Directions {
+        std::array::from_fn(|i| {
+            Vec3::new((i as f32 * 0.7).sin(), -1.0, (i as f32 * 0.3).cos()).normalize()
+        })
     }
 
     #[test]
     fn a_picture_has_a_stroke_per_group_and_the_labels() {
         let f = |l: &str| Figure {
-            cloud: pose(),
+            pose: pose(),
             label: vec![l.into(), "similarity 0.99 <&>".into()],
         };
         let s = svg(&[f("query"), f("1. a.bvh")]);
@@ -215,17 +199,13 @@ mod tests {
     }
 
     #[test]
-    fn the_drawing_alignment_undoes_a_turn_and_a_shift() {
+    fn the_drawing_alignment_undoes_a_turn() {
         let a = pose();
-        let t = YawTransform {
-            theta: 0.9,
-            x0: 0.3,
-            z0: -0.2,
-        };
-        let b: Vec<Vec3> = a.iter().map(|&p| t.apply(p)).collect();
-        let back = align_global(&a, &b, &layout_offsets(), &Weights::default());
-        for (p, q) in a.iter().zip(&b) {
-            assert!(p.distance(back.apply(*q)) < 1e-4);
+        let r = Mat3::from_rotation_y(0.9);
+        let b = a.map(|d| r * d);
+        let back = aligned_onto(&a, &b, &Weights::default());
+        for (p, q) in a.iter().zip(&back) {
+            assert!(p.distance(*q) < 1e-4);
         }
     }
 }

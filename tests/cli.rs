@@ -42,6 +42,86 @@ fn skeleton_text_shows_the_tree() {
 }
 
 #[test]
+fn skeleton_shows_the_landmarks_the_cue_and_the_ignored_branches() {
+    let f = data("cmu_01_01_cgspeed.bvh");
+    let v = json(&["skeleton", f.to_str().unwrap(), "--json"]);
+    let l = &v["landmarks"];
+    assert_eq!(l["left_leg"]["hip"], serde_json::json!(["LeftUpLeg"]));
+    assert_eq!(l["left_leg"]["knee"], serde_json::json!(["LeftLeg"]));
+    assert_eq!(l["right_arm"]["shoulder"], serde_json::json!(["RightArm"]));
+    assert_eq!(l["right_arm"]["wrist"], serde_json::json!(["RightHand"]));
+    assert_eq!(l["head"]["skull"], serde_json::json!(["Head"]));
+    assert_eq!(v["side_cue"], "knees");
+    assert_eq!(v["names_agree"], true);
+    assert!(v["side_agreement"]["legs"].as_f64().unwrap() > 0.9);
+    assert_eq!(v["ignored"], serde_json::json!([]));
+    // Asked to leave the left fingers out: reported, and not in any group.
+    let v = json(&[
+        "skeleton",
+        f.to_str().unwrap(),
+        "--ignore-joints",
+        "L*Fing*,LThumb",
+        "--json",
+    ]);
+    let ignored = v["ignored"].as_array().unwrap();
+    let names: Vec<&str> = ignored
+        .iter()
+        .map(|x| x["joint"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["LeftFingerBase", "LThumb"], "{ignored:?}");
+    assert!(ignored.iter().all(|x| x["why"] == "ignored by request"));
+    let left_arm: Vec<&str> = v["groups"]["left_arm"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_str().unwrap())
+        .collect();
+    assert!(
+        !left_arm.contains(&"LFingers") && left_arm.contains(&"LeftHand"),
+        "{left_arm:?}"
+    );
+    assert_eq!(
+        v["landmarks"]["left_arm"]["wrist"],
+        serde_json::json!(["LeftHand"])
+    );
+    // The text says the same.
+    let out = posedb()
+        .args(["skeleton", f.to_str().unwrap(), "--ignore-joints", "LThumb"])
+        .output()
+        .unwrap();
+    let s = String::from_utf8(out.stdout).unwrap();
+    assert!(
+        s.contains("left/right from: knees") && s.contains("the joint names agree"),
+        "{s}"
+    );
+    assert!(
+        s.contains("left_leg   hip LeftUpLeg; knee LeftLeg; ankle LeftFoot"),
+        "{s}"
+    );
+    assert!(
+        s.contains("LThumb (to LThumb End") && s.contains("ignored by request"),
+        "{s}"
+    );
+}
+
+#[test]
+fn a_file_ingested_with_other_ignored_joints_is_analysed_again() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("p.redb");
+    let (f, db) = (data("cmu_12_01_walk.bvh"), db.to_str().unwrap().to_owned());
+    let ingest = |extra: &[&str]| {
+        let mut args = vec!["ingest", f.to_str().unwrap(), "--db", &db, "--json"];
+        args.extend_from_slice(extra);
+        json(&args)
+    };
+    assert_eq!(ingest(&[])["added"], 1);
+    assert_eq!(ingest(&[])["unchanged"], 1);
+    assert_eq!(ingest(&["--ignore-joints", "*Thumb*"])["replaced"], 1);
+    assert_eq!(ingest(&["--ignore-joints", "*Thumb*"])["unchanged"], 1);
+    assert_eq!(ingest(&[])["replaced"], 1);
+}
+
+#[test]
 fn compare_one_pair_across_skeletons() {
     // The same capture (CMU 01_01) in two skeletons: cgspeed line k is
     // 3dsMax line k - 1.
@@ -58,12 +138,15 @@ fn compare_one_pair_across_skeletons() {
     ]);
     let d = v["distance"].as_f64().unwrap();
     let s = v["similarity"].as_f64().unwrap();
-    assert!(d < 0.01, "{d}");
-    assert!(s > 0.9 && s <= 1.0, "{s}");
+    // Closer than 1 in 10,000 random pairs of poses of different clips
+    // (the similarity table's first quantiles, descriptor version 3).
+    assert!(d < 0.04, "{d}");
+    assert!(s > 0.9999 && s <= 1.0, "{s}");
     assert!(v["yaw_degrees"].is_number());
     let groups = v["groups"].as_object().unwrap();
     assert_eq!(groups.len(), 6);
-    assert_eq!(groups["left_leg"]["points"], 8);
+    // Thigh, shank and foot.
+    assert_eq!(groups["left_leg"]["points"], 3);
 }
 
 #[test]
@@ -376,7 +459,7 @@ fn asf_amc_pairs_are_ingested_and_queried_like_bvh_files() {
         "--json",
     ]);
     assert_eq!(q["matches"][0]["frame"], 60, "{q}");
-    assert!(q["matches"][0]["distance"].as_f64().unwrap() < 0.003, "{q}");
+    assert!(q["matches"][0]["distance"].as_f64().unwrap() < 0.04, "{q}");
     // Without its ASF, an AMC is a clear error.
     let lone = dir.path().join("lone");
     std::fs::create_dir(&lone).unwrap();

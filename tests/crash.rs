@@ -7,9 +7,10 @@ use common::{data, json_of};
 
 use posedb::clip::Clip;
 use posedb::db::PoseDb;
+use posedb::descriptor::packing::FRAME_BYTES;
 use posedb::format::bvh;
+use posedb::store::CHUNK_FRAMES;
 use posedb::store::Store;
-use posedb::store::codec::{CHUNK_FRAMES, FRAME_BYTES};
 use posedb::variants::{Rng, Transform, apply};
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
@@ -56,7 +57,7 @@ fn check_whole(path: &Path) -> BTreeMap<String, u32> {
     let store = Store::open_read_only(path).expect("the store opens after a kill");
     let snap = store.snapshot().unwrap();
     let mut bytes_per_clip: HashMap<u64, usize> = HashMap::new();
-    snap.for_each_chunk(|c, _, b| *bytes_per_clip.entry(c.id).or_default() += b.len())
+    snap.for_each_chunk(|c, _, b| *bytes_per_clip.entry(c.id).or_default() += b.bytes().len())
         .expect("every chunk has the size its clip implies");
     let mut chunks = 0u64;
     let mut out = BTreeMap::new();

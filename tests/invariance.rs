@@ -185,3 +185,77 @@ fn groups_survive_renaming_and_reordering() {
         }
     }
 }
+
+#[test]
+fn rerigged_copies_keep_their_landmarks_and_find_their_source_frame() {
+    // The same world pose on a rig built as another family builds it
+    // (variants::rerig: connectors, collars, spine and neck joints, face,
+    // twist and prop bones, End Sites, an A-pose rest, IK targets, a tail;
+    // and all at once): the analysis picks the same limb joints by name,
+    // and scanning the original finds the frame each copied frame shows.
+    let mut failures = Vec::new();
+    let mut checked = 0;
+    for path in fixtures() {
+        let original = Clip::open(&path).unwrap();
+        let file = path.file_name().unwrap().to_string_lossy().into_owned();
+        let l = &original.analysis.landmarks;
+        let named = |c: &Clip, v: &[usize]| -> Vec<String> {
+            v.iter()
+                .map(|&i| c.bvh.hierarchy.nodes[i].name.clone())
+                .collect()
+        };
+        let limbs = |c: &Clip| -> Vec<String> {
+            let m = &c.analysis.landmarks;
+            [m.hips, m.knees, m.ankles, m.shoulders, m.elbows, m.wrists]
+                .iter()
+                .flat_map(|p| named(c, p))
+                .collect()
+        };
+        let want = limbs(&original);
+        assert_eq!(want.len(), 12, "{}", l.hips.len());
+        let targets = original.clouds(Form::Directions);
+        let opts = CompareOptions::default();
+        for (row, steps) in posedb::eval::crossrig::rerig_transforms(11) {
+            let copy = match posedb::eval::crossrig::rerigged(&original, &steps) {
+                Ok(c) => c,
+                Err(e) => {
+                    failures.push(format!("{file} {row}: {e}"));
+                    continue;
+                }
+            };
+            if limbs(&copy) != want {
+                failures.push(format!(
+                    "{file} {row}: limb joints {:?}, want {want:?}",
+                    limbs(&copy)
+                ));
+            }
+            let step = (copy.frame_count() / 8).max(1);
+            for f in (0..copy.frame_count()).step_by(step) {
+                checked += 1;
+                let q = copy.cloud(f, Form::Directions);
+                let (best, db) = targets
+                    .iter()
+                    .enumerate()
+                    .map(|(g, c)| (g, compare(&q, c, &opts).distance))
+                    .min_by(|a, b| a.1.total_cmp(&b.1))
+                    .unwrap();
+                let dt = compare(&q, &targets[f], &opts).distance;
+                // The found frame is the truth, or a frame showing the same
+                // pose no farther from the truth than the copy is.
+                let same = compare(&targets[best], &targets[f], &opts).distance;
+                if best != f && same > posedb::eval::SAME_POSE.max(dt) {
+                    failures.push(format!(
+                        "{file} {row}: frame {f} found {best} (d_truth {dt:.5}, d_best {db:.5})"
+                    ));
+                }
+            }
+        }
+    }
+    assert!(checked > 500, "only {checked} queries");
+    assert!(
+        failures.is_empty(),
+        "{} failures of {checked} queries:\n{}",
+        failures.len(),
+        failures.join("\n")
+    );
+}

@@ -150,7 +150,7 @@ fn shared_data_cross_skeleton_pairs_find_the_matching_frame() {
         let s = posedb::eval::score_pair(
             &a,
             &b,
-            p.truth,
+            &p.truth,
             Form::Directions,
             &CompareOptions::default(),
         );
@@ -181,7 +181,66 @@ fn shared_data_an_amc_frame_and_the_bvh_frame_of_the_same_capture_agree() {
         let b = bvh.cloud(k + 1, Form::Directions);
         worst = worst.max(posedb::compare(&a, &b, &opts).distance);
     }
-    // The remaining difference: the BVH's hand and head End Sites are not
-    // the ASF's bone ends.
-    assert!(worst < 0.003, "worst distance {worst}");
+    // The remaining difference: the BVH's hand End Sites are not the ASF's
+    // bone ends (the hands' directions differ by up to 25 degrees); every
+    // other bone agrees within a degree. 0.05 is below the 0.001% quantile
+    // of random pose pairs of different clips (descriptor version 3).
+    assert!(worst < 0.05, "worst distance {worst}");
+}
+
+#[test]
+fn shared_data_landmarks_are_the_joints_the_names_say() {
+    // The analysis picks landmarks without names; `variants::retarget`'s
+    // name map (the evaluation's, never the product's) picks them by name.
+    // On every analysed file whose names the map reads, they agree joint
+    // for joint on hips, knees, ankles, shoulders, elbows and wrists.
+    let Some(dir) = shared() else { return };
+    let (mut checked, mut problems) = (0, Vec::new());
+    for f in bvh_files(&dir) {
+        let Ok(clip) = Clip::open(&f) else { continue };
+        let h = &clip.bvh.hierarchy;
+        let Ok(m) = posedb::variants::retarget::RigMap::by_names(h) else {
+            continue;
+        };
+        checked += 1;
+        let l = &clip.analysis.landmarks;
+        for (what, got, want) in [
+            ("hips", l.hips, m.hips),
+            ("knees", l.knees, m.knees),
+            ("ankles", l.ankles, m.ankles),
+            ("shoulders", l.shoulders, m.shoulders),
+            ("elbows", l.elbows, m.elbows),
+            ("wrists", l.wrists, m.wrists),
+        ] {
+            if got != want {
+                let n = |v: [usize; 2]| v.map(|i| h.nodes[i].name.clone());
+                problems.push(format!(
+                    "{}: {what} {:?}, by name {:?}",
+                    f.display(),
+                    n(got),
+                    n(want)
+                ));
+            }
+        }
+    }
+    assert!(checked >= 120, "only {checked} files with readable names");
+    // The one known exception: MakeHuman's rest pose alone (one frame, no
+    // motion) cannot tell its upper-leg twist joint from the hip, both
+    // bends being held still; its motion files (the `_makehuman_hybrid`
+    // clips) move and are analysed right.
+    let known = ["makehuman.bvh: hips"];
+    let (expected, problems): (Vec<_>, Vec<_>) = problems
+        .into_iter()
+        .partition(|p| known.iter().any(|k| p.contains(k)));
+    assert_eq!(
+        expected.len(),
+        known.len(),
+        "known exceptions now: {expected:?}"
+    );
+    assert!(
+        problems.is_empty(),
+        "{} of {checked} files:\n{}",
+        problems.len(),
+        problems.join("\n")
+    );
 }

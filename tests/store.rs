@@ -289,7 +289,13 @@ fn a_stale_index_still_gives_exact_answers() {
     let store = Store::open(&path).unwrap();
     let clip = Clip::open(&data("cmu_01_01_3dsmax.bvh")).unwrap();
     store
-        .put_clip(posedb::ingest::prepare(&clip, "late.bvh", [1; 32], 0))
+        .put_clip(posedb::ingest::prepare(
+            &clip,
+            &Default::default(),
+            "late.bvh",
+            [1; 32],
+            0,
+        ))
         .unwrap();
     assert!(store.remove_clip("fair_dab_zup.bvh").unwrap());
     drop(store);
@@ -360,14 +366,14 @@ fn bad_stores_are_clear_errors() {
     match Store::open_read_only(&future) {
         Err(StoreError::Version {
             found: 99,
-            supported: 2,
+            supported: 3,
             ..
         }) => {}
         other => panic!("{:?}", other.err()),
     }
     let e = PoseDb::open(&future).err().unwrap().to_string();
     assert!(
-        e.contains("schema version 99") && e.contains("version 2"),
+        e.contains("schema version 99") && e.contains("version 3"),
         "{e}"
     );
 }
@@ -393,19 +399,19 @@ fn a_second_writer_is_told_the_store_is_busy() {
 }
 
 #[test]
-fn a_committed_store_of_schema_version_2_still_opens_and_answers() {
-    // tests/data/store_v2.redb was written by `posedb ingest
-    // tests/data/pybvh_test1_zup.bvh` at schema version 2. If the format
+fn a_committed_store_of_schema_version_3_still_opens_and_answers() {
+    // tests/data/store_v3.redb was written by `posedb ingest
+    // tests/data/pybvh_test1_zup.bvh` at schema version 3. If the format
     // changes, this test fails until the version is bumped and the fixture
     // regenerated (schema.md's log says how).
     let dir = tempfile::tempdir().unwrap();
-    let copy = dir.path().join("store_v2.redb");
-    std::fs::copy(data("store_v2.redb"), &copy).unwrap();
+    let copy = dir.path().join("store_v3.redb");
+    std::fs::copy(data("store_v3.redb"), &copy).unwrap();
     let db = PoseDb::open_read_only(&copy).unwrap();
     let info = db.info().unwrap();
     assert_eq!(
         (info.clips, info.frames, info.skeletons, info.schema_version),
-        (1, 75, 1, 2)
+        (1, 75, 1, 3)
     );
     let clips = db.clips().unwrap();
     assert_eq!(clips[0].name, "pybvh_test1_zup.bvh");
@@ -414,7 +420,7 @@ fn a_committed_store_of_schema_version_2_still_opens_and_answers() {
     let fresh = posedb::ingest::describe_frames(&clip);
     let snap = db.snapshot().unwrap();
     let mut stored = Vec::new();
-    snap.for_each_chunk(|_, _, b| stored.extend_from_slice(b))
+    snap.for_each_chunk(|_, _, b| stored.extend_from_slice(b.bytes()))
         .unwrap();
     assert_eq!(
         stored, fresh,
@@ -428,15 +434,20 @@ fn a_committed_store_of_schema_version_2_still_opens_and_answers() {
 }
 
 #[test]
-fn a_store_of_schema_version_1_is_refused_by_version() {
-    // tests/data/store_v1.redb: the same file ingested at schema version 1
-    // (before the arms and head started at their own first joint).
-    let dir = tempfile::tempdir().unwrap();
-    let copy = dir.path().join("store_v1.redb");
-    std::fs::copy(data("store_v1.redb"), &copy).unwrap();
-    let e = PoseDb::open_read_only(&copy).err().unwrap().to_string();
-    assert!(
-        e.contains("store_v1.redb: the store has schema version 1; this posedb reads version 2"),
-        "{e}"
-    );
+fn stores_of_schema_versions_1_and_2_are_refused_by_version() {
+    // tests/data/store_v1.redb and store_v2.redb: the same file ingested at
+    // schema versions 1 and 2 (descriptor versions 1 and 2).
+    for v in [1, 2] {
+        let dir = tempfile::tempdir().unwrap();
+        let name = format!("store_v{v}.redb");
+        let copy = dir.path().join(&name);
+        std::fs::copy(data(&name), &copy).unwrap();
+        let e = PoseDb::open_read_only(&copy).err().unwrap().to_string();
+        assert!(
+            e.contains(&format!(
+                "{name}: the store has schema version {v}; this posedb reads version 3"
+            )),
+            "{e}"
+        );
+    }
 }

@@ -137,6 +137,28 @@ pub fn decode(b: &Bvh) -> Locals {
     }
 }
 
+/// The nodes in depth-first order, parents first, children in list order
+/// (the order of a BVH file); any parent order in `nodes` is accepted.
+pub fn depth_first(nodes: &[Node]) -> Vec<usize> {
+    let n = nodes.len();
+    let mut children = vec![Vec::new(); n];
+    for (i, node) in nodes.iter().enumerate() {
+        if let Some(p) = node.parent {
+            children[p].push(i);
+        }
+    }
+    let mut order = Vec::with_capacity(n);
+    let mut stack: Vec<usize> = (0..n)
+        .filter(|&i| nodes[i].parent.is_none())
+        .rev()
+        .collect();
+    while let Some(i) = stack.pop() {
+        order.push(i);
+        stack.extend(children[i].iter().rev());
+    }
+    order
+}
+
 /// A file from per-node local transforms: each node's position channels
 /// get `t`, its rotation channels the Euler angles of `r` in its own order.
 /// Nodes are written depth-first with parents first (the order a BVH file
@@ -144,21 +166,7 @@ pub fn decode(b: &Bvh) -> Locals {
 /// have three of them ([`full_rotations`]).
 pub fn encode(t: Locals) -> Bvh {
     let n = t.nodes.len();
-    let mut children = vec![Vec::new(); n];
-    for (i, node) in t.nodes.iter().enumerate() {
-        if let Some(p) = node.parent {
-            children[p].push(i);
-        }
-    }
-    let mut order = Vec::with_capacity(n);
-    let mut stack: Vec<usize> = (0..n)
-        .filter(|&i| t.nodes[i].parent.is_none())
-        .rev()
-        .collect();
-    while let Some(i) = stack.pop() {
-        order.push(i);
-        stack.extend(children[i].iter().rev());
-    }
+    let order = depth_first(&t.nodes);
     let mut new_index = vec![0usize; n];
     for (k, &i) in order.iter().enumerate() {
         new_index[i] = k;
@@ -205,6 +213,42 @@ pub fn encode(t: Locals) -> Bvh {
             values,
         },
     }
+}
+
+/// Global rotation and position of every node in one frame of `locals`
+/// (forward kinematics in `f64`: `W = W_parent r`, `P = P_parent + W_parent t`).
+pub fn world(nodes: &[Node], frame: &[Local]) -> Vec<(DQuat, DVec3)> {
+    let mut out: Vec<(DQuat, DVec3)> = Vec::with_capacity(nodes.len());
+    for (n, l) in nodes.iter().zip(frame) {
+        out.push(match n.parent {
+            None => (l.r, l.t),
+            Some(p) => {
+                let (wp, pp) = out[p];
+                (wp * l.r, pp + wp * l.t)
+            }
+        });
+    }
+    out
+}
+
+/// The local transforms that give the world rotations and positions
+/// `world` (indexed like `nodes`, parents first): the inverse of [`world`].
+pub fn from_world(nodes: &[Node], world: &[(DQuat, DVec3)]) -> Vec<Local> {
+    nodes
+        .iter()
+        .zip(world)
+        .map(|(n, &(w, p))| match n.parent {
+            None => Local { t: p, r: w },
+            Some(par) => {
+                let (wp, pp) = world[par];
+                let inv = wp.inverse();
+                Local {
+                    t: inv * (p - pp),
+                    r: inv * w,
+                }
+            }
+        })
+        .collect()
 }
 
 #[cfg(test)]

@@ -51,6 +51,14 @@ pub enum PositionChannels {
     Ignored,
 }
 
+/// Position channels are world positions when they sit this much closer to
+/// the joint's world position than to its OFFSET (medians): Animated
+/// Drawings' `cmu_new2` files, which write world positions, are at 0.011 to
+/// 0.061; an IK target parented to a root on the floor that follows the
+/// hips (a local translation that happens to be near the world position)
+/// at 0.49 (`variants::rerig`'s IK targets on `tests/data/fair_dab_zup.bvh`).
+pub const WORLD_CHANNELS: f32 = 0.25;
+
 /// Forward kinematics for one hierarchy.
 #[derive(Clone, Debug)]
 pub struct Kinematics {
@@ -113,7 +121,8 @@ impl Kinematics {
     /// are the joint's world position rather than a local translation are
     /// ignored. The test, per joint over up to 16 evenly spaced frames: the
     /// median distance of the values to the joint's world position (computed
-    /// from OFFSETs) is smaller than their median distance to the OFFSET.
+    /// from OFFSETs) is below [`WORLD_CHANNELS`] times their median distance
+    /// to the OFFSET.
     pub fn for_motion(h: &Hierarchy, m: &crate::format::bvh::Motion) -> Self {
         let mut k = Kinematics::new(h);
         let suspects: Vec<usize> = (0..k.plan.len())
@@ -157,7 +166,7 @@ impl Kinematics {
             v[v.len() / 2]
         };
         for &i in &suspects {
-            if med(&mut d_world[i]) < med(&mut d_local[i]) {
+            if med(&mut d_world[i]) < WORLD_CHANNELS * med(&mut d_local[i]) {
                 k.plan[i].positions = [None; 3];
                 k.ignored.push(i);
             }

@@ -13,7 +13,10 @@
 
 pub mod codec;
 
-use codec::{CHUNK_FRAMES, ClipRecord, CodecError, FRAME_BYTES, SkeletonRecord};
+use crate::descriptor::packing::{FRAME_BYTES, decode_frame};
+use crate::descriptor::{DESCRIPTOR_VERSION, Directions};
+pub use codec::CHUNK_FRAMES;
+use codec::{ClipRecord, CodecError, SkeletonRecord};
 use redb::{
     ConcurrencyMode, Database, DatabaseError, ReadTransaction, ReadableDatabase, ReadableTable,
     ReadableTableMetadata, TableDefinition,
@@ -23,7 +26,7 @@ use std::path::{Path, PathBuf};
 
 /// Format version of the store (tables and encodings). A store of another
 /// version is refused with both versions named.
-pub const SCHEMA_VERSION: u32 = 2;
+pub const SCHEMA_VERSION: u32 = 3;
 
 const META: TableDefinition<&str, &[u8]> = TableDefinition::new("meta");
 const SKELETONS: TableDefinition<u64, &[u8]> = TableDefinition::new("skeletons");
@@ -41,9 +44,6 @@ const K_NEXT_GID: &str = "next_gid";
 const K_GENERATION: &str = "generation";
 const K_NEXT_SKELETON: &str = "next_skeleton_id";
 
-/// Version of the descriptor layout (schema.md section 2).
-pub const DESCRIPTOR_VERSION: u32 = 2;
-
 /// Opening, reading or writing the store failed.
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {
@@ -55,6 +55,12 @@ pub enum StoreError {
     NotAStore { path: PathBuf, detail: String },
     #[error("{}: the store has schema version {found}; this posedb reads version {supported} (re-ingest into a new store, or use the posedb that wrote it)", path.display())]
     Version {
+        path: PathBuf,
+        found: u32,
+        supported: u32,
+    },
+    #[error("{}: the store holds descriptors of version {found}; this posedb computes version {supported} (re-ingest the folders into a new store)", path.display())]
+    DescriptorVersion {
         path: PathBuf,
         found: u32,
         supported: u32,
@@ -237,6 +243,21 @@ impl Store {
                 path: self.path.clone(),
                 found: version,
                 supported: SCHEMA_VERSION,
+            });
+        }
+        let descriptor = match meta.get(K_DESCRIPTOR).map_err(|e| self.err_damaged(e))? {
+            Some(v) => {
+                codec::read_u32(v.value(), "descriptor version").map_err(|e| self.err_damaged(e))?
+            }
+            None => {
+                return Err(self.err_damaged("no descriptor version"));
+            }
+        };
+        if descriptor != DESCRIPTOR_VERSION {
+            return Err(StoreError::DescriptorVersion {
+                path: self.path.clone(),
+                found: descriptor,
+                supported: DESCRIPTOR_VERSION,
             });
         }
         Ok(())
@@ -503,6 +524,52 @@ fn open_error(path: &Path, e: DatabaseError) -> StoreError {
     }
 }
 
+/// A chunk's stored frames, packed (schema.md section 5), decoded on
+/// demand.
+#[derive(Clone, Copy)]
+pub struct PackedFrames<'a> {
+    bytes: &'a [u8],
+}
+
+impl<'a> PackedFrames<'a> {
+    pub fn len(&self) -> usize {
+        self.bytes.len() / FRAME_BYTES
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The directions of frame `k` of the chunk.
+    pub fn get(&self, k: usize) -> Directions {
+        decode_frame(self.packed(k))
+    }
+
+    /// The packed bytes of frame `k`.
+    pub fn packed(&self, k: usize) -> &'a [u8] {
+        &self.bytes[k * FRAME_BYTES..(k + 1) * FRAME_BYTES]
+    }
+
+    /// Every frame, decoded.
+    pub fn iter(&self) -> impl Iterator<Item = Directions> + '_ {
+        (0..self.len()).map(|k| self.get(k))
+    }
+
+    /// The chunk's bytes.
+    pub fn bytes(&self) -> &'a [u8] {
+        self.bytes
+    }
+}
+
+/// The chunk of a clip holding its frame `frame`, and the frame's place in
+/// it.
+pub fn chunk_position(frame: u32) -> (u32, usize) {
+    (
+        frame / CHUNK_FRAMES as u32,
+        (frame % CHUNK_FRAMES as u32) as usize,
+    )
+}
+
 /// A consistent read view: the live clips (sorted by first frame id), the
 /// skeletons, and access to the descriptors.
 pub struct Snapshot {
@@ -528,13 +595,13 @@ impl Snapshot {
             .then(|| (c, (gid - c.record.first_gid) as u32))
     }
 
-    /// Calls `f(bytes)` with the descriptor bytes of chunk `chunk` of clip
+    /// Calls `f(frames)` with the stored frames of chunk `chunk` of clip
     /// `clip_id`, without copying them.
     pub fn with_chunk<R>(
         &self,
         clip_id: u64,
         chunk: u32,
-        f: impl FnOnce(&[u8]) -> R,
+        f: impl FnOnce(PackedFrames<'_>) -> R,
     ) -> Result<R, StoreError> {
         let v = self
             .descriptors
@@ -546,14 +613,14 @@ impl Snapshot {
                     format!("descriptor chunk {chunk} of clip {clip_id} missing"),
                 )
             })?;
-        Ok(f(v.value()))
+        Ok(f(PackedFrames { bytes: v.value() }))
     }
 
-    /// Calls `f(clip, first_frame, bytes)` for every descriptor chunk of the
-    /// live clips, in key order.
+    /// Calls `f(clip, first_frame, frames)` for every descriptor chunk of
+    /// the live clips, in key order.
     pub fn for_each_chunk(
         &self,
-        mut f: impl FnMut(&StoredClip, u32, &[u8]),
+        mut f: impl FnMut(&StoredClip, u32, PackedFrames<'_>),
     ) -> Result<(), StoreError> {
         let by_id: HashMap<u64, &StoredClip> = self.clips.iter().map(|c| (c.id, c)).collect();
         for row in self
@@ -583,9 +650,55 @@ impl Snapshot {
                     ),
                 ));
             }
-            f(c, chunk * CHUNK_FRAMES as u32, bytes);
+            f(c, chunk * CHUNK_FRAMES as u32, PackedFrames { bytes });
         }
         Ok(())
+    }
+
+    /// The directions of stored frames, by global frame id, read chunk by
+    /// chunk (each chunk once) in parallel; ids of removed clips are
+    /// dropped. The order of the result is not that of `gids`.
+    pub fn frames(&self, gids: &[u64]) -> Result<Vec<(u64, Directions)>, StoreError> {
+        use rayon::prelude::*;
+        let mut located: Vec<(u64, u32, usize, u64)> = gids
+            .iter()
+            .filter_map(|&g| {
+                self.locate(g).map(|(c, f)| {
+                    let (chunk, k) = chunk_position(f);
+                    (c.id, chunk, k, g)
+                })
+            })
+            .collect();
+        located.sort_unstable();
+        let groups: Vec<&[(u64, u32, usize, u64)]> =
+            located.chunk_by(|a, b| (a.0, a.1) == (b.0, b.1)).collect();
+        let per: Vec<Result<Vec<(u64, Directions)>, StoreError>> = groups
+            .par_iter()
+            .map(|group| {
+                self.with_chunk(group[0].0, group[0].1, |frames| {
+                    group
+                        .iter()
+                        .filter(|x| x.2 < frames.len())
+                        .map(|&(_, _, k, gid)| (gid, frames.get(k)))
+                        .collect()
+                })
+            })
+            .collect();
+        let mut out = Vec::with_capacity(gids.len());
+        for p in per {
+            out.extend(p?);
+        }
+        Ok(out)
+    }
+
+    /// Every stored frame of a clip, decoded.
+    pub fn clip_frames(&self, clip: &StoredClip) -> Result<Vec<Directions>, StoreError> {
+        let n = clip.record.frame_count as usize;
+        let mut out = Vec::with_capacity(n);
+        for chunk in 0..n.div_ceil(CHUNK_FRAMES) {
+            self.with_chunk(clip.id, chunk as u32, |f| out.extend(f.iter()))?;
+        }
+        Ok(out)
     }
 
     /// Number of stored descriptor chunks (for consistency checks).

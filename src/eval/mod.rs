@@ -3,6 +3,9 @@
 //! transforms with their known answers, what counts as a hit, and the
 //! same-capture pairs of `../shared/data/bvh/INDEX.txt`.
 
+pub mod candidates;
+pub mod crossrig;
+
 use crate::align::{CompareOptions, compare};
 use crate::clip::Clip;
 use crate::descriptor::{Cloud, Form};
@@ -14,7 +17,7 @@ use std::path::{Path, PathBuf};
 
 /// Two poses closer than this (size units) are the same pose: a held pose,
 /// or the same capture stored in another file. A hit may land on either.
-pub const SAME_POSE: f32 = 0.002;
+pub const SAME_POSE: f32 = 0.02;
 
 /// A match within this many frames of the truth is a hit.
 pub const FRAME_TOLERANCE: i64 = 2;
@@ -39,6 +42,24 @@ pub struct Source {
     pub clip: Clip,
     /// Whether the clip comes from a [`HELD_OUT`] folder.
     pub held_out: bool,
+}
+
+/// The sources by stored name, and the canonical cloud of a stored frame.
+pub struct ByName<'a>(std::collections::HashMap<&'a str, &'a Source>);
+
+impl<'a> ByName<'a> {
+    pub fn new(srcs: &'a [Source]) -> Self {
+        ByName(srcs.iter().map(|s| (s.name.as_str(), s)).collect())
+    }
+
+    pub fn clip(&self, name: &str) -> Option<&'a Clip> {
+        self.0.get(name).map(|s| &s.clip)
+    }
+
+    pub fn cloud(&self, name: &str, f: usize) -> Option<Cloud> {
+        let c = self.clip(name)?;
+        (f < c.frame_count()).then(|| c.cloud(f, Form::Directions))
+    }
 }
 
 /// One query of the speed and recall measurement: a frame of a source clip.
@@ -255,6 +276,11 @@ pub struct Pair {
     pub truth: fn(usize) -> i64,
 }
 
+/// The identity truth (frame `f` shows frame `f`).
+pub fn same_frame(f: usize) -> i64 {
+    f as i64
+}
+
 /// The same-capture pairs of `../shared/data/bvh/INDEX.txt`, both ways.
 pub fn index_pairs() -> Vec<Pair> {
     vec![
@@ -319,6 +345,11 @@ pub fn index_pairs() -> Vec<Pair> {
 pub struct PairScore {
     /// Share of queries whose best frame is within 2 frames of the truth.
     pub within2: f64,
+    /// Share of queries whose best frame is within 2 frames of the truth or
+    /// shows the truth's pose: no farther from it (in the scanned file)
+    /// than max([`SAME_POSE`], the query's distance to the truth). A file
+    /// that holds its motion twice (a looped walk) has two right answers.
+    pub same_pose: f64,
     pub median_error: i64,
     pub queries: usize,
 }
@@ -328,32 +359,60 @@ pub struct PairScore {
 pub fn score_pair(
     a: &Clip,
     b: &Clip,
-    truth: fn(usize) -> i64,
+    truth: &(dyn Fn(usize) -> i64 + Sync),
     form: Form,
     opts: &CompareOptions,
 ) -> PairScore {
     let (qa, tb) = (a.clouds(form), b.clouds(form));
-    let step = (a.frame_count() / 80).max(1);
-    let mut errs = Vec::new();
-    for f in (0..a.frame_count()).step_by(step) {
-        let t = truth(f);
-        if t < 0 || t as usize >= b.frame_count() {
-            continue;
-        }
-        let best = tb
-            .iter()
-            .enumerate()
-            .map(|(k, c)| (compare(&qa[f], c, opts).distance, k))
-            .min_by(|x, y| x.0.total_cmp(&y.0))
-            .map_or(0, |x| x.1);
-        errs.push((best as i64 - t).abs());
-    }
-    errs.sort_unstable();
+    score_frames(
+        qa.len(),
+        tb.len(),
+        truth,
+        &|i, j| compare(&qa[i], &tb[j], opts).distance,
+        &|j, k| compare(&tb[j], &tb[k], opts).distance,
+    )
+}
+
+/// The pair scan behind [`score_pair`] for any description: about 80
+/// evenly spaced query frames of `na`, each against all `nb` frames by
+/// `dist(query, candidate)`, the best compared with the truth (in
+/// parallel over query frames); `peer(j, k)` is the distance between two
+/// frames of the scanned file.
+pub fn score_frames(
+    na: usize,
+    nb: usize,
+    truth: &(dyn Fn(usize) -> i64 + Sync),
+    dist: &(dyn Fn(usize, usize) -> f32 + Sync),
+    peer: &(dyn Fn(usize, usize) -> f32 + Sync),
+) -> PairScore {
+    let step = (na / 80).max(1);
+    let queries: Vec<(usize, i64)> = (0..na)
+        .step_by(step)
+        .map(|f| (f, truth(f)))
+        .filter(|&(_, t)| t >= 0 && (t as usize) < nb)
+        .collect();
+    let mut found: Vec<(i64, bool)> = queries
+        .par_iter()
+        .map(|&(f, t)| {
+            let best = (0..nb)
+                .map(|k| (dist(f, k), k))
+                .min_by(|x, y| x.0.total_cmp(&y.0))
+                .map_or(0, |x| x.1);
+            let err = (best as i64 - t).abs();
+            let same = err <= FRAME_TOLERANCE
+                || peer(best, t as usize) <= SAME_POSE.max(dist(f, t as usize));
+            (err, same)
+        })
+        .collect();
+    let n = found.len().max(1) as f64;
+    let within2 = found.iter().filter(|x| x.0 <= FRAME_TOLERANCE).count() as f64 / n;
+    let same_pose = found.iter().filter(|x| x.1).count() as f64 / n;
+    found.sort_unstable();
     PairScore {
-        within2: errs.iter().filter(|&&e| e <= FRAME_TOLERANCE).count() as f64
-            / errs.len().max(1) as f64,
-        median_error: errs.get(errs.len() / 2).copied().unwrap_or(-1),
-        queries: errs.len(),
+        within2,
+        same_pose,
+        median_error: found.get(found.len() / 2).map_or(-1, |x| x.0),
+        queries: found.len(),
     }
 }
 

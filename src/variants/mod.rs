@@ -7,6 +7,9 @@
 //! changes the skeleton or the transforms, and encodes the frames again
 //! with each node's (possibly new) channel list.
 
+pub mod rerig;
+pub mod retarget;
+
 use crate::format::bvh::{Bvh, Channel, Node};
 use crate::kinematics::locals::{Local, Locals, decode, encode, rot_channel, rotation_order};
 use glam::{DQuat, DVec3};

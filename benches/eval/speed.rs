@@ -1,0 +1,401 @@
+//! Speed and index quality at growing store sizes: ingest, bytes per frame,
+//! the exhaustive exact scan against the indexed search (latency, recall,
+//! frames scored; each half of the queries apart: skeletons in the store
+//! and skeletons not in it), a sweep of the candidate budget at the largest
+//! size, and the peers (bvh_anim's parser, a plain loop of `compare`, the
+//! command line from start to answer).
+
+use crate::{Settings, say};
+use posedb::align::{CompareOptions, compare};
+use posedb::clip::Clip;
+use posedb::db::PoseDb;
+use posedb::descriptor::Cloud;
+use posedb::eval::{Source, grow_library, quantile};
+use posedb::query::{Match, QueryPose, SearchOptions};
+use serde::Serialize;
+use std::path::Path;
+use std::time::Instant;
+
+/// One store size at one candidate budget.
+#[derive(Serialize, Clone, Debug, Default)]
+pub struct Row {
+    pub frames: u64,
+    pub clips: usize,
+    pub candidates: usize,
+    pub exact_ms_median: f64,
+    pub exact_ms_p95: f64,
+    pub indexed_ms_median: f64,
+    pub indexed_ms_p95: f64,
+    pub indexed_ms_median_stored_rigs: f64,
+    pub indexed_ms_p95_stored_rigs: f64,
+    pub indexed_ms_median_held_out: Option<f64>,
+    pub indexed_ms_p95_held_out: Option<f64>,
+    pub speedup: f64,
+    pub recall_at_1: f64,
+    pub recall_at_10: f64,
+    pub recall_at_10_stored_rigs: f64,
+    pub recall_at_10_held_out: Option<f64>,
+    pub candidates_median: f64,
+    pub queries: usize,
+    pub ingest_frames_per_second: Option<f64>,
+    pub ingest_mb_per_second: Option<f64>,
+    pub ingest_seconds: Option<f64>,
+    pub index_seconds: Option<f64>,
+    pub bytes_per_frame: Option<f64>,
+    pub store_bytes: Option<u64>,
+    pub index_bytes: Option<u64>,
+    pub query_peak_rss_bytes: Option<u64>,
+}
+
+/// Parse throughput, posedb against bvh_anim.
+#[derive(Serialize, Clone, Debug, Default)]
+pub struct Parse {
+    pub file: String,
+    pub file_mb: f64,
+    pub posedb_mb_per_s: f64,
+    pub bvh_anim_mb_per_s: f64,
+    pub ratio: f64,
+    pub folder_mb_per_s: f64,
+    pub folder_files: usize,
+}
+
+/// A plain loop of `compare` over decoded poses, one thread.
+#[derive(Serialize, Clone, Debug, Default)]
+pub struct Naive {
+    pub naive_ms_median: f64,
+    pub queries: usize,
+    pub exact_ms_median: f64,
+    pub naive_over_exact: f64,
+}
+
+#[derive(Serialize, Clone, Debug, Default)]
+pub struct Speed {
+    /// Every size at the default budget.
+    pub sizes: Vec<Row>,
+    /// The budget sweep at the largest size.
+    pub sweep: Vec<Row>,
+    pub parse: Parse,
+    pub naive: Option<Naive>,
+    /// `posedb query` from start to printed answer, largest store.
+    pub cli_ms_median: Option<f64>,
+}
+
+impl Speed {
+    /// The largest size's row.
+    pub fn largest(&self) -> Option<&Row> {
+        self.sizes.last()
+    }
+}
+
+fn parse_peers(srcs: &[Source]) -> Parse {
+    let mut best: Option<(u64, &Path)> = None;
+    for s in srcs {
+        let len = std::fs::metadata(&s.clip.path)
+            .map(|m| m.len())
+            .unwrap_or(0);
+        if best.is_none_or(|(l, _)| len > l) {
+            let bytes = std::fs::read(&s.clip.path).unwrap_or_default();
+            if bvh_anim::from_bytes(&bytes[..]).is_ok() {
+                best = Some((len, &s.clip.path));
+            }
+        }
+    }
+    let Some((_, path)) = best else {
+        return Parse::default();
+    };
+    let bytes = std::fs::read(path).expect("readable");
+    let mb = bytes.len() as f64 / 1e6;
+    let time = |f: &dyn Fn()| {
+        let mut t: Vec<f64> = (0..7)
+            .map(|_| {
+                let s = Instant::now();
+                f();
+                s.elapsed().as_secs_f64()
+            })
+            .collect();
+        mb / quantile(&mut t, 0.5)
+    };
+    let ours = time(&|| {
+        std::hint::black_box(posedb::format::bvh::parse(&bytes, path).expect("parses"));
+    });
+    let peer = time(&|| {
+        std::hint::black_box(bvh_anim::from_bytes(&bytes[..]).expect("parses"));
+    });
+    let all: Vec<Vec<u8>> = srcs
+        .iter()
+        .filter_map(|s| std::fs::read(&s.clip.path).ok())
+        .collect();
+    let total: usize = all.iter().map(Vec::len).sum();
+    let t = Instant::now();
+    for b in &all {
+        std::hint::black_box(posedb::format::bvh::parse(b, Path::new("x")).ok());
+    }
+    Parse {
+        file: path
+            .file_name()
+            .map(|f| f.to_string_lossy().to_string())
+            .unwrap_or_default(),
+        file_mb: mb,
+        posedb_mb_per_s: ours,
+        bvh_anim_mb_per_s: peer,
+        ratio: ours / peer,
+        folder_mb_per_s: total as f64 / 1e6 / t.elapsed().as_secs_f64(),
+        folder_files: all.len(),
+    }
+}
+
+struct Query {
+    pose: QueryPose,
+    held_out: bool,
+}
+
+pub fn run(st: &Settings, srcs: &[Source]) -> Speed {
+    let parse = parse_peers(srcs);
+    let stored: Vec<&Clip> = srcs
+        .iter()
+        .filter(|s| !s.held_out)
+        .map(|s| &s.clip)
+        .collect();
+    let base: u64 = stored.iter().map(|c| c.frame_count() as u64).sum();
+    let max_copies = st
+        .sizes
+        .iter()
+        .map(|&n| n.div_ceil(base.max(1)))
+        .max()
+        .unwrap_or(1);
+    // The grown library is cached, keyed by the source clips.
+    let key = blake3::hash(
+        stored
+            .iter()
+            .map(|c| format!("{}:{}\n", c.path.display(), c.frame_count()))
+            .collect::<String>()
+            .as_bytes(),
+    );
+    let lib = st.work.join(format!("library-{}", &key.to_hex()[..12]));
+    let t = Instant::now();
+    let copies = grow_library(&stored, max_copies, &lib).expect("library written");
+    say!(
+        "library: {} copies of {} clips ({} frames each) ready in {:.0} s",
+        max_copies,
+        stored.len(),
+        base,
+        t.elapsed().as_secs_f64()
+    );
+    let queries: Vec<Query> =
+        posedb::eval::speed_queries(srcs, st.speed_queries, st.seed ^ posedb::eval::SPEED_SEED)
+            .into_iter()
+            .map(|q| Query {
+                pose: QueryPose::of_frame(q.clip, q.frame),
+                held_out: q.held_out,
+            })
+            .collect();
+    let mut out = Speed {
+        parse,
+        ..Speed::default()
+    };
+    let largest = *st.sizes.iter().max().unwrap_or(&0);
+    for &target in &st.sizes {
+        let n = target.div_ceil(base.max(1)) as usize;
+        // A folder of links to the first n copies (clip names copyNNNN/...).
+        let view = st.work.join(format!("view-{n}"));
+        let _ = std::fs::remove_dir_all(&view);
+        std::fs::create_dir_all(&view).expect("view folder");
+        for c in &copies[..n] {
+            std::os::unix::fs::symlink(c, view.join(c.file_name().expect("copy folder name")))
+                .expect("symlink");
+        }
+        let store = st.work.join(format!("store-{n}.redb"));
+        let _ = std::fs::remove_file(&store);
+        let _ = std::fs::remove_file(posedb::index::index_path(&store));
+        let mut db = PoseDb::open(&store).expect("store");
+        let rep = db
+            .ingest(std::slice::from_ref(&view), &mut |_| {})
+            .expect("ingest");
+        drop(db);
+        let db = PoseDb::open_read_only(&store).expect("store");
+        let info = db.info().expect("info");
+        let snap = db.snapshot().expect("snapshot");
+        let index = db.index_for(&snap).expect("index");
+        let exact_opts = SearchOptions {
+            exact: true,
+            ..SearchOptions::default()
+        };
+        let key = |m: &Match| (m.clip_id, m.frame);
+        let mut t_exact = Vec::new();
+        let mut truths = Vec::new();
+        for q in &queries {
+            let t = Instant::now();
+            let r = posedb::query::search(&snap, None, &q.pose, &exact_opts).expect("scan");
+            t_exact.push(t.elapsed().as_secs_f64() * 1e3);
+            truths.push(r.matches.iter().map(key).collect::<Vec<_>>());
+        }
+        let exact_med = quantile(&mut t_exact, 0.5);
+        let exact_p95 = quantile(&mut t_exact, 0.95);
+        let budgets: Vec<usize> = if target == largest {
+            let mut c = st.sweep.clone();
+            if !c.contains(&posedb::query::DEFAULT_CANDIDATES) {
+                c.push(posedb::query::DEFAULT_CANDIDATES);
+                c.sort_unstable();
+            }
+            c
+        } else {
+            vec![posedb::query::DEFAULT_CANDIDATES]
+        };
+        for &cands in &budgets {
+            let opts = SearchOptions {
+                candidates: cands,
+                ..SearchOptions::default()
+            };
+            let (mut all_ms, mut examined) = (Vec::new(), Vec::new());
+            let (mut t_stored, mut t_held) = (Vec::new(), Vec::new());
+            let (mut h1, mut hs, mut ts, mut hh, mut th) = (0usize, 0usize, 0usize, 0usize, 0usize);
+            for (q, truth) in queries.iter().zip(&truths) {
+                let t = Instant::now();
+                let r = posedb::query::search(&snap, Some(index.as_ref()), &q.pose, &opts)
+                    .expect("search");
+                let ms = t.elapsed().as_secs_f64() * 1e3;
+                all_ms.push(ms);
+                examined.push(r.candidates as f64);
+                h1 += usize::from(r.matches.first().map(key) == truth.first().copied());
+                let h = r.matches.iter().filter(|m| truth.contains(&key(m))).count();
+                if q.held_out {
+                    t_held.push(ms);
+                    hh += h;
+                    th += truth.len();
+                } else {
+                    t_stored.push(ms);
+                    hs += h;
+                    ts += truth.len();
+                }
+            }
+            let med = quantile(&mut all_ms, 0.5);
+            let opt = |v: &mut Vec<f64>, p: f64| (!v.is_empty()).then(|| quantile(v, p));
+            let mut row = Row {
+                frames: info.frames,
+                clips: info.clips,
+                candidates: cands,
+                exact_ms_median: exact_med,
+                exact_ms_p95: exact_p95,
+                indexed_ms_median: med,
+                indexed_ms_p95: quantile(&mut all_ms, 0.95),
+                indexed_ms_median_stored_rigs: quantile(&mut t_stored, 0.5),
+                indexed_ms_p95_stored_rigs: quantile(&mut t_stored, 0.95),
+                indexed_ms_median_held_out: opt(&mut t_held, 0.5),
+                indexed_ms_p95_held_out: opt(&mut t_held, 0.95),
+                speedup: exact_med / med,
+                recall_at_1: h1 as f64 / queries.len().max(1) as f64,
+                recall_at_10: (hs + hh) as f64 / (ts + th).max(1) as f64,
+                recall_at_10_stored_rigs: hs as f64 / ts.max(1) as f64,
+                recall_at_10_held_out: (th > 0).then(|| hh as f64 / th as f64),
+                candidates_median: quantile(&mut examined, 0.5),
+                queries: queries.len(),
+                ..Row::default()
+            };
+            say!(
+                "{} frames, {} candidates: exact {:.1} ms, indexed {:.2} ms ({:.0}x), recall@10 {:.3}",
+                info.frames,
+                cands,
+                exact_med,
+                med,
+                exact_med / med,
+                row.recall_at_10
+            );
+            if target == largest {
+                out.sweep.push(row.clone());
+            }
+            if cands == posedb::query::DEFAULT_CANDIDATES {
+                row.ingest_frames_per_second = Some(rep.frames_added as f64 / rep.seconds);
+                row.ingest_mb_per_second = Some(rep.bytes_read as f64 / 1e6 / rep.seconds);
+                row.ingest_seconds = Some(rep.seconds);
+                row.index_seconds = Some(rep.index_seconds);
+                row.bytes_per_frame = Some(info.bytes as f64 / info.frames.max(1) as f64);
+                row.store_bytes = Some(info.store_bytes);
+                row.index_bytes = Some(info.index_bytes);
+                row.query_peak_rss_bytes = cli_peak_rss(&store, &srcs[0]);
+                out.sizes.push(row);
+            }
+        }
+        if target == largest {
+            out.naive = Some(naive_peer(&snap, &queries, exact_med));
+            out.cli_ms_median = cli_latency(&store, &srcs[0]);
+        }
+    }
+    out
+}
+
+/// What a user writing a script would do: decode every stored frame once,
+/// then loop `compare` over them (one thread) and sort.
+fn naive_peer(snap: &posedb::store::Snapshot, queries: &[Query], exact_med: f64) -> Naive {
+    let mut clouds: Vec<Cloud> = Vec::with_capacity(snap.frame_count() as usize);
+    snap.for_each_chunk(|_, _, frames| {
+        clouds.extend(frames.iter().map(|d| Cloud::of_directions(&d)))
+    })
+    .expect("frames");
+    let opts = CompareOptions::default();
+    let mut ms = Vec::new();
+    for q in queries.iter().take(5) {
+        let query = Cloud::of_directions(q.pose.directions());
+        let t = Instant::now();
+        let mut d: Vec<(f32, usize)> = clouds
+            .iter()
+            .enumerate()
+            .map(|(i, c)| (compare(&query, c, &opts).distance, i))
+            .collect();
+        d.sort_by(|a, b| a.0.total_cmp(&b.0));
+        std::hint::black_box(&d[..10.min(d.len())]);
+        ms.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    let med = quantile(&mut ms, 0.5);
+    Naive {
+        naive_ms_median: med,
+        queries: ms.len(),
+        exact_ms_median: exact_med,
+        naive_over_exact: med / exact_med,
+    }
+}
+
+fn binary() -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("target/release/posedb")
+}
+
+/// The peak resident memory of one `posedb query --json` on `store`.
+fn cli_peak_rss(store: &Path, src: &Source) -> Option<u64> {
+    let out = std::process::Command::new(binary())
+        .arg("query")
+        .arg(&src.clip.path)
+        .args(["--json", "--db"])
+        .arg(store)
+        .output()
+        .ok()?;
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).ok()?;
+    v["peak_rss_bytes"].as_u64()
+}
+
+/// `posedb query` from start to printed answer (needs the release binary).
+fn cli_latency(store: &Path, src: &Source) -> Option<f64> {
+    if !binary().exists() {
+        say!("(build target/release/posedb to time the command line)");
+        return None;
+    }
+    let mut wall = Vec::new();
+    for f in 0..15 {
+        let frame = (f * 37) % src.clip.frame_count();
+        let t = Instant::now();
+        let out = std::process::Command::new(binary())
+            .arg("query")
+            .arg(&src.clip.path)
+            .args(["--frame", &frame.to_string(), "--db"])
+            .arg(store)
+            .output()
+            .ok()?;
+        wall.push(t.elapsed().as_secs_f64() * 1e3);
+        if !out.status.success() {
+            say!(
+                "posedb query failed: {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+            return None;
+        }
+    }
+    Some(quantile(&mut wall, 0.5))
+}

@@ -1,0 +1,845 @@
+//! Topological analysis: which joints are the legs, arms, spine and head of
+//! any humanoid skeleton, and which of them are the landmarks the pose
+//! descriptor measures, found without using joint names.
+//!
+//! # Stages (one module each, in order)
+//!
+//! 1. [`tree`]: bone lengths measured in the motion (the median over up to
+//!    [`SAMPLE_FRAMES`] evenly spaced frames of each node's distance to its
+//!    parent), so they hold for joints with position channels and do not
+//!    depend on how the rest pose is oriented. Bones whose length moves
+//!    (IK targets, prop handles) and joints the caller asks to ignore are
+//!    cut off with their subtrees.
+//! 2. [`limbs::long_branches`]: a long-path decomposition of the body tree
+//!    with bone lengths as the metric: the two leaves farthest apart, then
+//!    each time the leaf farthest from everything chosen so far. A humanoid
+//!    has five long branches; fingers, toes, twist joints, eyes and jaws are
+//!    short ones off them; props, weapons and tails are extra long ones.
+//! 3. [`limbs::body`]: of the first [`limbs::MAX_BRANCHES`] branches, the
+//!    five that make the best humanoid: two mirror pairs (similar length and
+//!    joint count, same attachment) and a head that hangs where the arms do;
+//!    the pair farther from the head along the tree are the legs. Each limb
+//!    is the part of the tree cut off where its path meets the others, so
+//!    hand and face hubs stay inside their limb and a root on the floor
+//!    above the hips stays in the spine. The tips of each pair are then
+//!    reselected among the limb's leaves to match each other, so a prop
+//!    under one wrist is not that arm's tip. The branches left over are
+//!    reported ([`Ignored`]); two or more limb-like ones on the torso make
+//!    a creature, which is refused.
+//! 4. [`hinge`]: the hinge of each limb (hip, knee, ankle; shoulder, elbow,
+//!    wrist) from where the chain bends in the motion.
+//! 5. [`head`]: the head's tip (its highest leaf), the skull (the joint the
+//!    head turns about) and the spine (pelvis to where the head attaches).
+//! 6. [`up`]: the up axis, and the check that the legs hang opposite the
+//!    spine (a quadruped's legs are at right angles to it).
+//! 7. [`sides`]: left and right from the knees' hinge axis, the feet, and
+//!    (only where those are unsure) the names.
+
+pub mod head;
+pub mod hinge;
+pub mod limbs;
+pub mod names;
+pub mod sides;
+pub mod tree;
+pub mod up;
+
+pub use names::name_side;
+
+use crate::format::bvh::{Bvh, Hierarchy};
+use crate::kinematics::Kinematics;
+use glam::{Mat3, Vec3};
+use std::fmt;
+use tree::BoneTree;
+
+/// The six body groups.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Group {
+    LeftLeg = 0,
+    RightLeg = 1,
+    LeftArm = 2,
+    RightArm = 3,
+    Spine = 4,
+    Head = 5,
+}
+
+impl Group {
+    pub const ALL: [Group; 6] = [
+        Group::LeftLeg,
+        Group::RightLeg,
+        Group::LeftArm,
+        Group::RightArm,
+        Group::Spine,
+        Group::Head,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Group::LeftLeg => "left_leg",
+            Group::RightLeg => "right_leg",
+            Group::LeftArm => "left_arm",
+            Group::RightArm => "right_arm",
+            Group::Spine => "spine",
+            Group::Head => "head",
+        }
+    }
+
+    pub fn from_name(s: &str) -> Option<Group> {
+        Group::ALL.into_iter().find(|g| g.name() == s)
+    }
+
+    pub fn index(self) -> usize {
+        self as usize
+    }
+}
+
+impl fmt::Display for Group {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// A signed coordinate axis of the file.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Axis {
+    /// 0 = X, 1 = Y, 2 = Z.
+    pub index: usize,
+    pub positive: bool,
+}
+
+impl Axis {
+    pub fn vec(self) -> Vec3 {
+        let v = crate::kinematics::axis_vec(self.index);
+        if self.positive { v } else { -v }
+    }
+
+    /// The signed axis nearest to `v`.
+    pub fn nearest(v: Vec3) -> Axis {
+        let a = v.abs();
+        let index = if a.x >= a.y && a.x >= a.z {
+            0
+        } else if a.y >= a.z {
+            1
+        } else {
+            2
+        };
+        Axis {
+            index,
+            positive: v[index] >= 0.0,
+        }
+    }
+}
+
+impl fmt::Display for Axis {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "{}{}",
+            if self.positive { '+' } else { '-' },
+            ['X', 'Y', 'Z'][self.index]
+        )
+    }
+}
+
+/// Why a skeleton cannot be analysed as a humanoid.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum AnalysisError {
+    #[error("cannot analyse as a humanoid: no frames to analyse")]
+    NoFrames,
+    #[error(
+        "cannot analyse as a humanoid: joint positions beyond 1e15 (absurd OFFSET or position values): not a skeleton"
+    )]
+    AbsurdCoordinates,
+    #[error(
+        "cannot analyse as a humanoid: the skeleton has {found} end point(s); a humanoid needs at least 5 (two legs, two arms, a head)"
+    )]
+    TooFewEndPoints { found: usize },
+    #[error("cannot analyse as a humanoid: every bone has zero length")]
+    ZeroLength,
+    #[error(
+        "cannot analyse as a humanoid: fewer than 5 limb-like branches (two legs, two arms and a head are needed)"
+    )]
+    TooFewBranches,
+    #[error("cannot analyse as a humanoid: the limbs do not meet (disconnected hierarchy)")]
+    Disconnected,
+    #[error(
+        "cannot analyse as a humanoid: no mirror pair of limbs: the best pair has lengths {a:.3} and {b:.3}"
+    )]
+    NoMirrorPair { a: f32, b: f32 },
+    #[error(
+        "cannot analyse as a humanoid: more than five limb-like branches ({extra} more on the body, the longest {length:.3} beside legs of {leg:.3}): not a humanoid (a quadruped or a creature? `--ignore-joints` leaves branches out)"
+    )]
+    ExtraLimbs { extra: usize, length: f32, leg: f32 },
+    #[error(
+        "cannot analyse as a humanoid: the limbs taken for legs do not hang opposite the spine (mean angle {degrees:.0} degrees between pelvis->head and pelvis->feet; a humanoid has about 180, a quadruped about 90): a lone hand or head, or a quadruped?"
+    )]
+    LegsNotOpposite { degrees: f32 },
+}
+
+/// How left and right were decided.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SideCue {
+    /// The knees' hinge axis (flexed knees point forward).
+    Knees,
+    /// The feet point forward (straight legs, e.g. a T-pose).
+    Feet,
+    /// The geometric cues were unsure or silent; joint names decided.
+    Names,
+    /// Neither cue decided; the labels may be swapped.
+    Guess,
+}
+
+impl SideCue {
+    pub fn name(self) -> &'static str {
+        match self {
+            SideCue::Knees => "knees",
+            SideCue::Feet => "feet",
+            SideCue::Names => "names",
+            SideCue::Guess => "guess",
+        }
+    }
+}
+
+/// How left and right were decided, and how sure.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Sides {
+    pub cue: SideCue,
+    /// |sum of per-frame side votes| / sum of their magnitudes, for the legs
+    /// (best of knees and feet) and the arms: 1 = every frame agrees.
+    pub confidence: [f32; 2],
+    /// Whether the joint names agree with the decision (`None`: the names
+    /// do not say).
+    pub names_agree: Option<bool>,
+}
+
+/// The joints the descriptor measures (`[left, right]` pairs).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Landmarks {
+    pub hips: [usize; 2],
+    pub knees: [usize; 2],
+    pub ankles: [usize; 2],
+    /// The nodes below each ankle whose mean ends the foot (toes; a long
+    /// branch under the ankle is not the foot).
+    pub feet: [Vec<usize>; 2],
+    pub shoulders: [usize; 2],
+    pub elbows: [usize; 2],
+    pub wrists: [usize; 2],
+    /// The nodes below each wrist whose mean ends the hand (fingers; a
+    /// prop or weapon under the wrist is not the hand).
+    pub hands: [Vec<usize>; 2],
+    /// Where the neck starts (the head's chain's first joint past a bone of
+    /// some length; the head's attachment for a rig without a neck).
+    pub neck_base: usize,
+    /// The joint the head turns about.
+    pub skull: usize,
+    /// The top of the head (the skull itself when the rig has nothing
+    /// above it).
+    pub head_top: usize,
+}
+
+/// Why a branch of the skeleton is not used.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum IgnoredKind {
+    /// A long branch beyond the five limbs (a prop, a weapon, a tail).
+    ExtraBranch,
+    /// A bone whose length moves in the motion (an IK target, a handle).
+    MovingBone,
+    /// Named by the caller (`--ignore-joints`).
+    Requested,
+    /// Under a wrist or ankle but too long to be part of the hand or foot.
+    NotHandOrFoot,
+    /// A small branch lying on a bone (a twist bone beside it).
+    BesideBone,
+}
+
+impl IgnoredKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            IgnoredKind::ExtraBranch => "extra branch",
+            IgnoredKind::MovingBone => "bone of moving length",
+            IgnoredKind::Requested => "ignored by request",
+            IgnoredKind::NotHandOrFoot => "too long for the hand or foot",
+            IgnoredKind::BesideBone => "helper on a bone",
+        }
+    }
+}
+
+/// A branch the analysis leaves out.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Ignored {
+    /// Its first node (the whole subtree below is left out, for
+    /// `ExtraBranch` the path from where it leaves the body to its tip).
+    pub node: usize,
+    /// Its end.
+    pub tip: usize,
+    pub kind: IgnoredKind,
+    /// Along the bones, file units.
+    pub length: f32,
+}
+
+/// The result of the analysis.
+#[derive(Clone, Debug)]
+pub struct Analysis {
+    /// Group of every node (End Sites included), indexed like
+    /// `Hierarchy::nodes`; a left-out node has the group of the body node
+    /// it hangs from.
+    pub groups: Vec<Group>,
+    /// Per group (indexed by `Group::index`): the chain of node indices from
+    /// the attachment (included) to the tip. For the spine: pelvis to the
+    /// head's attachment.
+    pub chains: [Vec<usize>; 6],
+    pub landmarks: Landmarks,
+    /// The body centre: where the legs attach.
+    pub pelvis: usize,
+    /// Where the head attaches.
+    pub chest: usize,
+    /// Up axis of the file.
+    pub up: Axis,
+    /// Rotation from file axes to the canonical frame (+Y up).
+    pub to_canonical: Mat3,
+    /// Facing direction in frame 0 (file axes, unit, horizontal).
+    pub facing: Vec3,
+    /// Size measure: mean leg length + spine length + head length, along the
+    /// chains, in file units.
+    pub size: f32,
+    pub sides: Sides,
+    /// Branches left out, in node order.
+    pub ignored: Vec<Ignored>,
+}
+
+/// Options of the analysis.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct AnalysisOptions {
+    /// Joints (with everything below them) left out: name patterns
+    /// ([`crate::glob`]).
+    pub ignore_joints: Vec<String>,
+}
+
+/// Frames used for the analysis: up to this many, evenly spaced.
+pub const SAMPLE_FRAMES: usize = 64;
+
+/// Joint coordinates beyond this refuse the analysis (their squares and
+/// sums would overflow `f32`).
+const MAX_COORDINATE: f32 = 1e15;
+
+/// A node below a wrist (ankle) belongs to the hand (foot) when its subtree
+/// reaches at most this share of the limb's length (attachment to tip,
+/// along the bones) from the wrist: a hand is a fifth to a quarter of the
+/// arm and a foot a sixth of the leg in the working set's rigs (a third with
+/// End Sites three times as long); a prop, a weapon or a rope is longer.
+pub const HAND_REACH: f32 = 0.45;
+
+/// A branch of the hand (foot) hub counts toward the hub when it reaches
+/// this share of the limb's length (a zero-length helper does not).
+pub const HUB_BRANCH: f32 = 0.03;
+
+/// Analyses a parsed file.
+pub fn analyse(bvh: &Bvh) -> Result<Analysis, AnalysisError> {
+    analyse_with(bvh, &Kinematics::for_motion(&bvh.hierarchy, &bvh.motion))
+}
+
+/// As [`analyse`], with the file's forward kinematics already built.
+pub fn analyse_with(bvh: &Bvh, kin: &Kinematics) -> Result<Analysis, AnalysisError> {
+    analyse_with_options(bvh, kin, &AnalysisOptions::default())
+}
+
+/// As [`analyse_with`], with options.
+pub fn analyse_with_options(
+    bvh: &Bvh,
+    kin: &Kinematics,
+    opts: &AnalysisOptions,
+) -> Result<Analysis, AnalysisError> {
+    let m = &bvh.motion;
+    let mut samples: Vec<Vec<Vec3>> = Vec::new();
+    if m.frame_count == 0 {
+        samples.push(kin.rest_positions());
+    } else {
+        let n = m.frame_count.min(SAMPLE_FRAMES);
+        for s in 0..n {
+            let f = if n == 1 {
+                0
+            } else {
+                s * (m.frame_count - 1) / (n - 1)
+            };
+            let mut p = Vec::new();
+            kin.positions(m.frame(f), &mut p);
+            samples.push(p);
+        }
+    }
+    analyse_samples(&bvh.hierarchy, &kin.rest_positions(), &samples, opts)
+}
+
+pub(crate) fn median(mut v: Vec<f32>) -> f32 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    let mid = v.len() / 2;
+    v.select_nth_unstable_by(mid, |a, b| a.total_cmp(b));
+    v[mid]
+}
+
+/// A point at `frac` of the arc length along `path` in `pos`.
+pub fn point_at(pos: &[Vec3], path: &[usize], frac: f32) -> Vec3 {
+    let total: f32 = path.windows(2).map(|w| pos[w[0]].distance(pos[w[1]])).sum();
+    if total <= 0.0 || path.len() < 2 {
+        return pos[path[0]];
+    }
+    let target = frac.clamp(0.0, 1.0) * total;
+    let mut acc = 0.0;
+    for w in path.windows(2) {
+        let d = pos[w[0]].distance(pos[w[1]]);
+        if acc + d >= target && d > 0.0 {
+            let t = (target - acc) / d;
+            return pos[w[0]].lerp(pos[w[1]], t);
+        }
+        acc += d;
+    }
+    pos[*path.last().expect("non-empty path")]
+}
+
+/// Rotation taking `up` to +Y (a proper rotation, so handedness is kept).
+pub fn canonical_rotation(up: Axis) -> Mat3 {
+    use std::f32::consts::FRAC_PI_2;
+    match (up.index, up.positive) {
+        (1, true) => Mat3::IDENTITY,
+        (1, false) => Mat3::from_rotation_x(std::f32::consts::PI),
+        (2, true) => Mat3::from_rotation_x(-FRAC_PI_2),
+        (2, false) => Mat3::from_rotation_x(FRAC_PI_2),
+        (0, true) => Mat3::from_rotation_z(FRAC_PI_2),
+        _ => Mat3::from_rotation_z(-FRAC_PI_2),
+    }
+}
+
+/// A side branch whose every node stays this close (a share of the limb's
+/// length) to the limb's next bone in every sampled frame lies on that bone:
+/// a twist or helper bone beside it (Unreal's `upperarm_twist_01`), not a
+/// hand or foot branching off.
+pub const ON_BONE: f32 = 0.02;
+
+/// Whether the subtree of `c` (a child of path node `j`) lies on the bone
+/// from `j` to `next` in every sample.
+fn on_bone(
+    h: &Hierarchy,
+    tree: &BoneTree,
+    c: usize,
+    j: usize,
+    next: usize,
+    tol: f32,
+    samples: &[Vec<Vec3>],
+) -> bool {
+    let mut nodes = vec![c];
+    let mut k = 0;
+    while k < nodes.len() {
+        let v = nodes[k];
+        nodes.extend(
+            tree.children[v]
+                .iter()
+                .copied()
+                .filter(|&x| tree.in_body[x]),
+        );
+        k += 1;
+    }
+    let _ = h;
+    samples.iter().all(|s| {
+        let (a, b) = (s[j], s[next]);
+        let ab = b - a;
+        let l2 = ab.length_squared();
+        nodes.iter().all(|&v| {
+            let t = if l2 > 0.0 {
+                ((s[v] - a).dot(ab) / l2).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            s[v].distance(a + ab * t) <= tol
+        })
+    })
+}
+
+/// The distal hub of a limb (a hand with fingers, a foot with toes): the
+/// last joint of its path before the tip with two or more real branches
+/// (not lying on the limb's next bone), as a position in the path.
+fn distal_hub(
+    h: &Hierarchy,
+    tree: &BoneTree,
+    path: &[usize],
+    length: f32,
+    reach: &[f32],
+    samples: &[Vec<Vec3>],
+) -> Option<usize> {
+    let min_branch = HUB_BRANCH * length;
+    (1..path.len() - 1).rev().find(|&k| {
+        let (j, next) = (path[k], path[k + 1]);
+        tree.children[j]
+            .iter()
+            .filter(|&&c| {
+                tree.in_body[c]
+                    && reach[c] + tree.len[c] >= min_branch
+                    && (c == next || !on_bone(h, tree, c, j, next, ON_BONE * length, samples))
+            })
+            .count()
+            >= 2
+    })
+}
+
+/// The nodes of a hand or foot: below the wrist (ankle), reaching at most
+/// [`HAND_REACH`] times the limb's length from it; and the roots of the
+/// branches left out.
+fn distal(
+    h: &Hierarchy,
+    tree: &BoneTree,
+    wrist: usize,
+    limb: &limbs::Limb,
+) -> (Vec<usize>, Vec<Ignored>) {
+    let (tip, members) = (limb.tip, &limb.members);
+    let from = tree.distances(&[wrist]);
+    let limit = HAND_REACH * limb.length.max(f32::MIN_POSITIVE);
+    let n = h.nodes.len();
+    let mut member = vec![false; n];
+    for &m in members {
+        member[m] = true;
+    }
+    // Farthest distance from the wrist within each node's subtree.
+    let mut far = vec![0.0f32; n];
+    for i in (0..n).rev() {
+        if member[i] && from.dist[i].is_finite() {
+            far[i] = far[i].max(from.dist[i]);
+            if let Some(p) = h.nodes[i].parent {
+                far[p] = far[p].max(far[i]);
+            }
+        }
+    }
+    let mut on_tip_path = vec![false; n];
+    for v in from.path(tip) {
+        on_tip_path[v] = true;
+    }
+    let mut below = vec![false; n];
+    below[wrist] = true;
+    let (mut keep, mut left_out) = (Vec::new(), Vec::new());
+    let mut cut = vec![false; n];
+    for (i, node) in h.nodes.iter().enumerate() {
+        let Some(p) = node.parent else { continue };
+        if !(below[p] && member[i]) {
+            continue;
+        }
+        below[i] = true;
+        if cut[p] {
+            cut[i] = true;
+        } else if !on_tip_path[i] && far[i] > limit {
+            cut[i] = true;
+            left_out.push(Ignored {
+                node: i,
+                tip: i,
+                kind: IgnoredKind::NotHandOrFoot,
+                length: far[i] - from.dist[p],
+            });
+        } else {
+            keep.push(i);
+        }
+    }
+    (keep, left_out)
+}
+
+/// The analysis on given positions: `rest` is the OFFSET-only pose,
+/// `samples` are sampled frames (at least one).
+pub fn analyse_samples(
+    h: &Hierarchy,
+    rest: &[Vec3],
+    samples: &[Vec<Vec3>],
+    opts: &AnalysisOptions,
+) -> Result<Analysis, AnalysisError> {
+    let n = h.nodes.len();
+    if samples.is_empty() {
+        return Err(AnalysisError::NoFrames);
+    }
+    if rest
+        .iter()
+        .chain(samples.iter().flatten())
+        .any(|p| !p.is_finite() || p.abs().max_element() > MAX_COORDINATE)
+    {
+        return Err(AnalysisError::AbsurdCoordinates);
+    }
+
+    // 1. The bone tree, without requested and moving branches.
+    let requested: Vec<bool> = h
+        .nodes
+        .iter()
+        .map(|node| {
+            !opts.ignore_joints.is_empty() && crate::glob::any(&opts.ignore_joints, &node.name)
+        })
+        .collect();
+    let (tree, moving) = BoneTree::new(h, samples, &requested);
+    let children = &tree.children;
+
+    // The body: the ROOT with the most body nodes.
+    let roots: Vec<usize> = (0..n)
+        .filter(|&i| h.nodes[i].parent.is_none() && tree.in_body[i])
+        .collect();
+    let Some(&first_root) = roots.first() else {
+        return Err(AnalysisError::TooFewEndPoints { found: 0 });
+    };
+    let count = |r: usize| {
+        tree.distances(&[r])
+            .dist
+            .iter()
+            .filter(|d| d.is_finite())
+            .count()
+    };
+    let body_root = roots
+        .iter()
+        .copied()
+        .max_by_key(|&r| (count(r), std::cmp::Reverse(r)))
+        .unwrap_or(first_root);
+    let reachable = tree.distances(&[body_root]).dist;
+    let leaves: Vec<usize> = (0..n)
+        .filter(|&i| {
+            reachable[i].is_finite()
+                && h.nodes[i].parent.is_some()
+                && children[i].iter().all(|&c| !tree.in_body[c])
+        })
+        .collect();
+    if leaves.len() < 5 {
+        return Err(AnalysisError::TooFewEndPoints {
+            found: leaves.len(),
+        });
+    }
+
+    // 2-3. Long branches and the five limbs.
+    let branches = limbs::long_branches(&tree, &leaves, body_root);
+    if branches.len() < 2 || branches[0].1 <= 0.0 {
+        return Err(AnalysisError::ZeroLength);
+    }
+    let limbs::Body {
+        legs,
+        arms,
+        mut head,
+        extras,
+    } = limbs::body(h, &tree, &branches, samples, body_root)?;
+    let pelvis = legs[0].attach;
+    let chest = head.attach;
+    head::raise_tip(&tree, &mut head, pelvis, samples);
+    let leg_len = 0.5 * (legs[0].length + legs[1].length);
+    let arm_len = 0.5 * (arms[0].length + arms[1].length);
+    let head_len = head.length;
+    // Extra branches on the torso (not inside a limb) as long as a limb.
+    let mut in_limb = vec![false; n];
+    for l in [&legs[0], &legs[1], &arms[0], &arms[1], &head] {
+        for &m in &l.members {
+            in_limb[m] = true;
+        }
+    }
+    let limb_like: Vec<&limbs::Extra> = extras
+        .iter()
+        .filter(|e| {
+            !in_limb[e.from]
+                && e.length > limbs::LIMB_LIKE_OF_HEAD_ARM * head_len.min(arm_len)
+                && e.length > limbs::LIMB_LIKE_OF_LEG * leg_len
+        })
+        .collect();
+    let creature = |extra: usize| AnalysisError::ExtraLimbs {
+        extra,
+        length: limb_like.iter().map(|e| e.length).fold(0.0, f32::max),
+        leg: leg_len,
+    };
+    if limb_like.len() >= 2 {
+        return Err(creature(limb_like.len()));
+    }
+
+    // 5. Spine.
+    let (spine_path, spine_len) = head::spine(&tree, pelvis, &head, leg_len, samples);
+
+    // 6. Up axis; legs opposite the spine.
+    let up = match up::up_axis(rest, samples, pelvis, head.tip, [legs[0].tip, legs[1].tip]) {
+        Ok(up) => up,
+        // A fifth limb-like branch and legs that do not hang: a quadruped.
+        Err(AnalysisError::LegsNotOpposite { .. }) if !limb_like.is_empty() => {
+            return Err(creature(limb_like.len()));
+        }
+        Err(e) => return Err(e),
+    };
+    let to_can = canonical_rotation(up);
+
+    // 4. Hinges.
+    let reach = tree.reach(h);
+    let hinge_of = |l: &limbs::Limb, straight: [f32; 3]| -> [usize; 3] {
+        let hub = distal_hub(h, &tree, &l.path, l.length, &reach, samples);
+        let tip_is_end_site = h.nodes[l.tip].end_site;
+        hinge::hinge_joints(&l.path, samples, hub, straight, tip_is_end_site).map(|k| l.path[k])
+    };
+    let leg_hinges = legs.each_ref().map(|l| hinge_of(l, hinge::LEG_FRACTIONS));
+    let arm_hinges = arms.each_ref().map(|l| hinge_of(l, hinge::ARM_FRACTIONS));
+
+    // 7. Sides.
+    let names_of = |l: &limbs::Limb| -> Vec<&str> {
+        l.members
+            .iter()
+            .chain(std::iter::once(&l.tip))
+            .map(|&m| h.nodes[m].name.as_str())
+            .collect()
+    };
+    let (ln, an) = (
+        [names_of(&legs[0]), names_of(&legs[1])],
+        [names_of(&arms[0]), names_of(&arms[1])],
+    );
+    let side = sides::decide(
+        &sides::SideInput {
+            leg_paths: [&legs[0].path, &legs[1].path],
+            arm_paths: [&arms[0].path, &arms[1].path],
+            knees: leg_hinges,
+            leg_names: names::names_side_pair([&ln[0], &ln[1]]),
+            arm_names: names::names_side_pair([&an[0], &an[1]]),
+        },
+        samples,
+        to_can,
+    );
+    let (l, r) = if side.leg0_left { (0, 1) } else { (1, 0) };
+    let (la, ra) = if side.arm0_left { (0, 1) } else { (1, 0) };
+
+    // Groups, chains, landmarks.
+    let mut groups = vec![Group::Spine; n];
+    let mut chains: [Vec<usize>; 6] = Default::default();
+    for (limb, g) in [
+        (&legs[l], Group::LeftLeg),
+        (&legs[r], Group::RightLeg),
+        (&arms[la], Group::LeftArm),
+        (&arms[ra], Group::RightArm),
+        (&head, Group::Head),
+    ] {
+        for &m in &limb.members {
+            groups[m] = g;
+        }
+        chains[g.index()] = limb.path.clone();
+    }
+    chains[Group::Spine.index()] = spine_path;
+    // Left-out nodes take the group of the body node they hang from.
+    for i in 0..n {
+        if !tree.in_body[i]
+            && let Some(p) = h.nodes[i].parent
+        {
+            groups[i] = groups[p];
+        }
+    }
+    let mut ignored: Vec<Ignored> = Vec::new();
+    let (mut feet, mut hands): ([Vec<usize>; 2], [Vec<usize>; 2]) = Default::default();
+    for (k, (leg, arm)) in [(&legs[l], &arms[la]), (&legs[r], &arms[ra])]
+        .into_iter()
+        .enumerate()
+    {
+        let (lh, ah) = if k == 0 {
+            (leg_hinges[l], arm_hinges[la])
+        } else {
+            (leg_hinges[r], arm_hinges[ra])
+        };
+        let (f, fo) = distal(h, &tree, lh[2], leg);
+        let (hd, ho) = distal(h, &tree, ah[2], arm);
+        feet[k] = f;
+        hands[k] = hd;
+        ignored.extend(fo);
+        ignored.extend(ho);
+    }
+    let skull = head::skull(h, &tree, &head, &reach);
+    let neck_base = head::neck_base(h, &tree, &head, skull);
+    let landmarks = Landmarks {
+        hips: [leg_hinges[l][0], leg_hinges[r][0]],
+        knees: [leg_hinges[l][1], leg_hinges[r][1]],
+        ankles: [leg_hinges[l][2], leg_hinges[r][2]],
+        feet,
+        shoulders: [arm_hinges[la][0], arm_hinges[ra][0]],
+        elbows: [arm_hinges[la][1], arm_hinges[ra][1]],
+        wrists: [arm_hinges[la][2], arm_hinges[ra][2]],
+        hands,
+        neck_base,
+        skull,
+        head_top: head.tip,
+    };
+    // What was left out: each cut subtree with its farthest node, along
+    // the bones from where it leaves the body.
+    let branch = |i: usize| -> (usize, f32) {
+        let mut dist = vec![f32::NAN; n];
+        dist[i] = tree.len[i];
+        let mut far = (i, tree.len[i]);
+        for k in i + 1..n {
+            if let Some(p) = h.nodes[k].parent
+                && !dist[p].is_nan()
+            {
+                dist[k] = dist[p] + tree.len[k];
+                if dist[k] > far.1 {
+                    far = (k, dist[k]);
+                }
+            }
+        }
+        far
+    };
+    for &(i, kind) in &moving {
+        let (tip, length) = branch(i);
+        ignored.push(Ignored {
+            node: i,
+            tip,
+            kind,
+            length,
+        });
+    }
+    for (i, &req) in requested.iter().enumerate() {
+        if req && h.nodes[i].parent.is_none_or(|p| !requested[p]) {
+            let (tip, length) = branch(i);
+            ignored.push(Ignored {
+                node: i,
+                tip,
+                kind: IgnoredKind::Requested,
+                length,
+            });
+        }
+    }
+    for e in extras.iter().filter(|e| !in_limb[e.from]) {
+        // A long branch on the torso (inside a limb it is a finger, a toe,
+        // a face bone, or left out of the hand or foot and reported there):
+        // its first node past where it leaves the body.
+        let path = tree.path(e.from, e.tip);
+        if ignored.iter().any(|g| path.contains(&g.node)) {
+            continue;
+        }
+        ignored.push(Ignored {
+            node: path.get(1).copied().unwrap_or(e.tip),
+            tip: e.tip,
+            kind: IgnoredKind::ExtraBranch,
+            length: e.length,
+        });
+    }
+    ignored.sort_by_key(|g| g.node);
+    ignored.dedup_by_key(|g| g.node);
+
+    let size = leg_len + spine_len + head_len;
+    let facing = to_can.transpose() * side.facing;
+    Ok(Analysis {
+        groups,
+        chains,
+        landmarks,
+        pelvis,
+        chest,
+        up,
+        to_canonical: to_can,
+        facing,
+        size,
+        sides: Sides {
+            cue: side.cue,
+            confidence: side.confidence,
+            names_agree: side.names_agree,
+        },
+        ignored,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn canonical_rotation_takes_up_to_y_and_keeps_handedness() {
+        for index in 0..3 {
+            for positive in [true, false] {
+                let up = Axis { index, positive };
+                let r = canonical_rotation(up);
+                assert!((r * up.vec()).abs_diff_eq(Vec3::Y, 1e-6), "{up}");
+                assert!((r.determinant() - 1.0).abs() < 1e-6);
+            }
+        }
+    }
+}
