@@ -13,8 +13,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         _ => return Err("usage: embed FOLDER QUERY.bvh FRAME".into()),
     };
     let dir = tempfile::tempdir()?;
-    let mut db = PoseDb::open(&dir.path().join("poses.redb"))?;
-    let report = db.ingest(&[folder], &mut |p| {
+    let mut db = PoseDb::open(dir.path().join("poses.redb"))?;
+    let report = db.ingest_with(&[folder], &Default::default(), &mut |p| {
         if let Progress::File { found, outcome } = p {
             eprintln!("{}: {outcome:?}", found.name);
         }

@@ -8,6 +8,7 @@
 //! first (it leaves the stores in target/posedb-eval-work/), then
 //!
 //! cargo run --release --example miss_list -- STORE.redb [BUDGET]
+use posedb::advanced::Internals;
 use posedb::db::PoseDb;
 use posedb::index::{Key, key_distance};
 use posedb::query::{QueryPose, SearchOptions};

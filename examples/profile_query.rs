@@ -5,6 +5,7 @@
 //! (a grown store: `cargo bench --bench eval` leaves them in
 //! target/posedb-eval-work/). `held-out`: only frames of skeletons not in
 //! the store. Prints the mean time and frames scored.
+use posedb::advanced::Internals;
 use posedb::db::PoseDb;
 use posedb::query::{QueryPose, SearchOptions};
 use std::path::Path;

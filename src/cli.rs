@@ -661,7 +661,7 @@ fn render_matches(
         ],
     }];
     for (i, m) in r.matches.iter().enumerate() {
-        let Some(stored) = pdb.stored_directions(m.gid)? else {
+        let Some(stored) = pdb.directions_of(m.gid)? else {
             continue;
         };
         figs.push(crate::render::Figure {

@@ -21,10 +21,22 @@ pub enum Error {
     Index(#[from] IndexError),
     #[error(transparent)]
     Read(#[from] crate::format::bvh::ReadError),
-    /// A request the store cannot answer (unknown clip, frame out of range,
-    /// a source file changed since it was ingested); the message says why.
-    #[error("{0}")]
-    Request(String),
+    /// No stored clip has this name.
+    #[error("no clip named `{name}` in the store; `posedb list` shows the names")]
+    UnknownClip { name: String },
+    /// The clip has fewer frames.
+    #[error("`{clip}` has {frames} frames (0..{}); frame {frame} does not exist", frames.saturating_sub(1))]
+    NoSuchFrame {
+        clip: String,
+        frame: u32,
+        frames: u32,
+    },
+    /// An export window that is not a pair of non-negative seconds.
+    #[error("--before and --after are seconds >= 0; got {before} and {after}")]
+    BadWindow { before: f64, after: f64 },
+    /// The clip's source file no longer holds what was ingested.
+    #[error("{}: the file changed since `{clip}` was ingested from it; ingest it again to export from it", file.display())]
+    SourceChanged { clip: String, file: PathBuf },
 }
 
 /// Frames cut from a stored clip's source (see [`PoseDb::export`]).
@@ -75,18 +87,18 @@ pub struct PoseDb {
 impl PoseDb {
     /// Opens (or creates) a database for reading and writing. Only one
     /// process may write at a time; others get [`StoreError::Busy`].
-    pub fn open(path: &Path) -> Result<PoseDb, Error> {
+    pub fn open(path: impl AsRef<Path>) -> Result<PoseDb, Error> {
         Ok(PoseDb {
-            store: Store::open(path)?,
+            store: Store::open(path.as_ref())?,
             writable: true,
         })
     }
 
     /// Opens an existing database for queries; another process may be
     /// ingesting into it meanwhile.
-    pub fn open_read_only(path: &Path) -> Result<PoseDb, Error> {
+    pub fn open_read_only(path: impl AsRef<Path>) -> Result<PoseDb, Error> {
         Ok(PoseDb {
-            store: Store::open_read_only(path)?,
+            store: Store::open_read_only(path.as_ref())?,
             writable: false,
         })
     }
@@ -101,17 +113,13 @@ impl PoseDb {
 
     /// Ingests files and folders, then brings the index up to date and
     /// compacts the store file if anything changed.
-    pub fn ingest(
-        &mut self,
-        roots: &[PathBuf],
-        progress: &mut dyn FnMut(Progress<'_>),
-    ) -> Result<IngestReport, Error> {
-        self.ingest_with(roots, &AnalysisOptions::default(), progress)
+    pub fn ingest(&mut self, roots: &[PathBuf]) -> Result<IngestReport, Error> {
+        self.ingest_with(roots, &AnalysisOptions::default(), &mut |_| {})
     }
 
     /// As [`PoseDb::ingest`], analysing each file with `opts` (joints to
-    /// leave out). A stored file analysed with other options counts as
-    /// changed.
+    /// leave out) and telling `progress` of each file. A stored file
+    /// analysed with other options counts as changed.
     pub fn ingest_with(
         &mut self,
         roots: &[PathBuf],
@@ -161,13 +169,13 @@ impl PoseDb {
     }
 
     /// A consistent view of the store, for several queries in a row.
-    pub fn snapshot(&self) -> Result<Snapshot, Error> {
+    pub(crate) fn snapshot_now(&self) -> Result<Snapshot, Error> {
         Ok(self.store.snapshot()?)
     }
 
     /// The index to search `snap` with: the index file when it covers
     /// (nearly) everything, else one built in memory.
-    pub fn index_for(&self, snap: &Snapshot) -> Result<Box<dyn KeyIndex>, Error> {
+    pub(crate) fn index_of(&self, snap: &Snapshot) -> Result<Box<dyn KeyIndex>, Error> {
         if let Ok(Some(m)) = index::load(&self.index_path()) {
             let unindexed: u64 = snap
                 .clips
@@ -194,7 +202,7 @@ impl PoseDb {
         let index = if exact {
             None
         } else {
-            Some(self.index_for(&snap)?)
+            Some(self.index_of(&snap)?)
         };
         Ok((snap, index))
     }
@@ -280,31 +288,27 @@ impl PoseDb {
             .clips
             .iter()
             .find(|c| c.record.name == name)
-            .ok_or_else(|| {
-                Error::Request(format!(
-                    "no clip named `{name}` in the store; `posedb list` shows the names"
-                ))
+            .ok_or_else(|| Error::UnknownClip {
+                name: name.to_string(),
             })?;
         let r = &clip.record;
         if frame >= r.frame_count {
-            return Err(Error::Request(format!(
-                "`{name}` has {} frames (0..{}); frame {frame} does not exist",
-                r.frame_count,
-                r.frame_count.saturating_sub(1)
-            )));
+            return Err(Error::NoSuchFrame {
+                clip: name.to_string(),
+                frame,
+                frames: r.frame_count,
+            });
         }
         if !(before.is_finite() && after.is_finite() && before >= 0.0 && after >= 0.0) {
-            return Err(Error::Request(format!(
-                "--before and --after are seconds >= 0; got {before} and {after}"
-            )));
+            return Err(Error::BadWindow { before, after });
         }
         let source = PathBuf::from(&r.source);
         let bytes = crate::format::MotionBytes::read(&source)?;
         if bytes.hash() != r.content_hash {
-            return Err(Error::Request(format!(
-                "{}: the file changed since `{name}` was ingested from it; ingest it again to export from it",
-                source.display()
-            )));
+            return Err(Error::SourceChanged {
+                clip: name.to_string(),
+                file: source,
+            });
         }
         let full = bytes.parse()?;
         let m = &full.motion;
@@ -331,7 +335,7 @@ impl PoseDb {
 
     /// The stored directions of a frame (by global frame id); `None` for a
     /// frame no longer stored.
-    pub fn stored_directions(
+    pub(crate) fn directions_of(
         &self,
         gid: u64,
     ) -> Result<Option<crate::descriptor::Directions>, Error> {
@@ -385,4 +389,38 @@ pub fn pose_of_file_with(
     let clip = Clip::open_with(file, opts)?;
     clip.check_frame(frame)?;
     Ok(QueryPose::of_frame(&clip, frame))
+}
+
+/// Past the facade: the store's snapshot, the index a query would use and a
+/// stored frame's directions, for tools that look inside (the evaluation,
+/// the profiling examples). Not needed to ingest or query; bring it in
+/// with `use posedb::advanced::Internals`.
+pub mod advanced {
+    use super::{Error, PoseDb};
+    pub use crate::descriptor::Directions;
+    pub use crate::index::KeyIndex;
+    pub use crate::store::Snapshot;
+
+    pub trait Internals {
+        /// A consistent view of the store, for several queries in a row.
+        fn snapshot(&self) -> Result<Snapshot, Error>;
+        /// The index to search `snap` with: the index file when it covers
+        /// (nearly) everything, else one built in memory.
+        fn index_for(&self, snap: &Snapshot) -> Result<Box<dyn KeyIndex>, Error>;
+        /// The stored directions of a frame (by global frame id); `None`
+        /// for a frame no longer stored.
+        fn stored_directions(&self, gid: u64) -> Result<Option<Directions>, Error>;
+    }
+
+    impl Internals for PoseDb {
+        fn snapshot(&self) -> Result<Snapshot, Error> {
+            self.snapshot_now()
+        }
+        fn index_for(&self, snap: &Snapshot) -> Result<Box<dyn KeyIndex>, Error> {
+            self.index_of(snap)
+        }
+        fn stored_directions(&self, gid: u64) -> Result<Option<Directions>, Error> {
+            self.directions_of(gid)
+        }
+    }
 }

@@ -231,8 +231,15 @@ pub fn key_distance(a: &Key, b: &Key) -> f32 {
 /// Reading or writing the index file failed.
 #[derive(Debug, thiserror::Error)]
 pub enum IndexError {
-    #[error("{}: {detail}", path.display())]
-    Io { path: PathBuf, detail: String },
+    #[error("{}: {error}", path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        error: std::io::Error,
+    },
+    /// The kd-tree could not be built or serialised.
+    #[error("the index's kd-tree: {detail}")]
+    Tree { detail: String },
     #[error("{}: not a usable index file ({detail}); it is rebuilt from the store", path.display())]
     Invalid { path: PathBuf, detail: String },
     #[error(transparent)]
@@ -467,9 +474,8 @@ pub fn build(snap: &Snapshot) -> Result<OwnedIndex, IndexError> {
     } else {
         &keys
     };
-    let tree = Tree::new_from_slice(src).map_err(|e| IndexError::Io {
-        path: PathBuf::new(),
-        detail: format!("kd-tree construction: {e}"),
+    let tree = Tree::new_from_slice(src).map_err(|e| IndexError::Tree {
+        detail: format!("construction: {e}"),
     })?;
     Ok(OwnedIndex {
         tree,
@@ -483,14 +489,13 @@ pub fn build(snap: &Snapshot) -> Result<OwnedIndex, IndexError> {
 /// Writes the index file atomically (temporary file, fsync, rename). The
 /// layout is in schema.md.
 pub fn write(path: &Path, index: &OwnedIndex, generation: u64) -> Result<(), IndexError> {
-    let io = |e: std::io::Error| IndexError::Io {
+    let io = |error: std::io::Error| IndexError::Io {
         path: path.to_path_buf(),
-        detail: e.to_string(),
+        error,
     };
     let tree_bytes =
-        rkyv::to_bytes::<rkyv::rancor::Error>(&index.tree).map_err(|e| IndexError::Io {
-            path: path.to_path_buf(),
-            detail: format!("serialising the kd-tree: {e}"),
+        rkyv::to_bytes::<rkyv::rancor::Error>(&index.tree).map_err(|e| IndexError::Tree {
+            detail: format!("serialising: {e}"),
         })?;
     let n = index.gids.len();
     let gids_off = HEADER + 4 * PROJ_FLOATS;
@@ -547,15 +552,15 @@ pub fn load(path: &Path) -> Result<Option<MappedIndex>, IndexError> {
         Err(e) => {
             return Err(IndexError::Io {
                 path: path.to_path_buf(),
-                detail: e.to_string(),
+                error: e,
             });
         }
     };
     // SAFETY: the mapping is read-only; index files are only ever replaced
     // by rename, so the mapped inode is never truncated or rewritten.
-    let map = unsafe { memmap2::Mmap::map(&file) }.map_err(|e| IndexError::Io {
+    let map = unsafe { memmap2::Mmap::map(&file) }.map_err(|error| IndexError::Io {
         path: path.to_path_buf(),
-        detail: e.to_string(),
+        error,
     })?;
     if map.len() < HEADER + 4 * PROJ_FLOATS || &map[..8] != MAGIC {
         return Err(invalid("bad magic or too short".into()));

@@ -16,8 +16,8 @@
 //! let dir = tempfile::tempdir()?;
 //! let mut db = PoseDb::open(&dir.path().join("poses.redb"))?;
 //!
-//! // Ingest a file (or a folder, recursively), with a progress callback.
-//! let report = db.ingest(&[data.join("cmu_01_01_3dsmax.bvh")], &mut |_| {})?;
+//! // Ingest a file (or a folder, recursively; `ingest_with` reports progress).
+//! let report = db.ingest(&[data.join("cmu_01_01_3dsmax.bvh")])?;
 //! assert_eq!(report.added, 1);
 //!
 //! // Query with frame 200 of the same capture in another skeleton.
@@ -36,12 +36,15 @@
 //! The command-line tool `posedb` is a thin layer over this API.
 
 pub mod align;
+#[cfg(feature = "cli")]
 pub mod cli;
 pub mod clip;
 pub mod db;
 pub mod descriptor;
+#[cfg(feature = "testkit")]
 pub mod eval;
 pub mod format;
+#[cfg(feature = "testkit")]
 #[doc(hidden)]
 pub mod fuzz_checks;
 pub mod glob;
@@ -53,12 +56,14 @@ pub mod query;
 pub mod render;
 pub mod skeleton;
 pub mod store;
+#[cfg(any(test, feature = "testkit"))]
 pub mod variants;
 
 pub use align::{Align, CompareOptions, Comparison, Weights, compare};
 pub use clip::{Clip, ClipError};
-pub use db::{ClipSummary, Error, Info, PoseDb, pose_of_file};
+pub use db::{ClipSummary, Error, Excerpt, Info, PoseDb, advanced, pose_of_file};
 pub use descriptor::Form;
 pub use ingest::{IngestReport, Progress};
+pub use motion::{MotionMatch, Stretch};
 pub use query::{Match, QueryPose, SearchOptions, SearchResult};
 pub use skeleton::{Analysis, Group};

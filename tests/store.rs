@@ -3,6 +3,7 @@
 
 mod common;
 use common::{data, posedb, refused};
+use posedb::advanced::Internals;
 
 use posedb::align::Weights;
 use posedb::clip::Clip;
@@ -83,8 +84,8 @@ fn indexed_search_agrees_with_the_exact_scan() {
             std::fs::remove_file(lib.join(format!("copy{c}")).join(name)).unwrap();
         }
     }
-    let mut db = PoseDb::open(&dir.path().join("s.redb")).unwrap();
-    let report = db.ingest(&[lib], &mut |_| {}).unwrap();
+    let mut db = PoseDb::open(dir.path().join("s.redb")).unwrap();
+    let report = db.ingest(&[lib]).unwrap();
     assert_eq!(report.added, 20);
     assert!(report.skipped.is_empty(), "{:?}", report.skipped);
     let (mut hits, mut total, mut checked) = (0usize, 0usize, 0usize);
@@ -161,9 +162,9 @@ fn clip_names_never_collide() {
         std::fs::create_dir_all(d).unwrap();
         std::fs::copy(data("cmu_12_01_walk.bvh"), d.join("walk.bvh")).unwrap();
     }
-    let mut db = PoseDb::open(&dir.path().join("s.redb")).unwrap();
+    let mut db = PoseDb::open(dir.path().join("s.redb")).unwrap();
     // Two files of one ingest with the same name: the second is skipped.
-    let r = db.ingest(&[a.clone(), b.clone()], &mut |_| {}).unwrap();
+    let r = db.ingest(&[a.clone(), b.clone()]).unwrap();
     assert_eq!((r.added, r.skipped.len()), (1, 1));
     assert!(
         r.skipped[0].reason.contains("same clip name `walk.bvh`"),
@@ -171,7 +172,7 @@ fn clip_names_never_collide() {
         r.skipped
     );
     // A later ingest of another file with a stored name does not replace it.
-    let r = db.ingest(&[b], &mut |_| {}).unwrap();
+    let r = db.ingest(&[b]).unwrap();
     assert_eq!((r.added, r.replaced, r.skipped.len()), (0, 0, 1));
     assert!(
         r.skipped[0].reason.contains("already stored"),
@@ -185,9 +186,8 @@ fn clip_names_never_collide() {
 #[test]
 fn collapsed_matches_are_distinct_moments() {
     let dir = tempfile::tempdir().unwrap();
-    let mut db = PoseDb::open(&dir.path().join("s.redb")).unwrap();
-    db.ingest(&[data("cmu_12_01_walk.bvh")], &mut |_| {})
-        .unwrap();
+    let mut db = PoseDb::open(dir.path().join("s.redb")).unwrap();
+    db.ingest(&[data("cmu_12_01_walk.bvh")]).unwrap();
     let opts = SearchOptions::default();
     let r = db
         .query_file(&data("cmu_12_01_walk.bvh"), 100, &opts)
@@ -234,13 +234,13 @@ fn reingest_is_a_no_op_and_changes_replace() {
     std::fs::write(lib.join("notes.txt"), "not a bvh").unwrap();
     let path = dir.path().join("s.redb");
     let mut db = PoseDb::open(&path).unwrap();
-    let r1 = db.ingest(std::slice::from_ref(&lib), &mut |_| {}).unwrap();
+    let r1 = db.ingest(std::slice::from_ref(&lib)).unwrap();
     assert_eq!((r1.files, r1.added, r1.skipped.len()), (3, 2, 1));
     assert!(r1.skipped[0].reason.contains("bad.BVH") && r1.skipped[0].reason.contains("humanoid"));
     let names: Vec<String> = db.clips().unwrap().into_iter().map(|c| c.name).collect();
     assert_eq!(names, ["sub/cmu_12_01_walk.bvh", "sub/fair_dab_zup.bvh"]);
     let g1 = db.snapshot().unwrap().generation;
-    let r2 = db.ingest(std::slice::from_ref(&lib), &mut |_| {}).unwrap();
+    let r2 = db.ingest(std::slice::from_ref(&lib)).unwrap();
     assert_eq!((r2.added, r2.replaced, r2.unchanged), (0, 0, 2));
     assert_eq!(db.snapshot().unwrap().generation, g1, "nothing written");
     // A changed file replaces its clip.
@@ -255,7 +255,7 @@ fn reingest_is_a_no_op_and_changes_replace() {
         bvh::write::to_string(&half.bvh),
     )
     .unwrap();
-    let r3 = db.ingest(std::slice::from_ref(&lib), &mut |_| {}).unwrap();
+    let r3 = db.ingest(std::slice::from_ref(&lib)).unwrap();
     assert_eq!((r3.added, r3.replaced, r3.unchanged), (0, 1, 1));
     let clips = db.clips().unwrap();
     assert_eq!(clips.len(), 2);
@@ -279,11 +279,8 @@ fn a_stale_index_still_gives_exact_answers() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("s.redb");
     let mut db = PoseDb::open(&path).unwrap();
-    db.ingest(
-        &[data("cmu_12_01_walk.bvh"), data("fair_dab_zup.bvh")],
-        &mut |_| {},
-    )
-    .unwrap();
+    db.ingest(&[data("cmu_12_01_walk.bvh"), data("fair_dab_zup.bvh")])
+        .unwrap();
     drop(db);
     // Add and remove through the store alone: the index file is left stale.
     let store = Store::open(&path).unwrap();

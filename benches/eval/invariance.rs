@@ -42,8 +42,7 @@ pub fn originals(st: &Settings) -> PoseDb {
     let _ = std::fs::remove_file(&store);
     let _ = std::fs::remove_file(posedb::index::index_path(&store));
     let mut db = PoseDb::open(&store).expect("store opens");
-    db.ingest(std::slice::from_ref(&st.dir), &mut |_| {})
-        .expect("ingest");
+    db.ingest(std::slice::from_ref(&st.dir)).expect("ingest");
     drop(db);
     PoseDb::open_read_only(&store).expect("store")
 }

@@ -38,7 +38,7 @@ pub struct Motion {
 }
 
 pub fn run(st: &Settings, srcs: &[Source]) -> Motion {
-    let db = PoseDb::open_read_only(&st.work.join("originals.redb")).expect("originals store");
+    let db = PoseDb::open_read_only(st.work.join("originals.redb")).expect("originals store");
     let seconds = 1.0;
     let by_name = ByName::new(srcs);
     let cloud_of = |name: &str, f: usize| by_name.cloud(name, f);

@@ -6,6 +6,7 @@
 
 use crate::pairs::Retargeted;
 use crate::{Settings, say};
+use posedb::advanced::Internals;
 use posedb::db::PoseDb;
 use posedb::eval::crossrig::Split;
 use posedb::eval::{FRAME_TOLERANCE, SAME_POSE};
@@ -54,8 +55,7 @@ pub fn run(st: &Settings, copies: &[Retargeted]) -> Signature {
     }
     let store = folder.join("everything.redb");
     let mut db = PoseDb::open(&store).expect("store");
-    db.ingest(&[st.dir.clone(), lib.clone()], &mut |_| {})
-        .expect("ingest");
+    db.ingest(&[st.dir.clone(), lib.clone()]).expect("ingest");
     drop(db);
     let db = PoseDb::open_read_only(&store).expect("store");
     let snap = db.snapshot().expect("snapshot");

@@ -6,6 +6,7 @@
 //! command line from start to answer).
 
 use crate::{Settings, say};
+use posedb::advanced::Internals;
 use posedb::align::{CompareOptions, compare};
 use posedb::clip::Clip;
 use posedb::db::PoseDb;
@@ -208,9 +209,7 @@ pub fn run(st: &Settings, srcs: &[Source]) -> Speed {
         let _ = std::fs::remove_file(&store);
         let _ = std::fs::remove_file(posedb::index::index_path(&store));
         let mut db = PoseDb::open(&store).expect("store");
-        let rep = db
-            .ingest(std::slice::from_ref(&view), &mut |_| {})
-            .expect("ingest");
+        let rep = db.ingest(std::slice::from_ref(&view)).expect("ingest");
         drop(db);
         let db = PoseDb::open_read_only(&store).expect("store");
         let info = db.info().expect("info");

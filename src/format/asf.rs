@@ -122,6 +122,7 @@ pub fn parse_asf(bytes: &[u8], file: &Path) -> Result<Asf, ParseError> {
     let mut root_axis = (vec![0usize, 1, 2], [0.0f64; 3]);
     let mut root_position = DVec3::ZERO;
     let mut bones: Vec<Bone> = Vec::new();
+    let mut seen: std::collections::HashSet<String> = std::collections::HashSet::new();
     let mut hierarchy: Vec<(usize, Vec<String>)> = Vec::new();
     let mut section = String::new();
     let mut i = 0;
@@ -274,7 +275,28 @@ pub fn parse_asf(bytes: &[u8], file: &Path) -> Result<Asf, ParseError> {
                         "a bone without them",
                     ));
                 };
-                if bones.iter().any(|b| b.name == name) || name.eq_ignore_ascii_case("root") {
+                // The BVH reader's limits, so that whatever is read can be
+                // written back as BVH and read again.
+                if name.len() > crate::format::bvh::MAX_NAME_LEN {
+                    return Err(err(
+                        file,
+                        no,
+                        "a bone name of at most 1024 bytes",
+                        format!("one of {} bytes", name.len()),
+                    ));
+                }
+                if name.contains(['{', '}']) || name.chars().any(char::is_control) {
+                    return Err(err(
+                        file,
+                        no,
+                        "a bone name without braces or control characters",
+                        format!("`{}`", name.escape_debug()),
+                    ));
+                }
+                if bones.len() >= crate::format::bvh::MAX_NODES / 2 {
+                    return Err(err(file, no, "at most 50000 bones", "more"));
+                }
+                if !seen.insert(name.clone()) || name.eq_ignore_ascii_case("root") {
                     return Err(err(
                         file,
                         no,
@@ -346,19 +368,31 @@ pub fn parse_asf(bytes: &[u8], file: &Path) -> Result<Asf, ParseError> {
             format!("`{}` missing from it", bones[k].name),
         ));
     }
-    // Cycles: every bone must reach the root.
-    for k in 0..bones.len() {
+    // Cycles: every bone must reach the root. Each walk stops at a bone
+    // already known to reach it, so the whole check is linear.
+    let mut reaches = vec![false; bones.len()];
+    let mut on_walk = vec![false; bones.len()];
+    for (k, bone) in bones.iter().enumerate() {
+        let mut walk = Vec::new();
         let mut cur = Some(k);
-        for _ in 0..=bones.len() {
-            cur = cur.and_then(|c| parent[c]);
+        while let Some(c) = cur {
+            if reaches[c] {
+                break;
+            }
+            if on_walk[c] {
+                return Err(err(
+                    file,
+                    bone.line,
+                    "a tree of bones",
+                    "a cycle in :hierarchy",
+                ));
+            }
+            on_walk[c] = true;
+            walk.push(c);
+            cur = parent[c];
         }
-        if cur.is_some() {
-            return Err(err(
-                file,
-                bones[k].line,
-                "a tree of bones",
-                "a cycle in :hierarchy",
-            ));
+        for c in walk {
+            reaches[c] = true;
         }
     }
     if root_order.is_empty() {
@@ -697,5 +731,34 @@ mod tests {
         let bad = ASF.replace("    a b\n", "");
         let e = parse_asf(bad.as_bytes(), Path::new("t.asf")).unwrap_err();
         assert!(e.to_string().contains("every bone in :hierarchy"), "{e}");
+    }
+
+    #[test]
+    fn names_and_sizes_have_the_bvh_readers_limits() {
+        let with = |name: &str| ASF.replace("name b", &format!("name {name}"));
+        let long = "x".repeat(1025);
+        for (name, says) in [
+            ("l{hand}", "without braces"),
+            (long.as_str(), "at most 1024 bytes"),
+        ] {
+            let e = parse_asf(with(name).as_bytes(), Path::new("t.asf")).unwrap_err();
+            assert!(e.to_string().contains(says), "{e}");
+        }
+        // A cycle of 40,000 bones (b1 -> b2 -> ... -> b1) beside b0: found,
+        // by a walk that is linear (the quadratic one took 4.3 s here).
+        let n = 40_000;
+        let mut text = String::from(":root\n order TX TY TZ RX RY RZ\n:bonedata\n");
+        for k in 0..n {
+            text += &format!(
+                " begin\n name b{k}\n direction 1 0 0\n length 1\n axis 0 0 0 XYZ\n end\n"
+            );
+        }
+        text += ":hierarchy\n begin\n root b0\n";
+        for k in 1..n - 1 {
+            text += &format!(" b{k} b{}\n", k + 1);
+        }
+        text += &format!(" b{} b1\n end\n", n - 1);
+        let e = parse_asf(text.as_bytes(), Path::new("t.asf")).unwrap_err();
+        assert!(e.to_string().contains("a cycle in :hierarchy"), "{e}");
     }
 }

@@ -41,16 +41,6 @@ struct NodePlan {
     positions: [Option<usize>; 3],
 }
 
-/// How the position channels of a non-root joint are read.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum PositionChannels {
-    /// Local translations that replace the OFFSET (the usual meaning).
-    Local,
-    /// World positions of the joint (some exporters, e.g. Animated Drawings'
-    /// `cmu_new2` files, write them): ignored, the OFFSET places the joint.
-    Ignored,
-}
-
 /// Position channels are world positions when they sit this much closer to
 /// the joint's world position than to its OFFSET (medians): Animated
 /// Drawings' `cmu_new2` files, which write world positions, are at 0.011 to

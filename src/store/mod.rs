@@ -53,6 +53,9 @@ pub enum StoreError {
     Busy { path: PathBuf },
     #[error("{}: not a posedb store ({detail})", path.display())]
     NotAStore { path: PathBuf, detail: String },
+    /// The file or its folder is not writable by this user.
+    #[error("cannot write {}: permission denied", path.display())]
+    PermissionDenied { path: PathBuf },
     #[error("{}: the store has schema version {found}; this posedb reads version {supported} (re-ingest into a new store, or use the posedb that wrote it)", path.display())]
     Version {
         path: PathBuf,
@@ -517,6 +520,13 @@ fn open_error(path: &Path, e: DatabaseError) -> StoreError {
                 path: path.to_path_buf(),
             }
         }
+        DatabaseError::Storage(redb::StorageError::Io(io))
+            if io.kind() == std::io::ErrorKind::PermissionDenied =>
+        {
+            StoreError::PermissionDenied {
+                path: path.to_path_buf(),
+            }
+        }
         other => StoreError::NotAStore {
             path: path.to_path_buf(),
             detail: other.to_string(),
@@ -704,5 +714,36 @@ impl Snapshot {
     /// Number of stored descriptor chunks (for consistency checks).
     pub fn chunk_count(&self) -> Result<u64, StoreError> {
         self.descriptors.len().map_err(|e| damaged(&self.path, e))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn open_errors_name_what_went_wrong() {
+        // As root (CI's container) a read-only file opens anyway, so the
+        // mapping is tested on the errors redb gives.
+        let io = |kind| DatabaseError::Storage(redb::StorageError::Io(std::io::Error::from(kind)));
+        let p = Path::new("/x/s.redb");
+        let denied = open_error(p, io(std::io::ErrorKind::PermissionDenied));
+        assert!(matches!(denied, StoreError::PermissionDenied { .. }));
+        assert_eq!(
+            denied.to_string(),
+            "cannot write /x/s.redb: permission denied"
+        );
+        assert!(matches!(
+            open_error(p, io(std::io::ErrorKind::NotFound)),
+            StoreError::NotFound { .. }
+        ));
+        assert!(matches!(
+            open_error(p, DatabaseError::DatabaseAlreadyOpen),
+            StoreError::Busy { .. }
+        ));
+        assert!(matches!(
+            open_error(p, io(std::io::ErrorKind::InvalidData)),
+            StoreError::NotAStore { .. }
+        ));
     }
 }

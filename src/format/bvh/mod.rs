@@ -269,6 +269,7 @@ pub enum ReadError {
     #[error("{}: cannot read: {error}", file.display())]
     Io {
         file: PathBuf,
+        #[source]
         error: std::io::Error,
     },
     #[error(transparent)]
