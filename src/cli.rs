@@ -1147,11 +1147,16 @@ fn skeleton(file: &Path, opts: &AnalysisOptions, json: bool, out: &mut impl Writ
             "names_agree": sides.names_agree,
             "frames": clip.frame_count(),
             "fps": clip.bvh.motion.fps(),
+            "animation": clip.take.as_ref().map(|(name, _)| name),
+            "sampled": clip.take.as_ref().map(|(_, rate)| rate),
         });
         writeln!(out, "{}", serde_json::to_string_pretty(&v)?)?;
         return Ok(exit::OK);
     }
     writeln!(out, "file: {}", file.display())?;
+    if let Some((name, rate)) = &clip.take {
+        writeln!(out, "animation: {name} (sampled at {rate})")?;
+    }
     writeln!(
         out,
         "joints: {}  end sites: {}  frames: {}  fps: {:.3}",

@@ -3,7 +3,7 @@
 //! [`crate::skeleton`], description [`crate::descriptor`].
 
 use crate::descriptor::{Cloud, Describer, Directions, Form};
-use crate::format::{Bvh, ReadError, read_motion};
+use crate::format::{Bvh, MotionBytes, ReadError};
 use crate::kinematics::Kinematics;
 use crate::skeleton::{self, Analysis, AnalysisError, AnalysisOptions};
 use glam::Vec3;
@@ -28,6 +28,9 @@ pub enum ClipError {
 #[derive(Clone, Debug)]
 pub struct Clip {
     pub path: PathBuf,
+    /// For a glTF or FBX file: the animation read (its name) and how it
+    /// was sampled.
+    pub take: Option<(String, String)>,
     pub bvh: Bvh,
     pub kinematics: Kinematics,
     pub analysis: Analysis,
@@ -38,14 +41,22 @@ impl Clip {
     /// Reads and analyses a BVH file, or an AMC file with its ASF skeleton
     /// (`crate::format::asf`).
     pub fn open(path: &Path) -> Result<Clip, ClipError> {
-        let bvh = read_motion(path)?;
-        Clip::from_bvh(bvh, path)
+        Clip::open_with(path, &AnalysisOptions::default())
     }
 
-    /// As [`Clip::open`], with analysis options (joints to ignore).
+    /// As [`Clip::open`], with analysis options (joints to ignore). A glTF
+    /// or FBX file gives the animation `FILE#ANIMATION` names, else its
+    /// first usable one ([`Clip::take`] says which).
     pub fn open_with(path: &Path, opts: &AnalysisOptions) -> Result<Clip, ClipError> {
-        let bvh = read_motion(path)?;
-        Clip::from_bvh_with(bvh, path, opts)
+        let m = MotionBytes::read(path)?;
+        let multi = m.kind().has_takes();
+        let take = m.parse_take()?;
+        drop(m);
+        let mut c = Clip::from_bvh_with(take.bvh, path, opts)?;
+        if multi {
+            c.take = Some((take.name, take.rate));
+        }
+        Ok(c)
     }
 
     /// Analyses an already parsed file; `path` names it in errors.
@@ -66,6 +77,7 @@ impl Clip {
         let describer = Describer::new(&analysis);
         Ok(Clip {
             path: path.to_path_buf(),
+            take: None,
             bvh,
             kinematics,
             analysis,

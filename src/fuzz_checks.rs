@@ -83,3 +83,30 @@ pub fn asf_amc(data: &[u8]) {
     let dirs = clip.describer.directions(&clip.positions(0));
     assert!(dirs.iter().all(|d| d.is_finite()));
 }
+
+/// The glTF and FBX readers never panic: the first byte picks the reader
+/// (even: glTF/GLB, odd: FBX), the rest is the file. Every take a reader
+/// accepts is a BVH the BVH reader takes back, and analyses or is refused.
+pub fn gltf_fbx(data: &[u8]) {
+    let Some((&which, bytes)) = data.split_first() else {
+        return;
+    };
+    let takes = if which % 2 == 0 {
+        crate::format::gltf::takes(bytes, Path::new("fuzz.glb"), &[])
+    } else {
+        crate::format::fbx::takes(bytes, Path::new("fuzz.fbx"))
+    };
+    let Ok(takes) = takes else { return };
+    for t in takes.takes {
+        let text = bvh::write::to_string(&t.bvh);
+        let back = bvh::parse(text.as_bytes(), Path::new("converted.bvh"))
+            .unwrap_or_else(|e| panic!("a converted take, once written, fails: {e}"));
+        assert_eq!(back.motion.frame_count, t.bvh.motion.frame_count);
+        if let Ok(clip) = Clip::from_bvh(t.bvh, Path::new("fuzz.glb"))
+            && clip.frame_count() > 0
+        {
+            let dirs = clip.describer.directions(&clip.positions(0));
+            assert!(dirs.iter().all(|d| d.is_finite()));
+        }
+    }
+}

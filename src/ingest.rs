@@ -270,7 +270,9 @@ pub fn prepare(
 }
 
 enum Prepared {
-    Clip(Box<NewClip>, u64),
+    /// The clips of a file (one, or one per animation of a glTF or FBX
+    /// file) and the animations skipped, with the reason.
+    Clips(Vec<NewClip>, Vec<String>, u64),
     Unchanged(u64),
     Bad(String, u64),
 }
@@ -358,6 +360,18 @@ pub fn ingest(
                             // Unchanged: the same bytes analysed the same way.
                             let same = existing_ref
                                 .get(&f.name)
+                                .or_else(|| {
+                                    // A file of several animations: its
+                                    // clips are `NAME#ANIMATION`.
+                                    crate::format::Kind::of(&f.path)
+                                        .is_some_and(|k| k.has_takes())
+                                        .then_some(())?;
+                                    let prefix = format!("{}#", f.name);
+                                    existing_ref
+                                        .iter()
+                                        .find(|(k, _)| k.starts_with(&prefix))
+                                        .map(|(_, v)| v)
+                                })
                                 .filter(|(_, _, ignore)| *ignore == opts.ignore_joints)
                                 .map(|(h, _, _)| h);
                             prepare_file(f, same, opts)
@@ -382,27 +396,40 @@ pub fn ingest(
                     });
                     FileOutcome::Skipped { reason }
                 }
-                Prepared::Clip(clip, bytes) => {
+                Prepared::Clips(clips, notes, bytes) => {
                     report.bytes_read += bytes;
-                    let frames = clip.record.frame_count;
+                    for reason in notes {
+                        report.skipped.push(Skipped {
+                            path: f.path.clone(),
+                            reason,
+                        });
+                    }
+                    let (mut added, mut replaced, mut frames) = (0, 0, 0u32);
+                    for clip in clips {
+                        if first_error.is_some() {
+                            break;
+                        }
+                        let n = clip.record.frame_count;
+                        match store.put_clip(clip) {
+                            Ok(PutOutcome::Added) => added += 1,
+                            Ok(PutOutcome::Replaced) => replaced += 1,
+                            Err(e) => {
+                                first_error = Some(e);
+                                break;
+                            }
+                        }
+                        frames = frames.saturating_add(n);
+                        report.frames_added += n as u64;
+                    }
                     if first_error.is_some() {
                         continue;
                     }
-                    match store.put_clip(*clip) {
-                        Ok(PutOutcome::Added) => {
-                            report.added += 1;
-                            report.frames_added += frames as u64;
-                            FileOutcome::Added { frames }
-                        }
-                        Ok(PutOutcome::Replaced) => {
-                            report.replaced += 1;
-                            report.frames_added += frames as u64;
-                            FileOutcome::Replaced { frames }
-                        }
-                        Err(e) => {
-                            first_error = Some(e);
-                            continue;
-                        }
+                    report.added += added;
+                    report.replaced += replaced;
+                    if added > 0 {
+                        FileOutcome::Added { frames }
+                    } else {
+                        FileOutcome::Replaced { frames }
                     }
                 }
             };
@@ -429,19 +456,67 @@ fn prepare_file(f: &Found, stored_hash: Option<&[u8; 32]>, opts: &AnalysisOption
     if stored_hash == Some(&hash) {
         return Prepared::Unchanged(n);
     }
-    let parsed = match m.parse() {
-        Ok(b) => b,
+    let multi = m.kind().has_takes();
+    let all = match m.takes() {
+        Ok(t) => t,
         Err(e) => return Prepared::Bad(e.to_string(), n),
     };
     // The text is not needed past parsing (memory: one file's text and
     // values at once, not its text, values and clip).
     drop(m);
-    let clip = match Clip::from_bvh_with(parsed, &f.path, opts) {
-        Ok(c) => c,
-        Err(e) => return Prepared::Bad(e.to_string(), n),
-    };
-    if clip.frame_count() == 0 {
-        return Prepared::Bad(format!("{}: the file has no frames", f.path.display()), n);
+    let crate::format::Takes { takes, skipped } = all;
+    // A file of one animation keeps its plain name; several are
+    // `NAME#ANIMATION`, their source `PATH#ANIMATION` (what `export` reads).
+    let plain = !multi || takes.len() + skipped.len() == 1;
+    let mut notes: Vec<String> = skipped
+        .iter()
+        .map(|(t, r)| format!("{}#{t}: skipped: {r}", f.path.display()))
+        .collect();
+    if takes.is_empty() {
+        return Prepared::Bad(
+            if notes.is_empty() {
+                format!("{}: no animation in the file", f.path.display())
+            } else {
+                notes.join("; ")
+            },
+            n,
+        );
     }
-    Prepared::Clip(Box::new(prepare(&clip, opts, &f.name, hash, n)), n)
+    let mut clips = Vec::with_capacity(takes.len());
+    for take in takes {
+        let label = if plain {
+            f.path.display().to_string()
+        } else {
+            format!("{}#{}", f.path.display(), take.name)
+        };
+        let clip = match Clip::from_bvh_with(take.bvh, &f.path, opts) {
+            Ok(c) => c,
+            Err(e) if plain => return Prepared::Bad(e.to_string(), n),
+            Err(e) => {
+                notes.push(format!("{label}: {e}"));
+                continue;
+            }
+        };
+        if clip.frame_count() == 0 {
+            if plain {
+                return Prepared::Bad(format!("{label}: the file has no frames"), n);
+            }
+            notes.push(format!("{label}: no frames"));
+            continue;
+        }
+        let name = if plain {
+            f.name.clone()
+        } else {
+            format!("{}#{}", f.name, take.name)
+        };
+        let mut c = prepare(&clip, opts, &name, hash, n);
+        if !plain {
+            c.record.source = format!("{}#{}", c.record.source, take.name);
+        }
+        clips.push(c);
+    }
+    if clips.is_empty() {
+        return Prepared::Bad(notes.join("; "), n);
+    }
+    Prepared::Clips(clips, notes, n)
 }

@@ -170,6 +170,10 @@ pub enum AnalysisError {
     )]
     ExtraLimbs { extra: usize, length: f32, leg: f32 },
     #[error(
+        "cannot analyse as a humanoid: it stands on four legs (at rest, the limbs taken for arms reach the floor with the legs, and the spine lies level): a quadruped"
+    )]
+    OnFourLegs,
+    #[error(
         "cannot analyse as a humanoid: the limbs taken for legs do not hang opposite the spine (mean angle {degrees:.0} degrees between pelvis->head and pelvis->feet; a humanoid has about 180, a quadruped about 90): a lone hand or head, or a quadruped?"
     )]
     LegsNotOpposite { degrees: f32 },
@@ -655,6 +659,16 @@ pub fn analyse_samples(
         }
         Err(e) => return Err(e),
     };
+    if up::stands_on_four(
+        rest,
+        pelvis,
+        head.tip,
+        [legs[0].tip, legs[1].tip],
+        [arms[0].tip, arms[1].tip],
+        leg_len,
+    ) {
+        return Err(AnalysisError::OnFourLegs);
+    }
     let to_can = canonical_rotation(up);
 
     // 4. Hinges.

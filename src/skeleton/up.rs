@@ -66,3 +66,54 @@ pub fn up_axis(
         frames_up
     })
 }
+
+/// The arms' tips reach this close to the floor the feet stand on (as a
+/// share of the leg's length) on a quadruped's front legs; a standing
+/// humanoid's hands hang at least half a leg above its feet, in a T-pose or
+/// an A-pose rest.
+pub const FRONT_FEET_HEIGHT: f32 = 0.25;
+
+/// A spine (pelvis to head tip) this close to level (the sine of its
+/// elevation) lies along the floor.
+pub const LEVEL_SPINE: f32 = 0.5;
+
+/// On four legs the pelvis stands at least this share of a leg above the
+/// feet.
+pub const PELVIS_ABOVE_FEET: f32 = 0.5;
+
+/// Whether the skeleton stands on four legs: for some axis (taken as up,
+/// whatever [`up_axis`] chose: a level spine can fool it), in the rest
+/// pose, the pelvis stands above the feet, the arms' tips are within
+/// [`FRONT_FEET_HEIGHT`] leg lengths of the feet's height, and the spine
+/// lies level. The rest pose decides, not the frames: a crawling humanoid
+/// is on all fours in its frames, and a running fox has its paws in the
+/// air in most of them (glTF's Fox, `Run`); a humanoid's rest (a T- or
+/// A-pose, standing or lying) has its pelvis level with its feet or its
+/// hands away from them, on every axis.
+pub fn stands_on_four(
+    rest: &[Vec3],
+    pelvis: usize,
+    head_tip: usize,
+    leg_tips: [usize; 2],
+    arm_tips: [usize; 2],
+    leg_len: f32,
+) -> bool {
+    let four = |p: &[Vec3], u: Vec3| -> bool {
+        let feet = 0.5 * (p[leg_tips[0]] + p[leg_tips[1]]).dot(u);
+        let hands = 0.5 * (p[arm_tips[0]] + p[arm_tips[1]]).dot(u);
+        let spine = (p[head_tip] - p[pelvis]).normalize_or_zero();
+        p[pelvis].dot(u) - feet > PELVIS_ABOVE_FEET * leg_len
+            && (hands - feet).abs() < FRONT_FEET_HEIGHT * leg_len
+            && spine.dot(u).abs() < LEVEL_SPINE
+    };
+    [
+        Vec3::X,
+        Vec3::NEG_X,
+        Vec3::Y,
+        Vec3::NEG_Y,
+        Vec3::Z,
+        Vec3::NEG_Z,
+    ]
+    .into_iter()
+    .any(|u| four(rest, u))
+}

@@ -274,6 +274,22 @@ pub enum ReadError {
     },
     #[error(transparent)]
     Parse(#[from] ParseError),
+    /// A glTF or FBX file its reader refused; `detail` says why.
+    #[error("{}: {detail}", file.display())]
+    Format { file: PathBuf, detail: String },
+    /// A glTF or FBX file with a skeleton but no animation.
+    #[error("{}: no animation in the file (a skeleton alone is not a clip)", file.display())]
+    NoAnimation { file: PathBuf },
+    /// Every animation of the file was skipped.
+    #[error("{}: no usable animation: {reasons}", file.display())]
+    NoUsableAnimation { file: PathBuf, reasons: String },
+    /// `FILE#ANIMATION` named an animation the file does not have.
+    #[error("{}: no animation `{wanted}`; it has {available}", file.display())]
+    NoSuchAnimation {
+        file: PathBuf,
+        wanted: String,
+        available: String,
+    },
 }
 
 /// Files larger than this are refused before they are read: parsing holds a

@@ -1,0 +1,226 @@
+//! The glTF and FBX readers: on the shipped fixtures (`tests/data/formats`),
+//! and (tests named `shared_data_`) on `../shared/data/formats`.
+
+mod common;
+
+use posedb::clip::Clip;
+use posedb::format::{MotionBytes, ReadError, read_motion};
+use posedb::kinematics::Kinematics;
+use posedb::skeleton::Group;
+use posedb::{PoseDb, QueryPose, SearchOptions};
+use std::path::{Path, PathBuf};
+
+fn fixture(name: &str) -> PathBuf {
+    common::data(&format!("formats/{name}"))
+}
+
+/// Global positions of every frame, by forward kinematics of the BVH the
+/// reader built.
+fn positions(path: &Path) -> Vec<Vec<glam::Vec3>> {
+    let b = read_motion(path).unwrap();
+    let kin = Kinematics::new(&b.hierarchy);
+    let mut p = Vec::new();
+    (0..b.motion.frame_count)
+        .map(|f| {
+            kin.positions(b.motion.frame(f), &mut p);
+            p.clone()
+        })
+        .collect()
+}
+
+#[test]
+fn three_fbx_encodings_of_one_clip_give_the_same_poses() {
+    let a = positions(&fixture("maya_game_sausage_7500_ascii_wiggle.fbx"));
+    let b = positions(&fixture("maya_game_sausage_6100_ascii_wiggle.fbx"));
+    let c = positions(&fixture("maya_game_sausage_6100_binary_wiggle.fbx"));
+    assert!(a.len() > 10, "{} frames", a.len());
+    let size = a[0]
+        .iter()
+        .map(|p| p.distance(a[0][0]))
+        .fold(0.0f32, f32::max);
+    assert!(size > 0.0);
+    for other in [&b, &c] {
+        assert_eq!(other.len(), a.len());
+        for (f, (x, y)) in a.iter().zip(other.iter()).enumerate() {
+            assert_eq!(x.len(), y.len());
+            for (j, (p, q)) in x.iter().zip(y).enumerate() {
+                assert!(
+                    p.distance(*q) < 1e-3 * size,
+                    "frame {f} joint {j}: {p} vs {q}"
+                );
+            }
+        }
+    }
+    // And the joints move: the clip is not its rest pose.
+    let moved = a
+        .iter()
+        .flat_map(|f| f.iter().zip(&a[0]).map(|(p, q)| p.distance(*q)))
+        .fold(0.0f32, f32::max);
+    assert!(moved > 0.05 * size, "moved {moved} of {size}");
+}
+
+#[test]
+fn a_gltf_clip_is_analysed_ingested_and_exported() {
+    let file = fixture("RiggedFigure.glb");
+    let clip = Clip::open(&file).unwrap();
+    let groups = &clip.analysis.groups;
+    let h = &clip.bvh.hierarchy;
+    let group_of = |name: &str| {
+        let i = h.nodes.iter().position(|n| n.name == name).unwrap();
+        groups[i]
+    };
+    assert_eq!(group_of("leg_joint_L_2"), Group::LeftLeg);
+    assert_eq!(group_of("leg_joint_R_2"), Group::RightLeg);
+    assert_eq!(group_of("arm_joint_L_2"), Group::LeftArm);
+    assert_eq!(group_of("arm_joint_R_2"), Group::RightArm);
+    assert_eq!(group_of("neck_joint_2"), Group::Head);
+
+    let dir = tempfile::tempdir().unwrap();
+    let mut db = PoseDb::open(dir.path().join("s.redb")).unwrap();
+    let r = db.ingest(std::slice::from_ref(&file)).unwrap();
+    assert_eq!(r.added, 1, "{:?}", r.skipped);
+    // Re-ingest is a no-op.
+    let again = db.ingest(std::slice::from_ref(&file)).unwrap();
+    assert_eq!((again.added, again.unchanged), (0, 1));
+    let clips = db.clips().unwrap();
+    assert_eq!(
+        clips[0].name, "RiggedFigure.glb",
+        "one animation: the plain name"
+    );
+    let frames = clips[0].frames;
+    // Exported to BVH, every frame finds itself at distance ~0.
+    let ex = db.export("RiggedFigure.glb", 0, 0.0, 1e6).unwrap();
+    assert_eq!(ex.bvh.motion.frame_count as u32, frames);
+    let out = dir.path().join("x.bvh");
+    std::fs::write(&out, posedb::format::bvh::write::to_string(&ex.bvh)).unwrap();
+    let back = Clip::open(&out).unwrap();
+    for f in 0..frames as usize {
+        let found = db
+            .query(&QueryPose::of_frame(&back, f), &SearchOptions::default())
+            .unwrap();
+        let best = &found.matches[0];
+        assert_eq!(best.frame as usize, f);
+        assert!(best.distance < 1e-3, "frame {f}: {}", best.distance);
+    }
+}
+
+#[test]
+fn an_animation_is_picked_by_name_or_index_and_a_wrong_one_is_named() {
+    let file = fixture("maya_game_sausage_7500_ascii_wiggle.fbx");
+    let m = MotionBytes::read(&file).unwrap();
+    let takes = m.takes().unwrap();
+    assert_eq!(takes.takes.len(), 1);
+    let name = takes.takes[0].name.clone();
+    assert_eq!(name, "wiggle");
+    let by_name = read_motion(Path::new(&format!("{}#wiggle", file.display()))).unwrap();
+    let by_index = read_motion(Path::new(&format!("{}#0", file.display()))).unwrap();
+    assert_eq!(by_name, by_index);
+    let e = read_motion(Path::new(&format!("{}#walk", file.display()))).unwrap_err();
+    assert!(matches!(e, ReadError::NoSuchAnimation { .. }), "{e}");
+    assert!(
+        e.to_string()
+            .contains("no animation `walk`; it has `wiggle`"),
+        "{e}"
+    );
+}
+
+#[test]
+fn bad_gltf_and_fbx_files_are_one_clear_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let glb = std::fs::read(fixture("RiggedFigure.glb")).unwrap();
+    let fbx = std::fs::read(fixture("maya_game_sausage_6100_binary_wiggle.fbx")).unwrap();
+    let cases: Vec<(&str, Vec<u8>, &str)> = vec![
+        ("truncated.glb", glb[..glb.len() / 2].to_vec(), "glTF:"),
+        ("magic.glb", [b"glTX".as_slice(), &glb[4..]].concat(), "glTF:"),
+        ("notjson.gltf", b"{ this is not json".to_vec(), "glTF:"),
+        (
+            "nobuffer.gltf",
+            br#"{"asset":{"version":"2.0"},"buffers":[{"uri":"missing.bin","byteLength":4}]}"#.to_vec(),
+            "missing.bin",
+        ),
+        (
+            "noanim.gltf",
+            br#"{"asset":{"version":"2.0"},"nodes":[{"name":"a","children":[1]},{"name":"b"}],"scenes":[{"nodes":[0]}]}"#
+                .to_vec(),
+            "no animation",
+        ),
+        ("truncated.fbx", fbx[..fbx.len() / 3].to_vec(), "FBX:"),
+        ("magic.fbx", b"Kaydara FBX Binary  \0garbage".to_vec(), "FBX:"),
+    ];
+    for (name, bytes, says) in cases {
+        let p = dir.path().join(name);
+        std::fs::write(&p, bytes).unwrap();
+        let e = Clip::open(&p).unwrap_err().to_string();
+        assert!(e.contains(name), "{name}: {e}");
+        assert!(e.contains(says), "{name}: {e}");
+    }
+    // Ingest reports each and goes on.
+    let mut db = PoseDb::open(dir.path().join("s.redb")).unwrap();
+    let r = db.ingest(&[dir.path().to_path_buf()]).unwrap();
+    assert_eq!(r.added, 0);
+    assert_eq!(r.skipped.len(), 7, "{:?}", r.skipped);
+}
+
+fn shared_formats() -> Option<PathBuf> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/formats");
+    if dir.is_dir() {
+        return Some(dir);
+    }
+    if std::env::var("CI").is_ok_and(|v| v == "true") {
+        panic!(
+            "{} is missing, and CI=true: the shared data must be there",
+            dir.display()
+        );
+    }
+    eprintln!("SKIPPED: {} not found", dir.display());
+    None
+}
+
+#[test]
+fn shared_data_formats_humanoids_analyse_and_the_quadruped_is_refused() {
+    let Some(dir) = shared_formats() else { return };
+    // Every animation of each file is a take.
+    for (file, takes) in [
+        ("gltf/RobotExpressive.glb", 14),
+        ("gltf/CesiumMan.glb", 1),
+        ("gltf/Fox.glb", 3),
+        ("fbx/maya_kenney_character_7700_binary.fbx", 1),
+    ] {
+        let m = MotionBytes::read(&dir.join(file)).unwrap();
+        assert_eq!(m.takes().unwrap().takes.len(), takes, "{file}");
+    }
+    // Groups right by the joint names.
+    for (file, left_knee, right_elbow, head) in [
+        (
+            "gltf/CesiumMan.glb",
+            "leg_joint_L_2",
+            "Skeleton_arm_joint_R__2_",
+            "Skeleton_neck_joint_2",
+        ),
+        (
+            "fbx/maya_kenney_character_7700_binary.fbx",
+            "LeftLeg",
+            "RightForeArm",
+            "Head",
+        ),
+    ] {
+        let clip = Clip::open(&dir.join(file)).unwrap();
+        let h = &clip.bvh.hierarchy;
+        let at = |n: &str| h.nodes.iter().position(|x| x.name == n).unwrap();
+        let l = &clip.analysis.landmarks;
+        assert_eq!(l.knees[0], at(left_knee), "{file}");
+        assert_eq!(l.elbows[1], at(right_elbow), "{file}");
+        assert_eq!(clip.analysis.groups[at(head)], Group::Head, "{file}");
+    }
+    // The quadruped, in each of its animations.
+    for take in ["Survey", "Walk", "Run"] {
+        let p = PathBuf::from(format!("{}#{take}", dir.join("gltf/Fox.glb").display()));
+        let e = Clip::open(&p).unwrap_err().to_string();
+        assert!(e.contains("four legs"), "{take}: {e}");
+    }
+    // A rest pose only: no usable animation, said so.
+    let e = Clip::open(&dir.join("fbx/maya_human_ik_7400_ascii.fbx"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("no animation curve"), "{e}");
+}
