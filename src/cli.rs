@@ -89,7 +89,14 @@ enum Command {
         after_help = "Examples:\n  posedb query tests/data/fair_dab_zup.bvh --frame 40 --k 10 --db poses.redb\n  posedb query tests/data/fair_dab_zup.bvh --frames 0..200:20 --db poses.redb\n  posedb query tests/data/cmu_12_01_walk.bvh --frames 60..180 --motion --db poses.redb\n  posedb query tests/data/fair_dab_zup.bvh --frame 40 --render matches.svg --db poses.redb"
     )]
     Query {
-        file: PathBuf,
+        /// The file holding the query pose (`FILE#ANIMATION` for one
+        /// animation of a glTF or FBX file); or use --clip.
+        #[arg(required_unless_present = "clip", conflicts_with = "clip")]
+        file: Option<PathBuf>,
+        /// Query with a stored clip's frame (its stored descriptor; no
+        /// source file needed) instead of FILE.
+        #[arg(long, value_name = "NAME", conflicts_with_all = ["frames", "motion"])]
+        clip: Option<String>,
         /// Frame of FILE (0-based data line of its MOTION section).
         #[arg(long, default_value_t = 0, conflicts_with = "frames")]
         frame: usize,
@@ -119,6 +126,23 @@ enum Command {
         /// velocity; needs --frames A..B).
         #[arg(long, requires = "frames")]
         motion: bool,
+        /// No match from a stored clip whose content is FILE's (or from the
+        /// clip --clip names).
+        #[arg(long)]
+        exclude_self: bool,
+        /// At most N moments per clip.
+        #[arg(long, value_name = "N")]
+        per_clip: Option<usize>,
+        /// Only clips whose stored name matches (`*`, `?`; repeatable,
+        /// e.g. --clips 'bandai/*').
+        #[arg(long, value_name = "GLOB")]
+        clips: Vec<String>,
+        /// Only clips of this skeleton (the id `list` shows).
+        #[arg(long, value_name = "ID")]
+        skeleton: Option<u64>,
+        /// No match below this similarity (0..1; fewer than k answers then).
+        #[arg(long, value_name = "S")]
+        min_similarity: Option<f32>,
         /// Also draw the query beside its matches (SVG stick figures).
         #[arg(long, value_name = "OUT.svg")]
         render: Option<PathBuf>,
@@ -159,12 +183,25 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Remove a clip (by the name `list` shows), from the store and the index.
+    /// Remove a clip (by the name `list` shows, or its source file), from
+    /// the store and the index; the store file is compacted.
     #[command(after_help = "Example:\n  posedb remove cmu_01_01_3dsmax.bvh --db poses.redb")]
     Remove {
+        /// The clip's stored name, or the path of the file it came from.
         clip: String,
         #[arg(long)]
         db: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Remove the clips whose source file is gone; list those whose source
+    /// changed since it was ingested (kept: ingest them again).
+    #[command(after_help = "Example:\n  posedb prune --db poses.redb")]
+    Prune {
+        /// The store (default: $POSEDB_DB, else ./posedb.redb).
+        #[arg(long)]
+        db: Option<PathBuf>,
+        /// Print JSON instead of text.
         #[arg(long)]
         json: bool,
     },
@@ -275,9 +312,29 @@ pub fn main() -> i32 {
                 return exit::OK;
             }
             eprintln!("posedb: {e:#}");
+            if e.downcast_ref::<Usage>().is_some() {
+                eprintln!("(see `posedb --help`)");
+                return exit::USAGE;
+            }
             exit::ERROR
         }
     }
+}
+
+/// A bad value clap could not check: exit code 2, as for clap's own.
+#[derive(Debug)]
+struct Usage(String);
+
+impl std::fmt::Display for Usage {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for Usage {}
+
+fn usage(msg: String) -> anyhow::Error {
+    anyhow::Error::new(Usage(msg))
 }
 
 fn is_broken_pipe(e: &anyhow::Error) -> bool {
@@ -311,6 +368,7 @@ fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
         ),
         Command::Query {
             file,
+            clip,
             frame,
             frames,
             k,
@@ -323,8 +381,30 @@ fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
             render,
             ignore_joints,
             json,
+            exclude_self,
+            per_clip,
+            clips,
+            skeleton,
+            min_similarity,
         } => {
             let analysis = analysis_options(ignore_joints)?;
+            if let Some(s) = min_similarity
+                && !(0.0..=1.0).contains(&s)
+            {
+                return Err(usage(format!(
+                    "--min-similarity is between 0 and 1; got {s}"
+                )));
+            }
+            if per_clip == Some(0) {
+                return Err(usage("--per-clip must be at least 1".into()));
+            }
+            let mut filter = crate::query::Filter {
+                clips,
+                skeleton,
+                per_clip,
+                min_similarity,
+                ..Default::default()
+            };
             if frames.is_some() && render.is_some() {
                 bail!("--render draws one query: use --frame, not --frames");
             }
@@ -334,23 +414,38 @@ fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
             if k == 0 {
                 bail!("--k must be at least 1");
             }
+            let db = db_path(db);
+            if exclude_self {
+                match (&file, &clip) {
+                    (Some(f), _) => filter
+                        .exclude_content
+                        .push(crate::format::MotionBytes::read(f)?.hash()),
+                    (None, Some(c)) => filter.exclude_names.push(c.clone()),
+                    _ => {}
+                }
+            }
             let opts = SearchOptions {
                 k,
                 weights: parse_weights(weights)?,
                 collapse: !all_frames,
                 exact,
                 candidates,
+                filter,
             };
+            if let Some(name) = &clip {
+                return stored_query_cmd(name, frame, &db, &opts, json, talk, out);
+            }
+            let file = file.expect("clap: FILE or --clip");
             if motion {
                 let spec = frames.as_deref().unwrap_or_default();
-                return motion_cmd(&file, spec, &analysis, &db_path(db), &opts, json, talk, out);
+                return motion_cmd(&file, spec, &analysis, &db, &opts, json, talk, out);
             }
             let q = QueryArgs {
                 talk,
                 file: &file,
                 frame,
                 frames: frames.as_deref(),
-                db: &db_path(db),
+                db: &db,
                 render: render.as_deref(),
                 analysis: &analysis,
                 json,
@@ -377,6 +472,38 @@ fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
         Command::Info { db, json } => info_cmd(&db_path(db), json, out),
         Command::List { db, json } => list_cmd(&db_path(db), json, out),
         Command::Remove { clip, db, json } => remove_cmd(&clip, &db_path(db), json, out),
+        Command::Prune { db, json } => {
+            let db = db_path(db);
+            let mut pdb = PoseDb::open(&db)?;
+            let r = pdb.prune()?;
+            if json {
+                writeln!(
+                    out,
+                    "{}",
+                    serde_json::to_string_pretty(
+                        &json!({"removed": r.removed, "changed": r.changed})
+                    )?
+                )?;
+            } else {
+                for n in &r.removed {
+                    writeln!(out, "removed {n} (its source file is gone)")?;
+                }
+                for n in &r.changed {
+                    writeln!(
+                        out,
+                        "changed {n} (its source file changed; `posedb ingest` it again)"
+                    )?;
+                }
+                writeln!(
+                    out,
+                    "{} removed, {} changed, store {}",
+                    r.removed.len(),
+                    r.changed.len(),
+                    db.display()
+                )?;
+            }
+            Ok(exit::OK)
+        }
         Command::Skeleton {
             file,
             ignore_joints,
@@ -497,6 +624,15 @@ fn ingest_cmd(
     talk: Talk,
     out: &mut impl Write,
 ) -> Result<i32> {
+    // Nothing to read: say so, and create no store.
+    let (found, unreadable) = crate::ingest::walk(paths);
+    if found.is_empty() && unreadable.is_empty() {
+        let under: Vec<String> = paths.iter().map(|p| p.display().to_string()).collect();
+        bail!(
+            "no motion file (.bvh, .amc, .glb, .gltf, .fbx) found under {}",
+            under.join(", ")
+        );
+    }
     let mut pdb = PoseDb::open(db)?;
     let bar = if talk == Talk::Quiet {
         ProgressBar::hidden()
@@ -829,6 +965,49 @@ fn print_table(r: &crate::query::SearchResult, out: &mut impl Write) -> Result<(
     Ok(())
 }
 
+/// `query --clip NAME --frame N`: a stored frame as the query.
+fn stored_query_cmd(
+    name: &str,
+    frame: usize,
+    db: &Path,
+    opts: &SearchOptions,
+    json: bool,
+    talk: Talk,
+    out: &mut impl Write,
+) -> Result<i32> {
+    let start = Instant::now();
+    let pdb = PoseDb::open_read_only(db)?;
+    let frame = u32::try_from(frame).unwrap_or(u32::MAX);
+    let r = pdb.query_stored(name, frame, opts)?;
+    let elapsed = start.elapsed().as_secs_f64() * 1e3;
+    if json {
+        let v = json!({
+            "query": {"clip": name, "frame": frame},
+            "matches": matches_json(&r),
+            "candidates": r.candidates,
+            "indexed": r.indexed,
+            "elapsed_ms": elapsed,
+        });
+        writeln!(out, "{}", serde_json::to_string_pretty(&v)?)?;
+    } else {
+        print_table(&r, out)?;
+        if talk != Talk::Quiet {
+            writeln!(
+                out,
+                "{} candidates ({}), {:.1} ms",
+                r.candidates,
+                if r.indexed {
+                    "kd-tree"
+                } else {
+                    "exhaustive scan"
+                },
+                elapsed
+            )?;
+        }
+    }
+    Ok(exit::OK)
+}
+
 fn query_cmd(q: &QueryArgs<'_>, opts: &SearchOptions, out: &mut impl Write) -> Result<i32> {
     let start = Instant::now();
     let clip = Clip::open_with(q.file, q.analysis)?;
@@ -995,7 +1174,7 @@ fn list_cmd(db: &Path, json: bool, out: &mut impl Write) -> Result<i32> {
 }
 
 fn remove_cmd(clip: &str, db: &Path, json: bool, out: &mut impl Write) -> Result<i32> {
-    let pdb = PoseDb::open(db)?;
+    let mut pdb = PoseDb::open(db)?;
     if !pdb.remove(clip)? {
         bail!(
             "{}: no clip named `{clip}`; `posedb list --db {}` shows the names",

@@ -39,6 +39,16 @@ pub enum Error {
     SourceChanged { clip: String, file: PathBuf },
 }
 
+/// What [`PoseDb::prune`] did.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct PruneReport {
+    /// Clips whose source file is gone: removed.
+    pub removed: Vec<String>,
+    /// Clips whose source file changed since it was ingested (kept; ingest
+    /// the file again to update them).
+    pub changed: Vec<String>,
+}
+
 /// Frames cut from a stored clip's source (see [`PoseDb::export`]).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Excerpt {
@@ -207,6 +217,43 @@ impl PoseDb {
         Ok((snap, index))
     }
 
+    /// Finds the stored frames most like a stored clip's frame (its stored
+    /// descriptor: no source file needed). With `opts.filter`'s
+    /// `exclude_names` holding `clip`, the clip itself is left out.
+    pub fn query_stored(
+        &self,
+        clip: &str,
+        frame: u32,
+        opts: &SearchOptions,
+    ) -> Result<SearchResult, Error> {
+        let snap = self.store.snapshot()?;
+        let c = snap
+            .clips
+            .iter()
+            .find(|c| c.record.name == clip)
+            .ok_or_else(|| Error::UnknownClip {
+                name: clip.to_string(),
+            })?;
+        if frame >= c.record.frame_count {
+            return Err(Error::NoSuchFrame {
+                clip: clip.to_string(),
+                frame,
+                frames: c.record.frame_count,
+            });
+        }
+        let gid = c.record.first_gid + frame as u64;
+        let dirs = snap
+            .frames(&[gid])?
+            .into_iter()
+            .next()
+            .map(|(_, d)| d)
+            .ok_or_else(|| Error::UnknownClip {
+                name: clip.to_string(),
+            })?;
+        drop(snap);
+        self.query(&QueryPose::from_stored(dirs), opts)
+    }
+
     /// Finds the stored frames most like `pose`.
     pub fn query(&self, pose: &QueryPose, opts: &SearchOptions) -> Result<SearchResult, Error> {
         let (snap, index) = self.view(opts.exact)?;
@@ -283,6 +330,8 @@ impl PoseDb {
         before: f64,
         after: f64,
     ) -> Result<Excerpt, Error> {
+        let resolved = self.resolve(name)?;
+        let name = resolved.as_deref().unwrap_or(name);
         let snap = self.store.snapshot()?;
         let clip = snap
             .clips
@@ -343,13 +392,73 @@ impl PoseDb {
         Ok(snap.frames(&[gid])?.into_iter().next().map(|(_, d)| d))
     }
 
-    /// Removes a clip (by the name `clips` shows) and updates the index.
-    pub fn remove(&self, name: &str) -> Result<bool, Error> {
-        let removed = self.store.remove_clip(name)?;
+    /// Removes a clip (by the name `clips` shows, or its source path),
+    /// updates the index and compacts the store file (which a removal
+    /// would otherwise leave at its old size until the next ingest).
+    pub fn remove(&mut self, name_or_source: &str) -> Result<bool, Error> {
+        let Some(name) = self.resolve(name_or_source)? else {
+            return Ok(false);
+        };
+        let removed = self.store.remove_clip(&name)?;
         if removed {
             self.rebuild_index()?;
+            self.store.compact()?;
         }
         Ok(removed)
+    }
+
+    /// The stored name of a clip given by its name or by its source file
+    /// (as given, or canonical; `FILE#ANIMATION` for one animation).
+    pub fn resolve(&self, name_or_source: &str) -> Result<Option<String>, Error> {
+        let snap = self.store.snapshot()?;
+        if snap.clips.iter().any(|c| c.record.name == name_or_source) {
+            return Ok(Some(name_or_source.to_string()));
+        }
+        let (file, take) = crate::format::split_take(Path::new(name_or_source));
+        let Ok(canon) = std::fs::canonicalize(&file) else {
+            return Ok(None);
+        };
+        let want = match take {
+            Some(t) => format!("{}#{t}", canon.display()),
+            None => canon.display().to_string(),
+        };
+        Ok(snap
+            .clips
+            .iter()
+            .find(|c| c.record.source == want)
+            .map(|c| c.record.name.clone()))
+    }
+
+    /// Removes every clip whose source file is gone; reports (and keeps)
+    /// those whose source changed since it was ingested.
+    pub fn prune(&mut self) -> Result<PruneReport, Error> {
+        let snap = self.store.snapshot()?;
+        let mut report = PruneReport::default();
+        let mut hashes: std::collections::HashMap<PathBuf, Option<[u8; 32]>> = Default::default();
+        for c in &snap.clips {
+            let (file, _) = crate::format::split_take(Path::new(&c.record.source));
+            if !file.exists() {
+                report.removed.push(c.record.name.clone());
+                continue;
+            }
+            let h = hashes.entry(file.clone()).or_insert_with(|| {
+                crate::format::MotionBytes::read(&file)
+                    .ok()
+                    .map(|m| m.hash())
+            });
+            if *h != Some(c.record.content_hash) {
+                report.changed.push(c.record.name.clone());
+            }
+        }
+        drop(snap);
+        for name in &report.removed {
+            self.store.remove_clip(name)?;
+        }
+        if !report.removed.is_empty() {
+            self.rebuild_index()?;
+            self.store.compact()?;
+        }
+        Ok(report)
     }
 
     /// Counts and sizes.

@@ -297,6 +297,10 @@ pub fn ingest(
             (r.name, (r.content_hash, r.source, r.ignore_joints))
         })
         .collect();
+    let mut by_hash: HashMap<[u8; 32], String> = existing
+        .iter()
+        .map(|(name, (hash, _, _))| (*hash, name.clone()))
+        .collect();
     let mut report = IngestReport {
         files: found.len(),
         skipped: walk_skipped,
@@ -398,6 +402,28 @@ pub fn ingest(
                 }
                 Prepared::Clips(clips, notes, bytes) => {
                     report.bytes_read += bytes;
+                    // The same content under another name is stored once.
+                    let hash = clips[0].record.content_hash;
+                    let family = format!("{}#", f.name);
+                    if let Some(other) = by_hash.get(&hash)
+                        && *other != f.name
+                        && !other.starts_with(&family)
+                    {
+                        let reason = format!(
+                            "{}: same content as `{other}`, already stored; not added again",
+                            f.path.display()
+                        );
+                        report.skipped.push(Skipped {
+                            path: f.path.clone(),
+                            reason: reason.clone(),
+                        });
+                        progress(Progress::File {
+                            found: f,
+                            outcome: &FileOutcome::Skipped { reason },
+                        });
+                        continue;
+                    }
+                    by_hash.insert(hash, clips[0].record.name.clone());
                     for reason in notes {
                         report.skipped.push(Skipped {
                             path: f.path.clone(),

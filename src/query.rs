@@ -32,7 +32,7 @@ use crate::descriptor::{DIRECTIONS, Directions};
 use crate::index::KeyIndex;
 use crate::store::{Snapshot, StoreError};
 use rayon::prelude::*;
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 
 /// The candidate rounds stop when this many rounds in a row left the top k
 /// unchanged. Measured at 1M frames with 250 candidates: 2 rounds 4.9 ms
@@ -92,7 +92,78 @@ pub struct SearchOptions {
     pub exact: bool,
     /// Candidates the indexed search reranks (at least).
     pub candidates: usize,
+    /// Which clips may answer, how many moments each, how similar at
+    /// least.
+    pub filter: Filter,
 }
+
+/// Restrictions on what a query returns. Every one keeps the search exact:
+/// the answer is the exhaustive scan's top k among the frames the filter
+/// allows (tested against [`scan`] with the same filter).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Filter {
+    /// Only clips whose stored name matches one of these patterns (`*`,
+    /// `?`); none: every clip.
+    pub clips: Vec<String>,
+    /// Only clips of this skeleton (the id `list` shows).
+    pub skeleton: Option<u64>,
+    /// No clip with one of these content hashes (the query's own file).
+    pub exclude_content: Vec<[u8; 32]>,
+    /// No clip of these names.
+    pub exclude_names: Vec<String>,
+    /// At most this many moments per clip.
+    pub per_clip: Option<usize>,
+    /// No match below this similarity (fewer than k answers then).
+    pub min_similarity: Option<f32>,
+}
+
+impl Filter {
+    fn restricts_clips(&self) -> bool {
+        !self.clips.is_empty()
+            || self.skeleton.is_some()
+            || !self.exclude_content.is_empty()
+            || !self.exclude_names.is_empty()
+    }
+
+    fn allows(&self, c: &crate::store::StoredClip) -> bool {
+        let r = &c.record;
+        (self.clips.is_empty() || crate::glob::any(&self.clips, &r.name))
+            && self.skeleton.is_none_or(|s| s == r.skeleton)
+            && !self.exclude_content.contains(&r.content_hash)
+            && !self.exclude_names.contains(&r.name)
+    }
+}
+
+/// A filter resolved against a snapshot.
+struct Active {
+    /// The allowed clip ids (`None`: all).
+    allowed: Option<HashSet<u64>>,
+    per_clip: usize,
+}
+
+impl Active {
+    fn new(snap: &Snapshot, f: &Filter) -> Active {
+        Active {
+            allowed: f.restricts_clips().then(|| {
+                snap.clips
+                    .iter()
+                    .filter(|c| f.allows(c))
+                    .map(|c| c.id)
+                    .collect()
+            }),
+            per_clip: f.per_clip.unwrap_or(usize::MAX).max(1),
+        }
+    }
+
+    fn allows(&self, clip: u64) -> bool {
+        self.allowed.as_ref().is_none_or(|a| a.contains(&clip))
+    }
+}
+
+/// A clip filter that keeps at most this share of the stored frames is
+/// served by an exact scan of the frames it keeps (read from the store by
+/// chunk), not by the index: the kd-tree would walk past the other frames.
+pub const FILTER_SCAN_SHARE: f64 = 0.05;
 
 /// The default candidate count, from the evaluation's sweep at 1,012,410
 /// frames (`cargo bench --bench eval -- ../shared/data/bvh --sizes 1000000
@@ -111,6 +182,7 @@ impl Default for SearchOptions {
             collapse: true,
             exact: false,
             candidates: DEFAULT_CANDIDATES,
+            filter: Filter::default(),
         }
     }
 }
@@ -191,7 +263,13 @@ fn eval_batch(
 
 /// Greedy moment collapse over `(distance, gid)`, best first; returns the
 /// kept ones, at most `k`.
-fn collapse(snap: &Snapshot, scored: &mut [(f32, u64)], k: usize, on: bool) -> Vec<(f32, u64)> {
+fn collapse(
+    snap: &Snapshot,
+    scored: &mut [(f32, u64)],
+    k: usize,
+    on: bool,
+    f: &Active,
+) -> Vec<(f32, u64)> {
     let order = |a: &(f32, u64), b: &(f32, u64)| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
     // Only a prefix can matter: sort the best few thousand first, and the
     // rest only if they did not yield k moments.
@@ -199,16 +277,22 @@ fn collapse(snap: &Snapshot, scored: &mut [(f32, u64)], k: usize, on: bool) -> V
     if scored.len() > prefix {
         scored.select_nth_unstable_by(prefix, order);
         scored[..prefix].sort_unstable_by(order);
-        let kept = collapse_sorted(snap, &scored[..prefix], k, on);
+        let kept = collapse_sorted(snap, &scored[..prefix], k, on, f);
         if kept.len() == k {
             return kept;
         }
     }
     scored.sort_unstable_by(order);
-    collapse_sorted(snap, scored, k, on)
+    collapse_sorted(snap, scored, k, on, f)
 }
 
-fn collapse_sorted(snap: &Snapshot, scored: &[(f32, u64)], k: usize, on: bool) -> Vec<(f32, u64)> {
+fn collapse_sorted(
+    snap: &Snapshot,
+    scored: &[(f32, u64)],
+    k: usize,
+    on: bool,
+    f: &Active,
+) -> Vec<(f32, u64)> {
     let mut kept: Vec<(f32, u64)> = Vec::with_capacity(k);
     let mut by_clip: HashMap<u64, Vec<u32>> = HashMap::new();
     for &(d, gid) in scored.iter() {
@@ -218,20 +302,35 @@ fn collapse_sorted(snap: &Snapshot, scored: &[(f32, u64)], k: usize, on: bool) -
         let Some((clip, frame)) = snap.locate(gid) else {
             continue;
         };
+        if !f.allows(clip.id) {
+            continue;
+        }
+        let frames = by_clip.entry(clip.id).or_default();
+        if frames.len() >= f.per_clip {
+            continue;
+        }
         if on {
             let window = moment_frames(clip.record.frame_time);
-            let frames = by_clip.entry(clip.id).or_default();
             if frames
                 .iter()
                 .any(|&f| (f as i64 - frame as i64).abs() <= window)
             {
                 continue;
             }
-            frames.push(frame);
         }
+        frames.push(frame);
         kept.push((d, gid));
     }
     kept
+}
+
+/// Drops the matches below the filter's similarity (the tail of a sorted
+/// list: what remains is the exact top among those above it).
+fn above(mut m: Vec<Match>, f: &Filter) -> Vec<Match> {
+    if let Some(s) = f.min_similarity {
+        m.retain(|x| x.similarity >= s);
+    }
+    m
 }
 
 fn to_matches(snap: &Snapshot, kept: &[(f32, u64)]) -> Vec<Match> {
@@ -263,6 +362,18 @@ pub fn search(
     let (Some(index), false) = (index, opts.exact) else {
         return scan(snap, pose, opts);
     };
+    let active = Active::new(snap, &opts.filter);
+    if let Some(allowed) = &active.allowed {
+        let kept: u64 = snap
+            .clips
+            .iter()
+            .filter(|c| allowed.contains(&c.id))
+            .map(|c| c.record.frame_count as u64)
+            .sum();
+        if (kept as f64) <= FILTER_SCAN_SHARE * snap.frame_count() as f64 {
+            return scan_clips(snap, pose, opts, &active);
+        }
+    }
     let w = direction_weights(&opts.weights);
     let q = pose.directions();
     // Approximate distances from the index file's compact copies (no store
@@ -313,7 +424,7 @@ pub fn search(
     };
     let top = |pool: &HashMap<u64, f32>, n: usize| -> Vec<(f32, u64)> {
         let mut v: Vec<(f32, u64)> = pool.iter().map(|(&g, &d)| (d, g)).collect();
-        collapse(snap, &mut v, n, opts.collapse)
+        collapse(snap, &mut v, n, opts.collapse, &active)
     };
     // Rounds of twice as many candidates until two rounds in a row leave
     // the top k unchanged (at most 64 times the budget).
@@ -415,10 +526,36 @@ pub fn search(
     }
     let candidates = approx.len() + exact.keys().filter(|g| !approx.contains_key(g)).count();
     Ok(SearchResult {
-        matches: to_matches(snap, &kept),
+        matches: above(to_matches(snap, &kept), &opts.filter),
         candidates,
         unindexed,
         indexed: true,
+    })
+}
+
+/// The exact scan of the clips a filter allows, read from the store by
+/// chunk (a filter that keeps few frames).
+fn scan_clips(
+    snap: &Snapshot,
+    pose: &QueryPose,
+    opts: &SearchOptions,
+    active: &Active,
+) -> Result<SearchResult, StoreError> {
+    let gids: Vec<u64> = snap
+        .clips
+        .iter()
+        .filter(|c| active.allows(c.id))
+        .flat_map(|c| c.gids())
+        .collect();
+    let w = direction_weights(&opts.weights);
+    let mut scored = eval_batch(snap, pose.directions(), &w, &gids)?;
+    let candidates = scored.len();
+    let kept = collapse(snap, &mut scored, opts.k.max(1), opts.collapse, active);
+    Ok(SearchResult {
+        matches: above(to_matches(snap, &kept), &opts.filter),
+        candidates,
+        unindexed: 0,
+        indexed: false,
     })
 }
 
@@ -450,9 +587,10 @@ pub fn scan(
         })
         .collect();
     let candidates = scored.len();
-    let kept = collapse(snap, &mut scored, opts.k.max(1), opts.collapse);
+    let active = Active::new(snap, &opts.filter);
+    let kept = collapse(snap, &mut scored, opts.k.max(1), opts.collapse, &active);
     Ok(SearchResult {
-        matches: to_matches(snap, &kept),
+        matches: above(to_matches(snap, &kept), &opts.filter),
         candidates,
         unindexed: 0,
         indexed: false,

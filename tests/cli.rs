@@ -518,3 +518,162 @@ fn pictures_must_be_named_svg() {
     assert!(err.contains("pictures are written as SVG"));
     assert!(!png.exists());
 }
+
+#[test]
+fn query_filters_keep_what_they_say() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("s.redb");
+    let db = db.to_str().unwrap();
+    let files: Vec<String> = [
+        "cmu_01_01_3dsmax.bvh",
+        "cmu_01_01_cgspeed.bvh",
+        "cmu_12_01_walk.bvh",
+        "fair_dab_zup.bvh",
+        "asf_dance.bvh",
+    ]
+    .iter()
+    .map(|n| data(n).to_str().unwrap().to_string())
+    .collect();
+    let mut args = vec!["ingest", "-q", "--db", db];
+    args.extend(files.iter().map(String::as_str));
+    assert!(posedb().args(&args).output().unwrap().status.success());
+    let q = data("cmu_01_01_cgspeed.bvh");
+    let q = q.to_str().unwrap();
+    let matches = |extra: &[&str]| -> Vec<Value> {
+        let mut a = vec![
+            "query", q, "--frame", "200", "--k", "6", "--db", db, "--json",
+        ];
+        a.extend_from_slice(extra);
+        json(&a)["matches"].as_array().unwrap().clone()
+    };
+    let clip = |m: &Value| m["clip"].as_str().unwrap().to_string();
+    // Unfiltered, the query's own file comes first.
+    assert_eq!(clip(&matches(&[])[0]), "cmu_01_01_cgspeed.bvh");
+    let m = matches(&["--exclude-self"]);
+    assert!(
+        m.iter().all(|x| clip(x) != "cmu_01_01_cgspeed.bvh"),
+        "{m:?}"
+    );
+    assert_eq!(
+        (clip(&m[0]).as_str(), m[0]["frame"].as_u64()),
+        ("cmu_01_01_3dsmax.bvh", Some(199))
+    );
+    let m = matches(&["--per-clip", "1"]);
+    let mut names: Vec<String> = m.iter().map(clip).collect();
+    names.sort();
+    names.dedup();
+    assert_eq!(names.len(), m.len(), "{m:?}");
+    let m = matches(&["--clips", "cmu_12*", "--clips", "fair*"]);
+    assert!(!m.is_empty());
+    assert!(
+        m.iter()
+            .all(|x| clip(x) == "cmu_12_01_walk.bvh" || clip(x) == "fair_dab_zup.bvh"),
+        "{m:?}"
+    );
+    let m = matches(&["--min-similarity", "0.95"]);
+    assert!(!m.is_empty() && m.len() < 6, "{m:?}");
+    assert!(m.iter().all(|x| x["similarity"].as_f64().unwrap() >= 0.95));
+    // A stored frame as the query, without its file.
+    let v = json(&[
+        "query",
+        "--clip",
+        "cmu_01_01_3dsmax.bvh",
+        "--frame",
+        "199",
+        "--exclude-self",
+        "--db",
+        db,
+        "--json",
+    ]);
+    let first = &v["matches"][0];
+    assert_eq!(
+        (clip(first).as_str(), first["frame"].as_u64()),
+        ("cmu_01_01_cgspeed.bvh", Some(200))
+    );
+    // Bad values are usage errors.
+    let out = posedb()
+        .args(["query", q, "--db", db, "--min-similarity", "1.5"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+}
+
+#[test]
+fn identical_content_is_stored_once_and_gone_sources_are_pruned() {
+    let dir = tempfile::tempdir().unwrap();
+    let lib = dir.path().join("lib");
+    std::fs::create_dir_all(lib.join("sub")).unwrap();
+    std::fs::copy(data("cmu_12_01_walk.bvh"), lib.join("walk.bvh")).unwrap();
+    std::fs::copy(data("cmu_12_01_walk.bvh"), lib.join("sub/walk_copy.bvh")).unwrap();
+    std::fs::copy(data("fair_dab_zup.bvh"), lib.join("dab.bvh")).unwrap();
+    let db = dir.path().join("s.redb");
+    let db = db.to_str().unwrap();
+    let out = posedb()
+        .args(["ingest", lib.to_str().unwrap(), "--db", db, "--json"])
+        .output()
+        .unwrap();
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["added"], 2, "{v}");
+    let reasons: Vec<&str> = v["skipped"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["reason"].as_str().unwrap())
+        .collect();
+    assert_eq!(reasons.len(), 1, "{reasons:?}");
+    assert!(reasons[0].contains("same content as"), "{reasons:?}");
+    // Remove by source path (the store is compacted: it does not grow).
+    let size = || std::fs::metadata(dir.path().join("s.redb")).unwrap().len();
+    let before = size();
+    let dab = lib.join("dab.bvh");
+    let v = json(&["remove", dab.to_str().unwrap(), "--db", db, "--json"]);
+    assert_eq!(v["removed"], dab.to_str().unwrap());
+    assert!(size() <= before, "{} > {before}", size());
+    assert_eq!(
+        json(&["list", "--db", db, "--json"])["clips"]
+            .as_array()
+            .unwrap()
+            .len(),
+        1
+    );
+    // A source changed, then gone.
+    let walk = lib.join("walk.bvh");
+    let mut text = std::fs::read_to_string(&walk).unwrap();
+    text.push('\n');
+    std::fs::write(&walk, &text).unwrap();
+    let v = json(&["prune", "--db", db, "--json"]);
+    assert_eq!(
+        (
+            v["removed"].as_array().unwrap().len(),
+            v["changed"].as_array().unwrap().len()
+        ),
+        (0, 1),
+        "{v}"
+    );
+    std::fs::remove_file(&walk).unwrap();
+    let v = json(&["prune", "--db", db, "--json"]);
+    assert_eq!(v["removed"], serde_json::json!(["walk.bvh"]), "{v}");
+    assert!(
+        json(&["list", "--db", db, "--json"])["clips"]
+            .as_array()
+            .unwrap()
+            .is_empty()
+    );
+}
+
+#[test]
+fn ingest_of_a_folder_without_motion_files_fails_and_creates_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let empty = dir.path().join("nothing");
+    std::fs::create_dir_all(&empty).unwrap();
+    std::fs::write(empty.join("notes.txt"), "not motion").unwrap();
+    let db = dir.path().join("s.redb");
+    let e = refused(&[
+        "ingest",
+        empty.to_str().unwrap(),
+        "--db",
+        db.to_str().unwrap(),
+    ]);
+    assert!(e.contains("no motion file"), "{e}");
+    assert!(!db.exists());
+}

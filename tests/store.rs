@@ -448,3 +448,114 @@ fn stores_of_schema_versions_1_and_2_are_refused_by_version() {
         );
     }
 }
+
+#[test]
+fn every_filter_gives_the_exact_scans_answer() {
+    use posedb::query::Filter;
+    let dir = tempfile::tempdir().unwrap();
+    let mut db = PoseDb::open(dir.path().join("s.redb")).unwrap();
+    let files: Vec<std::path::PathBuf> = [
+        "cmu_01_01_3dsmax.bvh",
+        "cmu_01_01_cgspeed.bvh",
+        "cmu_12_01_walk.bvh",
+        "fair_dab_zup.bvh",
+        "asf_dance.bvh",
+        "pybvh_test1_zup.bvh",
+        "pybvh_test3_fingers.bvh",
+    ]
+    .iter()
+    .map(|n| data(n))
+    .collect();
+    db.ingest(&files).unwrap();
+    let clips = db.clips().unwrap();
+    let walk = clips
+        .iter()
+        .find(|c| c.name == "cmu_12_01_walk.bvh")
+        .unwrap();
+    let own = posedb::format::MotionBytes::read(&data("cmu_01_01_cgspeed.bvh"))
+        .unwrap()
+        .hash();
+    let filters = [
+        Filter {
+            clips: vec!["cmu_*".into()],
+            ..Default::default()
+        },
+        Filter {
+            skeleton: Some(walk.skeleton),
+            ..Default::default()
+        },
+        Filter {
+            exclude_content: vec![own],
+            ..Default::default()
+        },
+        Filter {
+            exclude_names: vec!["cmu_01_01_3dsmax.bvh".into()],
+            per_clip: Some(1),
+            ..Default::default()
+        },
+        Filter {
+            per_clip: Some(2),
+            min_similarity: Some(0.7),
+            ..Default::default()
+        },
+        Filter {
+            clips: vec!["nothing*".into()],
+            ..Default::default()
+        },
+        // Few frames: served by a scan of those clips, not the index.
+        Filter {
+            clips: vec!["pybvh_test1*".into()],
+            ..Default::default()
+        },
+    ];
+    let query = Clip::open(&data("cmu_01_01_cgspeed.bvh")).unwrap();
+    for f in &filters {
+        for frame in [0, 120, 200, 330] {
+            let pose = QueryPose::of_frame(&query, frame);
+            let opts = |exact| SearchOptions {
+                k: 8,
+                exact,
+                filter: f.clone(),
+                ..Default::default()
+            };
+            let fast = db.query(&pose, &opts(false)).unwrap();
+            let slow = db.query(&pose, &opts(true)).unwrap();
+            let key = |r: &posedb::SearchResult| {
+                r.matches
+                    .iter()
+                    .map(|m| (m.clip.clone(), m.frame, m.distance))
+                    .collect::<Vec<_>>()
+            };
+            assert_eq!(key(&fast), key(&slow), "{f:?} frame {frame}");
+            let few = f.clips == ["pybvh_test1*"] || f.clips == ["nothing*"];
+            assert_eq!(fast.indexed, !few, "{f:?}");
+            // And each filter does what it says.
+            let mut per: std::collections::HashMap<&str, usize> = Default::default();
+            for m in &slow.matches {
+                let c = clips.iter().find(|c| c.name == m.clip).unwrap();
+                assert!(
+                    f.clips.is_empty() || posedb::glob::any(&f.clips, &m.clip),
+                    "{f:?}: {}",
+                    m.clip
+                );
+                assert!(
+                    f.skeleton.is_none_or(|s| s == c.skeleton),
+                    "{f:?}: {}",
+                    m.clip
+                );
+                assert!(!(f.exclude_content.contains(&own) && m.clip == "cmu_01_01_cgspeed.bvh"));
+                assert!(!f.exclude_names.contains(&m.clip), "{f:?}: {}", m.clip);
+                assert!(f.min_similarity.is_none_or(|s| m.similarity >= s));
+                *per.entry(&m.clip).or_default() += 1;
+            }
+            if let Some(n) = f.per_clip {
+                assert!(per.values().all(|&v| v <= n), "{f:?}: {per:?}");
+            }
+            if f.clips == ["nothing*"] {
+                assert!(slow.matches.is_empty());
+            } else if f.min_similarity.is_none() {
+                assert!(!slow.matches.is_empty(), "{f:?}");
+            }
+        }
+    }
+}
