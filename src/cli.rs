@@ -8,7 +8,7 @@ use crate::descriptor::Form;
 use crate::ingest::{FileOutcome, Progress};
 use crate::query::SearchOptions;
 use crate::skeleton::{AnalysisOptions, Group};
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result, anyhow, bail};
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use serde_json::{Value, json};
@@ -91,8 +91,14 @@ enum Command {
     Query {
         /// The file holding the query pose (`FILE#ANIMATION` for one
         /// animation of a glTF or FBX file); or use --clip.
-        #[arg(required_unless_present = "clip", conflicts_with = "clip")]
+        #[arg(required_unless_present_any = ["clip", "positions"], conflicts_with_all = ["clip", "positions"])]
         file: Option<PathBuf>,
+        /// Query with a pose given as joint positions: a JSON file
+        /// `{"joints": [names], "parents": [index or null], "positions":
+        /// [[x, y, z]...], "rest": [[x, y, z]...] (optional)}`, e.g. 3D
+        /// keypoints of a pose estimator.
+        #[arg(long, value_name = "FILE.json", conflicts_with_all = ["clip", "frames", "motion"])]
+        positions: Option<PathBuf>,
         /// Query with a stored clip's frame (its stored descriptor; no
         /// source file needed) instead of FILE.
         #[arg(long, value_name = "NAME", conflicts_with_all = ["frames", "motion"])]
@@ -368,6 +374,7 @@ fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
         ),
         Command::Query {
             file,
+            positions,
             clip,
             frame,
             frames,
@@ -434,6 +441,9 @@ fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
             };
             if let Some(name) = &clip {
                 return stored_query_cmd(name, frame, &db, &opts, json, talk, out);
+            }
+            if let Some(p) = &positions {
+                return positions_query_cmd(p, &db, &opts, json, talk, out);
             }
             let file = file.expect("clap: FILE or --clip");
             if motion {
@@ -963,6 +973,58 @@ fn print_table(r: &crate::query::SearchResult, out: &mut impl Write) -> Result<(
         )?;
     }
     Ok(())
+}
+
+/// `query --positions FILE.json`: joint positions and a tree as the query.
+fn positions_query_cmd(
+    file: &Path,
+    db: &Path,
+    opts: &SearchOptions,
+    json: bool,
+    talk: Talk,
+    out: &mut impl Write,
+) -> Result<i32> {
+    #[derive(serde::Deserialize)]
+    struct Pose {
+        joints: Option<Vec<String>>,
+        parents: Vec<Option<usize>>,
+        positions: Vec<[f32; 3]>,
+        rest: Option<Vec<[f32; 3]>>,
+    }
+    let start = Instant::now();
+    let text = std::fs::read(file).with_context(|| format!("{}: cannot read", file.display()))?;
+    let pose: Pose = serde_json::from_slice(&text).map_err(|e| {
+        anyhow!(
+            "{}: expected {{\"joints\": [...], \"parents\": [...], \"positions\": [[x, y, z]...]}}: {e}",
+            file.display()
+        )
+    })?;
+    let pdb = PoseDb::open_read_only(db)?;
+    let r = pdb
+        .query_positions(
+            &pose.positions,
+            &pose.parents,
+            pose.joints.as_deref(),
+            pose.rest.as_deref(),
+            opts,
+        )
+        .with_context(|| format!("{}", file.display()))?;
+    let elapsed = start.elapsed().as_secs_f64() * 1e3;
+    if json {
+        let v = json!({
+            "matches": matches_json(&r),
+            "candidates": r.candidates,
+            "indexed": r.indexed,
+            "elapsed_ms": elapsed,
+        });
+        writeln!(out, "{}", serde_json::to_string_pretty(&v)?)?;
+    } else {
+        print_table(&r, out)?;
+        if talk != Talk::Quiet {
+            writeln!(out, "{} candidates, {:.1} ms", r.candidates, elapsed)?;
+        }
+    }
+    Ok(exit::OK)
 }
 
 /// `query --clip NAME --frame N`: a stored frame as the query.

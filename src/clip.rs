@@ -85,6 +85,101 @@ impl Clip {
         })
     }
 
+    /// A pose without a file: joint positions (`positions[j]`, any units)
+    /// and the tree (`parents[j]`, `None` for the root; parents may come in
+    /// any order), e.g. 3D keypoints of a pose estimator. The skeleton is
+    /// analysed from that one pose, or from `rest` (positions of the same
+    /// joints in a rest pose) and the pose. Names are optional (`joint0`,
+    /// ...); they decide nothing but left and right when the geometry is
+    /// silent.
+    pub fn from_positions(
+        positions: &[[f32; 3]],
+        parents: &[Option<usize>],
+        names: Option<&[String]>,
+        rest: Option<&[[f32; 3]]>,
+    ) -> Result<Clip, ClipError> {
+        let file = Path::new("<positions>");
+        let bad = |detail: String| {
+            ClipError::Read(ReadError::Format {
+                file: file.to_path_buf(),
+                detail,
+            })
+        };
+        let n = positions.len();
+        if parents.len() != n
+            || names.is_some_and(|v| v.len() != n)
+            || rest.is_some_and(|r| r.len() != n)
+        {
+            return Err(bad(format!(
+                "{n} positions, {} parents{}{}: one of each per joint",
+                parents.len(),
+                names.map_or(String::new(), |v| format!(", {} names", v.len())),
+                rest.map_or(String::new(), |r| format!(", {} rest positions", r.len()))
+            )));
+        }
+        if positions
+            .iter()
+            .chain(rest.unwrap_or(&[]))
+            .flatten()
+            .any(|v| !v.is_finite())
+        {
+            return Err(bad("a position that is not a finite number".into()));
+        }
+        // Parents first, one root, no cycle.
+        if let Some(j) = parents.iter().position(|p| p.is_some_and(|p| p >= n)) {
+            return Err(bad(format!(
+                "joint {j}'s parent {} is not a joint",
+                parents[j].unwrap_or(0)
+            )));
+        }
+        let roots: Vec<usize> = (0..n).filter(|&j| parents[j].is_none()).collect();
+        if roots.len() != 1 {
+            return Err(bad(format!(
+                "{} roots (joints without a parent); one is needed",
+                roots.len()
+            )));
+        }
+        let mut children = vec![Vec::new(); n];
+        for (j, p) in parents.iter().enumerate() {
+            if let Some(p) = *p {
+                children[p].push(j);
+            }
+        }
+        let mut order = Vec::with_capacity(n);
+        let mut stack = vec![roots[0]];
+        while let Some(j) = stack.pop() {
+            order.push(j);
+            stack.extend(children[j].iter().rev());
+        }
+        if order.len() != n {
+            return Err(bad("the parents do not form a tree (a cycle)".into()));
+        }
+        let mut pos_of = vec![0usize; n];
+        for (k, &j) in order.iter().enumerate() {
+            pos_of[j] = k;
+        }
+        let mat = |p: &[[f32; 3]]| -> Vec<glam::DMat4> {
+            order
+                .iter()
+                .map(|&j| glam::DMat4::from_translation(glam::Vec3::from(p[j]).as_dvec3()))
+                .collect()
+        };
+        let sampled = crate::format::scene::Sampled {
+            names: order
+                .iter()
+                .map(|&j| names.map_or_else(|| format!("joint{j}"), |v| v[j].clone()))
+                .collect(),
+            parents: order
+                .iter()
+                .map(|&j| parents[j].map(|p| pos_of[p]))
+                .collect(),
+            rest: mat(rest.unwrap_or(positions)),
+            frames: vec![mat(positions)],
+            frame_time: 1.0 / 30.0,
+        };
+        Clip::from_bvh(crate::format::scene::to_bvh(&sampled), file)
+    }
+
     pub fn frame_count(&self) -> usize {
         self.bvh.motion.frame_count
     }

@@ -254,6 +254,20 @@ impl PoseDb {
         self.query(&QueryPose::from_stored(dirs), opts)
     }
 
+    /// Finds the stored frames most like a pose given as joint positions
+    /// and a tree (see [`Clip::from_positions`]).
+    pub fn query_positions(
+        &self,
+        positions: &[[f32; 3]],
+        parents: &[Option<usize>],
+        names: Option<&[String]>,
+        rest: Option<&[[f32; 3]]>,
+        opts: &SearchOptions,
+    ) -> Result<SearchResult, Error> {
+        let clip = Clip::from_positions(positions, parents, names, rest)?;
+        self.query(&QueryPose::of_frame(&clip, 0), opts)
+    }
+
     /// Finds the stored frames most like `pose`.
     pub fn query(&self, pose: &QueryPose, opts: &SearchOptions) -> Result<SearchResult, Error> {
         let (snap, index) = self.view(opts.exact)?;

@@ -677,3 +677,58 @@ fn ingest_of_a_folder_without_motion_files_fails_and_creates_nothing() {
     assert!(e.contains("no motion file"), "{e}");
     assert!(!db.exists());
 }
+
+#[test]
+fn query_positions_takes_keypoints_from_a_json_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("s.redb");
+    let db = db.to_str().unwrap();
+    let max = data("cmu_01_01_3dsmax.bvh");
+    let walk = data("cmu_12_01_walk.bvh");
+    assert!(
+        posedb()
+            .args([
+                "ingest",
+                "-q",
+                "--db",
+                db,
+                max.to_str().unwrap(),
+                walk.to_str().unwrap()
+            ])
+            .output()
+            .unwrap()
+            .status
+            .success()
+    );
+    // Frame 120 of the 3dsMax file as keypoints: joints, parents, positions.
+    let clip = posedb::clip::Clip::open(&max).unwrap();
+    let h = &clip.bvh.hierarchy;
+    let joints: Vec<usize> = h.joints().map(|(i, _)| i).collect();
+    let p = clip.positions(120);
+    let v = serde_json::json!({
+        "joints": joints.iter().map(|&i| h.nodes[i].name.clone()).collect::<Vec<_>>(),
+        "parents": joints.iter().map(|&i| h.nodes[i].parent.and_then(|q| joints.iter().position(|&j| j == q))).collect::<Vec<_>>(),
+        "positions": joints.iter().map(|&i| p[i].to_array()).collect::<Vec<_>>(),
+    });
+    let file = dir.path().join("pose.json");
+    std::fs::write(&file, v.to_string()).unwrap();
+    let out = json(&[
+        "query",
+        "--positions",
+        file.to_str().unwrap(),
+        "--db",
+        db,
+        "--k",
+        "3",
+        "--json",
+    ]);
+    let first = &out["matches"][0];
+    assert_eq!(
+        (first["clip"].as_str(), first["frame"].as_u64()),
+        (Some("cmu_01_01_3dsmax.bvh"), Some(120))
+    );
+    // A file that is not such JSON: one clear line.
+    std::fs::write(&file, "{\"parents\": 3}").unwrap();
+    let e = refused(&["query", "--positions", file.to_str().unwrap(), "--db", db]);
+    assert!(e.contains("pose.json") && e.contains("expected"), "{e}");
+}

@@ -559,3 +559,59 @@ fn every_filter_gives_the_exact_scans_answer() {
         }
     }
 }
+
+#[test]
+fn a_pose_given_as_joint_positions_finds_its_frame() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut db = PoseDb::open(dir.path().join("s.redb")).unwrap();
+    db.ingest(&[
+        data("cmu_01_01_3dsmax.bvh"),
+        data("cmu_12_01_walk.bvh"),
+        data("fair_dab_zup.bvh"),
+    ])
+    .unwrap();
+    // Keypoints of another rig of the same capture: its joints only (no
+    // End Sites), as a pose estimator gives them, with the tree.
+    let src = Clip::open(&data("cmu_01_01_cgspeed.bvh")).unwrap();
+    let h = &src.bvh.hierarchy;
+    let joints: Vec<usize> = h.joints().map(|(i, _)| i).collect();
+    let index_of = |i: usize| joints.iter().position(|&j| j == i);
+    let parents: Vec<Option<usize>> = joints
+        .iter()
+        .map(|&i| h.nodes[i].parent.and_then(index_of))
+        .collect();
+    let names: Vec<String> = joints.iter().map(|&i| h.nodes[i].name.clone()).collect();
+    let mut hits = 0;
+    let frames = [40, 120, 200, 280, 340];
+    for f in frames {
+        let p = src.positions(f);
+        let pos: Vec<[f32; 3]> = joints.iter().map(|&i| p[i].to_array()).collect();
+        let r = db
+            .query_positions(
+                &pos,
+                &parents,
+                Some(&names),
+                None,
+                &SearchOptions::default(),
+            )
+            .unwrap();
+        let m = &r.matches[0];
+        // cgspeed frame f is 3dsMax frame f - 1.
+        if m.clip == "cmu_01_01_3dsmax.bvh" && (m.frame as i64 - (f as i64 - 1)).abs() <= 2 {
+            hits += 1;
+        }
+    }
+    assert_eq!(hits, frames.len());
+    // Bad trees are errors, not panics.
+    let pos = vec![[0.0f32; 3]; 3];
+    for parents in [
+        vec![None, None, Some(0)],
+        vec![Some(1), Some(2), Some(0)],
+        vec![None, Some(7), Some(0)],
+    ] {
+        let e = db
+            .query_positions(&pos, &parents, None, None, &SearchOptions::default())
+            .unwrap_err();
+        assert!(e.to_string().contains("<positions>"), "{e}");
+    }
+}

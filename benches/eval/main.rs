@@ -302,7 +302,16 @@ fn main() {
             }
             _ => out.display().to_string(),
         };
-        std::fs::write(md, report::markdown(&report, &plots, &link)).expect("markdown written");
+        let mut text = report::markdown(&report, &plots, &link);
+        // Figures measured outside this evaluation (the Python package's
+        // query cost, read speeds of other formats), each with the command
+        // that measured it: kept in their own file, appended here.
+        let extra = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/benchmarks-extra.md");
+        if let Ok(more) = std::fs::read_to_string(&extra) {
+            text.push('\n');
+            text.push_str(&more);
+        }
+        std::fs::write(md, text).expect("markdown written");
     }
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report).expect("json"));
