@@ -64,11 +64,14 @@ enum Talk {
 
 #[derive(Subcommand, Debug)]
 enum Command {
-    /// Store every .bvh file of the given folders (recursively) and files.
-    /// Unchanged files are skipped; changed files replace their clip; bad
-    /// files are reported and skipped (exit code 3).
+    /// Store every motion file (.bvh, .amc with its .asf, .glb, .gltf,
+    /// .fbx) of the given folders (recursively) and files. Unchanged files
+    /// and copies of stored content are skipped; changed files replace
+    /// their clip; bad files are reported and skipped (exit code 3).
     #[command(after_help = "Example:\n  posedb ingest ../shared/data/bvh --db poses.redb")]
     Ingest {
+        /// Files and folders (walked recursively): .bvh, .amc (with its
+        /// .asf), .glb, .gltf, .fbx.
         #[arg(required = true)]
         paths: Vec<PathBuf>,
         /// The store (default: $POSEDB_DB, else ./posedb.redb).
@@ -81,6 +84,7 @@ enum Command {
         #[arg(long, value_name = "GLOB[,GLOB]", value_delimiter = ',')]
         ignore_joints: Vec<String>,
         /// Print the summary as JSON.
+        /// Print JSON instead of text.
         #[arg(long)]
         json: bool,
     },
@@ -113,6 +117,7 @@ enum Command {
         /// How many matches.
         #[arg(long, default_value_t = 10)]
         k: usize,
+        /// The store (default: $POSEDB_DB, else ./posedb.redb).
         #[arg(long)]
         db: Option<PathBuf>,
         /// Group weights, e.g. left_leg=2,right_leg=2 (others stay 1).
@@ -158,6 +163,7 @@ enum Command {
         /// analysis cannot tell from limbs.
         #[arg(long, value_name = "GLOB[,GLOB]", value_delimiter = ',')]
         ignore_joints: Vec<String>,
+        /// Print JSON instead of text.
         #[arg(long)]
         json: bool,
     },
@@ -166,7 +172,9 @@ enum Command {
         after_help = "Example:\n  posedb render tests/data/fair_dab_zup.bvh --frame 40 -o dab.svg"
     )]
     Render {
+        /// The motion file (`FILE#ANIMATION` for one animation).
         file: PathBuf,
+        /// The frame to draw (0-based).
         #[arg(long, default_value_t = 0)]
         frame: usize,
         /// The SVG file to write.
@@ -176,16 +184,20 @@ enum Command {
     /// Counts and sizes of a store.
     #[command(after_help = "Example:\n  posedb info --db poses.redb --json")]
     Info {
+        /// The store (default: $POSEDB_DB, else ./posedb.redb).
         #[arg(long)]
         db: Option<PathBuf>,
+        /// Print JSON instead of text.
         #[arg(long)]
         json: bool,
     },
     /// The stored clips.
     #[command(after_help = "Example:\n  posedb list --db poses.redb")]
     List {
+        /// The store (default: $POSEDB_DB, else ./posedb.redb).
         #[arg(long)]
         db: Option<PathBuf>,
+        /// Print JSON instead of text.
         #[arg(long)]
         json: bool,
     },
@@ -195,8 +207,10 @@ enum Command {
     Remove {
         /// The clip's stored name, or the path of the file it came from.
         clip: String,
+        /// The store (default: $POSEDB_DB, else ./posedb.redb).
         #[arg(long)]
         db: Option<PathBuf>,
+        /// Print JSON instead of text.
         #[arg(long)]
         json: bool,
     },
@@ -232,8 +246,10 @@ enum Command {
         /// The BVH file to write.
         #[arg(long, short)]
         out: PathBuf,
+        /// The store (default: $POSEDB_DB, else ./posedb.redb).
         #[arg(long)]
         db: Option<PathBuf>,
+        /// Print JSON instead of text.
         #[arg(long)]
         json: bool,
     },
@@ -246,6 +262,7 @@ enum Command {
     /// the facing direction and the size measure.
     #[command(after_help = "Example:\n  posedb skeleton tests/data/cmu_12_01_walk.bvh --json")]
     Skeleton {
+        /// The motion file (`FILE#ANIMATION` for one animation).
         file: PathBuf,
         /// Leave these joints (and everything below them) out of the
         /// analysis: name patterns with `*` and `?`, comma-separated
@@ -263,7 +280,9 @@ enum Command {
         after_help = "Examples:\n  posedb compare a.bvh b.bvh --frame-a 10 --frame-b 12\n  posedb compare a.bvh b.bvh --frame-a 10 --k 5 --weights left_leg=2,right_leg=2"
     )]
     Compare {
+        /// The file of the query pose.
         a: PathBuf,
+        /// The file compared with it (every frame, without --frame-b).
         b: PathBuf,
         /// Leave these joints (and everything below them) out of the
         /// analysis: name patterns with `*` and `?`, comma-separated
@@ -319,7 +338,6 @@ pub fn main() -> i32 {
             }
             eprintln!("posedb: {e:#}");
             if e.downcast_ref::<Usage>().is_some() {
-                eprintln!("(see `posedb --help`)");
                 return exit::USAGE;
             }
             exit::ERROR
@@ -589,6 +607,11 @@ fn export_cmd(
     talk: Talk,
     out: &mut impl Write,
 ) -> Result<i32> {
+    if !(before.is_finite() && after.is_finite() && before >= 0.0 && after >= 0.0) {
+        return Err(usage(format!(
+            "--before and --after are seconds >= 0; got {before} and {after}"
+        )));
+    }
     let pdb = PoseDb::open_read_only(db)?;
     let ex = pdb.export(clip, frame, before, after)?;
     write_atomically(
@@ -612,7 +635,7 @@ fn export_cmd(
             "{}: frames {}..{} of {clip} ({frames} frames, from {})",
             file.display(),
             ex.first_frame,
-            ex.first_frame + frames - 1,
+            ex.first_frame + frames,
             ex.source.display()
         )?;
     }
@@ -621,7 +644,7 @@ fn export_cmd(
 
 fn parse_weights(w: Option<String>) -> Result<Weights> {
     match w {
-        Some(w) => Weights::parse(&w).map_err(|e| anyhow::anyhow!("--weights: {e}")),
+        Some(w) => Weights::parse(&w).map_err(|e| usage(format!("--weights: {e}"))),
         None => Ok(Weights::default()),
     }
 }
@@ -837,7 +860,16 @@ pub fn parse_frames(spec: &str, count: usize) -> Result<Vec<usize>> {
         if step == 0 {
             bail!("--frames `{spec}`: the step must be at least 1");
         }
-        let (a, b) = (num(a)?, if b.trim().is_empty() { count } else { num(b)? });
+        // A range is clamped to the clip (`0..:5` is every fifth frame to
+        // the end); B is excluded.
+        let (a, b) = (
+            num(a)?,
+            if b.trim().is_empty() {
+                count
+            } else {
+                num(b)?.min(count)
+            },
+        );
         (a..b).step_by(step).collect()
     } else {
         spec.split(',').map(num).collect::<Result<_>>()?
@@ -891,7 +923,7 @@ fn motion_cmd(
         let m: Vec<Value> = found
             .iter()
             .enumerate()
-            .map(|(i, m)| json!({"rank": i + 1, "clip": m.clip, "frame": m.frame, "time": m.time, "distance": m.distance}))
+            .map(|(i, m)| json!({"rank": i + 1, "clip": m.clip, "frame": m.frame, "end_frame": m.end_frame, "time": m.time, "distance": m.distance, "similarity": m.similarity}))
             .collect();
         let v = json!({"matches": m, "seconds": seconds, "elapsed_ms": elapsed});
         writeln!(out, "{}", serde_json::to_string_pretty(&v)?)?;
@@ -899,22 +931,24 @@ fn motion_cmd(
         let w = found.iter().map(|m| m.clip.len()).max().unwrap_or(4).max(4);
         writeln!(
             out,
-            "stretches like frames {a}..{b} of {} ({seconds:.2} s):",
+            "stretches like frames {a}..{} of {} ({seconds:.2} s):",
+            b + 1,
             file.display()
         )?;
         writeln!(
             out,
-            "{:>4}  {:<w$}  {:>6}  {:>8}  {:>9}",
-            "rank", "clip", "frame", "time_s", "distance"
+            "{:>4}  {:<w$}  {:>13}  {:>8}  {:>10}  {:>9}",
+            "rank", "clip", "frames", "time_s", "similarity", "distance"
         )?;
         for (i, m) in found.iter().enumerate() {
             writeln!(
                 out,
-                "{:>4}  {:<w$}  {:>6}  {:>8.3}  {:>9.5}",
+                "{:>4}  {:<w$}  {:>13}  {:>8.3}  {:>10.4}  {:>9.5}",
                 i + 1,
                 m.clip,
-                m.frame,
+                format!("{}..{}", m.frame, m.end_frame + 1),
                 m.time,
+                m.similarity,
                 m.distance
             )?;
         }
@@ -1210,7 +1244,7 @@ fn list_cmd(db: &Path, json: bool, out: &mut impl Write) -> Result<i32> {
     if json {
         let v: Vec<Value> = clips
             .iter()
-            .map(|c| json!({"clip": c.name, "frames": c.frames, "fps": c.fps, "skeleton": c.skeleton, "joints": c.joints, "source": c.source}))
+            .map(|c| json!({"clip": c.name, "frames": c.frames, "fps": c.fps, "skeleton": c.skeleton, "joints": c.joints, "rig": c.rig, "source": c.source}))
             .collect();
         writeln!(
             out,
@@ -1221,14 +1255,14 @@ fn list_cmd(db: &Path, json: bool, out: &mut impl Write) -> Result<i32> {
         let w = clips.iter().map(|c| c.name.len()).max().unwrap_or(4).max(4);
         writeln!(
             out,
-            "{:<w$}  {:>7}  {:>8}  {:>8}  {:>6}",
+            "{:<w$}  {:>7}  {:>8}  {:>8}  {:>6}  rig",
             "clip", "frames", "fps", "skeleton", "joints"
         )?;
         for c in &clips {
             writeln!(
                 out,
-                "{:<w$}  {:>7}  {:>8.3}  {:>8}  {:>6}",
-                c.name, c.frames, c.fps, c.skeleton, c.joints
+                "{:<w$}  {:>7}  {:>8.3}  {:>8}  {:>6}  {}",
+                c.name, c.frames, c.fps, c.skeleton, c.joints, c.rig
             )?;
         }
     }

@@ -65,6 +65,9 @@ pub struct ClipSummary {
     pub frames: u32,
     pub fps: f64,
     pub skeleton: u64,
+    /// The skeleton as a person tells it apart: joint count, root and the
+    /// first joints (`31 joints: Hips, LHipJoint, LeftUpLeg, ...`).
+    pub rig: String,
     pub joints: usize,
     pub source: String,
 }
@@ -325,6 +328,13 @@ impl PoseDb {
                     .skeletons
                     .get(&c.record.skeleton)
                     .map_or(0, |s| s.joints.len()),
+                rig: snap
+                    .skeletons
+                    .get(&c.record.skeleton)
+                    .map_or_else(String::new, |s| {
+                        let first: Vec<&str> = s.joints.iter().take(3).map(String::as_str).collect();
+                        format!("{} joints: {}, ...", s.joints.len(), first.join(", "))
+                    }),
                 source: c.record.source.clone(),
             })
             .collect();

@@ -137,9 +137,15 @@ type Scored = (f32, u64, u32);
 pub struct MotionMatch {
     pub clip: String,
     pub clip_id: u64,
+    /// The stretch's first frame.
     pub frame: u32,
+    /// Its last frame (the query's length in this clip's frames).
+    pub end_frame: u32,
     pub time: f64,
     pub distance: f32,
+    /// The distance read as pose similarities are (a stretch's distance
+    /// is the mean of its sampled poses' distances plus a velocity term).
+    pub similarity: f32,
 }
 
 /// Best first, then one match per moment, at most `k`.
@@ -147,6 +153,7 @@ fn collapse(
     by_id: &HashMap<u64, &StoredClip>,
     mut scored: Vec<Scored>,
     k: usize,
+    seconds: f64,
 ) -> Vec<MotionMatch> {
     scored.sort_by(|a, b| a.0.total_cmp(&b.0).then((a.1, a.2).cmp(&(b.1, b.2))));
     let mut kept: Vec<MotionMatch> = Vec::new();
@@ -167,8 +174,10 @@ fn collapse(
             clip: clip.record.name.clone(),
             clip_id: id,
             frame: f,
+            end_frame: (f as f64 + (seconds / ft).round()).min(u32::MAX as f64) as u32,
             time: f as f64 * ft,
             distance: d,
+            similarity: crate::align::similarity(d),
         });
     }
     kept
@@ -268,7 +277,7 @@ pub fn search(
             out
         }
     };
-    Ok(collapse(&by_id, scored, k))
+    Ok(collapse(&by_id, scored, k, q.seconds))
 }
 
 #[cfg(test)]

@@ -178,8 +178,18 @@ fn compare_scan_ranks_the_true_frame_first() {
 fn options_are_validated() {
     let (a, b) = (data("cmu_01_01_cgspeed.bvh"), data("cmu_01_01_3dsmax.bvh"));
     let (a, b) = (a.to_str().unwrap(), b.to_str().unwrap());
+    // A bad value is bad usage: exit 2, one line.
+    let out = posedb()
+        .args(["compare", a, b, "--weights", "tail=2"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("not a group") && err.lines().count() == 1,
+        "{err}"
+    );
     for (args, needle) in [
-        (vec!["compare", a, b, "--weights", "tail=2"], "not a group"),
         (
             vec!["compare", a, b, "--frame-a", "100000"],
             "frame 100000 does not exist",
@@ -402,8 +412,27 @@ fn query_frames_searches_each_frame_against_one_open_store() {
         "query", f, "--frames", "5,7", "--k", "1", "--db", dbs, "--json",
     ]);
     assert_eq!(v["queries"].as_array().unwrap().len(), 2);
+    // A range is clamped to the clip (360 frames): B excluded.
+    let v = json(&[
+        "query",
+        f,
+        "--frames",
+        "350..9999:5",
+        "--k",
+        "1",
+        "--db",
+        dbs,
+        "--json",
+    ]);
+    let frames: Vec<u64> = v["queries"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|q| q["frame"].as_u64().unwrap())
+        .collect();
+    assert_eq!(frames, [350, 355]);
     for (spec, want) in [
-        ("10..9999", "frame 360 does not exist"),
+        ("10,9999", "frame 9999 does not exist"),
         ("0..10:0", "the step must be at least 1"),
         ("a..b", "`a` is not a frame number"),
     ] {
@@ -636,8 +665,12 @@ fn identical_content_is_stored_once_and_gone_sources_are_pruned() {
             .len(),
         1
     );
-    // A source changed, then gone.
-    let walk = lib.join("walk.bvh");
+    // A source changed, then gone (whichever copy of the walk was stored:
+    // the files are read in parallel).
+    let listed = json(&["list", "--db", db, "--json"]);
+    let stored = &listed["clips"][0];
+    let walk = std::path::PathBuf::from(stored["source"].as_str().unwrap());
+    let walk_name = stored["clip"].as_str().unwrap().to_string();
     let mut text = std::fs::read_to_string(&walk).unwrap();
     text.push('\n');
     std::fs::write(&walk, &text).unwrap();
@@ -652,7 +685,7 @@ fn identical_content_is_stored_once_and_gone_sources_are_pruned() {
     );
     std::fs::remove_file(&walk).unwrap();
     let v = json(&["prune", "--db", db, "--json"]);
-    assert_eq!(v["removed"], serde_json::json!(["walk.bvh"]), "{v}");
+    assert_eq!(v["removed"], serde_json::json!([walk_name]), "{v}");
     assert!(
         json(&["list", "--db", db, "--json"])["clips"]
             .as_array()
