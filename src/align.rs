@@ -382,6 +382,25 @@ pub fn distance(a: &Directions, b: &Directions, w: &[f32; DIRECTIONS]) -> f32 {
     if den > 0.0 { num / den } else { 0.0 }
 }
 
+/// Per group, the weighted mean chord of its directions after the pose's
+/// one best turn (the turn [`distance`] uses), indexed by `Group::index`;
+/// 0 for a group with no direction on both sides.
+pub fn group_distances(a: &Directions, b: &Directions, w: &[f32; DIRECTIONS]) -> [f32; 6] {
+    let t = YawTransform {
+        theta: yaw(a, b, w),
+        x0: 0.0,
+        z0: 0.0,
+    };
+    let (mut num, mut den) = ([0.0f32; 6], [0.0f32; 6]);
+    for k in 0..DIRECTIONS {
+        let g = crate::descriptor::LAYOUT[k].group.index();
+        let wk = pair_weight(a[k], b[k], w[k]);
+        num[g] += wk * a[k].distance(t.rotate(b[k]));
+        den[g] += wk;
+    }
+    std::array::from_fn(|g| if den[g] > 0.0 { num[g] / den[g] } else { 0.0 })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -577,9 +596,20 @@ mod tests {
             align: Align::Global,
             weights: w,
         };
-        let d1 = compare(&Cloud::of_directions(&a), &Cloud::of_directions(&b), &opts).distance;
+        let c = compare(&Cloud::of_directions(&a), &Cloud::of_directions(&b), &opts);
         let d2 = distance(&a, &b, &direction_weights(&w));
-        assert!((d1 - d2).abs() < 1e-6, "{d1} {d2}");
+        assert!((c.distance - d2).abs() < 1e-6, "{} {d2}", c.distance);
         assert_eq!(a.len(), DIRECTIONS);
+        // And per group, as `compare` reports it.
+        let g = group_distances(&a, &b, &direction_weights(&w));
+        for (k, s) in c.groups.iter().enumerate() {
+            assert!(
+                (s.distance - g[k]).abs() < 1e-5,
+                "group {k}: {} {}",
+                s.distance,
+                g[k]
+            );
+        }
+        assert!(g.iter().any(|&d| d > 0.01));
     }
 }

@@ -981,6 +981,29 @@ fn matches_json(r: &crate::query::SearchResult) -> Vec<Value> {
         .collect()
 }
 
+/// `matches_json` with each match's per-group distances (`{"left_leg":
+/// d, ...}`, after the pose's one turn, as the distance is computed).
+fn matches_json_with_groups(
+    pdb: &PoseDb,
+    pose: &crate::query::QueryPose,
+    weights: &crate::align::Weights,
+    r: &crate::query::SearchResult,
+) -> Result<Vec<Value>> {
+    let w = crate::align::direction_weights(weights);
+    let mut v = matches_json(r);
+    for (m, j) in r.matches.iter().zip(v.iter_mut()) {
+        if let Some(stored) = pdb.directions_of(m.gid)? {
+            let g = crate::align::group_distances(pose.directions(), &stored, &w);
+            let groups: serde_json::Map<String, Value> = Group::ALL
+                .iter()
+                .map(|grp| (grp.name().to_string(), json!(g[grp.index()])))
+                .collect();
+            j["groups"] = Value::Object(groups);
+        }
+    }
+    Ok(v)
+}
+
 fn print_table(r: &crate::query::SearchResult, out: &mut impl Write) -> Result<()> {
     let w = r
         .matches
@@ -1143,7 +1166,7 @@ fn query_cmd(q: &QueryArgs<'_>, opts: &SearchOptions, out: &mut impl Write) -> R
         let r = &results[0];
         if q.json {
             let v = json!({
-                "matches": matches_json(r),
+                "matches": matches_json_with_groups(&pdb, &poses[0], &opts.weights, r)?,
                 "candidates": r.candidates,
                 "indexed": r.indexed,
                 "elapsed_ms": elapsed,

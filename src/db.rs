@@ -332,7 +332,8 @@ impl PoseDb {
                     .skeletons
                     .get(&c.record.skeleton)
                     .map_or_else(String::new, |s| {
-                        let first: Vec<&str> = s.joints.iter().take(3).map(String::as_str).collect();
+                        let first: Vec<&str> =
+                            s.joints.iter().take(3).map(String::as_str).collect();
                         format!("{} joints: {}, ...", s.joints.len(), first.join(", "))
                     }),
                 source: c.record.source.clone(),

@@ -583,6 +583,12 @@ fn query_filters_keep_what_they_say() {
         m.iter().all(|x| clip(x) != "cmu_01_01_cgspeed.bvh"),
         "{m:?}"
     );
+    // Per-group distances of each match: six groups, the largest at least
+    // the whole pose's distance (a weighted mean of them).
+    let g = m[0]["groups"].as_object().unwrap();
+    assert_eq!(g.len(), 6);
+    let most = g.values().map(|v| v.as_f64().unwrap()).fold(0.0, f64::max);
+    assert!(most >= m[0]["distance"].as_f64().unwrap() - 1e-6, "{g:?}");
     assert_eq!(
         (clip(&m[0]).as_str(), m[0]["frame"].as_u64()),
         ("cmu_01_01_3dsmax.bvh", Some(199))

@@ -464,6 +464,22 @@ pub fn markdown(r: &Report, plots: &[(String, String)], link_dir: &str) -> Strin
             x.candidates_median,
         );
     }
+    if !r.speed.filters.is_empty() {
+        s += "\n## Query filters at the largest store\n\nEach filtered query beside the same query unfiltered (default budget, same run), and the share of the exact scan's top 10 under the same filter that it returns. A clip filter keeping at most 5% of the frames is served by a scan of those clips (`query::FILTER_SCAN_SHARE`).\n\n| filter | frames kept | filtered median ms | unfiltered median ms | exact scan, same filter, ms | recall@10 vs exact | queries |\n|---|---|---|---|---|---|---|\n";
+        for f in &r.speed.filters {
+            let _ = writeln!(
+                s,
+                "| {} | {:.3} | {:.2} | {:.2} | {:.1} | {:.3} | {} |",
+                f.filter,
+                f.kept_share,
+                f.filtered_ms_median,
+                f.unfiltered_ms_median,
+                f.exact_ms_median,
+                f.recall_at_10,
+                f.queries
+            );
+        }
+    }
     s += "\n## Peers (same machine, same run)\n\n";
     let p = &r.speed.parse;
     let _ = writeln!(

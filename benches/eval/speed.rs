@@ -79,6 +79,24 @@ pub struct Speed {
     pub naive: Option<Naive>,
     /// `posedb query` from start to printed answer, largest store.
     pub cli_ms_median: Option<f64>,
+    /// Query filters at the largest store: cost beside the unfiltered
+    /// query, and agreement with the exact scan under the same filter.
+    pub filters: Vec<FilterRow>,
+}
+
+/// One query filter at the largest store (default budget).
+#[derive(Serialize, Clone, Debug, Default)]
+pub struct FilterRow {
+    pub filter: String,
+    /// Share of the stored frames the filter's clips hold.
+    pub kept_share: f64,
+    pub filtered_ms_median: f64,
+    pub unfiltered_ms_median: f64,
+    /// The exact scan with the same filter.
+    pub exact_ms_median: f64,
+    /// Of the exact scan's top 10 (same filter), the share found.
+    pub recall_at_10: f64,
+    pub queries: usize,
 }
 
 impl Speed {
@@ -315,11 +333,114 @@ pub fn run(st: &Settings, srcs: &[Source]) -> Speed {
             }
         }
         if target == largest {
+            out.filters = filter_rows(&snap, index.as_ref(), &queries);
             out.naive = Some(naive_peer(&snap, &queries, exact_med));
             out.cli_ms_median = cli_latency(&store, &srcs[0]);
         }
     }
     out
+}
+
+/// Filtered queries beside unfiltered ones on one store: a clip filter
+/// keeping one copy of the library (about 1/21 of the frames: served by a
+/// scan of those clips), one keeping a third of the copies (the index), at
+/// most one moment per clip, and a similarity floor.
+fn filter_rows(
+    snap: &posedb::store::Snapshot,
+    index: &dyn posedb::index::KeyIndex,
+    queries: &[Query],
+) -> Vec<FilterRow> {
+    use posedb::query::Filter;
+    let third: Vec<String> = (0..7).map(|c| format!("copy{c:04}/*")).collect();
+    let filters = [
+        (
+            "--clips 'copy0000/*' (one copy)",
+            Filter {
+                clips: vec!["copy0000/*".into()],
+                ..Default::default()
+            },
+        ),
+        (
+            "--clips for 7 of 21 copies",
+            Filter {
+                clips: third,
+                ..Default::default()
+            },
+        ),
+        (
+            "--per-clip 1",
+            Filter {
+                per_clip: Some(1),
+                ..Default::default()
+            },
+        ),
+        (
+            "--min-similarity 0.99",
+            Filter {
+                min_similarity: Some(0.99),
+                ..Default::default()
+            },
+        ),
+    ];
+    let total = snap.frame_count().max(1) as f64;
+    let key = |m: &Match| (m.clip_id, m.frame);
+    let mut rows = Vec::new();
+    for (name, f) in filters {
+        let kept: u64 = snap
+            .clips
+            .iter()
+            .filter(|c| f.clips.is_empty() || posedb::glob::any(&f.clips, &c.record.name))
+            .map(|c| c.record.frame_count as u64)
+            .sum();
+        let opts = |exact| SearchOptions {
+            exact,
+            filter: f.clone(),
+            ..SearchOptions::default()
+        };
+        let plain = SearchOptions::default();
+        let (mut tf, mut tu, mut te) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut hit, mut all) = (0usize, 0usize);
+        for q in queries {
+            let t = Instant::now();
+            let exact = posedb::query::search(snap, None, &q.pose, &opts(true)).expect("scan");
+            te.push(t.elapsed().as_secs_f64() * 1e3);
+            let t = Instant::now();
+            let r =
+                posedb::query::search(snap, Some(index), &q.pose, &opts(false)).expect("search");
+            tf.push(t.elapsed().as_secs_f64() * 1e3);
+            let t = Instant::now();
+            std::hint::black_box(
+                posedb::query::search(snap, Some(index), &q.pose, &plain).expect("search"),
+            );
+            tu.push(t.elapsed().as_secs_f64() * 1e3);
+            let truth: Vec<_> = exact.matches.iter().map(key).collect();
+            hit += r.matches.iter().filter(|m| truth.contains(&key(m))).count();
+            all += truth.len();
+        }
+        let row = FilterRow {
+            filter: name.to_string(),
+            kept_share: kept as f64 / total,
+            filtered_ms_median: quantile(&mut tf, 0.5),
+            unfiltered_ms_median: quantile(&mut tu, 0.5),
+            exact_ms_median: quantile(&mut te, 0.5),
+            recall_at_10: if all == 0 {
+                1.0
+            } else {
+                hit as f64 / all as f64
+            },
+            queries: queries.len(),
+        };
+        say!(
+            "filter {}: {:.2} ms filtered vs {:.2} ms unfiltered (exact {:.1} ms), recall@10 {:.3}",
+            row.filter,
+            row.filtered_ms_median,
+            row.unfiltered_ms_median,
+            row.exact_ms_median,
+            row.recall_at_10
+        );
+        rows.push(row);
+    }
+    rows
 }
 
 /// What a user writing a script would do: decode every stored frame once,
