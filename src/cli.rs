@@ -154,9 +154,13 @@ enum Command {
         /// No match below this similarity (0..1; fewer than k answers then).
         #[arg(long, value_name = "S")]
         min_similarity: Option<f32>,
-        /// Also draw the query beside its matches (SVG stick figures).
+        /// Also draw the query beside its matches (SVG stick figures, a
+        /// grid of at most 5 a row, the query first).
         #[arg(long, value_name = "OUT.svg")]
         render: Option<PathBuf>,
+        /// With --render: draw each match over the query in grey.
+        #[arg(long, requires = "render")]
+        overlay: bool,
         /// Leave these joints (and everything below them) out of the
         /// analysis: name patterns with `*` and `?`, comma-separated
         /// (e.g. `Prop*,*_ik`), for a rig whose extra branches the
@@ -404,6 +408,7 @@ fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
             all_frames,
             motion,
             render,
+            overlay,
             ignore_joints,
             json,
             exclude_self,
@@ -469,6 +474,7 @@ fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
                 return motion_cmd(&file, spec, &analysis, &db, &opts, json, talk, out);
             }
             let q = QueryArgs {
+                overlay,
                 talk,
                 file: &file,
                 frame,
@@ -488,6 +494,7 @@ fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
             check_svg(&svg)?;
             let pose = pose_of_file(&file, frame)?;
             let fig = crate::render::Figure {
+                under: None,
                 pose: *pose.directions(),
                 label: vec![format!("{}", file.display()), format!("frame {frame}")],
             };
@@ -814,9 +821,10 @@ fn render_matches(
     pose: &crate::query::QueryPose,
     r: &crate::query::SearchResult,
     weights: &Weights,
-    svg: &Path,
+    (svg, overlay): (&Path, bool),
 ) -> Result<()> {
     let mut figs = vec![crate::render::Figure {
+        under: None,
         pose: *pose.directions(),
         label: vec![
             "query".into(),
@@ -834,6 +842,7 @@ fn render_matches(
             continue;
         };
         figs.push(crate::render::Figure {
+            under: overlay.then_some(*pose.directions()),
             pose: crate::render::aligned_onto(pose.directions(), &stored, weights),
             label: vec![
                 format!("{}. {}", i + 1, m.clip),
@@ -960,6 +969,7 @@ fn motion_cmd(
 }
 
 struct QueryArgs<'a> {
+    overlay: bool,
     talk: Talk,
     file: &'a Path,
     frame: usize,
@@ -1152,7 +1162,7 @@ fn query_cmd(q: &QueryArgs<'_>, opts: &SearchOptions, out: &mut impl Write) -> R
             &poses[0],
             &results[0],
             &opts.weights,
-            svg,
+            (svg, q.overlay),
         )?;
     }
     let how = |r: &crate::query::SearchResult| {
@@ -1453,7 +1463,7 @@ fn skeleton(file: &Path, opts: &AnalysisOptions, json: bool, out: &mut impl Writ
     }
     writeln!(out, "file: {}", file.display())?;
     if let Some((name, rate)) = &clip.take {
-        writeln!(out, "animation: {name} (sampled at {rate})")?;
+        writeln!(out, "animation: {name} ({rate})")?;
     }
     writeln!(
         out,

@@ -490,7 +490,7 @@ fn prepare_file(f: &Found, stored_hash: Option<&[u8; 32]>, opts: &AnalysisOption
     // The text is not needed past parsing (memory: one file's text and
     // values at once, not its text, values and clip).
     drop(m);
-    let crate::format::Takes { takes, skipped } = all;
+    let crate::format::Takes { takes, skipped, .. } = all;
     // A file of one animation keeps its plain name; several are
     // `NAME#ANIMATION`, their source `PATH#ANIMATION` (what `export` reads).
     let plain = !multi || takes.len() + skipped.len() == 1;

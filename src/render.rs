@@ -1,9 +1,13 @@
 //! Pictures of poses: SVG stick figures of what the score compares (the
 //! landmark bone directions walked with canonical lengths, up = +Y), one
-//! figure per pose in a row, each group in its own colour (left limbs blue,
-//! right limbs red), every match turned onto the query by the turn its
-//! distance used, all drawn from one camera: a three-quarter view of the
-//! query. Plain SVG text, no system libraries.
+//! panel per pose in a grid of at most [`PER_ROW`] a row, the query first
+//! and marked, each group in its own colour (left limbs blue, right limbs
+//! red, spine grey, head green: the legend above says so), every match
+//! turned onto the query by the turn its distance used, all drawn from one
+//! camera: a three-quarter view of the query. A panel's lines are cut to
+//! fit it, with the whole text in a tooltip (`<title>`); with `under` the
+//! query is drawn in grey beneath a match, so differences show at a
+//! glance. Plain SVG text, no system libraries.
 
 use crate::align::{Weights, direction_weights, yaw};
 use crate::descriptor::{Directions, HIP_LINE, stick_figure};
@@ -16,7 +20,12 @@ pub struct Figure {
     /// The pose (turn it onto the first figure with [`aligned_onto`]).
     pub pose: Directions,
     pub label: Vec<String>,
+    /// A pose drawn in grey beneath this one (the query, for an overlay).
+    pub under: Option<Directions>,
 }
+
+/// Panels per row of the grid.
+pub const PER_ROW: usize = 5;
 
 /// `pose` turned onto `query` by the turn the distance uses.
 pub fn aligned_onto(query: &Directions, pose: &Directions, weights: &Weights) -> Directions {
@@ -38,8 +47,15 @@ const CELL_W: f64 = 220.0;
 const CELL_H: f64 = 330.0;
 const FIGURE_H: f64 = 250.0;
 const SCALE: f64 = 220.0;
-/// Longer label lines keep their end (the file name) behind an ellipsis.
-const LABEL_CHARS: usize = 32;
+/// The legend's band above the grid.
+const LEGEND_H: f64 = 26.0;
+/// The legend's width (six entries): the picture is at least this wide.
+const LEGEND_W: f64 = 6.0 * 80.0 + 20.0;
+/// Longer label lines keep their end (the file name) behind an ellipsis:
+/// 30 characters of 12 px sans-serif fit a 220 px panel.
+const LABEL_CHARS: usize = 30;
+/// The grey of the query beneath a match.
+const UNDER: &str = "#c8c8c8";
 
 /// The camera: a turn about +Y putting the query's hip line 30 degrees off
 /// the picture plane, so that left and right stay apart.
@@ -56,6 +72,14 @@ fn project(p: Vec3, turn: f32) -> (f64, f64, f64) {
     (x as f64, p.y as f64, z as f64)
 }
 
+fn xml(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+/// A label line cut to fit its panel (its end kept), escaped.
 fn esc(s: &str) -> String {
     let n = s.chars().count();
     let s: String = if n > LABEL_CHARS {
@@ -65,9 +89,7 @@ fn esc(s: &str) -> String {
     } else {
         s.to_string()
     };
-    s.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
+    xml(&s)
 }
 
 /// The polylines of a pose, per group.
@@ -78,96 +100,141 @@ fn strokes(pose: &Directions) -> Vec<(usize, Vec<Vec3>)> {
 /// A group's screen polyline with its mean depth.
 type Stroke = (f64, usize, Vec<(f64, f64)>);
 
-/// The figures in a row, as an SVG document. The first figure sets the
-/// camera; the others are drawn as given (align them first).
+/// The panel of figure `i`: its left and top edges.
+pub fn panel(i: usize) -> (f64, f64) {
+    (
+        CELL_W * (i % PER_ROW) as f64,
+        LEGEND_H + CELL_H * (i / PER_ROW) as f64,
+    )
+}
+
+/// The picture's width and height for `n` figures.
+pub fn size(n: usize) -> (f64, f64) {
+    let n = n.max(1);
+    let cols = n.min(PER_ROW);
+    let rows = n.div_ceil(PER_ROW);
+    (
+        (CELL_W * cols as f64).max(LEGEND_W),
+        LEGEND_H + CELL_H * rows as f64,
+    )
+}
+
+/// One pose's strokes, far groups first, in screen coordinates.
+fn screen_strokes(pose: &Directions, turn: f32, cx: f64, floor: f64) -> Vec<Stroke> {
+    let figure = stick_figure(pose);
+    // The lowest point stands on the floor line.
+    let lowest = figure.iter().flatten().map(|p| p.y).fold(0.0f32, f32::min) as f64;
+    let to_screen = |p: Vec3| {
+        let (x, y, z) = project(p, turn);
+        (cx + x * SCALE, floor - (y - lowest) * SCALE, z)
+    };
+    let mut groups: Vec<Stroke> = strokes(pose)
+        .into_iter()
+        .map(|(g, pts)| {
+            let scr: Vec<(f64, f64, f64)> = pts.into_iter().map(to_screen).collect();
+            let depth = scr.iter().map(|p| p.2).sum::<f64>() / scr.len() as f64;
+            (depth, g, scr.into_iter().map(|p| (p.0, p.1)).collect())
+        })
+        .collect();
+    groups.sort_by(|a, b| a.0.total_cmp(&b.0));
+    groups
+}
+
+/// The figures in a grid, as an SVG document. The first figure is the
+/// query: it sets the camera and is marked; the others are drawn as given
+/// (align them first).
 pub fn svg(figures: &[Figure]) -> String {
-    let n = figures.len().max(1);
-    let w = CELL_W * n as f64;
+    let (w, h) = size(figures.len());
     let mut s = String::new();
     let _ = writeln!(
         s,
-        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{CELL_H}" viewBox="0 0 {w} {CELL_H}" font-family="sans-serif" font-size="12">
-<rect width="{w}" height="{CELL_H}" fill="white"/>"#
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" viewBox="0 0 {w} {h}" font-family="sans-serif" font-size="12">
+<rect width="{w}" height="{h}" fill="white"/>"#
     );
     let turn = figures.first().map_or(0.0, |f| camera(&f.pose));
     for (i, f) in figures.iter().enumerate() {
-        let cx = CELL_W * (i as f64 + 0.5);
-        let floor = FIGURE_H - 10.0;
-        if i > 0 {
+        let (x0, y0) = panel(i);
+        let cx = x0 + CELL_W / 2.0;
+        let floor = y0 + FIGURE_H - 10.0;
+        let _ = writeln!(s, r#"<g class="panel" data-index="{i}">"#);
+        if i == 0 {
+            // The query's panel, marked.
             let _ = writeln!(
                 s,
-                r##"<line x1="{:.1}" y1="10" x2="{:.1}" y2="{}" stroke="#ddd"/>"##,
-                CELL_W * i as f64,
-                CELL_W * i as f64,
-                CELL_H - 10.0
+                r##"<rect x="{:.1}" y="{:.1}" width="{:.1}" height="{:.1}" fill="#f3f6fb" stroke="#9ab" stroke-dasharray="4 3"/>"##,
+                x0 + 2.0,
+                y0 + 2.0,
+                CELL_W - 4.0,
+                CELL_H - 4.0
+            );
+        } else {
+            let _ = writeln!(
+                s,
+                r##"<rect x="{:.1}" y="{:.1}" width="{:.1}" height="{:.1}" fill="none" stroke="#e4e4e4"/>"##,
+                x0 + 2.0,
+                y0 + 2.0,
+                CELL_W - 4.0,
+                CELL_H - 4.0
             );
         }
-        {
-            let figure = stick_figure(&f.pose);
-            // The lowest point stands on the floor line.
-            let lowest = figure.iter().flatten().map(|p| p.y).fold(0.0f32, f32::min) as f64;
-            let to_screen = |p: Vec3| {
-                let (x, y, z) = project(p, turn);
-                (cx + x * SCALE, floor - (y - lowest) * SCALE, z)
-            };
-            let _ = writeln!(
-                s,
-                r##"<line x1="{:.1}" y1="{floor}" x2="{:.1}" y2="{floor}" stroke="#bbb"/>"##,
-                cx - 80.0,
-                cx + 80.0
-            );
-            // Far groups first.
-            let mut groups: Vec<Stroke> = strokes(&f.pose)
-                .into_iter()
-                .map(|(g, pts)| {
-                    let scr: Vec<(f64, f64, f64)> = pts.into_iter().map(to_screen).collect();
-                    let depth = scr.iter().map(|p| p.2).sum::<f64>() / scr.len() as f64;
-                    (depth, g, scr.into_iter().map(|p| (p.0, p.1)).collect())
-                })
-                .collect();
-            groups.sort_by(|a, b| a.0.total_cmp(&b.0));
-            for (_, g, pts) in groups {
+        let _ = writeln!(
+            s,
+            r##"<line x1="{:.1}" y1="{floor:.1}" x2="{:.1}" y2="{floor:.1}" stroke="#bbb"/>"##,
+            cx - 80.0,
+            cx + 80.0
+        );
+        if let Some(under) = &f.under {
+            for (_, _, pts) in screen_strokes(under, turn, cx, floor) {
                 let path: Vec<String> = pts.iter().map(|(x, y)| format!("{x:.1},{y:.1}")).collect();
                 let _ = writeln!(
                     s,
-                    r#"<polyline fill="none" stroke="{}" stroke-width="4" stroke-linecap="round" stroke-linejoin="round" points="{}"><title>{}</title></polyline>"#,
-                    COLOURS[g],
-                    path.join(" "),
-                    Group::ALL[g].name()
+                    r#"<polyline fill="none" stroke="{UNDER}" stroke-width="6" stroke-linecap="round" stroke-linejoin="round" points="{}"/>"#,
+                    path.join(" ")
                 );
             }
-            let top = *figure[Group::Head.index()].last().expect("a head");
-            let (hx, hy, _) = to_screen(top);
+        }
+        for (_, g, pts) in screen_strokes(&f.pose, turn, cx, floor) {
+            let path: Vec<String> = pts.iter().map(|(x, y)| format!("{x:.1},{y:.1}")).collect();
             let _ = writeln!(
                 s,
-                r#"<circle cx="{hx:.1}" cy="{hy:.1}" r="6" fill="{}"/>"#,
-                COLOURS[Group::Head.index()]
+                r#"<polyline fill="none" stroke="{}" stroke-width="4" stroke-linecap="round" stroke-linejoin="round" points="{}"><title>{}</title></polyline>"#,
+                COLOURS[g],
+                path.join(" "),
+                Group::ALL[g].name()
             );
         }
+        let figure = stick_figure(&f.pose);
+        let lowest = figure.iter().flatten().map(|p| p.y).fold(0.0f32, f32::min) as f64;
+        let top = *figure[Group::Head.index()].last().expect("a head");
+        let (hx, hy, _) = project(top, turn);
+        let _ = writeln!(
+            s,
+            r#"<circle cx="{:.1}" cy="{:.1}" r="6" fill="{}"/>"#,
+            cx + hx * SCALE,
+            floor - (hy - lowest) * SCALE,
+            COLOURS[Group::Head.index()]
+        );
         for (k, line) in f.label.iter().enumerate() {
             let _ = writeln!(
                 s,
-                r#"<text x="{cx:.1}" y="{:.1}" text-anchor="middle"{}>{}</text>"#,
-                FIGURE_H + 22.0 + 18.0 * k as f64,
+                r#"<text x="{cx:.1}" y="{:.1}" text-anchor="middle"{}><title>{}</title>{}</text>"#,
+                y0 + FIGURE_H + 22.0 + 18.0 * k as f64,
                 if k == 0 { r#" font-weight="bold""# } else { "" },
+                xml(line),
                 esc(line)
             );
         }
+        s.push_str("</g>\n");
     }
-    // A legend.
-    let legend = [
-        ("left leg", 0),
-        ("right leg", 1),
-        ("left arm", 2),
-        ("right arm", 3),
-    ];
-    for (k, (name, g)) in legend.iter().enumerate() {
+    // The legend: every group.
+    for (k, g) in Group::ALL.iter().enumerate() {
         let x = 10.0 + 80.0 * k as f64;
         let _ = writeln!(
             s,
-            r#"<rect x="{x}" y="8" width="12" height="4" fill="{}"/><text x="{}" y="14" font-size="10">{name}</text>"#,
-            COLOURS[*g],
-            x + 16.0
+            r#"<rect x="{x}" y="9" width="12" height="4" fill="{}"/><text x="{}" y="15" font-size="10">{}</text>"#,
+            COLOURS[g.index()],
+            x + 16.0,
+            g.name().replace('_', " ")
         );
     }
     s.push_str("</svg>\n");
@@ -189,6 +256,7 @@ mod tests {
         let f = |l: &str| Figure {
             pose: pose(),
             label: vec![l.into(), "similarity 0.99 <&>".into()],
+            under: None,
         };
         let s = svg(&[f("query"), f("1. a.bvh")]);
         assert_eq!(s.matches("<polyline").count(), 12);
@@ -196,6 +264,92 @@ mod tests {
         for c in COLOURS {
             assert!(s.contains(c), "{c}");
         }
+    }
+
+    /// Each panel's `<g>`: its index and text.
+    fn panels(s: &str) -> Vec<(usize, &str)> {
+        s.split(r#"<g class="panel" data-index=""#)
+            .skip(1)
+            .map(|p| {
+                let (i, rest) = p.split_once('"').unwrap();
+                (i.parse().unwrap(), rest.split("</g>").next().unwrap())
+            })
+            .collect()
+    }
+
+    #[test]
+    fn panels_form_a_grid_and_keep_their_strokes_and_labels_inside() {
+        let long = "a/very/long/folder/name/of/a/library/with/a_take_name_that_goes_on.bvh";
+        let figs: Vec<Figure> = (0..12)
+            .map(|i| Figure {
+                // Poses that reach out: arms and legs far from the body.
+                pose: std::array::from_fn(|k| {
+                    Vec3::new(
+                        ((k + i) as f32).sin(),
+                        ((k * 3) as f32).cos(),
+                        (k as f32).sin(),
+                    )
+                    .normalize()
+                }),
+                label: vec![
+                    format!("{i}. {long}"),
+                    "frame 10 (0.33 s)".into(),
+                    "similarity 0.999".into(),
+                ],
+                under: (i > 0).then(pose),
+            })
+            .collect();
+        let s = svg(&figs);
+        let (w, h) = size(12);
+        assert_eq!((w, h), (5.0 * CELL_W, LEGEND_H + 3.0 * CELL_H));
+        let p = panels(&s);
+        assert_eq!(p.len(), 12);
+        for (i, body) in p {
+            let (x0, y0) = panel(i);
+            // Every stroke point inside the panel: no figure reaches into
+            // a neighbour (the canonical lengths keep a walk of unit
+            // directions within a cell).
+            for poly in body.split("points=\"").skip(1) {
+                for pt in poly.split('"').next().unwrap().split(' ') {
+                    let (x, y) = pt.split_once(',').unwrap();
+                    let (x, y): (f64, f64) = (x.parse().unwrap(), y.parse().unwrap());
+                    assert!(
+                        x >= x0 && x <= x0 + CELL_W,
+                        "panel {i}: x {x} outside {x0}.."
+                    );
+                    assert!(
+                        y >= y0 && y <= y0 + FIGURE_H,
+                        "panel {i}: y {y} outside {y0}.."
+                    );
+                }
+            }
+            // Labels: cut to fit (at most 7 px a character at 12 px), the
+            // whole text in the tooltip.
+            for t in body.split("<text").skip(1) {
+                let shown = t
+                    .split("</title>")
+                    .nth(1)
+                    .unwrap()
+                    .split("</text>")
+                    .next()
+                    .unwrap();
+                assert!(shown.chars().count() <= LABEL_CHARS, "{shown}");
+                assert!(7.0 * shown.chars().count() as f64 <= CELL_W - 8.0);
+            }
+            assert!(body.contains(&format!("<title>{i}. {long}</title>")));
+            // The overlay: the query in grey beneath every match.
+            assert_eq!(body.contains(UNDER), i > 0, "panel {i}");
+        }
+        // The legend names every group, inside the picture.
+        for g in Group::ALL {
+            assert!(
+                s.contains(&format!(">{}</text>", g.name().replace('_', " "))),
+                "{g:?}"
+            );
+        }
+        assert!(10.0 + 80.0 * 5.0 + 16.0 + 60.0 <= w);
+        // One figure alone still holds the whole legend.
+        assert!(size(1).0 >= LEGEND_W);
     }
 
     #[test]

@@ -771,3 +771,65 @@ fn query_positions_takes_keypoints_from_a_json_file() {
     let e = refused(&["query", "--positions", file.to_str().unwrap(), "--db", db]);
     assert!(e.contains("pose.json") && e.contains("expected"), "{e}");
 }
+
+#[test]
+fn query_render_overlay_draws_the_query_in_grey_under_each_match() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("s.redb");
+    let db = db.to_str().unwrap();
+    let a = data("cmu_01_01_3dsmax.bvh");
+    assert!(
+        posedb()
+            .args(["ingest", "-q", "--db", db, a.to_str().unwrap()])
+            .output()
+            .unwrap()
+            .status
+            .success()
+    );
+    let q = data("cmu_01_01_cgspeed.bvh");
+    let svg = dir.path().join("m.svg");
+    let args = |overlay: bool| {
+        let mut v = vec![
+            "query".to_string(),
+            q.to_str().unwrap().into(),
+            "--frame".into(),
+            "200".into(),
+            "--k".into(),
+            "7".into(),
+            "--db".into(),
+            db.into(),
+            "--render".into(),
+            svg.to_str().unwrap().into(),
+        ];
+        if overlay {
+            v.push("--overlay".into());
+        }
+        v
+    };
+    assert!(posedb().args(args(true)).output().unwrap().status.success());
+    let s = std::fs::read_to_string(&svg).unwrap();
+    // 8 panels (query and 7 matches) in two rows of at most 5.
+    assert_eq!(s.matches(r#"<g class="panel""#).count(), 8);
+    assert!(s.contains(r#"height="686""#), "two rows");
+    assert_eq!(
+        s.matches("#c8c8c8").count(),
+        7 * 6,
+        "the query's 6 strokes under each match"
+    );
+    assert!(
+        posedb()
+            .args(args(false))
+            .output()
+            .unwrap()
+            .status
+            .success()
+    );
+    let s = std::fs::read_to_string(&svg).unwrap();
+    assert!(!s.contains("#c8c8c8"));
+    // --overlay without --render is bad usage.
+    let out = posedb()
+        .args(["query", q.to_str().unwrap(), "--db", db, "--overlay"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+}

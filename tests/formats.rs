@@ -147,18 +147,33 @@ fn bad_gltf_and_fbx_files_are_one_clear_error() {
         ("truncated.fbx", fbx[..fbx.len() / 3].to_vec(), "FBX:"),
         ("magic.fbx", b"Kaydara FBX Binary  \0garbage".to_vec(), "FBX:"),
     ];
-    for (name, bytes, says) in cases {
+    for (name, bytes, says) in &cases {
         let p = dir.path().join(name);
         std::fs::write(&p, bytes).unwrap();
+        // (A file without animation is read as its rest pose: this one's
+        // is two joints, not a humanoid.)
         let e = Clip::open(&p).unwrap_err().to_string();
         assert!(e.contains(name), "{name}: {e}");
+        let says = if *name == "noanim.gltf" {
+            "humanoid"
+        } else {
+            says
+        };
         assert!(e.contains(says), "{name}: {e}");
     }
-    // Ingest reports each and goes on.
+    // Ingest reports each, "no animation" included, and goes on.
     let mut db = PoseDb::open(dir.path().join("s.redb")).unwrap();
     let r = db.ingest(&[dir.path().to_path_buf()]).unwrap();
     assert_eq!(r.added, 0);
     assert_eq!(r.skipped.len(), 7, "{:?}", r.skipped);
+    for (name, _, says) in &cases {
+        let s = r
+            .skipped
+            .iter()
+            .find(|s| s.path.ends_with(name))
+            .unwrap_or_else(|| panic!("{name} not reported"));
+        assert!(s.reason.contains(says), "{name}: {}", s.reason);
+    }
 }
 
 fn shared_formats() -> Option<PathBuf> {
@@ -218,9 +233,27 @@ fn shared_data_formats_humanoids_analyse_and_the_quadruped_is_refused() {
         let e = Clip::open(&p).unwrap_err().to_string();
         assert!(e.contains("four legs"), "{take}: {e}");
     }
-    // A rest pose only: no usable animation, said so.
-    let e = Clip::open(&dir.join("fbx/maya_human_ik_7400_ascii.fbx"))
-        .unwrap_err()
-        .to_string();
-    assert!(e.contains("no animation curve"), "{e}");
+    // A rest pose only: analysed from that one pose (and said so); not
+    // ingested.
+    let hik = dir.join("fbx/maya_human_ik_7400_ascii.fbx");
+    let clip = Clip::open(&hik).unwrap();
+    let (name, rate) = clip.take.clone().unwrap();
+    assert_eq!(name, "rest pose");
+    assert!(rate.contains("no animation curve"), "{rate}");
+    let h = &clip.bvh.hierarchy;
+    let at = |n: &str| h.nodes.iter().position(|x| x.name == n).unwrap();
+    assert_eq!(clip.analysis.landmarks.knees[0], at("Character1_LeftLeg"));
+    assert_eq!(
+        clip.analysis.landmarks.wrists[1],
+        at("Character1_RightHand")
+    );
+    let tmp = tempfile::tempdir().unwrap();
+    let mut db = PoseDb::open(tmp.path().join("s.redb")).unwrap();
+    let r = db.ingest(std::slice::from_ref(&hik)).unwrap();
+    assert_eq!(r.added, 0);
+    assert!(
+        r.skipped[0].reason.contains("no animation curve"),
+        "{:?}",
+        r.skipped
+    );
 }

@@ -127,11 +127,6 @@ pub fn takes(bytes: &[u8], file: &Path) -> Result<Takes, ReadError> {
         FALLBACK_FPS
     };
     let mut out = Takes::default();
-    if scene.anim_stacks.is_empty() {
-        return Err(ReadError::NoAnimation {
-            file: file.to_path_buf(),
-        });
-    }
     for stack in scene.anim_stacks.iter() {
         let label = stack.element.name.to_string();
         let curves = stack
@@ -190,8 +185,15 @@ pub fn takes(bytes: &[u8], file: &Path) -> Result<Takes, ReadError> {
         out.takes.push(Take {
             name: label,
             bvh,
-            rate: format!("{fps} fps, the file's frame rate"),
+            rate: format!("sampled at {fps} fps, the file's frame rate"),
         });
     }
+    out.rest = Some(to_bvh(&Sampled {
+        names,
+        parents,
+        rest: rest.clone(),
+        frames: vec![rest],
+        frame_time: 1.0 / fps,
+    }));
     Ok(out)
 }

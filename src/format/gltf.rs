@@ -344,7 +344,6 @@ pub fn takes(bytes: &[u8], file: &Path, external: &[Vec<u8>]) -> Result<Takes, R
         .collect();
     let parents: Vec<Option<usize>> = joints.iter().map(|&(_, p)| p).collect();
     let mut out = Takes::default();
-    let count = g.animations().count();
     for anim in g.animations() {
         let label = anim
             .name()
@@ -362,10 +361,10 @@ pub fn takes(bytes: &[u8], file: &Path, external: &[Vec<u8>]) -> Result<Takes, R
             .map(|t| t[t.len() - 1])
             .fold(f64::NEG_INFINITY, f64::max);
         let (fps, rate) = match regular_rate(&times) {
-            Some(r) => (r, format!("{r} fps, its key rate")),
+            Some(r) => (r, format!("sampled at {r} fps, its key rate")),
             None => (
                 FALLBACK_FPS,
-                format!("{FALLBACK_FPS} fps (its keys are not regular)"),
+                format!("sampled at {FALLBACK_FPS} fps (its keys are not regular)"),
             ),
         };
         let at = sample_times(start, end, fps);
@@ -410,10 +409,12 @@ pub fn takes(bytes: &[u8], file: &Path, external: &[Vec<u8>]) -> Result<Takes, R
             rate,
         });
     }
-    if count == 0 {
-        return Err(ReadError::NoAnimation {
-            file: file.to_path_buf(),
-        });
-    }
+    out.rest = Some(to_bvh(&Sampled {
+        names,
+        parents,
+        rest: rest.clone(),
+        frames: vec![rest],
+        frame_time: 1.0 / FALLBACK_FPS,
+    }));
     Ok(out)
 }

@@ -38,6 +38,10 @@ pub struct Take {
 pub struct Takes {
     pub takes: Vec<Take>,
     pub skipped: Vec<(String, String)>,
+    /// The rest pose alone, one frame (glTF and FBX): what `skeleton`,
+    /// `query` and `compare` read from a file with no usable animation
+    /// (ingest refuses such a file).
+    pub rest: Option<Bvh>,
 }
 
 /// The formats posedb reads.
@@ -173,6 +177,7 @@ impl MotionBytes {
                 rate: "the file's frame time".into(),
             }],
             skipped: Vec::new(),
+            rest: None,
         };
         Ok(match (self.kind, &self.asf) {
             (Kind::Amc, Some((asf_path, len))) => {
@@ -209,8 +214,37 @@ impl MotionBytes {
 
 /// The take `wanted` names (a name, else an index), or the first.
 pub fn pick_take(all: Takes, wanted: Option<&str>, file: &Path) -> Result<Take, ReadError> {
-    let Takes { mut takes, skipped } = all;
+    let Takes {
+        mut takes,
+        skipped,
+        rest,
+    } = all;
     let Some(w) = wanted else {
+        if takes.is_empty()
+            && let Some(bvh) = rest
+        {
+            return Ok(Take {
+                name: "rest pose".into(),
+                bvh,
+                rate: if skipped.is_empty() {
+                    "one frame: the file has no animation".into()
+                } else {
+                    format!(
+                        "one frame: no usable animation ({})",
+                        skipped
+                            .iter()
+                            .map(|(n, r)| format!("`{n}`: {r}"))
+                            .collect::<Vec<_>>()
+                            .join("; ")
+                    )
+                },
+            });
+        }
+        if takes.is_empty() && skipped.is_empty() {
+            return Err(ReadError::NoAnimation {
+                file: file.to_path_buf(),
+            });
+        }
         if takes.is_empty() {
             return Err(ReadError::NoUsableAnimation {
                 file: file.to_path_buf(),
