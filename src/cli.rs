@@ -435,8 +435,10 @@ fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
                 min_similarity,
                 ..Default::default()
             };
-            if frames.is_some() && render.is_some() {
-                bail!("--render draws one query: use --frame, not --frames");
+            if frames.is_some() && render.is_some() && !motion {
+                bail!(
+                    "--render draws one query: use --frame, not --frames (or --motion, which draws each stretch moving)"
+                );
             }
             if let Some(svg) = &render {
                 check_svg(svg)?;
@@ -471,7 +473,8 @@ fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
             let file = file.expect("clap: FILE or --clip");
             if motion {
                 let spec = frames.as_deref().unwrap_or_default();
-                return motion_cmd(&file, spec, &analysis, &db, &opts, json, talk, out);
+                let picture = render.as_deref();
+                return motion_cmd(&file, spec, &analysis, &db, &opts, json, talk, picture, out);
             }
             let q = QueryArgs {
                 overlay,
@@ -854,6 +857,62 @@ fn render_matches(
     write_atomically(svg, crate::render::svg(&figs).as_bytes())
 }
 
+/// `--motion --render`: the query's stretch and each match's, as animated
+/// figures (each match turned onto the query by the turn of its first
+/// pose, the same for the whole stretch).
+fn render_stretches(
+    pdb: &PoseDb,
+    q: &crate::motion::Stretch,
+    found: &[crate::motion::MotionMatch],
+    weights: &Weights,
+    (file, a, b): (&Path, usize, usize),
+    svg: &Path,
+) -> Result<()> {
+    let snap = pdb.snapshot_now()?;
+    let w = crate::align::direction_weights(weights);
+    let name = file.file_name().map_or_else(
+        || file.display().to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    );
+    let mut figs = vec![crate::render::Animated {
+        poses: q.poses.clone(),
+        label: vec!["query".into(), format!("{name} frames {a}..{}", b + 1)],
+    }];
+    for (i, m) in found.iter().enumerate() {
+        let Some(c) = snap.clips.iter().find(|c| c.id == m.clip_id) else {
+            continue;
+        };
+        let r = &c.record;
+        let Some(frames) = crate::motion::sample_frames(
+            m.frame as usize,
+            q.seconds,
+            r.frame_time,
+            r.frame_count as usize,
+        ) else {
+            continue;
+        };
+        let gids: Vec<u64> = frames.iter().map(|&f| r.first_gid + f as u64).collect();
+        let stored: Vec<crate::descriptor::Directions> =
+            snap.frames(&gids)?.into_iter().map(|(_, d)| d).collect();
+        let (Some(first), Some(q0)) = (stored.first(), q.poses.first()) else {
+            continue;
+        };
+        let turn = glam::Mat3::from_rotation_y(crate::align::yaw(q0, first, &w));
+        figs.push(crate::render::Animated {
+            poses: stored.iter().map(|d| d.map(|v| turn * v)).collect(),
+            label: vec![
+                format!("{}. {}", i + 1, m.clip),
+                format!("frames {}..{} ({:.2} s)", m.frame, m.end_frame + 1, m.time),
+                format!("similarity {:.3}", m.similarity),
+            ],
+        });
+    }
+    write_atomically(
+        svg,
+        crate::render::animated_svg(&figs, q.seconds).as_bytes(),
+    )
+}
+
 /// The frames of a `--frames` spec, each checked against `count`.
 pub fn parse_frames(spec: &str, count: usize) -> Result<Vec<usize>> {
     let num = |t: &str| -> Result<usize> {
@@ -904,6 +963,7 @@ fn motion_cmd(
     opts: &SearchOptions,
     json: bool,
     talk: Talk,
+    picture: Option<&Path>,
     out: &mut impl Write,
 ) -> Result<i32> {
     let start = Instant::now();
@@ -928,6 +988,9 @@ fn motion_cmd(
     let pdb = PoseDb::open_read_only(db)?;
     let found = pdb.query_motion(&q, opts)?;
     let elapsed = start.elapsed().as_secs_f64() * 1e3;
+    if let Some(svg) = picture {
+        render_stretches(&pdb, &q, &found, &opts.weights, (file, a, b), svg)?;
+    }
     if json {
         let m: Vec<Value> = found
             .iter()

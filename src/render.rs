@@ -241,6 +241,109 @@ pub fn svg(figures: &[Figure]) -> String {
     s
 }
 
+/// A stretch of motion to draw: its poses in time order (turned onto the
+/// query's first pose), drawn over `seconds`, looping.
+pub struct Animated {
+    pub poses: Vec<Directions>,
+    pub label: Vec<String>,
+}
+
+/// Stretches as animated figures (SVG animation of each stroke's points,
+/// looping every `seconds`), in the grid [`svg`] uses, the query first.
+/// Each panel stands its figure on the lowest point of its whole stretch,
+/// so the floor does not jump.
+pub fn animated_svg(figures: &[Animated], seconds: f64) -> String {
+    let (w, h) = size(figures.len());
+    let dur = seconds.max(0.1);
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" viewBox="0 0 {w} {h}" font-family="sans-serif" font-size="12">
+<rect width="{w}" height="{h}" fill="white"/>"#
+    );
+    let turn = figures
+        .first()
+        .and_then(|f| f.poses.first())
+        .map_or(0.0, camera);
+    for (i, f) in figures.iter().enumerate() {
+        let (x0, y0) = panel(i);
+        let cx = x0 + CELL_W / 2.0;
+        let floor = y0 + FIGURE_H - 10.0;
+        let _ = writeln!(s, r#"<g class="panel" data-index="{i}">"#);
+        let _ = writeln!(
+            s,
+            r##"<rect x="{:.1}" y="{:.1}" width="{:.1}" height="{:.1}" fill="{}" stroke="#ccc"/>"##,
+            x0 + 2.0,
+            y0 + 2.0,
+            CELL_W - 4.0,
+            CELL_H - 4.0,
+            if i == 0 { "#f3f6fb" } else { "none" }
+        );
+        let _ = writeln!(
+            s,
+            r##"<line x1="{:.1}" y1="{floor:.1}" x2="{:.1}" y2="{floor:.1}" stroke="#bbb"/>"##,
+            cx - 80.0,
+            cx + 80.0
+        );
+        let figs: Vec<_> = f.poses.iter().map(stick_figure).collect();
+        let lowest = figs
+            .iter()
+            .flatten()
+            .flatten()
+            .map(|p| p.y)
+            .fold(0.0f32, f32::min) as f64;
+        let to_screen = |p: Vec3| {
+            let (x, y, _) = project(p, turn);
+            (cx + x * SCALE, floor - (y - lowest) * SCALE)
+        };
+        let frame_points = |g: usize, k: usize| -> String {
+            figs[k][g]
+                .iter()
+                .map(|&p| {
+                    let (x, y) = to_screen(p);
+                    format!("{x:.1},{y:.1}")
+                })
+                .collect::<Vec<_>>()
+                .join(" ")
+        };
+        if !figs.is_empty() {
+            for (g, colour) in COLOURS.iter().enumerate() {
+                let values: Vec<String> = (0..figs.len()).map(|k| frame_points(g, k)).collect();
+                let _ = writeln!(
+                    s,
+                    r#"<polyline fill="none" stroke="{colour}" stroke-width="4" stroke-linecap="round" stroke-linejoin="round" points="{}"><title>{}</title><animate attributeName="points" values="{}" dur="{dur:.3}s" repeatCount="indefinite"/></polyline>"#,
+                    values[0],
+                    Group::ALL[g].name(),
+                    values.join(";")
+                );
+            }
+        }
+        for (k, line) in f.label.iter().enumerate() {
+            let _ = writeln!(
+                s,
+                r#"<text x="{cx:.1}" y="{:.1}" text-anchor="middle"{}><title>{}</title>{}</text>"#,
+                y0 + FIGURE_H + 22.0 + 18.0 * k as f64,
+                if k == 0 { r#" font-weight="bold""# } else { "" },
+                xml(line),
+                esc(line)
+            );
+        }
+        s.push_str("</g>\n");
+    }
+    for (k, g) in Group::ALL.iter().enumerate() {
+        let x = 10.0 + 80.0 * k as f64;
+        let _ = writeln!(
+            s,
+            r#"<rect x="{x}" y="9" width="12" height="4" fill="{}"/><text x="{}" y="15" font-size="10">{}</text>"#,
+            COLOURS[g.index()],
+            x + 16.0,
+            g.name().replace('_', " ")
+        );
+    }
+    s.push_str("</svg>\n");
+    s
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -350,6 +453,34 @@ mod tests {
         assert!(10.0 + 80.0 * 5.0 + 16.0 + 60.0 <= w);
         // One figure alone still holds the whole legend.
         assert!(size(1).0 >= LEGEND_W);
+    }
+
+    #[test]
+    fn a_stretch_is_an_animated_figure_with_a_value_per_pose() {
+        let poses: Vec<Directions> = (0..5)
+            .map(|t| {
+                let r = Mat3::from_rotation_x(0.1 * t as f32);
+                pose().map(|d| r * d)
+            })
+            .collect();
+        let f = |l: &str| Animated {
+            poses: poses.clone(),
+            label: vec![l.into()],
+        };
+        let s = animated_svg(&[f("query"), f("1. a.bvh")], 2.0);
+        assert_eq!(s.matches("<animate ").count(), 12);
+        assert_eq!(s.matches(r#"dur="2.000s""#).count(), 12);
+        // Five poses: five point lists per stroke, and they move.
+        let values = s
+            .split(r#"values=""#)
+            .nth(1)
+            .unwrap()
+            .split('"')
+            .next()
+            .unwrap();
+        let lists: Vec<&str> = values.split(';').collect();
+        assert_eq!(lists.len(), 5);
+        assert_ne!(lists[0], lists[4]);
     }
 
     #[test]

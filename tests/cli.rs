@@ -833,3 +833,52 @@ fn query_render_overlay_draws_the_query_in_grey_under_each_match() {
         .unwrap();
     assert_eq!(out.status.code(), Some(2));
 }
+
+#[test]
+fn motion_render_draws_each_stretch_moving() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("s.redb");
+    let db = db.to_str().unwrap();
+    let a = data("cmu_01_01_3dsmax.bvh");
+    assert!(
+        posedb()
+            .args(["ingest", "-q", "--db", db, a.to_str().unwrap()])
+            .output()
+            .unwrap()
+            .status
+            .success()
+    );
+    let q = data("cmu_01_01_cgspeed.bvh");
+    let svg = dir.path().join("m.svg");
+    let out = posedb()
+        .args([
+            "query",
+            q.to_str().unwrap(),
+            "--frames",
+            "100..160",
+            "--motion",
+            "--k",
+            "3",
+            "--db",
+            db,
+            "--render",
+            svg.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let s = std::fs::read_to_string(&svg).unwrap();
+    let panels = s.matches(r#"<g class="panel""#).count();
+    assert!(panels >= 2, "the query and at least one match");
+    // Six strokes per panel, each animated, looping over the stretch.
+    assert_eq!(s.matches("<animate ").count(), 6 * panels);
+    assert!(s.contains(r#"repeatCount="indefinite""#));
+    assert!(
+        s.contains("frames 100..160"),
+        "the query's stretch, B excluded"
+    );
+}
