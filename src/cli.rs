@@ -831,13 +831,11 @@ fn render_matches(
         pose: *pose.directions(),
         label: vec![
             "query".into(),
-            format!(
-                "{} frame {frame}",
-                file.file_name().map_or_else(
-                    || file.display().to_string(),
-                    |n| n.to_string_lossy().into_owned()
-                )
+            file.file_name().map_or_else(
+                || file.display().to_string(),
+                |n| n.to_string_lossy().into_owned(),
             ),
+            format!("frame {frame}"),
         ],
     }];
     for (i, m) in r.matches.iter().enumerate() {
@@ -876,7 +874,7 @@ fn render_stretches(
     );
     let mut figs = vec![crate::render::Animated {
         poses: q.poses.clone(),
-        label: vec!["query".into(), format!("{name} frames {a}..{}", b + 1)],
+        label: vec!["query".into(), name, format!("frames {a}..{}", b + 1)],
     }];
     for (i, m) in found.iter().enumerate() {
         let Some(c) = snap.clips.iter().find(|c| c.id == m.clip_id) else {

@@ -52,8 +52,8 @@ const LEGEND_H: f64 = 26.0;
 /// The legend's width (six entries): the picture is at least this wide.
 const LEGEND_W: f64 = 6.0 * 80.0 + 20.0;
 /// Longer label lines keep their end (the file name) behind an ellipsis:
-/// 30 characters of 12 px sans-serif fit a 220 px panel.
-const LABEL_CHARS: usize = 30;
+/// 28 characters of 12 px sans-serif fit a 220 px panel with a margin.
+const LABEL_CHARS: usize = 28;
 /// The grey of the query beneath a match.
 const UNDER: &str = "#c8c8c8";
 
