@@ -288,7 +288,7 @@ pub fn ingest(
     let start = Instant::now();
     let (found, walk_skipped) = walk(roots);
     progress(Progress::Found { files: found.len() });
-    let existing: HashMap<String, ([u8; 32], String, Vec<String>)> = store
+    let existing: Known = store
         .snapshot()?
         .clips
         .into_iter()
@@ -326,34 +326,7 @@ pub fn ingest(
         let found_ref = &found;
         let existing_ref = &existing;
         scope.spawn(move || {
-            // Names must be unique: the first file of a name wins in one run,
-            // and a stored clip of another source is not replaced.
-            let mut first_of: HashMap<&str, usize> = HashMap::new();
-            let conflict: Vec<Option<String>> = found_ref
-                .iter()
-                .enumerate()
-                .map(|(i, f)| {
-                    if let Some(&j) = first_of.get(f.name.as_str()) {
-                        return Some(format!(
-                            "{}: another file of this ingest, {}, has the same clip name `{}`; ingest them from different folders",
-                            f.path.display(),
-                            found_ref[j].path.display(),
-                            f.name
-                        ));
-                    }
-                    first_of.insert(&f.name, i);
-                    let (_, source, _) = existing_ref.get(&f.name)?;
-                    let here = std::fs::canonicalize(&f.path).ok()?;
-                    (Path::new(source) != here).then(|| {
-                        format!(
-                            "{}: a clip named `{}` from another file ({source}) is already stored; `posedb remove {}` first to replace it",
-                            f.path.display(),
-                            f.name,
-                            f.name
-                        )
-                    })
-                })
-                .collect();
+            let conflict = name_conflicts(found_ref, existing_ref);
             found_ref
                 .par_iter()
                 .enumerate()
@@ -362,22 +335,7 @@ pub fn ingest(
                         Some(reason) => Prepared::Bad(reason.clone(), 0),
                         None => {
                             // Unchanged: the same bytes analysed the same way.
-                            let same = existing_ref
-                                .get(&f.name)
-                                .or_else(|| {
-                                    // A file of several animations: its
-                                    // clips are `NAME#ANIMATION`.
-                                    crate::format::Kind::of(&f.path)
-                                        .is_some_and(|k| k.has_takes())
-                                        .then_some(())?;
-                                    let prefix = format!("{}#", f.name);
-                                    existing_ref
-                                        .iter()
-                                        .find(|(k, _)| k.starts_with(&prefix))
-                                        .map(|(_, v)| v)
-                                })
-                                .filter(|(_, _, ignore)| *ignore == opts.ignore_joints)
-                                .map(|(h, _, _)| h);
+                            let same = stored_hash(existing_ref, f, opts);
                             prepare_file(f, same, opts)
                         }
                     };
@@ -402,60 +360,15 @@ pub fn ingest(
                 }
                 Prepared::Clips(clips, notes, bytes) => {
                     report.bytes_read += bytes;
-                    // The same content under another name is stored once.
-                    let hash = clips[0].record.content_hash;
-                    let family = format!("{}#", f.name);
-                    if let Some(other) = by_hash.get(&hash)
-                        && *other != f.name
-                        && !other.starts_with(&family)
-                    {
-                        let reason = format!(
-                            "{}: same content as `{other}`, already stored; not added again",
-                            f.path.display()
-                        );
-                        report.skipped.push(Skipped {
-                            path: f.path.clone(),
-                            reason: reason.clone(),
-                        });
-                        progress(Progress::File {
-                            found: f,
-                            outcome: &FileOutcome::Skipped { reason },
-                        });
-                        continue;
-                    }
-                    by_hash.insert(hash, clips[0].record.name.clone());
-                    for reason in notes {
-                        report.skipped.push(Skipped {
-                            path: f.path.clone(),
-                            reason,
-                        });
-                    }
-                    let (mut added, mut replaced, mut frames) = (0, 0, 0u32);
-                    for clip in clips {
-                        if first_error.is_some() {
-                            break;
-                        }
-                        let n = clip.record.frame_count;
-                        match store.put_clip(clip) {
-                            Ok(PutOutcome::Added) => added += 1,
-                            Ok(PutOutcome::Replaced) => replaced += 1,
-                            Err(e) => {
-                                first_error = Some(e);
-                                break;
-                            }
-                        }
-                        frames = frames.saturating_add(n);
-                        report.frames_added += n as u64;
-                    }
                     if first_error.is_some() {
                         continue;
                     }
-                    report.added += added;
-                    report.replaced += replaced;
-                    if added > 0 {
-                        FileOutcome::Added { frames }
-                    } else {
-                        FileOutcome::Replaced { frames }
+                    match commit(store, f, clips, notes, &mut by_hash, &mut report) {
+                        Ok(o) => o,
+                        Err(e) => {
+                            first_error = Some(e);
+                            continue;
+                        }
                     }
                 }
             };
@@ -470,6 +383,115 @@ pub fn ingest(
     }
     report.seconds = start.elapsed().as_secs_f64();
     Ok(report)
+}
+
+/// What ingest knows of each stored clip: content hash, source, ignored
+/// joints.
+type Known = HashMap<String, ([u8; 32], String, Vec<String>)>;
+
+/// Why each found file cannot be stored under its name, if it cannot:
+/// names are unique, the first file of a name wins in one run, and a
+/// stored clip of another source is not replaced.
+fn name_conflicts(found: &[Found], existing: &Known) -> Vec<Option<String>> {
+    let mut first_of: HashMap<&str, usize> = HashMap::new();
+    found
+        .iter()
+        .enumerate()
+        .map(|(i, f)| {
+            if let Some(&j) = first_of.get(f.name.as_str()) {
+                return Some(format!(
+                    "{}: another file of this ingest, {}, has the same clip name `{}`; ingest them from different folders",
+                    f.path.display(),
+                    found[j].path.display(),
+                    f.name
+                ));
+            }
+            first_of.insert(&f.name, i);
+            let (_, source, _) = existing.get(&f.name)?;
+            let here = std::fs::canonicalize(&f.path).ok()?;
+            (Path::new(source) != here).then(|| {
+                format!(
+                    "{}: a clip named `{}` from another file ({source}) is already stored; `posedb remove {}` first to replace it",
+                    f.path.display(),
+                    f.name,
+                    f.name
+                )
+            })
+        })
+        .collect()
+}
+
+/// The stored content hash of a found file's clip (for a glTF or FBX file
+/// of several animations, of any of its `NAME#ANIMATION` clips), when it
+/// was analysed with the same options.
+fn stored_hash<'a>(existing: &'a Known, f: &Found, opts: &AnalysisOptions) -> Option<&'a [u8; 32]> {
+    existing
+        .get(&f.name)
+        .or_else(|| {
+            crate::format::Kind::of(&f.path)
+                .is_some_and(|k| k.has_takes())
+                .then_some(())?;
+            let prefix = format!("{}#", f.name);
+            existing
+                .iter()
+                .find(|(k, _)| k.starts_with(&prefix))
+                .map(|(_, v)| v)
+        })
+        .filter(|(_, _, ignore)| *ignore == opts.ignore_joints)
+        .map(|(h, _, _)| h)
+}
+
+/// Stores the clips of one file (one transaction each), unless its content
+/// is already stored under another name (then it is reported, not added).
+fn commit(
+    store: &Store,
+    f: &Found,
+    clips: Vec<NewClip>,
+    notes: Vec<String>,
+    by_hash: &mut HashMap<[u8; 32], String>,
+    report: &mut IngestReport,
+) -> Result<FileOutcome, StoreError> {
+    let hash = clips[0].record.content_hash;
+    let family = format!("{}#", f.name);
+    if let Some(other) = by_hash.get(&hash)
+        && *other != f.name
+        && !other.starts_with(&family)
+    {
+        let reason = format!(
+            "{}: same content as `{other}`, already stored; not added again",
+            f.path.display()
+        );
+        report.skipped.push(Skipped {
+            path: f.path.clone(),
+            reason: reason.clone(),
+        });
+        return Ok(FileOutcome::Skipped { reason });
+    }
+    by_hash.insert(hash, clips[0].record.name.clone());
+    for reason in notes {
+        report.skipped.push(Skipped {
+            path: f.path.clone(),
+            reason,
+        });
+    }
+    let (mut added, mut frames) = (0, 0u32);
+    for clip in clips {
+        let n = clip.record.frame_count;
+        match store.put_clip(clip)? {
+            PutOutcome::Added => {
+                added += 1;
+                report.added += 1;
+            }
+            PutOutcome::Replaced => report.replaced += 1,
+        }
+        frames = frames.saturating_add(n);
+        report.frames_added += n as u64;
+    }
+    Ok(if added > 0 {
+        FileOutcome::Added { frames }
+    } else {
+        FileOutcome::Replaced { frames }
+    })
 }
 
 fn prepare_file(f: &Found, stored_hash: Option<&[u8; 32]>, opts: &AnalysisOptions) -> Prepared {

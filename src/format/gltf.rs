@@ -275,66 +275,127 @@ fn skeleton(
     super::scene::joint_tree(parent_of, &mut is_joint)
 }
 
+/// A node's translation, rotation and scale.
+type Trs = (DVec3, DQuat, DVec3);
+
+/// The node tree: every node parents first, and the joints picked from it.
+struct Rig {
+    parent_of: Vec<Option<usize>>,
+    /// Every node, parents first.
+    order: Vec<usize>,
+    /// Each node's rest translation, rotation and scale.
+    rest: Vec<Trs>,
+    /// (node, parent's position among the joints), parents first.
+    joints: Vec<(usize, Option<usize>)>,
+}
+
+impl Rig {
+    fn new(g: &gltf::Gltf, file: &Path) -> Result<Rig, ReadError> {
+        let nodes: Vec<gltf::Node> = g.nodes().collect();
+        let n = nodes.len();
+        if n == 0 {
+            return Err(error(file, "no nodes: no skeleton"));
+        }
+        let mut parent_of = vec![None; n];
+        for node in &nodes {
+            for c in node.children() {
+                parent_of[c.index()] = Some(node.index());
+            }
+        }
+        let mut order = Vec::with_capacity(n);
+        let mut stack: Vec<usize> = (0..n).filter(|&i| parent_of[i].is_none()).collect();
+        let mut seen = vec![false; n];
+        while let Some(i) = stack.pop() {
+            if std::mem::replace(&mut seen[i], true) {
+                return Err(error(file, "the node tree has a cycle"));
+            }
+            order.push(i);
+            stack.extend(nodes[i].children().map(|c| c.index()));
+        }
+        if order.len() != n {
+            return Err(error(file, "the node tree has a cycle"));
+        }
+        let joints = skeleton(g, &nodes, &parent_of);
+        if joints.len() < 2 {
+            return Err(error(file, "no skeleton (fewer than two joints)"));
+        }
+        let rest = nodes
+            .iter()
+            .map(|nd| {
+                let (t, r, s) = nd.transform().decomposed();
+                (
+                    DVec3::from(t.map(f64::from)),
+                    DQuat::from_array(r.map(f64::from)).normalize(),
+                    DVec3::from(s.map(f64::from)),
+                )
+            })
+            .collect();
+        Ok(Rig {
+            parent_of,
+            order,
+            rest,
+            joints,
+        })
+    }
+
+    /// The joints' world matrices for node transforms `local` (every
+    /// ancestor counts, joint or not).
+    fn world(&self, local: &[Trs]) -> Vec<DMat4> {
+        let mut w = vec![DMat4::IDENTITY; local.len()];
+        for &i in &self.order {
+            let (t, r, s) = local[i];
+            let m = DMat4::from_scale_rotation_translation(s, r, t);
+            w[i] = match self.parent_of[i] {
+                Some(p) => w[p] * m,
+                None => m,
+            };
+        }
+        self.joints.iter().map(|&(i, _)| w[i]).collect()
+    }
+
+    /// The joints' world matrices at each time of `at`, the tracks applied
+    /// over the rest pose.
+    fn sample(&self, tracks: &[Track], at: &[f64]) -> Vec<Vec<DMat4>> {
+        at.iter()
+            .map(|&t| {
+                let mut local = self.rest.clone();
+                for track in tracks {
+                    let v = track.sample(t);
+                    let l = &mut local[track.node];
+                    match track.property {
+                        Property::Translation => l.0 = DVec3::new(v[0], v[1], v[2]),
+                        Property::Rotation => l.1 = DQuat::from_array(v).normalize(),
+                        Property::Scale => l.2 = DVec3::new(v[0], v[1], v[2]),
+                        Property::MorphTargetWeights => {}
+                    }
+                }
+                self.world(&local)
+            })
+            .collect()
+    }
+}
+
+/// The sample rate of an animation's keys, and how it was chosen.
+fn rate_of(tracks: &[Track]) -> (f64, String) {
+    let times: Vec<Vec<f64>> = tracks.iter().map(|t| t.times.clone()).collect();
+    match regular_rate(&times) {
+        Some(r) => (r, format!("sampled at {r} fps, its key rate")),
+        None => (
+            FALLBACK_FPS,
+            format!("sampled at {FALLBACK_FPS} fps (its keys are not regular)"),
+        ),
+    }
+}
+
 /// Every animation of a glTF file as a take; `external` are the bytes of
 /// the buffer files [`external_buffers`] names.
 pub fn takes(bytes: &[u8], file: &Path, external: &[Vec<u8>]) -> Result<Takes, ReadError> {
     let g = document(bytes, file)?;
     let data = buffers(&g, file, external)?;
+    let rig = Rig::new(&g, file)?;
     let nodes: Vec<gltf::Node> = g.nodes().collect();
-    let n = nodes.len();
-    if n == 0 {
-        return Err(error(file, "no nodes: no skeleton"));
-    }
-    let mut parent_of = vec![None; n];
-    for node in &nodes {
-        for c in node.children() {
-            parent_of[c.index()] = Some(node.index());
-        }
-    }
-    // All nodes parents first (for world matrices).
-    let mut all_order = Vec::with_capacity(n);
-    let mut stack: Vec<usize> = (0..n).filter(|&i| parent_of[i].is_none()).collect();
-    let mut seen = vec![false; n];
-    while let Some(i) = stack.pop() {
-        if std::mem::replace(&mut seen[i], true) {
-            return Err(error(file, "the node tree has a cycle"));
-        }
-        all_order.push(i);
-        stack.extend(nodes[i].children().map(|c| c.index()));
-    }
-    if all_order.len() != n {
-        return Err(error(file, "the node tree has a cycle"));
-    }
-    let joints = skeleton(&g, &nodes, &parent_of);
-    if joints.len() < 2 {
-        return Err(error(file, "no skeleton (fewer than two joints)"));
-    }
-    let rest_local: Vec<(DVec3, DQuat, DVec3)> = nodes
-        .iter()
-        .map(|nd| {
-            let (t, r, s) = nd.transform().decomposed();
-            (
-                DVec3::from(t.map(f64::from)),
-                DQuat::from_array(r.map(f64::from)).normalize(),
-                DVec3::from(s.map(f64::from)),
-            )
-        })
-        .collect();
-    let world_of = |local: &[(DVec3, DQuat, DVec3)]| -> Vec<DMat4> {
-        let mut w = vec![DMat4::IDENTITY; n];
-        for &i in &all_order {
-            let (t, r, s) = local[i];
-            let m = DMat4::from_scale_rotation_translation(s, r, t);
-            w[i] = match parent_of[i] {
-                Some(p) => w[p] * m,
-                None => m,
-            };
-        }
-        w
-    };
-    let pick = |w: &[DMat4]| joints.iter().map(|&(i, _)| w[i]).collect::<Vec<_>>();
-    let rest = pick(&world_of(&rest_local));
-    let names: Vec<String> = joints
+    let names: Vec<String> = rig
+        .joints
         .iter()
         .map(|&(i, _)| {
             nodes[i]
@@ -342,7 +403,15 @@ pub fn takes(bytes: &[u8], file: &Path, external: &[Vec<u8>]) -> Result<Takes, R
                 .map_or_else(|| format!("node{i}"), str::to_string)
         })
         .collect();
-    let parents: Vec<Option<usize>> = joints.iter().map(|&(_, p)| p).collect();
+    let parents: Vec<Option<usize>> = rig.joints.iter().map(|&(_, p)| p).collect();
+    let rest = rig.world(&rig.rest);
+    let sampled = |frames, frame_time| Sampled {
+        names: names.clone(),
+        parents: parents.clone(),
+        rest: rest.clone(),
+        frames,
+        frame_time,
+    };
     let mut out = Takes::default();
     for anim in g.animations() {
         let label = anim
@@ -354,67 +423,28 @@ pub fn takes(bytes: &[u8], file: &Path, external: &[Vec<u8>]) -> Result<Takes, R
             out.skipped.push((label, "no channel moves a node".into()));
             continue;
         }
-        let times: Vec<Vec<f64>> = tr.iter().map(|t| t.times.clone()).collect();
-        let start = times.iter().map(|t| t[0]).fold(f64::INFINITY, f64::min);
-        let end = times
+        let start = tr.iter().map(|t| t.times[0]).fold(f64::INFINITY, f64::min);
+        let end = tr
             .iter()
-            .map(|t| t[t.len() - 1])
+            .map(|t| t.times[t.times.len() - 1])
             .fold(f64::NEG_INFINITY, f64::max);
-        let (fps, rate) = match regular_rate(&times) {
-            Some(r) => (r, format!("sampled at {r} fps, its key rate")),
-            None => (
-                FALLBACK_FPS,
-                format!("sampled at {FALLBACK_FPS} fps (its keys are not regular)"),
-            ),
-        };
+        let (fps, rate) = rate_of(&tr);
         let at = sample_times(start, end, fps);
-        if at.len().saturating_mul(joints.len()) > MAX_JOINT_FRAMES {
-            out.skipped.push((
-                label,
-                format!(
-                    "{} frames of {} joints: too long to sample",
-                    at.len(),
-                    joints.len()
-                ),
-            ));
+        if at.len().saturating_mul(rig.joints.len()) > MAX_JOINT_FRAMES {
+            let why = format!(
+                "{} frames of {} joints: too long to sample",
+                at.len(),
+                rig.joints.len()
+            );
+            out.skipped.push((label, why));
             continue;
         }
-        let frames = at
-            .iter()
-            .map(|&t| {
-                let mut local = rest_local.clone();
-                for track in &tr {
-                    let v = track.sample(t);
-                    let l = &mut local[track.node];
-                    match track.property {
-                        Property::Translation => l.0 = DVec3::new(v[0], v[1], v[2]),
-                        Property::Rotation => l.1 = DQuat::from_array(v).normalize(),
-                        Property::Scale => l.2 = DVec3::new(v[0], v[1], v[2]),
-                        Property::MorphTargetWeights => {}
-                    }
-                }
-                pick(&world_of(&local))
-            })
-            .collect();
-        let bvh = to_bvh(&Sampled {
-            names: names.clone(),
-            parents: parents.clone(),
-            rest: rest.clone(),
-            frames,
-            frame_time: 1.0 / fps,
-        });
         out.takes.push(Take {
             name: label,
-            bvh,
+            bvh: to_bvh(&sampled(rig.sample(&tr, &at), 1.0 / fps)),
             rate,
         });
     }
-    out.rest = Some(to_bvh(&Sampled {
-        names,
-        parents,
-        rest: rest.clone(),
-        frames: vec![rest],
-        frame_time: 1.0 / FALLBACK_FPS,
-    }));
+    out.rest = Some(to_bvh(&sampled(vec![rest.clone()], 1.0 / FALLBACK_FPS)));
     Ok(out)
 }

@@ -124,20 +124,45 @@ impl Store {
         damaged(&self.path, e)
     }
 
-    /// Opens the store for writing, creating it if missing.
+    /// Opens the store for writing, creating it if missing. A new store is
+    /// created whole or not at all: written beside its path, its tables
+    /// committed, then renamed into place, so a process killed while
+    /// creating it leaves no half-made store behind.
     pub fn open(path: &Path) -> Result<Store, StoreError> {
-        let exists = path.exists();
-        let db = if exists {
-            builder().open(path)
-        } else {
-            builder().create(path)
+        if !path.exists() {
+            let mut tmp = path.as_os_str().to_owned();
+            tmp.push(format!(".creating-{}", std::process::id()));
+            let tmp = PathBuf::from(tmp);
+            let db = builder().create(&tmp).map_err(|e| open_error(path, e))?;
+            let fresh = Store {
+                path: path.to_path_buf(),
+                db: Handle::Write(db),
+            };
+            let made = fresh.init_or_check(true);
+            drop(fresh);
+            // A link, not a rename: a store another process made meanwhile
+            // is kept, and this one dropped.
+            let linked = made.and_then(|()| match std::fs::hard_link(&tmp, path) {
+                Ok(()) => Ok(()),
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => Ok(()),
+                Err(e) if e.kind() == std::io::ErrorKind::PermissionDenied => {
+                    Err(StoreError::PermissionDenied {
+                        path: path.to_path_buf(),
+                    })
+                }
+                // A file system without hard links: rename.
+                Err(_) => std::fs::rename(&tmp, path)
+                    .map_err(|e| damaged(path, format!("creating the store: {e}"))),
+            });
+            let _ = std::fs::remove_file(&tmp);
+            linked?;
         }
-        .map_err(|e| open_error(path, e))?;
+        let db = builder().open(path).map_err(|e| open_error(path, e))?;
         let store = Store {
             path: path.to_path_buf(),
             db: Handle::Write(db),
         };
-        store.init_or_check(!exists)?;
+        store.init_or_check(false)?;
         Ok(store)
     }
 
@@ -720,6 +745,29 @@ impl Snapshot {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_new_store_appears_whole_and_leaves_nothing_beside_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("s.redb");
+        drop(Store::open(&path).unwrap());
+        let names: Vec<String> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        assert_eq!(names, ["s.redb"]);
+        // It is a store: it opens read-only with its tables.
+        let s = Store::open_read_only(&path).unwrap();
+        assert!(s.snapshot().unwrap().clips.is_empty());
+        // A half-made file from a killed creation (redb's, no tables) is
+        // never at the store's path; such a file there is not a store.
+        let half = dir.path().join("half.redb");
+        drop(redb::Database::create(&half).unwrap());
+        assert!(matches!(
+            Store::open(&half),
+            Err(StoreError::NotAStore { .. })
+        ));
+    }
 
     #[test]
     fn open_errors_name_what_went_wrong() {
