@@ -533,22 +533,21 @@ pub fn search(
     })
 }
 
-/// The exact scan of the clips a filter allows, read from the store by
-/// chunk (a filter that keeps few frames).
+/// The exact scan of the clips a filter allows, each clip's chunks read
+/// as one key range (a filter that keeps few frames).
 fn scan_clips(
     snap: &Snapshot,
     pose: &QueryPose,
     opts: &SearchOptions,
     active: &Active,
 ) -> Result<SearchResult, StoreError> {
-    let gids: Vec<u64> = snap
+    let ids: Vec<u64> = snap
         .clips
         .iter()
         .filter(|c| active.allows(c.id))
-        .flat_map(|c| c.gids())
+        .map(|c| c.id)
         .collect();
-    let w = direction_weights(&opts.weights);
-    let mut scored = eval_batch(snap, pose.directions(), &w, &gids)?;
+    let mut scored = scan_scored(snap, pose, opts, |f| snap.for_each_chunk_of(&ids, f))?;
     let candidates = scored.len();
     let kept = collapse(snap, &mut scored, opts.k.max(1), opts.collapse, active);
     Ok(SearchResult {
@@ -559,24 +558,27 @@ fn scan_clips(
     })
 }
 
-/// The exhaustive exact scan: every stored frame, the exact distance.
-pub fn scan(
+/// Exact distances of the frames `chunks` visits: the packed frames copied
+/// out of the store (a fast sequential read), then decoded and scored in
+/// parallel.
+fn scan_scored(
     snap: &Snapshot,
     pose: &QueryPose,
     opts: &SearchOptions,
-) -> Result<SearchResult, StoreError> {
-    // The packed frames copied out of the store (a fast sequential read),
-    // then decoded and scored in parallel.
+    chunks: impl FnOnce(
+        &mut dyn FnMut(&crate::store::StoredClip, u32, crate::store::PackedFrames<'_>),
+    ) -> Result<(), StoreError>,
+) -> Result<Vec<(f32, u64)>, StoreError> {
     let mut packed: Vec<u8> = Vec::new();
     let mut gids: Vec<u64> = Vec::with_capacity(snap.frame_count() as usize);
-    snap.for_each_chunk(|clip, first, chunk| {
+    chunks(&mut |clip, first, chunk| {
         packed.extend_from_slice(chunk.bytes());
         gids.extend((0..chunk.len() as u64).map(|k| clip.record.first_gid + first as u64 + k));
     })?;
     let w = direction_weights(&opts.weights);
     let q = pose.directions();
     let frame_bytes = crate::descriptor::packing::FRAME_BYTES;
-    let mut scored: Vec<(f32, u64)> = packed
+    Ok(packed
         .par_chunks_exact(frame_bytes)
         .zip(gids.par_iter())
         .map(|(f, &gid)| {
@@ -585,7 +587,16 @@ pub fn scan(
                 gid,
             )
         })
-        .collect();
+        .collect())
+}
+
+/// The exhaustive exact scan: every stored frame, the exact distance.
+pub fn scan(
+    snap: &Snapshot,
+    pose: &QueryPose,
+    opts: &SearchOptions,
+) -> Result<SearchResult, StoreError> {
+    let mut scored = scan_scored(snap, pose, opts, |f| snap.for_each_chunk(f))?;
     let candidates = scored.len();
     let active = Active::new(snap, &opts.filter);
     let kept = collapse(snap, &mut scored, opts.k.max(1), opts.collapse, &active);

@@ -690,6 +690,44 @@ impl Snapshot {
         Ok(())
     }
 
+    /// As [`Snapshot::for_each_chunk`], for the clips of `ids` only: each
+    /// clip's chunks read as one key range (a sequential read), the other
+    /// clips never touched.
+    pub fn for_each_chunk_of(
+        &self,
+        ids: &[u64],
+        mut f: impl FnMut(&StoredClip, u32, PackedFrames<'_>),
+    ) -> Result<(), StoreError> {
+        let by_id: HashMap<u64, &StoredClip> = self.clips.iter().map(|c| (c.id, c)).collect();
+        for &id in ids {
+            let Some(c) = by_id.get(&id) else { continue };
+            let rows = self
+                .descriptors
+                .range((id, 0u32)..=(id, u32::MAX))
+                .map_err(|e| damaged(&self.path, e))?;
+            for row in rows {
+                let (k, v) = row.map_err(|e| damaged(&self.path, e))?;
+                let (_, chunk) = k.value();
+                let bytes = v.value();
+                let expect = (c.record.frame_count as usize)
+                    .saturating_sub(chunk as usize * CHUNK_FRAMES)
+                    .min(CHUNK_FRAMES)
+                    * FRAME_BYTES;
+                if bytes.len() != expect {
+                    return Err(damaged(
+                        &self.path,
+                        format!(
+                            "chunk {chunk} of clip {id} has {} bytes, expected {expect}",
+                            bytes.len()
+                        ),
+                    ));
+                }
+                f(c, chunk * CHUNK_FRAMES as u32, PackedFrames { bytes });
+            }
+        }
+        Ok(())
+    }
+
     /// The directions of stored frames, by global frame id, read chunk by
     /// chunk (each chunk once) in parallel; ids of removed clips are
     /// dropped. The order of the result is not that of `gids`.
