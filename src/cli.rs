@@ -1138,18 +1138,39 @@ fn positions_query_cmd(
         )
         .with_context(|| format!("{}", file.display()))?;
     let elapsed = start.elapsed().as_secs_f64() * 1e3;
+    print_result(&r, None, json, talk, elapsed, out)
+}
+
+/// One query's answer: the table (and the search's cost unless quiet), or
+/// JSON (with `query` describing what was asked, when given).
+fn print_result(
+    r: &crate::query::SearchResult,
+    query: Option<Value>,
+    json: bool,
+    talk: Talk,
+    elapsed: f64,
+    out: &mut impl Write,
+) -> Result<i32> {
     if json {
-        let v = json!({
-            "matches": matches_json(&r),
+        let mut v = json!({
+            "matches": matches_json(r),
             "candidates": r.candidates,
             "indexed": r.indexed,
             "elapsed_ms": elapsed,
         });
+        if let Some(q) = query {
+            v["query"] = q;
+        }
         writeln!(out, "{}", serde_json::to_string_pretty(&v)?)?;
     } else {
-        print_table(&r, out)?;
+        print_table(r, out)?;
         if talk != Talk::Quiet {
-            writeln!(out, "{} candidates, {:.1} ms", r.candidates, elapsed)?;
+            let how = if r.indexed {
+                "kd-tree"
+            } else {
+                "exhaustive scan"
+            };
+            writeln!(out, "{} candidates ({how}), {elapsed:.1} ms", r.candidates)?;
         }
     }
     Ok(exit::OK)
@@ -1170,32 +1191,8 @@ fn stored_query_cmd(
     let frame = u32::try_from(frame).unwrap_or(u32::MAX);
     let r = pdb.query_stored(name, frame, opts)?;
     let elapsed = start.elapsed().as_secs_f64() * 1e3;
-    if json {
-        let v = json!({
-            "query": {"clip": name, "frame": frame},
-            "matches": matches_json(&r),
-            "candidates": r.candidates,
-            "indexed": r.indexed,
-            "elapsed_ms": elapsed,
-        });
-        writeln!(out, "{}", serde_json::to_string_pretty(&v)?)?;
-    } else {
-        print_table(&r, out)?;
-        if talk != Talk::Quiet {
-            writeln!(
-                out,
-                "{} candidates ({}), {:.1} ms",
-                r.candidates,
-                if r.indexed {
-                    "kd-tree"
-                } else {
-                    "exhaustive scan"
-                },
-                elapsed
-            )?;
-        }
-    }
-    Ok(exit::OK)
+    let query = json!({"clip": name, "frame": frame});
+    print_result(&r, Some(query), json, talk, elapsed, out)
 }
 
 fn query_cmd(q: &QueryArgs<'_>, opts: &SearchOptions, out: &mut impl Write) -> Result<i32> {

@@ -100,6 +100,35 @@ fn strokes(pose: &Directions) -> Vec<(usize, Vec<Vec3>)> {
 /// A group's screen polyline with its mean depth.
 type Stroke = (f64, usize, Vec<(f64, f64)>);
 
+/// A panel's lines under its figure: each cut to fit, the whole text in
+/// its tooltip, the first in bold.
+fn labels(s: &mut String, lines: &[String], cx: f64, y0: f64) {
+    for (k, line) in lines.iter().enumerate() {
+        let _ = writeln!(
+            s,
+            r#"<text x="{cx:.1}" y="{:.1}" text-anchor="middle"{}><title>{}</title>{}</text>"#,
+            y0 + FIGURE_H + 22.0 + 18.0 * k as f64,
+            if k == 0 { r#" font-weight="bold""# } else { "" },
+            xml(line),
+            esc(line)
+        );
+    }
+}
+
+/// The legend above the grid: every group's colour and name.
+fn legend(s: &mut String) {
+    for (k, g) in Group::ALL.iter().enumerate() {
+        let x = 10.0 + 80.0 * k as f64;
+        let _ = writeln!(
+            s,
+            r#"<rect x="{x}" y="9" width="12" height="4" fill="{}"/><text x="{}" y="15" font-size="10">{}</text>"#,
+            COLOURS[g.index()],
+            x + 16.0,
+            g.name().replace('_', " ")
+        );
+    }
+}
+
 /// The panel of figure `i`: its left and top edges.
 pub fn panel(i: usize) -> (f64, f64) {
     (
@@ -214,29 +243,10 @@ pub fn svg(figures: &[Figure]) -> String {
             floor - (hy - lowest) * SCALE,
             COLOURS[Group::Head.index()]
         );
-        for (k, line) in f.label.iter().enumerate() {
-            let _ = writeln!(
-                s,
-                r#"<text x="{cx:.1}" y="{:.1}" text-anchor="middle"{}><title>{}</title>{}</text>"#,
-                y0 + FIGURE_H + 22.0 + 18.0 * k as f64,
-                if k == 0 { r#" font-weight="bold""# } else { "" },
-                xml(line),
-                esc(line)
-            );
-        }
+        labels(&mut s, &f.label, cx, y0);
         s.push_str("</g>\n");
     }
-    // The legend: every group.
-    for (k, g) in Group::ALL.iter().enumerate() {
-        let x = 10.0 + 80.0 * k as f64;
-        let _ = writeln!(
-            s,
-            r#"<rect x="{x}" y="9" width="12" height="4" fill="{}"/><text x="{}" y="15" font-size="10">{}</text>"#,
-            COLOURS[g.index()],
-            x + 16.0,
-            g.name().replace('_', " ")
-        );
-    }
+    legend(&mut s);
     s.push_str("</svg>\n");
     s
 }
@@ -318,28 +328,10 @@ pub fn animated_svg(figures: &[Animated], seconds: f64) -> String {
                 );
             }
         }
-        for (k, line) in f.label.iter().enumerate() {
-            let _ = writeln!(
-                s,
-                r#"<text x="{cx:.1}" y="{:.1}" text-anchor="middle"{}><title>{}</title>{}</text>"#,
-                y0 + FIGURE_H + 22.0 + 18.0 * k as f64,
-                if k == 0 { r#" font-weight="bold""# } else { "" },
-                xml(line),
-                esc(line)
-            );
-        }
+        labels(&mut s, &f.label, cx, y0);
         s.push_str("</g>\n");
     }
-    for (k, g) in Group::ALL.iter().enumerate() {
-        let x = 10.0 + 80.0 * k as f64;
-        let _ = writeln!(
-            s,
-            r#"<rect x="{x}" y="9" width="12" height="4" fill="{}"/><text x="{}" y="15" font-size="10">{}</text>"#,
-            COLOURS[g.index()],
-            x + 16.0,
-            g.name().replace('_', " ")
-        );
-    }
+    legend(&mut s);
     s.push_str("</svg>\n");
     s
 }

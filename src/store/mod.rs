@@ -671,23 +671,34 @@ impl Snapshot {
                     format!("descriptors of unknown clip {clip}"),
                 ));
             };
-            let bytes = v.value();
-            let expect = (c.record.frame_count as usize)
-                .saturating_sub(chunk as usize * CHUNK_FRAMES)
-                .min(CHUNK_FRAMES)
-                * FRAME_BYTES;
-            if bytes.len() != expect {
-                return Err(damaged(
-                    &self.path,
-                    format!(
-                        "chunk {chunk} of clip {clip} has {} bytes, expected {expect}",
-                        bytes.len()
-                    ),
-                ));
-            }
+            let bytes = self.checked_chunk(c, chunk, v.value())?;
             f(c, chunk * CHUNK_FRAMES as u32, PackedFrames { bytes });
         }
         Ok(())
+    }
+
+    /// A chunk's bytes, if it has the size its clip's frame count implies.
+    fn checked_chunk<'b>(
+        &self,
+        c: &StoredClip,
+        chunk: u32,
+        bytes: &'b [u8],
+    ) -> Result<&'b [u8], StoreError> {
+        let expect = (c.record.frame_count as usize)
+            .saturating_sub(chunk as usize * CHUNK_FRAMES)
+            .min(CHUNK_FRAMES)
+            * FRAME_BYTES;
+        if bytes.len() != expect {
+            return Err(damaged(
+                &self.path,
+                format!(
+                    "chunk {chunk} of clip {} has {} bytes, expected {expect}",
+                    c.id,
+                    bytes.len()
+                ),
+            ));
+        }
+        Ok(bytes)
     }
 
     /// As [`Snapshot::for_each_chunk`], for the clips of `ids` only: each
@@ -708,20 +719,7 @@ impl Snapshot {
             for row in rows {
                 let (k, v) = row.map_err(|e| damaged(&self.path, e))?;
                 let (_, chunk) = k.value();
-                let bytes = v.value();
-                let expect = (c.record.frame_count as usize)
-                    .saturating_sub(chunk as usize * CHUNK_FRAMES)
-                    .min(CHUNK_FRAMES)
-                    * FRAME_BYTES;
-                if bytes.len() != expect {
-                    return Err(damaged(
-                        &self.path,
-                        format!(
-                            "chunk {chunk} of clip {id} has {} bytes, expected {expect}",
-                            bytes.len()
-                        ),
-                    ));
-                }
+                let bytes = self.checked_chunk(c, chunk, v.value())?;
                 f(c, chunk * CHUNK_FRAMES as u32, PackedFrames { bytes });
             }
         }
