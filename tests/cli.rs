@@ -553,7 +553,7 @@ fn query_filters_keep_what_they_say() {
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("s.redb");
     let db = db.to_str().unwrap();
-    let files: Vec<String> = [
+    let files: Vec<std::path::PathBuf> = [
         "cmu_01_01_3dsmax.bvh",
         "cmu_01_01_cgspeed.bvh",
         "cmu_12_01_walk.bvh",
@@ -561,11 +561,9 @@ fn query_filters_keep_what_they_say() {
         "asf_dance.bvh",
     ]
     .iter()
-    .map(|n| data(n).to_str().unwrap().to_string())
+    .map(|n| data(n))
     .collect();
-    let mut args = vec!["ingest", "-q", "--db", db];
-    args.extend(files.iter().map(String::as_str));
-    assert!(posedb().args(&args).output().unwrap().status.success());
+    common::ingest_quietly(db, &files.iter().map(|f| f.as_path()).collect::<Vec<_>>());
     let q = data("cmu_01_01_cgspeed.bvh");
     let q = q.to_str().unwrap();
     let matches = |extra: &[&str]| -> Vec<Value> {
@@ -724,21 +722,7 @@ fn query_positions_takes_keypoints_from_a_json_file() {
     let db = db.to_str().unwrap();
     let max = data("cmu_01_01_3dsmax.bvh");
     let walk = data("cmu_12_01_walk.bvh");
-    assert!(
-        posedb()
-            .args([
-                "ingest",
-                "-q",
-                "--db",
-                db,
-                max.to_str().unwrap(),
-                walk.to_str().unwrap()
-            ])
-            .output()
-            .unwrap()
-            .status
-            .success()
-    );
+    common::ingest_quietly(db, &[&max, &walk]);
     // Frame 120 of the 3dsMax file as keypoints: joints, parents, positions.
     let clip = posedb::clip::Clip::open(&max).unwrap();
     let h = &clip.bvh.hierarchy;
@@ -778,14 +762,7 @@ fn query_render_overlay_draws_the_query_in_grey_under_each_match() {
     let db = dir.path().join("s.redb");
     let db = db.to_str().unwrap();
     let a = data("cmu_01_01_3dsmax.bvh");
-    assert!(
-        posedb()
-            .args(["ingest", "-q", "--db", db, a.to_str().unwrap()])
-            .output()
-            .unwrap()
-            .status
-            .success()
-    );
+    common::ingest_quietly(db, &[&a]);
     let q = data("cmu_01_01_cgspeed.bvh");
     let svg = dir.path().join("m.svg");
     let args = |overlay: bool| {
@@ -840,14 +817,7 @@ fn motion_render_draws_each_stretch_moving() {
     let db = dir.path().join("s.redb");
     let db = db.to_str().unwrap();
     let a = data("cmu_01_01_3dsmax.bvh");
-    assert!(
-        posedb()
-            .args(["ingest", "-q", "--db", db, a.to_str().unwrap()])
-            .output()
-            .unwrap()
-            .status
-            .success()
-    );
+    common::ingest_quietly(db, &[&a]);
     let q = data("cmu_01_01_cgspeed.bvh");
     let svg = dir.path().join("m.svg");
     let out = posedb()

@@ -231,6 +231,23 @@ impl Cloud {
         &self.points[self.offsets[g.index()]..self.offsets[g.index() + 1]]
     }
 
+    /// A points cloud, group by group (`group(g)` for `Group::index` g),
+    /// every point weighted 1.
+    fn of_points(mut group: impl FnMut(usize) -> Vec<Vec3>) -> Cloud {
+        let mut points = Vec::new();
+        let mut offsets = [0usize; 7];
+        for g in 0..6 {
+            points.extend(group(g));
+            offsets[g + 1] = points.len();
+        }
+        Cloud {
+            kind: CloudKind::Points,
+            weights: vec![1.0; points.len()],
+            points,
+            offsets,
+        }
+    }
+
     /// The cloud of a pose's directions.
     pub fn of_directions(d: &Directions) -> Cloud {
         Cloud {
@@ -361,33 +378,14 @@ impl Describer {
         let place = |p: Vec3| self.to_canonical * (p - origin) * self.inv_size;
         match form {
             Form::Directions => Cloud::of_directions(&self.directions(pos)),
-            Form::Positions => {
-                let mut points = Vec::new();
-                let mut offsets = [0usize; 7];
-                for g in 0..6 {
-                    points.extend(self.points[g].iter().map(|nodes| place(mean(pos, nodes))));
-                    offsets[g + 1] = points.len();
-                }
-                Cloud {
-                    kind: CloudKind::Points,
-                    weights: vec![1.0; points.len()],
-                    points,
-                    offsets,
-                }
-            }
+            Form::Positions => Cloud::of_points(|g| {
+                self.points[g]
+                    .iter()
+                    .map(|nodes| place(mean(pos, nodes)))
+                    .collect()
+            }),
             Form::Joints => {
-                let mut points = Vec::new();
-                let mut offsets = [0usize; 7];
-                for g in 0..6 {
-                    points.extend(self.members[g].iter().map(|&m| place(pos[m])));
-                    offsets[g + 1] = points.len();
-                }
-                Cloud {
-                    kind: CloudKind::Points,
-                    weights: vec![1.0; points.len()],
-                    points,
-                    offsets,
-                }
+                Cloud::of_points(|g| self.members[g].iter().map(|&m| place(pos[m])).collect())
             }
         }
     }

@@ -86,14 +86,7 @@ pub fn hinge_joints(
     // A leaf joint past a zero-length End Site (a finger joint of a
     // rigid hand, Xia's `RightHandIndex1`) competes with the joints before
     // it on the same share.
-    let len = |k: usize| {
-        median(
-            samples
-                .iter()
-                .map(|s| s[path[k - 1]].distance(s[path[k]]))
-                .collect(),
-        )
-    };
+    let len = |k: usize| span(path, samples, k - 1, k);
     let last = path.len() - 1;
     let zero_tip = tip_is_end_site && last >= 1 && len(last) <= ZERO_BONE;
     let end_site_wrist = tip_is_end_site && c == last;
@@ -119,6 +112,17 @@ pub fn hinge_joints(
     [a, b, c]
 }
 
+/// The median distance, over the samples, between path positions `a` and
+/// `b`.
+fn span(path: &[usize], samples: &[Vec<Vec3>], a: usize, b: usize) -> f32 {
+    median(
+        samples
+            .iter()
+            .map(|s| s[path[a]].distance(s[path[b]]))
+            .collect(),
+    )
+}
+
 fn hinge_choice(
     path: &[usize],
     samples: &[Vec<Vec3>],
@@ -126,14 +130,7 @@ fn hinge_choice(
     straight: [f32; 3],
     tip_is_end_site: bool,
 ) -> [usize; 3] {
-    let seg_len = |a: usize, b: usize| {
-        median(
-            samples
-                .iter()
-                .map(|s| s[path[a]].distance(s[path[b]]))
-                .collect(),
-        )
-    };
+    let seg_len = |a: usize, b: usize| span(path, samples, a, b);
     let last = path.len() - 1;
     let fallback = [0, last / 2, last];
     // Path positions with a bone of non-zero length before them.

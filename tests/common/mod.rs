@@ -44,3 +44,15 @@ pub fn refused(args: &[&str]) -> String {
     assert_eq!(out.status.code(), Some(1), "{args:?}");
     String::from_utf8_lossy(&out.stderr).into_owned()
 }
+
+/// Runs `posedb ingest -q --db DB FILES...`, which must succeed.
+pub fn ingest_quietly(db: &str, files: &[&std::path::Path]) {
+    let mut args = vec!["ingest", "-q", "--db", db];
+    args.extend(files.iter().map(|f| f.to_str().unwrap()));
+    let out = posedb().args(&args).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
