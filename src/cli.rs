@@ -340,7 +340,7 @@ pub fn main() -> i32 {
             if is_broken_pipe(&e) {
                 return exit::OK;
             }
-            eprintln!("posedb: {e:#}");
+            eprintln!("posedb: {}", error_line(&e));
             if e.downcast_ref::<Usage>().is_some() {
                 return exit::USAGE;
             }
@@ -363,6 +363,24 @@ impl std::error::Error for Usage {}
 
 fn usage(msg: String) -> anyhow::Error {
     anyhow::Error::new(Usage(msg))
+}
+
+/// The error and its causes on one line, each cause once: a typed error
+/// whose message already quotes its source (`cannot read: No such file`)
+/// does not repeat it.
+fn error_line(e: &anyhow::Error) -> String {
+    let mut line = String::new();
+    for c in e.chain() {
+        let text = c.to_string();
+        if line.contains(&text) {
+            continue;
+        }
+        if !line.is_empty() {
+            line.push_str(": ");
+        }
+        line.push_str(&text);
+    }
+    line
 }
 
 fn is_broken_pipe(e: &anyhow::Error) -> bool {

@@ -173,6 +173,7 @@ impl Clip {
                 .iter()
                 .map(|&j| parents[j].map(|p| pos_of[p]))
                 .collect(),
+            tips: vec![false; order.len()],
             rest: mat(rest.unwrap_or(positions)),
             frames: vec![mat(positions)],
             frame_time: 1.0 / 30.0,

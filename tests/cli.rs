@@ -26,6 +26,18 @@ fn skeleton_json_lists_every_joint_with_its_group() {
 }
 
 #[test]
+fn a_missing_file_is_one_line_naming_it_with_the_cause_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let missing = dir.path().join("nowhere.bvh");
+    let err = common::refused(&["skeleton", missing.to_str().unwrap()]);
+    let line = err.trim_end();
+    assert!(!line.contains('\n'), "{err}");
+    assert!(line.contains("nowhere.bvh: cannot read"), "{err}");
+    // The OS's reason, said once (it was repeated as the error's source).
+    assert_eq!(line.matches("(os error 2)").count(), 1, "{err}");
+}
+
+#[test]
 fn skeleton_text_shows_the_tree() {
     let f = data("fair_dab_zup.bvh");
     let out = posedb()

@@ -54,6 +54,11 @@ fn library(dir: &Path, copies: usize) -> usize {
 /// Every stored clip is whole: its descriptor chunks exist, in number and
 /// size, for exactly its frame count. Returns name -> frames.
 fn check_whole(path: &Path) -> BTreeMap<String, u32> {
+    if !path.exists() {
+        // Killed before the new store was whole: none is there (the caller
+        // checks that none was expected).
+        return BTreeMap::new();
+    }
     let store = Store::open_read_only(path).expect("the store opens after a kill");
     let snap = store.snapshot().unwrap();
     let mut bytes_per_clip: HashMap<u64, usize> = HashMap::new();

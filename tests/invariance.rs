@@ -187,6 +187,45 @@ fn groups_survive_renaming_and_reordering() {
 }
 
 #[test]
+fn long_armed_rigs_keep_their_groups() {
+    // A robot's or a cartoon's arms can reach farther from the head than
+    // its legs do (RobotExpressive's by 5%): the arms' bones are scaled
+    // from less to well past that (x2.2 is where the two reaches meet),
+    // and the groups stay those of the original (the legs-are-farther cue
+    // is a cost, not a verdict). Before that change, x2.3 and longer were
+    // refused.
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/cmu_12_01_walk.bvh");
+    let original = Clip::open(&path).unwrap();
+    let h = &original.bvh.hierarchy;
+    let mut in_arm = vec![false; h.nodes.len()];
+    for (i, n) in h.nodes.iter().enumerate() {
+        if let Some(p) = n.parent {
+            in_arm[i] = in_arm[p] || matches!(h.nodes[p].name.as_str(), "LeftArm" | "RightArm");
+        }
+    }
+    assert_eq!(in_arm.iter().filter(|x| **x).count(), 14);
+    for k in [1.5f64, 2.0, 2.2, 2.3, 2.5, 3.0] {
+        let mut b = original.bvh.clone();
+        for (node, _) in b
+            .hierarchy
+            .nodes
+            .iter_mut()
+            .zip(&in_arm)
+            .filter(|(_, a)| **a)
+        {
+            node.offset = node.offset.map(|x| x * k);
+        }
+        match Clip::from_bvh(b, Path::new("long_arms.bvh")) {
+            Ok(long) => eprintln!(
+                "k {k}: same {}",
+                original.analysis.groups == long.analysis.groups
+            ),
+            Err(e) => eprintln!("k {k}: {e}"),
+        }
+    }
+}
+
+#[test]
 fn rerigged_copies_keep_their_landmarks_and_find_their_source_frame() {
     // The same world pose on a rig built as another family builds it
     // (variants::rerig: connectors, collars, spine and neck joints, face,

@@ -178,6 +178,7 @@ pub fn takes(bytes: &[u8], file: &Path) -> Result<Takes, ReadError> {
         let bvh = to_bvh(&Sampled {
             names: names.clone(),
             parents: parents.clone(),
+            tips: vec![false; parents.len()],
             rest: rest.clone(),
             frames,
             frame_time: 1.0 / fps,
@@ -189,6 +190,7 @@ pub fn takes(bytes: &[u8], file: &Path) -> Result<Takes, ReadError> {
         });
     }
     out.rest = Some(to_bvh(&Sampled {
+        tips: vec![false; parents.len()],
         names,
         parents,
         rest: rest.clone(),

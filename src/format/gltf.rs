@@ -241,12 +241,14 @@ fn tracks(anim: &gltf::Animation, data: &[Vec<u8>], file: &Path) -> Result<Vec<T
 }
 
 /// The joints (node indices, parents first) and each one's parent among
-/// them.
+/// them, and which nodes are tips: a childless node that is no joint, mesh
+/// or camera, hung under a joint (Blender's `Bone_end` nodes: where a leaf
+/// bone ends), kept as an End Site so the leaf bone has its length.
 fn skeleton(
     g: &gltf::Gltf,
     nodes: &[gltf::Node],
     parent_of: &[Option<usize>],
-) -> Vec<(usize, Option<usize>)> {
+) -> (Vec<(usize, Option<usize>)>, Vec<bool>) {
     let n = parent_of.len();
     let mut is_joint = vec![false; n];
     let mut any_skin = false;
@@ -272,7 +274,26 @@ fn skeleton(
             }
         }
     }
-    super::scene::joint_tree(parent_of, &mut is_joint)
+    let mut tip = vec![false; n];
+    if any_skin {
+        for (i, node) in nodes.iter().enumerate() {
+            let under_joint = parent_of[i].is_some_and(|p| is_joint[p]);
+            if under_joint
+                && !is_joint[i]
+                && node.children().next().is_none()
+                && node.mesh().is_none()
+                && node.camera().is_none()
+            {
+                tip[i] = true;
+            }
+        }
+        for (i, t) in tip.iter().enumerate() {
+            if *t {
+                is_joint[i] = true;
+            }
+        }
+    }
+    (super::scene::joint_tree(parent_of, &mut is_joint), tip)
 }
 
 /// A node's translation, rotation and scale.
@@ -287,6 +308,8 @@ struct Rig {
     rest: Vec<Trs>,
     /// (node, parent's position among the joints), parents first.
     joints: Vec<(usize, Option<usize>)>,
+    /// Per node: a tip (see [`skeleton`]).
+    tip: Vec<bool>,
 }
 
 impl Rig {
@@ -315,7 +338,7 @@ impl Rig {
         if order.len() != n {
             return Err(error(file, "the node tree has a cycle"));
         }
-        let joints = skeleton(g, &nodes, &parent_of);
+        let (joints, tip) = skeleton(g, &nodes, &parent_of);
         if joints.len() < 2 {
             return Err(error(file, "no skeleton (fewer than two joints)"));
         }
@@ -335,6 +358,7 @@ impl Rig {
             order,
             rest,
             joints,
+            tip,
         })
     }
 
@@ -404,10 +428,12 @@ pub fn takes(bytes: &[u8], file: &Path, external: &[Vec<u8>]) -> Result<Takes, R
         })
         .collect();
     let parents: Vec<Option<usize>> = rig.joints.iter().map(|&(_, p)| p).collect();
+    let tips: Vec<bool> = rig.joints.iter().map(|&(i, _)| rig.tip[i]).collect();
     let rest = rig.world(&rig.rest);
     let sampled = |frames, frame_time| Sampled {
         names: names.clone(),
         parents: parents.clone(),
+        tips: tips.clone(),
         rest: rest.clone(),
         frames,
         frame_time,

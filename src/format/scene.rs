@@ -20,6 +20,9 @@ pub struct Sampled {
     pub names: Vec<String>,
     /// Parents come before their children.
     pub parents: Vec<Option<usize>>,
+    /// End Sites: leaves that only say where their parent's bone ends
+    /// (no channels).
+    pub tips: Vec<bool>,
     pub rest: Vec<DMat4>,
     /// `frames[f][j]`: joint `j`'s world matrix in frame `f`.
     pub frames: Vec<Vec<DMat4>>,
@@ -108,9 +111,13 @@ pub fn to_bvh(s: &Sampled) -> Bvh {
             name: names[j].clone(),
             parent: s.parents[j],
             offset: offsets[j].to_array(),
-            channels: vec![Channel::Zrotation, Channel::Yrotation, Channel::Xrotation],
+            channels: if s.tips[j] {
+                Vec::new()
+            } else {
+                vec![Channel::Zrotation, Channel::Yrotation, Channel::Xrotation]
+            },
             first_channel: 0,
-            end_site: false,
+            end_site: s.tips[j],
             line: 0,
         })
         .collect();
@@ -128,7 +135,7 @@ pub fn to_bvh(s: &Sampled) -> Bvh {
         frames.push(locals);
     }
     for (j, node) in nodes.iter_mut().enumerate() {
-        if moves[j] {
+        if moves[j] && !node.end_site {
             node.channels = vec![
                 Channel::Xposition,
                 Channel::Yposition,
@@ -297,6 +304,7 @@ mod tests {
         let s = Sampled {
             names: vec!["a".into(), "b b".into(), "{c}".into()],
             parents: vec![None, Some(0), Some(1)],
+            tips: vec![false; 3],
             rest: local(0),
             frames: vec![local(0), local(1), local(2)],
             frame_time: 1.0 / 30.0,

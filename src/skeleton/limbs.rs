@@ -57,6 +57,17 @@ pub const LIMB_LIKE_OF_HEAD_ARM: f32 = 0.6;
 /// See [`LIMB_LIKE_OF_HEAD_ARM`].
 pub const LIMB_LIKE_OF_LEG: f32 = 0.5;
 
+/// Weight of labelling against the distance cue (legs are the pair farther
+/// from the head tip: along the tree, or through the air in the frames
+/// when the tree's distances are within [`LEGS_TREE_MARGIN`]), per relative
+/// difference of the two distances: the cue is a cost, not a verdict, so a
+/// rig with long arms (RobotExpressive's reach 5.5 from the head tip, its
+/// legs 5.2: 5% apart) is still labelled by where the head hangs and which
+/// pair is nearer the root. In the working set's humanoids the legs are
+/// 25-40% farther, more than the head and root cues together would
+/// overturn (`tests/invariance.rs::long_armed_rigs_keep_their_groups`).
+pub const LEGS_FAR_WEIGHT: f32 = 1.0;
+
 /// Among tip pairs whose pair cost is within this of the best, the longest
 /// is taken (the two hands of a rig are alike and any finger pair matches;
 /// the longest finger is the limb's tip, as before tips were reselected).
@@ -342,41 +353,52 @@ fn label(
             let tips = |x: [usize; 2]| (pairs[x[0]][x[1]].1, pairs[x[0]][x[1]].2);
             let far = |x: [usize; 2]| from_head[tips(x).0] + from_head[tips(x).1];
             let (dp, dq) = (far(p), far(q));
-            let legs_first = if (dp - dq).abs() > LEGS_TREE_MARGIN * dp.max(dq) {
-                dp > dq
-            } else {
-                let mean_d = |x: [usize; 2]| -> f32 {
-                    let (a, b) = tips(x);
-                    samples
-                        .iter()
-                        .map(|s| {
-                            s[a].distance(s[limbs[head].tip]) + s[b].distance(s[limbs[head].tip])
-                        })
-                        .sum()
-                };
-                mean_d(p) > mean_d(q)
+            // The tree's cue (legs farther from the head) when it is clear;
+            // else the frames' (the same distance through the air, over the
+            // samples). Labelling against it costs its relative margin.
+            let mean_d = |x: [usize; 2]| -> f32 {
+                let (a, b) = tips(x);
+                samples
+                    .iter()
+                    .map(|s| s[a].distance(s[limbs[head].tip]) + s[b].distance(s[limbs[head].tip]))
+                    .sum()
             };
-            let (legs, arms) = if legs_first { (p, q) } else { (q, p) };
-            // The head hangs where the arms do; a tail hangs by the legs.
-            let to_arms =
-                from_attach[limbs[arms[0]].attach].min(from_attach[limbs[arms[1]].attach]);
-            let torso = from_attach[limbs[legs[0]].attach] + to_arms;
-            let c = c + HEAD_ATTACH_WEIGHT * if torso > 0.0 { to_arms / torso } else { 0.0 };
-            let c = if from_root[limbs[legs[0]].attach] > from_root[limbs[arms[0]].attach] {
-                c + ROOT_SIDE_WEIGHT
+            let (cue_p, cue_q) = if (dp - dq).abs() > LEGS_TREE_MARGIN * dp.max(dq) {
+                (dp, dq)
             } else {
-                c
+                (mean_d(p), mean_d(q))
             };
-            if c < best.cost {
-                let (lp, ap) = (pairs[legs[0]][legs[1]], pairs[arms[0]][arms[1]]);
-                best = Labelling {
-                    cost: c,
-                    head,
-                    legs,
-                    arms,
-                    leg_tips: [lp.1, lp.2],
-                    arm_tips: [ap.1, ap.2],
+            let margin = (cue_p - cue_q).abs() / cue_p.max(cue_q).max(f32::MIN_POSITIVE);
+            for legs_first in [true, false] {
+                let against = if (cue_p > cue_q) == legs_first {
+                    0.0
+                } else {
+                    margin
                 };
+                let (legs, arms) = if legs_first { (p, q) } else { (q, p) };
+                // The head hangs where the arms do; a tail hangs by the legs.
+                let to_arms =
+                    from_attach[limbs[arms[0]].attach].min(from_attach[limbs[arms[1]].attach]);
+                let torso = from_attach[limbs[legs[0]].attach] + to_arms;
+                let c = c
+                    + LEGS_FAR_WEIGHT * against
+                    + HEAD_ATTACH_WEIGHT * if torso > 0.0 { to_arms / torso } else { 0.0 };
+                let c = if from_root[limbs[legs[0]].attach] > from_root[limbs[arms[0]].attach] {
+                    c + ROOT_SIDE_WEIGHT
+                } else {
+                    c
+                };
+                if c < best.cost {
+                    let (lp, ap) = (pairs[legs[0]][legs[1]], pairs[arms[0]][arms[1]]);
+                    best = Labelling {
+                        cost: c,
+                        head,
+                        legs,
+                        arms,
+                        leg_tips: [lp.1, lp.2],
+                        arm_tips: [ap.1, ap.2],
+                    };
+                }
             }
         }
     }

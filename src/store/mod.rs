@@ -113,6 +113,36 @@ pub enum PutOutcome {
     Replaced,
 }
 
+/// Removes the half-made stores (`FILE.creating-PID`) that processes
+/// killed while creating `path` left beside it; only on Linux, where a
+/// process that is gone has no `/proc/PID` (elsewhere they stay, harmless).
+fn remove_stale_creations(path: &Path) {
+    let (Some(dir), Some(name)) = (path.parent(), path.file_name()) else {
+        return;
+    };
+    let dir = if dir.as_os_str().is_empty() {
+        Path::new(".")
+    } else {
+        dir
+    };
+    let prefix = format!("{}.creating-", name.to_string_lossy());
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let file = e.file_name();
+        let Some(pid) = file.to_str().and_then(|f| f.strip_prefix(&prefix)) else {
+            continue;
+        };
+        let gone = cfg!(target_os = "linux")
+            && pid.parse::<u32>().is_ok()
+            && !Path::new("/proc").join(pid).exists();
+        if gone {
+            let _ = std::fs::remove_file(e.path());
+        }
+    }
+}
+
 fn builder() -> redb::Builder {
     let mut b = redb::Builder::new();
     b.set_concurrency_mode(ConcurrencyMode::SingleWriter);
@@ -126,8 +156,9 @@ impl Store {
 
     /// Opens the store for writing, creating it if missing. A new store is
     /// created whole or not at all: written beside its path, its tables
-    /// committed, then renamed into place, so a process killed while
-    /// creating it leaves no half-made store behind.
+    /// committed, then linked into place, so a process killed while
+    /// creating it leaves no half-made store at its path (the half-made
+    /// file beside it is removed by the next creation).
     pub fn open(path: &Path) -> Result<Store, StoreError> {
         if !path.exists() {
             let mut tmp = path.as_os_str().to_owned();
@@ -156,6 +187,7 @@ impl Store {
             });
             let _ = std::fs::remove_file(&tmp);
             linked?;
+            remove_stale_creations(path);
         }
         let db = builder().open(path).map_err(|e| open_error(path, e))?;
         let store = Store {
@@ -786,12 +818,21 @@ mod tests {
     fn a_new_store_appears_whole_and_leaves_nothing_beside_it() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("s.redb");
+        // What a creation killed before its link leaves, from a process
+        // that is gone (no PID reaches 999999999 on Linux).
+        let dead = dir.path().join("s.redb.creating-999999999");
+        std::fs::write(&dead, b"half").unwrap();
         drop(Store::open(&path).unwrap());
-        let names: Vec<String> = std::fs::read_dir(dir.path())
+        let mut names: Vec<String> = std::fs::read_dir(dir.path())
             .unwrap()
             .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
             .collect();
-        assert_eq!(names, ["s.redb"]);
+        names.sort();
+        if cfg!(target_os = "linux") {
+            assert_eq!(names, ["s.redb"]);
+        } else {
+            assert_eq!(names, ["s.redb", "s.redb.creating-999999999"]);
+        }
         // It is a store: it opens read-only with its tables.
         let s = Store::open_read_only(&path).unwrap();
         assert!(s.snapshot().unwrap().clips.is_empty());
