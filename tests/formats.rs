@@ -227,6 +227,85 @@ fn shared_data_formats_humanoids_analyse_and_the_quadruped_is_refused() {
         assert_eq!(l.elbows[1], at(right_elbow), "{file}");
         assert_eq!(clip.analysis.groups[at(head)], Group::Head, "{file}");
     }
+    // RobotExpressive: palm bones that start at the elbow joint, legs
+    // without feet, IK feet and pole targets on a floor root, arms that
+    // reach farther than its legs. Every animation but Death, where its
+    // head flies off (a bone of moving length) so its pole targets are
+    // taken for legs: a known failure, asserted so a fix shows here.
+    let robot = dir.join("gltf/RobotExpressive.glb");
+    for take in MotionBytes::read(&robot).unwrap().takes().unwrap().takes {
+        let p = PathBuf::from(format!("{}#{}", robot.display(), take.name));
+        if take.name == "Death" {
+            let knees = Clip::open(&p).map(|c| {
+                let h = &c.bvh.hierarchy;
+                c.analysis.landmarks.knees.map(|k| h.nodes[k].name.clone())
+            });
+            assert!(
+                !matches!(&knees, Ok([l, r]) if l == "LowerLeg.L" && r == "LowerLeg.R"),
+                "Death is analysed right now: update this test"
+            );
+            continue;
+        }
+        let clip = Clip::open(&p).unwrap();
+        let h = &clip.bvh.hierarchy;
+        let at = |n: &str| h.nodes.iter().position(|x| x.name == n).unwrap();
+        let l = &clip.analysis.landmarks;
+        assert_eq!(
+            l.knees,
+            [at("LowerLeg.L"), at("LowerLeg.R")],
+            "{}",
+            take.name
+        );
+        assert_eq!(
+            l.elbows,
+            [at("LowerArm.L"), at("LowerArm.R")],
+            "{}",
+            take.name
+        );
+        assert_eq!(l.wrists, [at("Palm2.L"), at("Palm2.R")], "{}", take.name);
+        assert_eq!(
+            clip.analysis.groups[at("Head")],
+            Group::Head,
+            "{}",
+            take.name
+        );
+    }
+    // The Blender barbarian: its IK feet and pole targets are left out by
+    // themselves; its swords (under the hands, longer than its stubby
+    // arms) and loincloth (as long) must be named. Without that it is
+    // refused, not analysed wrong.
+    let barbarian = dir.join("fbx/blender_293_barbarian_7400_binary.fbx");
+    let e = Clip::open(&barbarian).map(|_| ()).unwrap_err().to_string();
+    assert!(e.contains("cannot analyse as a humanoid"), "{e}");
+    let opts = posedb::skeleton::AnalysisOptions {
+        ignore_joints: vec!["arme*".into(), "pagne*".into()],
+    };
+    let clip = Clip::open_with(&barbarian, &opts).unwrap();
+    let h = &clip.bvh.hierarchy;
+    let at = |n: &str| h.nodes.iter().position(|x| x.name == n).unwrap();
+    for (joint, g) in [
+        ("pied_gauche", Group::LeftLeg),
+        ("pied_droit", Group::RightLeg),
+        ("main_gauche", Group::LeftArm),
+        ("main_droite", Group::RightArm),
+        ("tête", Group::Head),
+    ] {
+        assert_eq!(clip.analysis.groups[at(joint)], g, "{joint}");
+    }
+    let left_out: Vec<&str> = clip
+        .analysis
+        .ignored
+        .iter()
+        .map(|g| h.nodes[g.node].name.as_str())
+        .collect();
+    for helper in [
+        "pied_gauche.001",
+        "pied_droit.001",
+        "jambe_gauche.001",
+        "jambe_droite.001",
+    ] {
+        assert!(left_out.contains(&helper), "{helper}: {left_out:?}");
+    }
     // The quadruped, in each of its animations.
     for take in ["Survey", "Walk", "Run"] {
         let p = PathBuf::from(format!("{}#{take}", dir.join("gltf/Fox.glb").display()));

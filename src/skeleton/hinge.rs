@@ -46,6 +46,14 @@ pub const LEG_FRACTIONS: [f32; 3] = [0.086, 0.466, 0.845];
 /// See [`LEG_FRACTIONS`].
 pub const ARM_FRACTIONS: [f32; 3] = [0.256, 0.581, 0.884];
 
+/// A knee or elbow is nearly straight in the rest pose (T-pose, A-pose:
+/// under 20 degrees in the working set), the bend from a hip or collar
+/// connector into the limb is not (near 90 degrees): a pair of segments
+/// bent past this at its middle joint at rest is taken only when no
+/// straight one qualifies (RobotExpressive's footless legs, whose hip
+/// connector is as long as the thigh).
+pub const REST_BENT_DEGREES: f32 = 45.0;
+
 /// A bone shorter than this (file units) is a zero-length bone.
 pub const ZERO_BONE: f32 = 1e-6;
 
@@ -73,12 +81,13 @@ pub const ZERO_BONE: f32 = 1e-6;
 /// ankle or wrist).
 pub fn hinge_joints(
     path: &[usize],
+    rest: &[Vec3],
     samples: &[Vec<Vec3>],
     distal_hub: Option<usize>,
     straight: [f32; 3],
     tip_is_end_site: bool,
 ) -> [usize; 3] {
-    let [a, b, c] = hinge_choice(path, samples, distal_hub, straight, tip_is_end_site);
+    let [a, b, c] = hinge_choice(path, rest, samples, distal_hub, straight, tip_is_end_site);
     // An End Site has no rotation: it cannot be the wrist or ankle. A joint
     // between the middle joint and it is (the limb's last bone is the hand
     // or foot, in line with the forearm or shank: the Biovision example's),
@@ -125,6 +134,7 @@ fn span(path: &[usize], samples: &[Vec<Vec3>], a: usize, b: usize) -> f32 {
 
 fn hinge_choice(
     path: &[usize],
+    rest: &[Vec3],
     samples: &[Vec<Vec3>],
     distal_hub: Option<usize>,
     straight: [f32; 3],
@@ -264,9 +274,17 @@ fn hinge_choice(
     } else {
         usize::MAX
     };
-    let mut best: Option<(bool, usize, f32)> = None;
+    // A wrist or ankle is never past the hub its fingers or toes branch
+    // from.
+    let last_pair = hub_at.map_or(joints.len(), |h| h + 1);
+    let rest_bend = |a: usize, b: usize, c: usize| -> f32 {
+        let u = (rest[path[b]] - rest[path[a]]).normalize_or_zero();
+        let v = (rest[path[c]] - rest[path[b]]).normalize_or_zero();
+        u.dot(v).clamp(-1.0, 1.0).acos().to_degrees()
+    };
+    let mut best: Option<(bool, bool, usize, f32)> = None;
     let mut arc = 0.0;
-    for k in 2..joints.len() {
+    for k in 2..last_pair {
         let (l1, l2) = (
             seg_len(joints[k - 2], joints[k - 1]),
             seg_len(joints[k - 1], joints[k]),
@@ -274,17 +292,24 @@ fn hinge_choice(
         arc += l1;
         let off_centre = (arc / total - straight[1]).abs();
         let to_tip = joints[k] == last_joint;
+        let bent = rest_bend(joints[k - 2], joints[k - 1], joints[k]) > REST_BENT_DEGREES;
         if l1 >= MIN_SEGMENT_SHARE * total
             && l2 >= MIN_SEGMENT_SHARE * total
             && l1.max(l2) < SEGMENT_RATIO * l1.min(l2)
             && off_centre <= MAX_OFF_CENTRE
-            && best.is_none_or(|(t, _, o)| (to_tip, off_centre) < (t, o))
+            && best.is_none_or(|(b, t, _, o)| (bent, to_tip, off_centre) < (b, t, o))
         {
-            best = Some((to_tip, k, off_centre));
+            best = Some((bent, to_tip, k, off_centre));
         }
     }
-    if let Some((_, k, _)) = best {
+    if let Some((_, _, k, _)) = best {
         return [joints[k - 2], joints[k - 1], joints[k]];
+    }
+    // A hub and no pair before it within a factor 2 (a robot's forearm
+    // twice its upper arm): the shares place shoulder and elbow, the hub
+    // is the wrist.
+    if let Some(p) = hub_at.and_then(|h| by_shares(Some(joints[h]))) {
+        return p;
     }
     // No pair qualifies: upper and lower limb are merged in the longest
     // segment. When it starts at a bend, the hip or shoulder is that bend

@@ -97,6 +97,8 @@ pub struct Extra {
     pub from: usize,
     /// From `from` to `tip` along the bones.
     pub length: f32,
+    /// The nodes from `from` to `tip`.
+    pub path: Vec<usize>,
 }
 
 /// The five limbs, not yet sided.
@@ -405,15 +407,23 @@ fn label(
     best
 }
 
-/// The five limbs that make the best humanoid among the long branches, and
-/// the branches left over.
-pub fn body(
+/// The choices of five (with different legs) tried in turn when a choice
+/// does not stand as a humanoid (its legs do not hang opposite the spine,
+/// or limb-like branches are left over): RobotExpressive's two IK pole
+/// targets hang from its floor root as long as legs and pair up better
+/// than its legs.
+pub const BODY_CANDIDATES: usize = 3;
+
+/// The choices of five limbs that make the best humanoids among the long
+/// branches, best first (the best for each of at most [`BODY_CANDIDATES`]
+/// pairs of legs), each with the branches left over.
+pub fn bodies(
     h: &Hierarchy,
     tree: &BoneTree,
     branches: &[(usize, f32)],
     samples: &[Vec<glam::Vec3>],
     root: usize,
-) -> Result<Body, AnalysisError> {
+) -> Result<Vec<Body>, AnalysisError> {
     if branches.len() < 5 || branches[4].1 <= 0.0 {
         return Err(AnalysisError::TooFewBranches);
     }
@@ -424,7 +434,7 @@ pub fn body(
         .map(|b| b.1)
         .sum::<f32>()
         .max(f32::MIN_POSITIVE);
-    let mut best: Option<(f32, Vec<Limb>, Labelling)> = None;
+    let mut ranked: Vec<(f32, Vec<Limb>, Labelling)> = Vec::new();
     // Every choice of five (at most C(8, 5) = 56).
     for mask in 0u32..(1 << k) {
         if mask.count_ones() != 5 {
@@ -440,12 +450,58 @@ pub fn body(
             .filter(|&i| mask & (1 << i) == 0)
             .map(|i| branches[i].1)
             .sum();
-        let cost = lab.cost + LEFT_OUT_WEIGHT * left_out / total;
-        if best.as_ref().is_none_or(|b| cost < b.0 - 1e-6) {
-            best = Some((cost, limbs, lab));
+        ranked.push((lab.cost + LEFT_OUT_WEIGHT * left_out / total, limbs, lab));
+    }
+    // Stable: among equal costs the first choice (lowest mask) leads.
+    ranked.sort_by(|a, b| a.0.total_cmp(&b.0));
+    // A limb runs from the torso out, never through the hierarchy's root
+    // (the root is the pelvis, a node of the torso, or a floor node below
+    // the pelvis whose other branches are IK helpers): choices that do are
+    // tried only when no other is left.
+    let through_root = |limbs: &[Limb]| limbs.iter().any(|l| l.members.contains(&root));
+    if ranked.iter().any(|(_, l, _)| !through_root(l)) {
+        ranked.retain(|(_, l, _)| !through_root(l));
+    }
+    if ranked.is_empty() {
+        return Err(AnalysisError::TooFewBranches);
+    }
+    let mut out = Vec::new();
+    let mut first_err = None;
+    // The best choice for each pair of legs (what decides whether the
+    // body stands): another head or pair of arms on the same legs is not
+    // another try.
+    let mut tried: Vec<[usize; 2]> = Vec::new();
+    for (_, limbs, lab) in ranked {
+        let mut legs = lab.leg_tips;
+        legs.sort_unstable();
+        if tried.contains(&legs) {
+            continue;
+        }
+        if tried.len() == BODY_CANDIDATES {
+            break;
+        }
+        tried.push(legs);
+        match body_of(h, tree, branches, &limbs, &lab) {
+            Ok(b) => out.push(b),
+            Err(e) => {
+                first_err.get_or_insert(e);
+            }
         }
     }
-    let (_, limbs, lab) = best.ok_or(AnalysisError::TooFewBranches)?;
+    match first_err {
+        Some(e) if out.is_empty() => Err(e),
+        _ => Ok(out),
+    }
+}
+
+/// The body of one labelled choice of five.
+fn body_of(
+    h: &Hierarchy,
+    tree: &BoneTree,
+    branches: &[(usize, f32)],
+    limbs: &[Limb],
+    lab: &Labelling,
+) -> Result<Body, AnalysisError> {
     let retip = |l: &Limb, tip: usize| limb(h, tree, l.attach, tree.path(l.attach, tip));
     let legs = [
         retip(&limbs[lab.legs[0]], lab.leg_tips[0]),
@@ -475,18 +531,19 @@ pub fn body(
             on_body[v] = true;
         }
     }
+    let onto: Vec<usize> = (0..on_body.len()).filter(|&v| on_body[v]).collect();
+    let paths = tree.distances(&onto);
     let mut extras = Vec::new();
     for &(tip, _) in branches {
         if used.contains(&tip) {
             continue;
         }
-        let onto: Vec<usize> = (0..on_body.len()).filter(|&v| on_body[v]).collect();
-        let paths = tree.distances(&onto);
         let path = paths.path(tip);
         extras.push(Extra {
             tip,
             from: path[0],
             length: paths.dist[tip],
+            path,
         });
     }
     Ok(Body {

@@ -15,7 +15,7 @@
 //!    each time the leaf farthest from everything chosen so far. A humanoid
 //!    has five long branches; fingers, toes, twist joints, eyes and jaws are
 //!    short ones off them; props, weapons and tails are extra long ones.
-//! 3. [`limbs::body`]: of the first [`limbs::MAX_BRANCHES`] branches, the
+//! 3. [`limbs::bodies`]: of the first [`limbs::MAX_BRANCHES`] branches, the
 //!    five that make the best humanoid: two mirror pairs (similar length and
 //!    joint count, same attachment) and a head that hangs where the arms do;
 //!    the pair farther from the head along the tree are the legs. Each limb
@@ -542,6 +542,112 @@ fn distal(
     (keep, left_out)
 }
 
+/// A choice of five limbs that stands as a humanoid, with what the later
+/// stages need of it.
+struct Stood {
+    legs: [limbs::Limb; 2],
+    arms: [limbs::Limb; 2],
+    head: limbs::Limb,
+    extras: Vec<limbs::Extra>,
+    /// Per node: inside one of the five limbs.
+    in_limb: Vec<bool>,
+    pelvis: usize,
+    chest: usize,
+    leg_len: f32,
+    head_len: f32,
+    spine_path: Vec<usize>,
+    spine_len: f32,
+    up: Axis,
+}
+
+/// Stages 5 and 6 for one choice of five: the head's tip, the spine, the
+/// up axis; refused when limb-like branches are left on the torso (a
+/// creature), the legs do not hang opposite the spine, or it stands on
+/// four legs. A branch that leaves the body through the hierarchy's root,
+/// below the pelvis (a floor root's IK targets and pole targets), is not
+/// on the torso. A choice other than the best (`second`) must leave no
+/// limb-like branch at all: a quadruped's tail and hind leg make a pair of
+/// legs that stands, with the other hind leg left over.
+fn stand(
+    tree: &BoneTree,
+    body: limbs::Body,
+    body_root: usize,
+    rest: &[Vec3],
+    samples: &[Vec<Vec3>],
+    second: bool,
+) -> Result<Stood, AnalysisError> {
+    let limbs::Body {
+        legs,
+        arms,
+        mut head,
+        extras,
+    } = body;
+    let pelvis = legs[0].attach;
+    let chest = head.attach;
+    head::raise_tip(tree, &mut head, pelvis, samples);
+    let leg_len = 0.5 * (legs[0].length + legs[1].length);
+    let arm_len = 0.5 * (arms[0].length + arms[1].length);
+    let head_len = head.length;
+    // Extra branches on the torso (not inside a limb) as long as a limb.
+    let mut in_limb = vec![false; tree.adj.len()];
+    for l in [&legs[0], &legs[1], &arms[0], &arms[1], &head] {
+        for &m in &l.members {
+            in_limb[m] = true;
+        }
+    }
+    let limb_like: Vec<&limbs::Extra> = extras
+        .iter()
+        .filter(|e| {
+            let below_pelvis = e.from != body_root && e.path.contains(&body_root);
+            !in_limb[e.from]
+                && !below_pelvis
+                && e.length > limbs::LIMB_LIKE_OF_HEAD_ARM * head_len.min(arm_len)
+                && e.length > limbs::LIMB_LIKE_OF_LEG * leg_len
+        })
+        .collect();
+    let creature = |extra: usize| AnalysisError::ExtraLimbs {
+        extra,
+        length: limb_like.iter().map(|e| e.length).fold(0.0, f32::max),
+        leg: leg_len,
+    };
+    if limb_like.len() >= 2 || (second && !limb_like.is_empty()) {
+        return Err(creature(limb_like.len()));
+    }
+    let (spine_path, spine_len) = head::spine(tree, pelvis, &head, leg_len, samples);
+    let up = match up::up_axis(rest, samples, pelvis, head.tip, [legs[0].tip, legs[1].tip]) {
+        Ok(up) => up,
+        // A fifth limb-like branch and legs that do not hang: a quadruped.
+        Err(AnalysisError::LegsNotOpposite { .. }) if !limb_like.is_empty() => {
+            return Err(creature(limb_like.len()));
+        }
+        Err(e) => return Err(e),
+    };
+    if up::stands_on_four(
+        rest,
+        pelvis,
+        head.tip,
+        [legs[0].tip, legs[1].tip],
+        [arms[0].tip, arms[1].tip],
+        leg_len,
+    ) {
+        return Err(AnalysisError::OnFourLegs);
+    }
+    Ok(Stood {
+        legs,
+        arms,
+        head,
+        extras,
+        in_limb,
+        pelvis,
+        chest,
+        leg_len,
+        head_len,
+        spine_path,
+        spine_len,
+        up,
+    })
+}
+
 /// The analysis on given positions: `rest` is the OFFSET-only pose,
 /// `samples` are sampled frames (at least one).
 pub fn analyse_samples(
@@ -561,6 +667,9 @@ pub fn analyse_samples(
     {
         return Err(AnalysisError::AbsurdCoordinates);
     }
+    // Children sharing a head branch from it.
+    let rejoined = tree::rejoin_shared_heads(h, samples);
+    let h = rejoined.as_ref().unwrap_or(h);
 
     // 1. The bone tree, without requested and moving branches.
     let requested: Vec<bool> = h
@@ -611,64 +720,48 @@ pub fn analyse_samples(
     if branches.len() < 2 || branches[0].1 <= 0.0 {
         return Err(AnalysisError::ZeroLength);
     }
-    let limbs::Body {
+    // The best choice of five that stands as a humanoid; else the best
+    // one's reason.
+    let mut stood: Option<Stood> = None;
+    let mut first_err: Option<AnalysisError> = None;
+    for (k, body) in limbs::bodies(h, &tree, &branches, samples, body_root)?
+        .into_iter()
+        .enumerate()
+    {
+        match stand(&tree, body, body_root, rest, samples, k > 0) {
+            Ok(s) => {
+                stood = Some(s);
+                break;
+            }
+            Err(e) => {
+                let retry = matches!(
+                    e,
+                    AnalysisError::ExtraLimbs { .. } | AnalysisError::LegsNotOpposite { .. }
+                );
+                first_err.get_or_insert(e);
+                if !retry {
+                    break;
+                }
+            }
+        }
+    }
+    let Some(Stood {
         legs,
         arms,
-        mut head,
+        head,
         extras,
-    } = limbs::body(h, &tree, &branches, samples, body_root)?;
-    let pelvis = legs[0].attach;
-    let chest = head.attach;
-    head::raise_tip(&tree, &mut head, pelvis, samples);
-    let leg_len = 0.5 * (legs[0].length + legs[1].length);
-    let arm_len = 0.5 * (arms[0].length + arms[1].length);
-    let head_len = head.length;
-    // Extra branches on the torso (not inside a limb) as long as a limb.
-    let mut in_limb = vec![false; n];
-    for l in [&legs[0], &legs[1], &arms[0], &arms[1], &head] {
-        for &m in &l.members {
-            in_limb[m] = true;
-        }
-    }
-    let limb_like: Vec<&limbs::Extra> = extras
-        .iter()
-        .filter(|e| {
-            !in_limb[e.from]
-                && e.length > limbs::LIMB_LIKE_OF_HEAD_ARM * head_len.min(arm_len)
-                && e.length > limbs::LIMB_LIKE_OF_LEG * leg_len
-        })
-        .collect();
-    let creature = |extra: usize| AnalysisError::ExtraLimbs {
-        extra,
-        length: limb_like.iter().map(|e| e.length).fold(0.0, f32::max),
-        leg: leg_len,
-    };
-    if limb_like.len() >= 2 {
-        return Err(creature(limb_like.len()));
-    }
-
-    // 5. Spine.
-    let (spine_path, spine_len) = head::spine(&tree, pelvis, &head, leg_len, samples);
-
-    // 6. Up axis; legs opposite the spine.
-    let up = match up::up_axis(rest, samples, pelvis, head.tip, [legs[0].tip, legs[1].tip]) {
-        Ok(up) => up,
-        // A fifth limb-like branch and legs that do not hang: a quadruped.
-        Err(AnalysisError::LegsNotOpposite { .. }) if !limb_like.is_empty() => {
-            return Err(creature(limb_like.len()));
-        }
-        Err(e) => return Err(e),
-    };
-    if up::stands_on_four(
-        rest,
+        in_limb,
         pelvis,
-        head.tip,
-        [legs[0].tip, legs[1].tip],
-        [arms[0].tip, arms[1].tip],
+        chest,
         leg_len,
-    ) {
-        return Err(AnalysisError::OnFourLegs);
-    }
+        head_len,
+        spine_path,
+        spine_len,
+        up,
+    }) = stood
+    else {
+        return Err(first_err.unwrap_or(AnalysisError::TooFewBranches));
+    };
     let to_can = canonical_rotation(up);
 
     // 4. Hinges.
@@ -676,7 +769,8 @@ pub fn analyse_samples(
     let hinge_of = |l: &limbs::Limb, straight: [f32; 3]| -> [usize; 3] {
         let hub = distal_hub(h, &tree, &l.path, l.length, &reach, samples);
         let tip_is_end_site = h.nodes[l.tip].end_site;
-        hinge::hinge_joints(&l.path, samples, hub, straight, tip_is_end_site).map(|k| l.path[k])
+        hinge::hinge_joints(&l.path, rest, samples, hub, straight, tip_is_end_site)
+            .map(|k| l.path[k])
     };
     let leg_hinges = legs.each_ref().map(|l| hinge_of(l, hinge::LEG_FRACTIONS));
     let arm_hinges = arms.each_ref().map(|l| hinge_of(l, hinge::ARM_FRACTIONS));
@@ -810,8 +904,14 @@ pub fn analyse_samples(
         if ignored.iter().any(|g| path.contains(&g.node)) {
             continue;
         }
+        // The first node the path reaches going down the hierarchy (a
+        // branch of a floor root leaves the body up through the root).
+        let node = path
+            .windows(2)
+            .find(|w| h.nodes[w[1]].parent == Some(w[0]))
+            .map_or(e.tip, |w| w[1]);
         ignored.push(Ignored {
-            node: path.get(1).copied().unwrap_or(e.tip),
+            node,
             tip: e.tip,
             kind: IgnoredKind::ExtraBranch,
             length: e.length,

@@ -34,11 +34,14 @@ pub const VIRTUAL_MAX_SHARE: f32 = 0.25;
 pub const COPY_MAX_NODES: usize = 4;
 
 /// See [`COPY_MAX_NODES`].
-pub const SHADOW_TOLERANCE: f32 = 1e-3;
+pub const SHADOW_TOLERANCE: f32 = 5e-3;
 
-/// Whether the subtree of node `i` is a copy: every node of it (`in_subtree`)
-/// at the place of a node outside the subtree and its ancestry, in every
-/// sample, `i` itself at a node deeper in the hierarchy than it (`depth`).
+/// Whether the subtree of node `i` is a copy: every joint of it
+/// (`in_subtree`) at the place of a node outside the subtree and its
+/// ancestry, in every sample, `i` itself at a node deeper in the hierarchy
+/// than it (`depth`); its leaves other than `i` (End Sites, Blender's leaf
+/// `_end` bones) may point anywhere (a Blender IK foot target's tail
+/// points along the foot, the foot bone ends elsewhere).
 /// An IK target and its End Site copy a wrist, hanging nearer the root
 /// than the wrist does; a real ankle's toe copies nothing, and a wrist
 /// whose End Site sits on it is deeper than the IK target copying it.
@@ -66,12 +69,13 @@ fn is_copy(
         k += 1;
     }
     members.iter().all(|&v| {
-        grid.near(samples[0][v]).any(|j| {
-            !in_subtree[j]
-                && !ancestors.contains(&j)
-                && (v != i || depth[j] > depth[i])
-                && samples.iter().all(|s| s[j].distance(s[v]) <= tol)
-        })
+        (v != i && !h.nodes.iter().skip(v + 1).any(|c| c.parent == Some(v)))
+            || grid.near(samples[0][v]).any(|j| {
+                !in_subtree[j]
+                    && !ancestors.contains(&j)
+                    && (v != i || depth[j] > depth[i])
+                    && samples.iter().all(|s| s[j].distance(s[v]) <= tol)
+            })
     })
 }
 
@@ -361,6 +365,78 @@ impl BoneTree {
     }
 }
 
+/// Children of one joint whose heads are this close to each other (as a
+/// share of their mean distance from the joint) share a head: the joint's
+/// bone ends there, and that point is where they branch. RobotExpressive's
+/// four palm bones start 1.37 past the elbow within 0.24 of each other
+/// (17%); a real hand's fingers spread wider (Mixamo's thumb and little
+/// finger over 40% of their length apart).
+pub const SHARED_HEAD_SPREAD: f32 = 0.25;
+
+/// ... and only children this far from their parent (share of the
+/// skeleton's extent) count: CMU's zero-length hip joints all start at the
+/// hips and are connectors, not a bone ending past them.
+pub const SHARED_HEAD_MIN_BONE: f32 = 0.02;
+
+/// ... and only at least this many children: an ASF hand's two (fingers
+/// and thumb) start at its end as every ASF child does, and the hand is
+/// their hub.
+pub const SHARED_HEAD_MIN_CHILDREN: usize = 3;
+
+/// The hierarchy with children that share a head hung under the first of
+/// them, so the shared head is the branch point, or `None` when no joint
+/// has such children. Only when the shared bone is longer than anything
+/// hanging past it (a forearm whose palm bones all start at the elbow
+/// joint, so every finger would seem longer than the upper arm; an ASF
+/// thorax, whose neck and clavicles start at its end, is shorter than the
+/// arms) and no child is a leaf (it would stop being a tip).
+/// [`SHARED_HEAD_SPREAD`], [`SHARED_HEAD_MIN_BONE`] and
+/// [`SHARED_HEAD_MIN_CHILDREN`] say when heads are shared. Positions are
+/// unchanged and the order stays parents first (the first child comes
+/// before its siblings).
+pub fn rejoin_shared_heads(h: &Hierarchy, samples: &[Vec<Vec3>]) -> Option<Hierarchy> {
+    let first = samples.first()?;
+    let (lo, hi) = first.iter().fold(
+        (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)),
+        |(a, b), p| (a.min(*p), b.max(*p)),
+    );
+    let extent = (hi - lo).length();
+    if !extent.is_finite() || extent <= 0.0 {
+        return None;
+    }
+    let children = h.children();
+    // Longest way down from each node, in the first sample.
+    let mut reach = vec![0.0f32; h.nodes.len()];
+    for i in (0..h.nodes.len()).rev() {
+        if let Some(p) = h.nodes[i].parent {
+            reach[p] = reach[p].max(reach[i] + first[i].distance(first[p]));
+        }
+    }
+    let mut out: Option<Hierarchy> = None;
+    for (p, kids) in children.iter().enumerate() {
+        if kids.len() < SHARED_HEAD_MIN_CHILDREN || kids.iter().any(|&c| children[c].is_empty()) {
+            continue;
+        }
+        let beyond = kids.iter().map(|&c| reach[c]).fold(0.0f32, f32::max);
+        let shared = samples.iter().all(|s| {
+            let mean = kids.iter().map(|&c| s[c].distance(s[p])).sum::<f32>() / kids.len() as f32;
+            mean >= SHARED_HEAD_MIN_BONE * extent
+                && mean > beyond
+                && kids.iter().all(|&a| {
+                    kids.iter()
+                        .all(|&b| s[a].distance(s[b]) <= SHARED_HEAD_SPREAD * mean)
+                })
+        });
+        if shared {
+            let o = out.get_or_insert_with(|| h.clone());
+            for &c in &kids[1..] {
+                o.nodes[c].parent = Some(kids[0]);
+            }
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -376,6 +452,78 @@ mod tests {
             end_site: false,
             line: 0,
         }
+    }
+
+    #[test]
+    fn children_sharing_a_head_hang_under_the_first_of_them() {
+        // r - e (elbow) - {a, b, c}, each 1.0 past e within 0.1 of each
+        // other and 0.3 long: a is the branch point; r's children (e and
+        // f, far apart) stay.
+        let mut nodes = vec![
+            node("r", None),
+            node("e", Some(0)),
+            node("a", Some(1)),
+            node("b", Some(1)),
+            node("c", Some(1)),
+            node("f", Some(0)),
+        ];
+        for k in 2..5 {
+            nodes.push(node("tip", Some(k)));
+        }
+        let h = Hierarchy {
+            nodes,
+            channel_count: 0,
+        };
+        let at = |v: [f32; 3]| Vec3::from(v);
+        let mut pose = vec![
+            at([0.0, 0.0, 0.0]),
+            at([1.0, 0.0, 0.0]),
+            at([2.0, 0.0, 0.0]),
+            at([2.0, 0.05, 0.0]),
+            at([1.98, -0.05, 0.02]),
+            at([-1.0, 0.0, 0.0]),
+        ];
+        for k in 2..5 {
+            pose.push(pose[k] + at([0.3, 0.0, 0.0]));
+        }
+        let j = rejoin_shared_heads(&h, std::slice::from_ref(&pose)).expect("rejoined");
+        let parents: Vec<_> = j.nodes.iter().map(|n| n.parent).collect();
+        assert_eq!(
+            parents,
+            [
+                None,
+                Some(0),
+                Some(1),
+                Some(2),
+                Some(2),
+                Some(0),
+                Some(2),
+                Some(3),
+                Some(4)
+            ]
+        );
+        // Spread wider than the share: nothing moves.
+        let mut wide = pose.clone();
+        wide[4] = at([1.7, -0.5, 0.0]);
+        wide[8] = wide[4] + at([0.3, 0.0, 0.0]);
+        assert!(rejoin_shared_heads(&h, &[wide]).is_none());
+        // What hangs past is longer than the shared bone (an ASF thorax's
+        // neck and arms): nothing moves.
+        let mut long = pose.clone();
+        long[6] = long[2] + at([1.5, 0.0, 0.0]);
+        assert!(rejoin_shared_heads(&h, &[long]).is_none());
+        // Heads on the joint itself (zero-length connectors): nothing moves.
+        let mut zero = pose.clone();
+        for k in 2..5 {
+            zero[k] = zero[1];
+        }
+        assert!(rejoin_shared_heads(&h, &[zero]).is_none());
+        // A leaf among them: nothing moves.
+        let mut leafy = h.clone();
+        leafy.nodes.truncate(8);
+        let mut p8 = pose;
+        p8.truncate(8);
+        assert!(rejoin_shared_heads(&leafy, &[p8]).is_none());
     }
 
     #[test]
