@@ -648,41 +648,11 @@ fn stand(
     })
 }
 
-/// The analysis on given positions: `rest` is the OFFSET-only pose,
-/// `samples` are sampled frames (at least one).
-pub fn analyse_samples(
-    h: &Hierarchy,
-    rest: &[Vec3],
-    samples: &[Vec<Vec3>],
-    opts: &AnalysisOptions,
-) -> Result<Analysis, AnalysisError> {
+/// The body's root (the ROOT with the most body nodes) and its leaves; at
+/// least five leaves.
+fn body_leaves(h: &Hierarchy, tree: &BoneTree) -> Result<(usize, Vec<usize>), AnalysisError> {
     let n = h.nodes.len();
-    if samples.is_empty() {
-        return Err(AnalysisError::NoFrames);
-    }
-    if rest
-        .iter()
-        .chain(samples.iter().flatten())
-        .any(|p| !p.is_finite() || p.abs().max_element() > MAX_COORDINATE)
-    {
-        return Err(AnalysisError::AbsurdCoordinates);
-    }
-    // Children sharing a head branch from it.
-    let rejoined = tree::rejoin_shared_heads(h, samples);
-    let h = rejoined.as_ref().unwrap_or(h);
-
-    // 1. The bone tree, without requested and moving branches.
-    let requested: Vec<bool> = h
-        .nodes
-        .iter()
-        .map(|node| {
-            !opts.ignore_joints.is_empty() && crate::glob::any(&opts.ignore_joints, &node.name)
-        })
-        .collect();
-    let (tree, moving) = BoneTree::new(h, samples, &requested);
     let children = &tree.children;
-
-    // The body: the ROOT with the most body nodes.
     let roots: Vec<usize> = (0..n)
         .filter(|&i| h.nodes[i].parent.is_none() && tree.in_body[i])
         .collect();
@@ -715,20 +685,26 @@ pub fn analyse_samples(
         });
     }
 
-    // 2-3. Long branches and the five limbs.
-    let branches = limbs::long_branches(&tree, &leaves, body_root);
-    if branches.len() < 2 || branches[0].1 <= 0.0 {
-        return Err(AnalysisError::ZeroLength);
-    }
-    // The best choice of five that stands as a humanoid; else the best
-    // one's reason.
+    Ok((body_root, leaves))
+}
+
+/// The best choice of five that stands as a humanoid ([`stand`]); else the
+/// best one's reason.
+fn stand_best(
+    h: &Hierarchy,
+    tree: &BoneTree,
+    branches: &[(usize, f32)],
+    body_root: usize,
+    rest: &[Vec3],
+    samples: &[Vec<Vec3>],
+) -> Result<Stood, AnalysisError> {
     let mut stood: Option<Stood> = None;
     let mut first_err: Option<AnalysisError> = None;
-    for (k, body) in limbs::bodies(h, &tree, &branches, samples, body_root)?
+    for (k, body) in limbs::bodies(h, tree, branches, samples, body_root)?
         .into_iter()
         .enumerate()
     {
-        match stand(&tree, body, body_root, rest, samples, k > 0) {
+        match stand(tree, body, body_root, rest, samples, k > 0) {
             Ok(s) => {
                 stood = Some(s);
                 break;
@@ -745,121 +721,22 @@ pub fn analyse_samples(
             }
         }
     }
-    let Some(Stood {
-        legs,
-        arms,
-        head,
-        extras,
-        in_limb,
-        pelvis,
-        chest,
-        leg_len,
-        head_len,
-        spine_path,
-        spine_len,
-        up,
-    }) = stood
-    else {
-        return Err(first_err.unwrap_or(AnalysisError::TooFewBranches));
-    };
-    let to_can = canonical_rotation(up);
+    stood.ok_or_else(|| first_err.unwrap_or(AnalysisError::TooFewBranches))
+}
 
-    // 4. Hinges.
-    let reach = tree.reach(h);
-    let hinge_of = |l: &limbs::Limb, straight: [f32; 3]| -> [usize; 3] {
-        let hub = distal_hub(h, &tree, &l.path, l.length, &reach, samples);
-        let tip_is_end_site = h.nodes[l.tip].end_site;
-        hinge::hinge_joints(&l.path, rest, samples, hub, straight, tip_is_end_site)
-            .map(|k| l.path[k])
-    };
-    let leg_hinges = legs.each_ref().map(|l| hinge_of(l, hinge::LEG_FRACTIONS));
-    let arm_hinges = arms.each_ref().map(|l| hinge_of(l, hinge::ARM_FRACTIONS));
-
-    // 7. Sides.
-    let names_of = |l: &limbs::Limb| -> Vec<&str> {
-        l.members
-            .iter()
-            .chain(std::iter::once(&l.tip))
-            .map(|&m| h.nodes[m].name.as_str())
-            .collect()
-    };
-    let (ln, an) = (
-        [names_of(&legs[0]), names_of(&legs[1])],
-        [names_of(&arms[0]), names_of(&arms[1])],
-    );
-    let side = sides::decide(
-        &sides::SideInput {
-            leg_paths: [&legs[0].path, &legs[1].path],
-            arm_paths: [&arms[0].path, &arms[1].path],
-            knees: leg_hinges,
-            leg_names: names::names_side_pair([&ln[0], &ln[1]]),
-            arm_names: names::names_side_pair([&an[0], &an[1]]),
-        },
-        samples,
-        to_can,
-    );
-    let (l, r) = if side.leg0_left { (0, 1) } else { (1, 0) };
-    let (la, ra) = if side.arm0_left { (0, 1) } else { (1, 0) };
-
-    // Groups, chains, landmarks.
-    let mut groups = vec![Group::Spine; n];
-    let mut chains: [Vec<usize>; 6] = Default::default();
-    for (limb, g) in [
-        (&legs[l], Group::LeftLeg),
-        (&legs[r], Group::RightLeg),
-        (&arms[la], Group::LeftArm),
-        (&arms[ra], Group::RightArm),
-        (&head, Group::Head),
-    ] {
-        for &m in &limb.members {
-            groups[m] = g;
-        }
-        chains[g.index()] = limb.path.clone();
-    }
-    chains[Group::Spine.index()] = spine_path;
-    // Left-out nodes take the group of the body node they hang from.
-    for i in 0..n {
-        if !tree.in_body[i]
-            && let Some(p) = h.nodes[i].parent
-        {
-            groups[i] = groups[p];
-        }
-    }
-    let mut ignored: Vec<Ignored> = Vec::new();
-    let (mut feet, mut hands): ([Vec<usize>; 2], [Vec<usize>; 2]) = Default::default();
-    for (k, (leg, arm)) in [(&legs[l], &arms[la]), (&legs[r], &arms[ra])]
-        .into_iter()
-        .enumerate()
-    {
-        let (lh, ah) = if k == 0 {
-            (leg_hinges[l], arm_hinges[la])
-        } else {
-            (leg_hinges[r], arm_hinges[ra])
-        };
-        let (f, fo) = distal(h, &tree, lh[2], leg);
-        let (hd, ho) = distal(h, &tree, ah[2], arm);
-        feet[k] = f;
-        hands[k] = hd;
-        ignored.extend(fo);
-        ignored.extend(ho);
-    }
-    let skull = head::skull(h, &tree, &head, &reach);
-    let neck_base = head::neck_base(h, &tree, &head, skull);
-    let landmarks = Landmarks {
-        hips: [leg_hinges[l][0], leg_hinges[r][0]],
-        knees: [leg_hinges[l][1], leg_hinges[r][1]],
-        ankles: [leg_hinges[l][2], leg_hinges[r][2]],
-        feet,
-        shoulders: [arm_hinges[la][0], arm_hinges[ra][0]],
-        elbows: [arm_hinges[la][1], arm_hinges[ra][1]],
-        wrists: [arm_hinges[la][2], arm_hinges[ra][2]],
-        hands,
-        neck_base,
-        skull,
-        head_top: head.tip,
-    };
-    // What was left out: each cut subtree with its farthest node, along
-    // the bones from where it leaves the body.
+/// What was left out, into `ignored`: each cut subtree (moving helpers,
+/// requested joints) with its farthest node, along the bones from where it
+/// leaves the body, and the long branches on the torso.
+fn report_left_out(
+    h: &Hierarchy,
+    tree: &BoneTree,
+    moving: &[(usize, IgnoredKind)],
+    requested: &[bool],
+    extras: &[limbs::Extra],
+    in_limb: &[bool],
+    ignored: &mut Vec<Ignored>,
+) {
+    let n = h.nodes.len();
     let branch = |i: usize| -> (usize, f32) {
         let mut dist = vec![f32::NAN; n];
         dist[i] = tree.len[i];
@@ -876,7 +753,7 @@ pub fn analyse_samples(
         }
         far
     };
-    for &(i, kind) in &moving {
+    for &(i, kind) in moving {
         let (tip, length) = branch(i);
         ignored.push(Ignored {
             node: i,
@@ -917,6 +794,209 @@ pub fn analyse_samples(
             length: e.length,
         });
     }
+}
+
+/// Stage 7 for the two legs and arms: which of each pair is the left.
+fn decide_sides(
+    h: &Hierarchy,
+    legs: &[limbs::Limb; 2],
+    arms: &[limbs::Limb; 2],
+    knees: [[usize; 3]; 2],
+    samples: &[Vec<Vec3>],
+    to_can: Mat3,
+) -> sides::SideDecision {
+    let names_of = |l: &limbs::Limb| -> Vec<&str> {
+        l.members
+            .iter()
+            .chain(std::iter::once(&l.tip))
+            .map(|&m| h.nodes[m].name.as_str())
+            .collect()
+    };
+    let (ln, an) = (
+        [names_of(&legs[0]), names_of(&legs[1])],
+        [names_of(&arms[0]), names_of(&arms[1])],
+    );
+    sides::decide(
+        &sides::SideInput {
+            leg_paths: [&legs[0].path, &legs[1].path],
+            arm_paths: [&arms[0].path, &arms[1].path],
+            knees,
+            leg_names: names::names_side_pair([&ln[0], &ln[1]]),
+            arm_names: names::names_side_pair([&an[0], &an[1]]),
+        },
+        samples,
+        to_can,
+    )
+}
+
+/// Every node's group and each group's chain, from the five limbs (left
+/// leg, right leg, left arm, right arm, head) and the spine; a left-out
+/// node takes the group of the body node it hangs from.
+fn groups_of(
+    h: &Hierarchy,
+    tree: &BoneTree,
+    limbs: [&limbs::Limb; 5],
+    spine_path: Vec<usize>,
+) -> (Vec<Group>, [Vec<usize>; 6]) {
+    let n = h.nodes.len();
+    let mut groups = vec![Group::Spine; n];
+    let mut chains: [Vec<usize>; 6] = Default::default();
+    for (limb, g) in limbs.into_iter().zip([
+        Group::LeftLeg,
+        Group::RightLeg,
+        Group::LeftArm,
+        Group::RightArm,
+        Group::Head,
+    ]) {
+        for &m in &limb.members {
+            groups[m] = g;
+        }
+        chains[g.index()] = limb.path.clone();
+    }
+    chains[Group::Spine.index()] = spine_path;
+    for i in 0..n {
+        if !tree.in_body[i]
+            && let Some(p) = h.nodes[i].parent
+        {
+            groups[i] = groups[p];
+        }
+    }
+    (groups, chains)
+}
+
+/// The landmarks, from the legs and arms (left first) with their hinges
+/// and the head; and the branches left out of the hands and feet.
+fn landmarks_of(
+    h: &Hierarchy,
+    tree: &BoneTree,
+    legs: [(&limbs::Limb, [usize; 3]); 2],
+    arms: [(&limbs::Limb, [usize; 3]); 2],
+    head: &limbs::Limb,
+    reach: &[f32],
+) -> (Landmarks, Vec<Ignored>) {
+    let mut ignored: Vec<Ignored> = Vec::new();
+    let (mut feet, mut hands): ([Vec<usize>; 2], [Vec<usize>; 2]) = Default::default();
+    for k in 0..2 {
+        let (f, fo) = distal(h, tree, legs[k].1[2], legs[k].0);
+        let (hd, ho) = distal(h, tree, arms[k].1[2], arms[k].0);
+        feet[k] = f;
+        hands[k] = hd;
+        ignored.extend(fo);
+        ignored.extend(ho);
+    }
+    let skull = head::skull(h, tree, head, reach);
+    let neck_base = head::neck_base(h, tree, head, skull);
+    let landmarks = Landmarks {
+        hips: [legs[0].1[0], legs[1].1[0]],
+        knees: [legs[0].1[1], legs[1].1[1]],
+        ankles: [legs[0].1[2], legs[1].1[2]],
+        feet,
+        shoulders: [arms[0].1[0], arms[1].1[0]],
+        elbows: [arms[0].1[1], arms[1].1[1]],
+        wrists: [arms[0].1[2], arms[1].1[2]],
+        hands,
+        neck_base,
+        skull,
+        head_top: head.tip,
+    };
+    (landmarks, ignored)
+}
+
+/// The analysis on given positions: `rest` is the OFFSET-only pose,
+/// `samples` are sampled frames (at least one).
+pub fn analyse_samples(
+    h: &Hierarchy,
+    rest: &[Vec3],
+    samples: &[Vec<Vec3>],
+    opts: &AnalysisOptions,
+) -> Result<Analysis, AnalysisError> {
+    if samples.is_empty() {
+        return Err(AnalysisError::NoFrames);
+    }
+    if rest
+        .iter()
+        .chain(samples.iter().flatten())
+        .any(|p| !p.is_finite() || p.abs().max_element() > MAX_COORDINATE)
+    {
+        return Err(AnalysisError::AbsurdCoordinates);
+    }
+    // Children sharing a head branch from it.
+    let rejoined = tree::rejoin_shared_heads(h, samples);
+    let h = rejoined.as_ref().unwrap_or(h);
+
+    // 1. The bone tree, without requested and moving branches.
+    let requested: Vec<bool> = h
+        .nodes
+        .iter()
+        .map(|node| {
+            !opts.ignore_joints.is_empty() && crate::glob::any(&opts.ignore_joints, &node.name)
+        })
+        .collect();
+    let (tree, moving) = BoneTree::new(h, samples, &requested);
+    let (body_root, leaves) = body_leaves(h, &tree)?;
+
+    // 2-3. Long branches and the five limbs.
+    let branches = limbs::long_branches(&tree, &leaves, body_root);
+    if branches.len() < 2 || branches[0].1 <= 0.0 {
+        return Err(AnalysisError::ZeroLength);
+    }
+    let stood = stand_best(h, &tree, &branches, body_root, rest, samples);
+    let Stood {
+        legs,
+        arms,
+        head,
+        extras,
+        in_limb,
+        pelvis,
+        chest,
+        leg_len,
+        head_len,
+        spine_path,
+        spine_len,
+        up,
+    } = stood?;
+    let to_can = canonical_rotation(up);
+
+    // 4. Hinges.
+    let reach = tree.reach(h);
+    let hinge_of = |l: &limbs::Limb, straight: [f32; 3]| -> [usize; 3] {
+        let hub = distal_hub(h, &tree, &l.path, l.length, &reach, samples);
+        let tip_is_end_site = h.nodes[l.tip].end_site;
+        hinge::hinge_joints(&l.path, rest, samples, hub, straight, tip_is_end_site)
+            .map(|k| l.path[k])
+    };
+    let leg_hinges = legs.each_ref().map(|l| hinge_of(l, hinge::LEG_FRACTIONS));
+    let arm_hinges = arms.each_ref().map(|l| hinge_of(l, hinge::ARM_FRACTIONS));
+
+    // 7. Sides.
+    let side = decide_sides(h, &legs, &arms, leg_hinges, samples, to_can);
+    let (l, r) = if side.leg0_left { (0, 1) } else { (1, 0) };
+    let (la, ra) = if side.arm0_left { (0, 1) } else { (1, 0) };
+
+    // Groups, chains, landmarks.
+    let (groups, chains) = groups_of(
+        h,
+        &tree,
+        [&legs[l], &legs[r], &arms[la], &arms[ra], &head],
+        spine_path,
+    );
+    let (landmarks, mut ignored) = landmarks_of(
+        h,
+        &tree,
+        [(&legs[l], leg_hinges[l]), (&legs[r], leg_hinges[r])],
+        [(&arms[la], arm_hinges[la]), (&arms[ra], arm_hinges[ra])],
+        &head,
+        &reach,
+    );
+    report_left_out(
+        h,
+        &tree,
+        &moving,
+        &requested,
+        &extras,
+        &in_limb,
+        &mut ignored,
+    );
     ignored.sort_by_key(|g| g.node);
     ignored.dedup_by_key(|g| g.node);
 
