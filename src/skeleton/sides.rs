@@ -100,16 +100,28 @@ pub struct SideDecision {
     pub facing: Vec3,
 }
 
-/// Decides left and right of the legs and arms.
-pub fn decide(inp: &SideInput, samples: &[Vec<Vec3>], to_can: Mat3) -> SideDecision {
-    let hip_point = |c: &[Vec3], path: &[usize]| -> Vec3 {
-        let first = path
-            .windows(2)
-            .find(|w| c[w[0]].distance(c[w[1]]) > super::hinge::ZERO_BONE)
-            .map(|w| w[1])
-            .unwrap_or(path[0]);
-        c[first]
-    };
+/// A leg path's hip: its first node past a zero-length bone.
+fn hip_point(c: &[Vec3], path: &[usize]) -> Vec3 {
+    let first = path
+        .windows(2)
+        .find(|w| c[w[0]].distance(c[w[1]]) > super::hinge::ZERO_BONE)
+        .map(|w| w[1])
+        .unwrap_or(path[0]);
+    c[first]
+}
+
+/// The geometric cues over the samples: knee hinges, feet and arms each
+/// voting for legs\[0\] (arms\[0\]) on the left, the mean knee flexion,
+/// and the first sample's facing.
+struct Votes {
+    knee: Vote,
+    foot: Vote,
+    arm: Vote,
+    flexion: f32,
+    facing0: Vec3,
+}
+
+fn votes(inp: &SideInput, samples: &[Vec<Vec3>], to_can: Mat3) -> Votes {
     let arm_point = |c: &[Vec3], path: &[usize]| -> Vec3 {
         (point_at(c, path, 0.25) + point_at(c, path, 0.35) + point_at(c, path, 0.5)) / 3.0
     };
@@ -152,7 +164,24 @@ pub fn decide(inp: &SideInput, samples: &[Vec<Vec3>], to_can: Mat3) -> SideDecis
             };
         }
     }
-    flexion /= samples.len() as f32;
+    Votes {
+        knee,
+        foot,
+        arm,
+        flexion: flexion / samples.len() as f32,
+        facing0,
+    }
+}
+
+/// Decides left and right of the legs and arms.
+pub fn decide(inp: &SideInput, samples: &[Vec<Vec3>], to_can: Mat3) -> SideDecision {
+    let Votes {
+        knee,
+        foot,
+        arm,
+        flexion,
+        facing0,
+    } = votes(inp, samples, to_can);
     // The geometric verdict for the legs: knees, else feet, else weak knees.
     let geometric = if flexion > KNEE_FLEXION && knee.agrees(AGREES) {
         Some((SideCue::Knees, knee.sum > 0.0, knee.confidence()))

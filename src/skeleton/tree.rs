@@ -191,6 +191,27 @@ impl Paths {
     }
 }
 
+/// Each node's bone length (to its parent; 0 for a root): the median over
+/// the samples, and its range.
+fn bone_lengths(h: &Hierarchy, samples: &[Vec<Vec3>]) -> (Vec<f32>, Vec<f32>) {
+    let n = h.nodes.len();
+    let mut len = vec![0.0f32; n];
+    let mut spread = vec![0.0f32; n];
+    let mut lengths = Vec::with_capacity(samples.len());
+    for (i, node) in h.nodes.iter().enumerate() {
+        if let Some(p) = node.parent {
+            lengths.clear();
+            lengths.extend(samples.iter().map(|s| s[i].distance(s[p])));
+            let (lo, hi) = lengths
+                .iter()
+                .fold((f32::INFINITY, 0.0f32), |(a, b), &x| (a.min(x), b.max(x)));
+            len[i] = median(lengths.clone());
+            spread[i] = hi - lo;
+        }
+    }
+    (len, spread)
+}
+
 impl BoneTree {
     /// Measures every bone in the sampled frames. Nodes for which `cut` is
     /// true (with their subtrees) and moving helper bones
@@ -203,20 +224,7 @@ impl BoneTree {
         cut: &[bool],
     ) -> (BoneTree, Vec<(usize, IgnoredKind)>) {
         let n = h.nodes.len();
-        let mut len = vec![0.0f32; n];
-        let mut spread = vec![0.0f32; n];
-        let mut lengths = Vec::with_capacity(samples.len());
-        for (i, node) in h.nodes.iter().enumerate() {
-            if let Some(p) = node.parent {
-                lengths.clear();
-                lengths.extend(samples.iter().map(|s| s[i].distance(s[p])));
-                let (lo, hi) = lengths
-                    .iter()
-                    .fold((f32::INFINITY, 0.0f32), |(a, b), &x| (a.min(x), b.max(x)));
-                len[i] = median(lengths.clone());
-                spread[i] = hi - lo;
-            }
-        }
+        let (len, spread) = bone_lengths(h, samples);
         let children = h.children();
         let mut subtree = vec![1usize; n];
         for i in (0..n).rev() {
