@@ -358,7 +358,6 @@ pub fn search(
     pose: &QueryPose,
     opts: &SearchOptions,
 ) -> Result<SearchResult, StoreError> {
-    let k = opts.k.max(1);
     let (Some(index), false) = (index, opts.exact) else {
         return scan(snap, pose, opts);
     };
@@ -374,163 +373,219 @@ pub fn search(
             return scan_clips(snap, pose, opts, &active);
         }
     }
-    let w = direction_weights(&opts.weights);
-    let q = pose.directions();
-    // Approximate distances from the index file's compact copies (no store
-    // reads): the rounds rank by these.
-    let mut approx: HashMap<u64, f32> = HashMap::new();
-    let add_items = |approx: &mut HashMap<u64, f32>, items: Vec<u32>| {
-        let fresh: Vec<u32> = items
-            .into_iter()
-            .filter(|&it| !approx.contains_key(&index.gid(it)))
-            .collect();
-        let scored: Vec<(u64, f32)> = fresh
-            .par_iter()
-            .with_min_len(64)
-            .map(|&it| (index.gid(it), distance(q, &index.directions(it), &w)))
-            .collect();
-        for (g, d) in scored {
-            // A removed clip's frames are still in an index built before.
-            if snap.locate(g).is_some() {
-                approx.insert(g, d);
-            }
-        }
+    let mut r = Rerank {
+        snap,
+        index,
+        q: pose.directions(),
+        w: direction_weights(&opts.weights),
+        opts,
+        active,
+        approx: HashMap::new(),
+        exact: HashMap::new(),
     };
-    // Frames the index does not cover (clips stored after it was built):
-    // scored exactly from the store.
-    let late: Vec<u64> = snap
-        .clips
-        .iter()
-        .filter(|c| c.record.first_gid >= index.covers_below())
-        .flat_map(|c| c.gids())
-        .collect();
-    let unindexed = late.len();
-    let mut exact: HashMap<u64, f32> = eval_batch(snap, q, &w, &late)?
-        .into_iter()
-        .map(|(d, g)| (g, d))
-        .collect();
-    for (&g, &d) in &exact {
-        approx.insert(g, d);
-    }
-    let qkey = index.key_of(q);
-    let bucket = |clip: &crate::store::StoredClip| -> u32 {
-        if opts.collapse {
-            ((MOMENT_SECONDS / clip.record.frame_time) / 2.0)
-                .round()
-                .max(1.0) as u32
-        } else {
-            1
-        }
-    };
-    let top = |pool: &HashMap<u64, f32>, n: usize| -> Vec<(f32, u64)> {
-        let mut v: Vec<(f32, u64)> = pool.iter().map(|(&g, &d)| (d, g)).collect();
-        collapse(snap, &mut v, n, opts.collapse, &active)
-    };
-    // Rounds of twice as many candidates until two rounds in a row leave
-    // the top k unchanged (at most 64 times the budget).
-    let budget = opts.candidates.max(k);
-    let mut n = budget.min(index.len().max(1));
-    let mut last: Vec<u64> = Vec::new();
-    let mut stable = 0;
-    // Nearest keys, fetched ahead: the first m of the n nearest are the m
-    // nearest, so one tree query serves this round and the next ones.
-    let mut fetched: Vec<u32> = Vec::new();
-    let cap = (MAX_ROUNDS_FACTOR * budget).min(index.len());
-    loop {
-        if n > fetched.len() && fetched.len() < cap {
-            fetched = index
-                .nearest(&qkey, (4 * n).min(cap).max(n))
-                .into_iter()
-                .map(|(_, it)| it)
-                .collect();
-        }
-        add_items(&mut approx, fetched[..n.min(fetched.len())].to_vec());
-        let ranked = top(&approx, k);
-        // A query with no close match (its k-th match farther than
-        // FAR_MATCH) restarts its rounds deeper (FAR_BUDGET_FACTOR).
-        let far = matches!(ranked.last(), Some(&(d, _)) if ranked.len() == k && d > FAR_MATCH);
-        let now: Vec<u64> = ranked.into_iter().map(|(_, g)| g).collect();
-        stable = if now.len() == k && now == last {
-            stable + 1
-        } else {
-            0
-        };
-        if stable >= STABLE_ROUNDS || n >= index.len() || n >= MAX_ROUNDS_FACTOR * budget {
-            break;
-        }
-        last = now;
-        n = (n * 2).min(index.len());
-        if far && n < FAR_BUDGET_FACTOR * budget {
-            n = (FAR_BUDGET_FACTOR * budget).min(index.len());
-            stable = 0;
-            last.clear();
-        }
-    }
-    // Every frame within a moment of the best 2k moments, then the exact
-    // score (from the store) of the frames around the best 3k moments: the
-    // answer and its distances are exact.
-    // The gids of `g`'s clip within `radius` frames of it.
-    let near = |g: u64, radius: u64| -> std::ops::Range<u64> {
-        match snap.locate(g) {
-            Some((clip, _)) => {
-                let gids = clip.gids();
-                g.saturating_sub(radius).max(gids.start)..(g + radius + 1).min(gids.end)
-            }
-            None => 0..0,
-        }
-    };
-    // A whole collapse window (two buckets either side).
-    let window = |g: u64| near(g, 2 * snap.locate(g).map_or(1, |(c, _)| bucket(c)) as u64);
-    let around: Vec<u32> = top(&approx, 2 * k)
-        .into_iter()
-        .flat_map(|(_, g)| window(g))
-        .filter_map(|g| index.item_of(g))
-        .collect();
-    add_items(&mut approx, around);
-    let mut finalists: Vec<u64> = Vec::new();
-    for (_, g) in top(&approx, 3 * k) {
-        // The compact copy can move a moment's best frame by a frame or two.
-        finalists.extend(near(g, 3).filter(|x| !exact.contains_key(x)));
-    }
-    finalists.sort_unstable();
-    finalists.dedup();
-    for (d, g) in eval_batch(snap, q, &w, &finalists)? {
-        exact.insert(g, d);
-    }
-    // The moment collapse must see every frame that could suppress a listed
-    // one: score each listed match's whole window exactly; and every frame
-    // whose compact distance is within COMPACT_MARGIN of the k-th exact one
-    // could still beat it: score those exactly too. Until no new frame is
-    // needed (usually once).
-    let mut kept = top(&exact, k);
-    for _ in 0..4 {
-        let bar = match kept.last() {
-            Some(&(d, _)) if kept.len() == k => d + COMPACT_MARGIN,
-            _ => f32::INFINITY,
-        };
-        let mut need: Vec<u64> = kept
-            .iter()
-            .flat_map(|&(_, g)| window(g))
-            .chain(approx.iter().filter(|&(_, &a)| a <= bar).map(|(&g, _)| g))
-            .filter(|g| !exact.contains_key(g))
-            .collect();
-        if need.is_empty() {
-            break;
-        }
-        need.sort_unstable();
-        need.dedup();
-        for (d, g) in eval_batch(snap, q, &w, &need)? {
-            exact.insert(g, d);
-        }
-        kept = top(&exact, k);
-    }
-    let candidates = approx.len() + exact.keys().filter(|g| !approx.contains_key(g)).count();
+    let unindexed = r.score_unindexed()?;
+    r.rounds();
+    let kept = r.finish()?;
+    let candidates = r.approx.len() + r.exact.keys().filter(|g| !r.approx.contains_key(g)).count();
     Ok(SearchResult {
         matches: above(to_matches(snap, &kept), &opts.filter),
         candidates,
         unindexed,
         indexed: true,
     })
+}
+
+/// The two-stage search of one query: rounds that rank the index's
+/// compact copies (`approx`), then the exact scores from the store
+/// (`exact`) of the frames that could be in the answer.
+struct Rerank<'a> {
+    snap: &'a Snapshot,
+    index: &'a dyn KeyIndex,
+    q: &'a Directions,
+    w: [f32; DIRECTIONS],
+    opts: &'a SearchOptions,
+    active: Active,
+    /// Approximate distances from the index file's compact copies (no
+    /// store reads): the rounds rank by these.
+    approx: HashMap<u64, f32>,
+    /// Exact distances, from the store.
+    exact: HashMap<u64, f32>,
+}
+
+impl Rerank<'_> {
+    /// Scores index items by their compact copies (once each).
+    fn add_items(&mut self, items: Vec<u32>) {
+        let (index, q, w) = (self.index, self.q, &self.w);
+        let fresh: Vec<u32> = items
+            .into_iter()
+            .filter(|&it| !self.approx.contains_key(&index.gid(it)))
+            .collect();
+        let scored: Vec<(u64, f32)> = fresh
+            .par_iter()
+            .with_min_len(64)
+            .map(|&it| (index.gid(it), distance(q, &index.directions(it), w)))
+            .collect();
+        for (g, d) in scored {
+            // A removed clip's frames are still in an index built before.
+            if self.snap.locate(g).is_some() {
+                self.approx.insert(g, d);
+            }
+        }
+    }
+
+    /// Frames the index does not cover (clips stored after it was built):
+    /// scored exactly from the store. Returns how many.
+    fn score_unindexed(&mut self) -> Result<usize, StoreError> {
+        let covers = self.index.covers_below();
+        let late: Vec<u64> = self
+            .snap
+            .clips
+            .iter()
+            .filter(|c| c.record.first_gid >= covers)
+            .flat_map(|c| c.gids())
+            .collect();
+        for (d, g) in eval_batch(self.snap, self.q, &self.w, &late)? {
+            self.exact.insert(g, d);
+            self.approx.insert(g, d);
+        }
+        Ok(late.len())
+    }
+
+    /// The best `n` of `pool`, collapsed to moments when asked.
+    fn top(&self, pool: &HashMap<u64, f32>, n: usize) -> Vec<(f32, u64)> {
+        let mut v: Vec<(f32, u64)> = pool.iter().map(|(&g, &d)| (d, g)).collect();
+        collapse(self.snap, &mut v, n, self.opts.collapse, &self.active)
+    }
+
+    /// Rounds of twice as many candidates until two rounds in a row leave
+    /// the top k unchanged (at most 64 times the budget).
+    fn rounds(&mut self) {
+        let (k, index) = (self.opts.k.max(1), self.index);
+        let qkey = index.key_of(self.q);
+        let budget = self.opts.candidates.max(k);
+        let mut n = budget.min(index.len().max(1));
+        let mut last: Vec<u64> = Vec::new();
+        let mut stable = 0;
+        // Nearest keys, fetched ahead: the first m of the n nearest are the
+        // m nearest, so one tree query serves this round and the next ones.
+        let mut fetched: Vec<u32> = Vec::new();
+        let cap = (MAX_ROUNDS_FACTOR * budget).min(index.len());
+        loop {
+            if n > fetched.len() && fetched.len() < cap {
+                fetched = index
+                    .nearest(&qkey, (4 * n).min(cap).max(n))
+                    .into_iter()
+                    .map(|(_, it)| it)
+                    .collect();
+            }
+            self.add_items(fetched[..n.min(fetched.len())].to_vec());
+            let ranked = self.top(&self.approx, k);
+            // A query with no close match (its k-th match farther than
+            // FAR_MATCH) restarts its rounds deeper (FAR_BUDGET_FACTOR).
+            let far = matches!(ranked.last(), Some(&(d, _)) if ranked.len() == k && d > FAR_MATCH);
+            let now: Vec<u64> = ranked.into_iter().map(|(_, g)| g).collect();
+            stable = if now.len() == k && now == last {
+                stable + 1
+            } else {
+                0
+            };
+            if stable >= STABLE_ROUNDS || n >= index.len() || n >= MAX_ROUNDS_FACTOR * budget {
+                break;
+            }
+            last = now;
+            n = (n * 2).min(index.len());
+            if far && n < FAR_BUDGET_FACTOR * budget {
+                n = (FAR_BUDGET_FACTOR * budget).min(index.len());
+                stable = 0;
+                last.clear();
+            }
+        }
+    }
+
+    /// The gids of `g`'s clip within `radius` frames of it.
+    fn near(&self, g: u64, radius: u64) -> std::ops::Range<u64> {
+        match self.snap.locate(g) {
+            Some((clip, _)) => {
+                let gids = clip.gids();
+                g.saturating_sub(radius).max(gids.start)..(g + radius + 1).min(gids.end)
+            }
+            None => 0..0,
+        }
+    }
+
+    /// A whole collapse window around `g` (two buckets either side).
+    fn window(&self, g: u64) -> std::ops::Range<u64> {
+        let bucket = |clip: &crate::store::StoredClip| -> u64 {
+            if self.opts.collapse {
+                ((MOMENT_SECONDS / clip.record.frame_time) / 2.0)
+                    .round()
+                    .max(1.0) as u64
+            } else {
+                1
+            }
+        };
+        self.near(g, 2 * self.snap.locate(g).map_or(1, |(c, _)| bucket(c)))
+    }
+
+    /// Scores `gids` exactly from the store.
+    fn score_exactly(&mut self, mut gids: Vec<u64>) -> Result<(), StoreError> {
+        gids.sort_unstable();
+        gids.dedup();
+        for (d, g) in eval_batch(self.snap, self.q, &self.w, &gids)? {
+            self.exact.insert(g, d);
+        }
+        Ok(())
+    }
+
+    /// Every frame within a moment of the best 2k moments, then the exact
+    /// score (from the store) of the frames around the best 3k moments: the
+    /// answer and its distances are exact. Returns the top k.
+    fn finish(&mut self) -> Result<Vec<(f32, u64)>, StoreError> {
+        let k = self.opts.k.max(1);
+        let around: Vec<u32> = self
+            .top(&self.approx, 2 * k)
+            .into_iter()
+            .flat_map(|(_, g)| self.window(g))
+            .filter_map(|g| self.index.item_of(g))
+            .collect();
+        self.add_items(around);
+        let mut finalists: Vec<u64> = Vec::new();
+        for (_, g) in self.top(&self.approx, 3 * k) {
+            // The compact copy can move a moment's best frame by a frame
+            // or two.
+            finalists.extend(self.near(g, 3).filter(|x| !self.exact.contains_key(x)));
+        }
+        self.score_exactly(finalists)?;
+        // The moment collapse must see every frame that could suppress a
+        // listed one: score each listed match's whole window exactly; and
+        // every frame whose compact distance is within COMPACT_MARGIN of
+        // the k-th exact one could still beat it: score those exactly too.
+        // Until no new frame is needed (usually once).
+        let mut kept = self.top(&self.exact, k);
+        for _ in 0..4 {
+            let bar = match kept.last() {
+                Some(&(d, _)) if kept.len() == k => d + COMPACT_MARGIN,
+                _ => f32::INFINITY,
+            };
+            let need: Vec<u64> = kept
+                .iter()
+                .flat_map(|&(_, g)| self.window(g))
+                .chain(
+                    self.approx
+                        .iter()
+                        .filter(|&(_, &a)| a <= bar)
+                        .map(|(&g, _)| g),
+                )
+                .filter(|g| !self.exact.contains_key(g))
+                .collect();
+            if need.is_empty() {
+                break;
+            }
+            self.score_exactly(need)?;
+            kept = self.top(&self.exact, k);
+        }
+        Ok(kept)
+    }
 }
 
 /// The exact scan of the clips a filter allows, each clip's chunks read
