@@ -62,6 +62,88 @@ enum Talk {
     Verbose,
 }
 
+/// The arguments of `posedb query`.
+#[derive(clap::Args, Debug)]
+struct QueryCmd {
+    /// The file holding the query pose (`FILE#ANIMATION` for one
+    /// animation of a glTF or FBX file); or use --clip.
+    #[arg(required_unless_present_any = ["clip", "positions"], conflicts_with_all = ["clip", "positions"])]
+    file: Option<PathBuf>,
+    /// Query with a pose given as joint positions: a JSON file
+    /// `{"joints": [names], "parents": [index or null], "positions":
+    /// [[x, y, z]...], "rest": [[x, y, z]...] (optional)}`, e.g. 3D
+    /// keypoints of a pose estimator.
+    #[arg(long, value_name = "FILE.json", conflicts_with_all = ["clip", "frames", "motion"])]
+    positions: Option<PathBuf>,
+    /// Query with a stored clip's frame (its stored descriptor; no
+    /// source file needed) instead of FILE.
+    #[arg(long, value_name = "NAME", conflicts_with_all = ["frames", "motion"])]
+    clip: Option<String>,
+    /// Frame of FILE (0-based data line of its MOTION section).
+    #[arg(long, default_value_t = 0, conflicts_with = "frames")]
+    frame: usize,
+    /// Several frames of FILE, searched one by one against one open
+    /// store: `A..B` (B excluded), `A..B:STEP`, or a list `3,17,40`.
+    #[arg(long, value_name = "A..B[:STEP]")]
+    frames: Option<String>,
+    /// How many matches.
+    #[arg(long, default_value_t = 10)]
+    k: usize,
+    /// The store (default: $POSEDB_DB, else ./posedb.redb).
+    #[arg(long)]
+    db: Option<PathBuf>,
+    /// Group weights, e.g. left_leg=2,right_leg=2 (others stay 1).
+    #[arg(long)]
+    weights: Option<String>,
+    /// Scan every stored frame with the exact distance (the oracle).
+    #[arg(long)]
+    exact: bool,
+    /// Candidates the indexed search reranks by the exact distance.
+    #[arg(long, default_value_t = crate::query::DEFAULT_CANDIDATES)]
+    candidates: usize,
+    /// Keep neighbouring frames of one clip (by default matches closer
+    /// than 0.25 s in one clip count as one moment).
+    #[arg(long)]
+    all_frames: bool,
+    /// Search stretches of motion like frames A..B of FILE (pose and
+    /// velocity; needs --frames A..B).
+    #[arg(long, requires = "frames")]
+    motion: bool,
+    /// No match from a stored clip whose content is FILE's (or from the
+    /// clip --clip names).
+    #[arg(long)]
+    exclude_self: bool,
+    /// At most N moments per clip.
+    #[arg(long, value_name = "N")]
+    per_clip: Option<usize>,
+    /// Only clips whose stored name matches (`*`, `?`; repeatable,
+    /// e.g. --clips 'bandai/*').
+    #[arg(long, value_name = "GLOB")]
+    clips: Vec<String>,
+    /// Only clips of this skeleton (the id `list` shows).
+    #[arg(long, value_name = "ID")]
+    skeleton: Option<u64>,
+    /// No match below this similarity (0..1; fewer than k answers then).
+    #[arg(long, value_name = "S")]
+    min_similarity: Option<f32>,
+    /// Also draw the query beside its matches (SVG stick figures, a
+    /// grid of at most 5 a row, the query first).
+    #[arg(long, value_name = "OUT.svg")]
+    render: Option<PathBuf>,
+    /// With --render: draw each match over the query in grey.
+    #[arg(long, requires = "render")]
+    overlay: bool,
+    /// Leave these joints (and everything below them) out of the
+    /// analysis: name patterns with `*` and `?`, comma-separated
+    /// (e.g. `Prop*,*_ik`), for a rig whose extra branches the
+    /// analysis cannot tell from limbs.
+    #[arg(long, value_name = "GLOB[,GLOB]", value_delimiter = ',')]
+    ignore_joints: Vec<String>,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
 #[derive(Subcommand, Debug)]
 enum Command {
     /// Store every motion file (.bvh, .amc with its .asf, .glb, .gltf,
@@ -92,85 +174,7 @@ enum Command {
     #[command(
         after_help = "Examples:\n  posedb query tests/data/fair_dab_zup.bvh --frame 40 --k 10 --db poses.redb\n  posedb query tests/data/fair_dab_zup.bvh --frames 0..200:20 --db poses.redb\n  posedb query tests/data/cmu_12_01_walk.bvh --frames 60..180 --motion --db poses.redb\n  posedb query tests/data/fair_dab_zup.bvh --frame 40 --render matches.svg --db poses.redb"
     )]
-    Query {
-        /// The file holding the query pose (`FILE#ANIMATION` for one
-        /// animation of a glTF or FBX file); or use --clip.
-        #[arg(required_unless_present_any = ["clip", "positions"], conflicts_with_all = ["clip", "positions"])]
-        file: Option<PathBuf>,
-        /// Query with a pose given as joint positions: a JSON file
-        /// `{"joints": [names], "parents": [index or null], "positions":
-        /// [[x, y, z]...], "rest": [[x, y, z]...] (optional)}`, e.g. 3D
-        /// keypoints of a pose estimator.
-        #[arg(long, value_name = "FILE.json", conflicts_with_all = ["clip", "frames", "motion"])]
-        positions: Option<PathBuf>,
-        /// Query with a stored clip's frame (its stored descriptor; no
-        /// source file needed) instead of FILE.
-        #[arg(long, value_name = "NAME", conflicts_with_all = ["frames", "motion"])]
-        clip: Option<String>,
-        /// Frame of FILE (0-based data line of its MOTION section).
-        #[arg(long, default_value_t = 0, conflicts_with = "frames")]
-        frame: usize,
-        /// Several frames of FILE, searched one by one against one open
-        /// store: `A..B` (B excluded), `A..B:STEP`, or a list `3,17,40`.
-        #[arg(long, value_name = "A..B[:STEP]")]
-        frames: Option<String>,
-        /// How many matches.
-        #[arg(long, default_value_t = 10)]
-        k: usize,
-        /// The store (default: $POSEDB_DB, else ./posedb.redb).
-        #[arg(long)]
-        db: Option<PathBuf>,
-        /// Group weights, e.g. left_leg=2,right_leg=2 (others stay 1).
-        #[arg(long)]
-        weights: Option<String>,
-        /// Scan every stored frame with the exact distance (the oracle).
-        #[arg(long)]
-        exact: bool,
-        /// Candidates the indexed search reranks by the exact distance.
-        #[arg(long, default_value_t = crate::query::DEFAULT_CANDIDATES)]
-        candidates: usize,
-        /// Keep neighbouring frames of one clip (by default matches closer
-        /// than 0.25 s in one clip count as one moment).
-        #[arg(long)]
-        all_frames: bool,
-        /// Search stretches of motion like frames A..B of FILE (pose and
-        /// velocity; needs --frames A..B).
-        #[arg(long, requires = "frames")]
-        motion: bool,
-        /// No match from a stored clip whose content is FILE's (or from the
-        /// clip --clip names).
-        #[arg(long)]
-        exclude_self: bool,
-        /// At most N moments per clip.
-        #[arg(long, value_name = "N")]
-        per_clip: Option<usize>,
-        /// Only clips whose stored name matches (`*`, `?`; repeatable,
-        /// e.g. --clips 'bandai/*').
-        #[arg(long, value_name = "GLOB")]
-        clips: Vec<String>,
-        /// Only clips of this skeleton (the id `list` shows).
-        #[arg(long, value_name = "ID")]
-        skeleton: Option<u64>,
-        /// No match below this similarity (0..1; fewer than k answers then).
-        #[arg(long, value_name = "S")]
-        min_similarity: Option<f32>,
-        /// Also draw the query beside its matches (SVG stick figures, a
-        /// grid of at most 5 a row, the query first).
-        #[arg(long, value_name = "OUT.svg")]
-        render: Option<PathBuf>,
-        /// With --render: draw each match over the query in grey.
-        #[arg(long, requires = "render")]
-        overlay: bool,
-        /// Leave these joints (and everything below them) out of the
-        /// analysis: name patterns with `*` and `?`, comma-separated
-        /// (e.g. `Prop*,*_ik`), for a rig whose extra branches the
-        /// analysis cannot tell from limbs.
-        #[arg(long, value_name = "GLOB[,GLOB]", value_delimiter = ',')]
-        ignore_joints: Vec<String>,
-        /// Print JSON instead of text.
-        #[arg(long)]
-        json: bool,
-    },
+    Query(QueryCmd),
     /// Draw frame N of FILE as the stick figure the score compares (SVG).
     #[command(
         after_help = "Example:\n  posedb render tests/data/fair_dab_zup.bvh --frame 40 -o dab.svg"
@@ -412,154 +416,16 @@ fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
             talk,
             out,
         ),
-        Command::Query {
-            file,
-            positions,
-            clip,
-            frame,
-            frames,
-            k,
-            db,
-            weights,
-            exact,
-            candidates,
-            all_frames,
-            motion,
-            render,
-            overlay,
-            ignore_joints,
-            json,
-            exclude_self,
-            per_clip,
-            clips,
-            skeleton,
-            min_similarity,
-        } => {
-            let analysis = analysis_options(ignore_joints)?;
-            if let Some(s) = min_similarity
-                && !(0.0..=1.0).contains(&s)
-            {
-                return Err(usage(format!(
-                    "--min-similarity is between 0 and 1; got {s}"
-                )));
-            }
-            if per_clip == Some(0) {
-                return Err(usage("--per-clip must be at least 1".into()));
-            }
-            let mut filter = crate::query::Filter {
-                clips,
-                skeleton,
-                per_clip,
-                min_similarity,
-                ..Default::default()
-            };
-            if frames.is_some() && render.is_some() && !motion {
-                bail!(
-                    "--render draws one query: use --frame, not --frames (or --motion, which draws each stretch moving)"
-                );
-            }
-            if let Some(svg) = &render {
-                check_svg(svg)?;
-            }
-            if k == 0 {
-                bail!("--k must be at least 1");
-            }
-            let db = db_path(db);
-            if exclude_self {
-                match (&file, &clip) {
-                    (Some(f), _) => filter
-                        .exclude_content
-                        .push(crate::format::MotionBytes::read(f)?.hash()),
-                    (None, Some(c)) => filter.exclude_names.push(c.clone()),
-                    _ => {}
-                }
-            }
-            let opts = SearchOptions {
-                k,
-                weights: parse_weights(weights)?,
-                collapse: !all_frames,
-                exact,
-                candidates,
-                filter,
-            };
-            if let Some(name) = &clip {
-                return stored_query_cmd(name, frame, &db, &opts, json, talk, out);
-            }
-            if let Some(p) = &positions {
-                return positions_query_cmd(p, &db, &opts, json, talk, out);
-            }
-            let file = file.expect("clap: FILE or --clip");
-            if motion {
-                let spec = frames.as_deref().unwrap_or_default();
-                let picture = render.as_deref();
-                return motion_cmd(&file, spec, &analysis, &db, &opts, json, talk, picture, out);
-            }
-            let q = QueryArgs {
-                overlay,
-                talk,
-                file: &file,
-                frame,
-                frames: frames.as_deref(),
-                db: &db,
-                render: render.as_deref(),
-                analysis: &analysis,
-                json,
-            };
-            query_cmd(&q, &opts, out)
-        }
+        Command::Query(q) => query_command(q, talk, out),
         Command::Render {
             file,
             frame,
             out: svg,
-        } => {
-            check_svg(&svg)?;
-            let pose = pose_of_file(&file, frame)?;
-            let fig = crate::render::Figure {
-                under: None,
-                pose: *pose.directions(),
-                label: vec![format!("{}", file.display()), format!("frame {frame}")],
-            };
-            write_atomically(&svg, crate::render::svg(&[fig]).as_bytes())?;
-            if talk != Talk::Quiet {
-                writeln!(out, "{}", svg.display())?;
-            }
-            Ok(exit::OK)
-        }
+        } => render_cmd(&file, frame, &svg, talk, out),
         Command::Info { db, json } => info_cmd(&db_path(db), json, out),
         Command::List { db, json } => list_cmd(&db_path(db), json, out),
         Command::Remove { clip, db, json } => remove_cmd(&clip, &db_path(db), json, out),
-        Command::Prune { db, json } => {
-            let db = db_path(db);
-            let mut pdb = PoseDb::open(&db)?;
-            let r = pdb.prune()?;
-            if json {
-                writeln!(
-                    out,
-                    "{}",
-                    serde_json::to_string_pretty(
-                        &json!({"removed": r.removed, "changed": r.changed})
-                    )?
-                )?;
-            } else {
-                for n in &r.removed {
-                    writeln!(out, "removed {n} (its source file is gone)")?;
-                }
-                for n in &r.changed {
-                    writeln!(
-                        out,
-                        "changed {n} (its source file changed; `posedb ingest` it again)"
-                    )?;
-                }
-                writeln!(
-                    out,
-                    "{} removed, {} changed, store {}",
-                    r.removed.len(),
-                    r.changed.len(),
-                    db.display()
-                )?;
-            }
-            Ok(exit::OK)
-        }
+        Command::Prune { db, json } => prune_cmd(&db_path(db), json, out),
         Command::Skeleton {
             file,
             ignore_joints,
@@ -621,6 +487,157 @@ fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
             compare_cmd(&c, out)
         }
     }
+}
+
+/// `posedb render`.
+fn render_cmd(
+    file: &Path,
+    frame: usize,
+    svg: &Path,
+    talk: Talk,
+    out: &mut impl Write,
+) -> Result<i32> {
+    check_svg(svg)?;
+    let pose = pose_of_file(file, frame)?;
+    let fig = crate::render::Figure {
+        under: None,
+        pose: *pose.directions(),
+        label: vec![format!("{}", file.display()), format!("frame {frame}")],
+    };
+    write_atomically(svg, crate::render::svg(&[fig]).as_bytes())?;
+    if talk != Talk::Quiet {
+        writeln!(out, "{}", svg.display())?;
+    }
+    Ok(exit::OK)
+}
+
+/// `posedb prune`.
+fn prune_cmd(db: &Path, json: bool, out: &mut impl Write) -> Result<i32> {
+    let mut pdb = PoseDb::open(db)?;
+    let r = pdb.prune()?;
+    if json {
+        writeln!(
+            out,
+            "{}",
+            serde_json::to_string_pretty(&json!({"removed": r.removed, "changed": r.changed}))?
+        )?;
+    } else {
+        for n in &r.removed {
+            writeln!(out, "removed {n} (its source file is gone)")?;
+        }
+        for n in &r.changed {
+            writeln!(
+                out,
+                "changed {n} (its source file changed; `posedb ingest` it again)"
+            )?;
+        }
+        writeln!(
+            out,
+            "{} removed, {} changed, store {}",
+            r.removed.len(),
+            r.changed.len(),
+            db.display()
+        )?;
+    }
+    Ok(exit::OK)
+}
+
+/// `posedb query`: checks the arguments, then the query of its kind.
+fn query_command(q: QueryCmd, talk: Talk, out: &mut impl Write) -> Result<i32> {
+    let QueryCmd {
+        file,
+        positions,
+        clip,
+        frame,
+        frames,
+        k,
+        db,
+        weights,
+        exact,
+        candidates,
+        all_frames,
+        motion,
+        render,
+        overlay,
+        ignore_joints,
+        json,
+        exclude_self,
+        per_clip,
+        clips,
+        skeleton,
+        min_similarity,
+    } = q;
+    let analysis = analysis_options(ignore_joints)?;
+    if let Some(s) = min_similarity
+        && !(0.0..=1.0).contains(&s)
+    {
+        return Err(usage(format!(
+            "--min-similarity is between 0 and 1; got {s}"
+        )));
+    }
+    if per_clip == Some(0) {
+        return Err(usage("--per-clip must be at least 1".into()));
+    }
+    let mut filter = crate::query::Filter {
+        clips,
+        skeleton,
+        per_clip,
+        min_similarity,
+        ..Default::default()
+    };
+    if frames.is_some() && render.is_some() && !motion {
+        bail!(
+            "--render draws one query: use --frame, not --frames (or --motion, which draws each stretch moving)"
+        );
+    }
+    if let Some(svg) = &render {
+        check_svg(svg)?;
+    }
+    if k == 0 {
+        bail!("--k must be at least 1");
+    }
+    let db = db_path(db);
+    if exclude_self {
+        match (&file, &clip) {
+            (Some(f), _) => filter
+                .exclude_content
+                .push(crate::format::MotionBytes::read(f)?.hash()),
+            (None, Some(c)) => filter.exclude_names.push(c.clone()),
+            _ => {}
+        }
+    }
+    let opts = SearchOptions {
+        k,
+        weights: parse_weights(weights)?,
+        collapse: !all_frames,
+        exact,
+        candidates,
+        filter,
+    };
+    if let Some(name) = &clip {
+        return stored_query_cmd(name, frame, &db, &opts, json, talk, out);
+    }
+    if let Some(p) = &positions {
+        return positions_query_cmd(p, &db, &opts, json, talk, out);
+    }
+    let file = file.expect("clap: FILE or --clip");
+    if motion {
+        let spec = frames.as_deref().unwrap_or_default();
+        let picture = render.as_deref();
+        return motion_cmd(&file, spec, &analysis, &db, &opts, json, talk, picture, out);
+    }
+    let q = QueryArgs {
+        overlay,
+        talk,
+        file: &file,
+        frame,
+        frames: frames.as_deref(),
+        db: &db,
+        render: render.as_deref(),
+        analysis: &analysis,
+        json,
+    };
+    query_cmd(&q, &opts, out)
 }
 
 #[allow(clippy::too_many_arguments)]
