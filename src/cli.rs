@@ -712,18 +712,7 @@ fn ingest_cmd(
         );
     }
     let mut pdb = PoseDb::open(db)?;
-    let bar = if talk == Talk::Quiet {
-        ProgressBar::hidden()
-    } else {
-        let b = ProgressBar::with_draw_target(None, ProgressDrawTarget::stderr());
-        b.set_style(
-            ProgressStyle::with_template(
-                "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} files {msg}",
-            )
-            .expect("a valid template"),
-        );
-        b
-    };
+    let bar = files_bar(talk);
     let mut frames = 0u64;
     let report = pdb.ingest_with(paths, analysis, &mut |p| match p {
         Progress::Found { files } => bar.set_length(files as u64),
@@ -755,7 +744,37 @@ fn ingest_cmd(
         Progress::Indexing { frames } => bar.set_message(format!("indexing {frames} frames")),
     })?;
     bar.finish_and_clear();
-    let info = pdb.info()?;
+    print_ingest(&report, &pdb.info()?, db, json, out)?;
+    Ok(if report.skipped.is_empty() {
+        exit::OK
+    } else {
+        exit::SKIPPED
+    })
+}
+
+/// The progress bar of a batch of files (hidden when quiet).
+fn files_bar(talk: Talk) -> ProgressBar {
+    if talk == Talk::Quiet {
+        return ProgressBar::hidden();
+    }
+    let b = ProgressBar::with_draw_target(None, ProgressDrawTarget::stderr());
+    b.set_style(
+        ProgressStyle::with_template(
+            "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} files {msg}",
+        )
+        .expect("a valid template"),
+    );
+    b
+}
+
+/// An ingest's summary, as text or JSON.
+fn print_ingest(
+    report: &crate::ingest::IngestReport,
+    info: &crate::db::Info,
+    db: &Path,
+    json: bool,
+    out: &mut impl Write,
+) -> Result<()> {
     let fps = report.frames_added as f64 / report.seconds.max(1e-9);
     let mbps = report.bytes_read as f64 / 1e6 / report.seconds.max(1e-9);
     if json {
@@ -812,11 +831,7 @@ fn ingest_cmd(
             info.bytes as f64 / (info.frames.max(1)) as f64
         )?;
     }
-    Ok(if report.skipped.is_empty() {
-        exit::OK
-    } else {
-        exit::SKIPPED
-    })
+    Ok(())
 }
 
 /// The process's peak resident memory (Linux `VmHWM`), if known.
@@ -1422,20 +1437,20 @@ fn analysis_options(ignore_joints: Vec<String>) -> Result<AnalysisOptions> {
     Ok(AnalysisOptions { ignore_joints })
 }
 
-fn skeleton(file: &Path, opts: &AnalysisOptions, json: bool, out: &mut impl Write) -> Result<i32> {
-    let clip = Clip::open_with(file, opts)?;
-    let h = &clip.bvh.hierarchy;
-    let an = &clip.analysis;
-    let facing = crate::skeleton::Axis::nearest(an.facing);
+/// Per group, the joints the score measures, as (role, joints).
+type Roles<'a> = Vec<(&'static str, Vec<&'a str>)>;
+
+fn landmark_roles<'a>(
+    h: &'a crate::format::bvh::Hierarchy,
+    an: &crate::skeleton::Analysis,
+) -> Vec<(Group, Roles<'a>)> {
     let name = |i: usize| h.nodes[i].name.as_str();
     let names = |v: &[usize]| -> Vec<&str> { v.iter().map(|&i| name(i)).collect() };
     let l = &an.landmarks;
-    // Per group, the joints the score measures, as (role, joints).
-    type Roles<'a> = Vec<(&'a str, Vec<&'a str>)>;
-    let landmarks: Vec<(Group, Roles)> = Group::ALL
+    Group::ALL
         .iter()
         .map(|&g| {
-            let roles: Vec<(&str, Vec<&str>)> = match g {
+            let roles: Roles = match g {
                 Group::LeftLeg | Group::RightLeg => {
                     let s = g.index();
                     vec![
@@ -1465,18 +1480,12 @@ fn skeleton(file: &Path, opts: &AnalysisOptions, json: bool, out: &mut impl Writ
             };
             (g, roles)
         })
-        .collect();
-    let sides = &an.sides;
-    let names_say = match (sides.cue, sides.names_agree) {
-        (crate::skeleton::SideCue::Names, _) => {
-            "the geometry was unsure and the joint names decided"
-        }
-        (_, Some(true)) => "the joint names agree",
-        (_, Some(false)) => "the joint names disagree (the geometry was sure and decided)",
-        (_, None) => "the joint names do not say",
-    };
-    // Nodes left out (each ignored branch's subtree; hierarchy order, so a
-    // parent is marked before its children).
+        .collect()
+}
+
+/// Per node: inside a branch the analysis left out (each ignored branch's
+/// subtree; hierarchy order, so a parent is marked before its children).
+fn left_out_nodes(h: &crate::format::bvh::Hierarchy, an: &crate::skeleton::Analysis) -> Vec<bool> {
     let mut left_out = vec![false; h.nodes.len()];
     for x in &an.ignored {
         left_out[x.node] = true;
@@ -1488,69 +1497,105 @@ fn skeleton(file: &Path, opts: &AnalysisOptions, json: bool, out: &mut impl Writ
             left_out[i] = true;
         }
     }
-    if json {
-        let joints: Vec<Value> = h
+    left_out
+}
+
+/// What `skeleton --json` prints.
+fn skeleton_json(
+    clip: &Clip,
+    opts: &AnalysisOptions,
+    landmarks: &[(Group, Roles)],
+    left_out: &[bool],
+) -> Value {
+    let h = &clip.bvh.hierarchy;
+    let an = &clip.analysis;
+    let facing = crate::skeleton::Axis::nearest(an.facing);
+    let sides = &an.sides;
+    let name = |i: usize| h.nodes[i].name.as_str();
+    let joints: Vec<Value> = h
+        .joints()
+        .map(|(i, n)| {
+            json!({
+                "name": n.name,
+                "parent": n.parent.map(|p| h.nodes[p].name.clone()),
+                "group": an.groups[i].name(),
+                "ignored": left_out[i],
+            })
+        })
+        .collect();
+    // The groups the score uses: without the ignored branches.
+    let mut groups = serde_json::Map::new();
+    for g in Group::ALL {
+        let names: Vec<&str> = h
             .joints()
-            .map(|(i, n)| {
-                json!({
-                    "name": n.name,
-                    "parent": n.parent.map(|p| h.nodes[p].name.clone()),
-                    "group": an.groups[i].name(),
-                    "ignored": left_out[i],
-                })
-            })
+            .filter(|(i, _)| an.groups[*i] == g && !left_out[*i])
+            .map(|(_, n)| n.name.as_str())
             .collect();
-        // The groups the score uses: without the ignored branches.
-        let mut groups = serde_json::Map::new();
-        for g in Group::ALL {
-            let names: Vec<&str> = h
-                .joints()
-                .filter(|(i, _)| an.groups[*i] == g && !left_out[*i])
-                .map(|(_, n)| n.name.as_str())
-                .collect();
-            groups.insert(g.name().into(), json!(names));
-        }
-        let mut marks = serde_json::Map::new();
-        for (g, roles) in &landmarks {
-            let m: serde_json::Map<String, Value> = roles
-                .iter()
-                .map(|(role, j)| {
-                    let key = role.split(' ').take(2).collect::<Vec<_>>().join("_");
-                    (key, json!(j))
-                })
-                .collect();
-            marks.insert(g.name().into(), Value::Object(m));
-        }
-        let ignored: Vec<Value> = an
-            .ignored
+        groups.insert(g.name().into(), json!(names));
+    }
+    let mut marks = serde_json::Map::new();
+    for (g, roles) in landmarks {
+        let m: serde_json::Map<String, Value> = roles
             .iter()
-            .map(|x| {
-                json!({
-                    "joint": name(x.node),
-                    "tip": name(x.tip),
-                    "why": x.kind.name(),
-                    "length": x.length,
-                })
+            .map(|(role, j)| {
+                let key = role.split(' ').take(2).collect::<Vec<_>>().join("_");
+                (key, json!(j))
             })
             .collect();
-        let v = json!({
-            "joints": joints,
-            "groups": groups,
-            "landmarks": marks,
-            "ignored": ignored,
-            "ignore_joints": opts.ignore_joints,
-            "up_axis": an.up.to_string(),
-            "facing": facing.to_string(),
-            "facing_vector": [an.facing.x, an.facing.y, an.facing.z],
-            "size": an.size,
-            "side_cue": sides.cue.name(),
-            "side_agreement": {"legs": sides.confidence[0], "arms": sides.confidence[1]},
-            "names_agree": sides.names_agree,
-            "frames": clip.frame_count(),
-            "fps": clip.bvh.motion.fps(),
-            "animation": clip.take.as_ref().map(|(name, _)| name),
-            "sampled": clip.take.as_ref().map(|(_, rate)| rate),
-        });
+        marks.insert(g.name().into(), Value::Object(m));
+    }
+    let ignored: Vec<Value> = an
+        .ignored
+        .iter()
+        .map(|x| {
+            json!({
+                "joint": name(x.node),
+                "tip": name(x.tip),
+                "why": x.kind.name(),
+                "length": x.length,
+            })
+        })
+        .collect();
+    let v = json!({
+        "joints": joints,
+        "groups": groups,
+        "landmarks": marks,
+        "ignored": ignored,
+        "ignore_joints": opts.ignore_joints,
+        "up_axis": an.up.to_string(),
+        "facing": facing.to_string(),
+        "facing_vector": [an.facing.x, an.facing.y, an.facing.z],
+        "size": an.size,
+        "side_cue": sides.cue.name(),
+        "side_agreement": {"legs": sides.confidence[0], "arms": sides.confidence[1]},
+        "names_agree": sides.names_agree,
+        "frames": clip.frame_count(),
+        "fps": clip.bvh.motion.fps(),
+        "animation": clip.take.as_ref().map(|(name, _)| name),
+        "sampled": clip.take.as_ref().map(|(_, rate)| rate),
+    });
+    v
+}
+
+fn skeleton(file: &Path, opts: &AnalysisOptions, json: bool, out: &mut impl Write) -> Result<i32> {
+    let clip = Clip::open_with(file, opts)?;
+    let h = &clip.bvh.hierarchy;
+    let an = &clip.analysis;
+    let facing = crate::skeleton::Axis::nearest(an.facing);
+    let name = |i: usize| h.nodes[i].name.as_str();
+    let landmarks = landmark_roles(h, an);
+    let sides = &an.sides;
+    let names_say = match (sides.cue, sides.names_agree) {
+        (crate::skeleton::SideCue::Names, _) => {
+            "the geometry was unsure and the joint names decided"
+        }
+        (_, Some(true)) => "the joint names agree",
+        (_, Some(false)) => "the joint names disagree (the geometry was sure and decided)",
+        (_, None) => "the joint names do not say",
+    };
+    let left_out = left_out_nodes(h, an);
+    if json {
+        let v = skeleton_json(&clip, opts, &landmarks, &left_out);
         writeln!(out, "{}", serde_json::to_string_pretty(&v)?)?;
         return Ok(exit::OK);
     }
