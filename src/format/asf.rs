@@ -427,9 +427,11 @@ pub fn parse_asf(bytes: &[u8], file: &Path) -> Result<Asf, ParseError> {
     })
 }
 
-/// Reads AMC text against its skeleton into a BVH.
-pub fn parse_amc(bytes: &[u8], file: &Path, asf: &Asf) -> Result<Bvh, ParseError> {
-    let text = text(file, bytes)?;
+/// One AMC frame: root translation, root rotation, bone rotations M.
+type AmcFrame = (DVec3, DQuat, Vec<DQuat>);
+
+/// The frames of AMC text, against its skeleton.
+fn amc_frames(text: &str, file: &Path, asf: &Asf) -> Result<Vec<AmcFrame>, ParseError> {
     let index: HashMap<&str, usize> = asf
         .bones
         .iter()
@@ -438,9 +440,8 @@ pub fn parse_amc(bytes: &[u8], file: &Path, asf: &Asf) -> Result<Bvh, ParseError
         .collect();
     let nb = asf.bones.len();
     let to_rad = |v: f64| if asf.degrees { v.to_radians() } else { v };
-    // Frames of (root translation, root rotation, bone rotations M).
-    let mut frames: Vec<(DVec3, DQuat, Vec<DQuat>)> = Vec::new();
-    let mut cur: Option<(DVec3, DQuat, Vec<DQuat>)> = None;
+    let mut frames: Vec<AmcFrame> = Vec::new();
+    let mut cur: Option<AmcFrame> = None;
     for (i, raw) in text.lines().enumerate() {
         let no = i + 1;
         let l = raw.trim();
@@ -516,7 +517,13 @@ pub fn parse_amc(bytes: &[u8], file: &Path, asf: &Asf) -> Result<Bvh, ParseError
     if frames.is_empty() {
         return Err(err(file, 0, "at least one frame", "none"));
     }
-    // BVH nodes: 0 = root, 1 + k = bone k, then End Sites of leaf bones.
+    Ok(frames)
+}
+
+/// The BVH nodes of a skeleton: 0 = root, 1 + k = bone k, then End Sites
+/// of leaf bones.
+fn asf_nodes(asf: &Asf) -> Vec<Node> {
+    let nb = asf.bones.len();
     let rot = [Channel::Zrotation, Channel::Yrotation, Channel::Xrotation];
     let mut nodes = vec![Node {
         name: "root".into(),
@@ -556,6 +563,15 @@ pub fn parse_amc(bytes: &[u8], file: &Path, asf: &Asf) -> Result<Bvh, ParseError
             line: asf.bones[k].line,
         });
     }
+    nodes
+}
+
+/// Reads AMC text against its skeleton into a BVH.
+pub fn parse_amc(bytes: &[u8], file: &Path, asf: &Asf) -> Result<Bvh, ParseError> {
+    let text = text(file, bytes)?;
+    let frames = amc_frames(&text, file, asf)?;
+    let nodes = asf_nodes(asf);
+    let nb = asf.bones.len();
     let n_nodes = nodes.len();
     let frames: Vec<Vec<Local>> = frames
         .iter()
