@@ -55,6 +55,7 @@ pub use crate::descriptor::similarity::similarity;
 
 /// One alignment for the whole pose, or one per group (the paper).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum Align {
     #[default]
     Global,

@@ -144,6 +144,31 @@ struct QueryCmd {
     json: bool,
 }
 
+/// The arguments of `posedb export`.
+#[derive(clap::Args, Debug)]
+struct ExportCmd {
+    /// The clip's name, as `list` and `query` show it.
+    clip: String,
+    /// The frame to cut around (0-based).
+    #[arg(long, default_value_t = 0)]
+    frame: u32,
+    /// Seconds of motion before the frame.
+    #[arg(long, default_value_t = 0.0)]
+    before: f64,
+    /// Seconds of motion after the frame.
+    #[arg(long, default_value_t = 0.0)]
+    after: f64,
+    /// The BVH file to write.
+    #[arg(long, short)]
+    out: PathBuf,
+    /// The store (default: $POSEDB_DB, else ./posedb.redb).
+    #[arg(long)]
+    db: Option<PathBuf>,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
 #[derive(Subcommand, Debug)]
 enum Command {
     /// Store every motion file (.bvh, .amc with its .asf, .glb, .gltf,
@@ -239,28 +264,7 @@ enum Command {
     #[command(
         after_help = "Example:\n  posedb export cmu_01_01_3dsmax.bvh --frame 199 --before 1 --after 2 -o match.bvh --db samples.redb"
     )]
-    Export {
-        /// The clip's name, as `list` and `query` show it.
-        clip: String,
-        /// The frame to cut around (0-based).
-        #[arg(long, default_value_t = 0)]
-        frame: u32,
-        /// Seconds of motion before the frame.
-        #[arg(long, default_value_t = 0.0)]
-        before: f64,
-        /// Seconds of motion after the frame.
-        #[arg(long, default_value_t = 0.0)]
-        after: f64,
-        /// The BVH file to write.
-        #[arg(long, short)]
-        out: PathBuf,
-        /// The store (default: $POSEDB_DB, else ./posedb.redb).
-        #[arg(long)]
-        db: Option<PathBuf>,
-        /// Print JSON instead of text.
-        #[arg(long)]
-        json: bool,
-    },
+    Export(ExportCmd),
     /// Print a shell completion script.
     #[command(
         after_help = "Example:\n  posedb completions bash > ~/.local/share/bash-completion/completions/posedb"
@@ -311,12 +315,12 @@ enum Command {
         #[arg(long)]
         weights: Option<String>,
         /// One alignment for the whole pose, or one per group (the paper).
-        #[arg(long, default_value = "global", value_parser = ["global", "per-group"])]
-        align: String,
+        #[arg(long, value_enum, default_value_t = Align::Global)]
+        align: Align,
         /// Cloud form: directions (proportion-blind, default), positions
         /// (size-normalised, resampled) or joints (the paper: truncation).
-        #[arg(long, default_value = "directions", value_parser = ["directions", "positions", "joints"])]
-        form: String,
+        #[arg(long, value_enum, default_value_t = Form::Directions)]
+        form: Form,
         /// Print JSON instead of text.
         #[arg(long)]
         json: bool,
@@ -431,25 +435,7 @@ fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
             ignore_joints,
             json,
         } => skeleton(&file, &analysis_options(ignore_joints)?, json, out),
-        Command::Export {
-            clip,
-            frame,
-            before,
-            after,
-            out: file,
-            db,
-            json,
-        } => export_cmd(
-            &clip,
-            frame,
-            before,
-            after,
-            &file,
-            &db_path(db),
-            json,
-            talk,
-            out,
-        ),
+        Command::Export(e) => export_cmd(&e, talk, out),
         Command::Completions { shell } => {
             use clap::CommandFactory;
             clap_complete::generate(shell, &mut Cli::command(), "posedb", out);
@@ -474,10 +460,10 @@ fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
                 frame_b,
                 k,
                 opts: CompareOptions {
-                    align: Align::from_name(&align).context("--align")?,
+                    align,
                     weights: parse_weights(weights)?,
                 },
-                form: Form::from_name(&form).context("--form")?,
+                form,
                 analysis: analysis_options(ignore_joints)?,
                 json,
             };
@@ -621,11 +607,6 @@ fn query_command(q: QueryCmd, talk: Talk, out: &mut impl Write) -> Result<i32> {
         return positions_query_cmd(p, &db, &opts, json, talk, out);
     }
     let file = file.expect("clap: FILE or --clip");
-    if motion {
-        let spec = frames.as_deref().unwrap_or_default();
-        let picture = render.as_deref();
-        return motion_cmd(&file, spec, &analysis, &db, &opts, json, talk, picture, out);
-    }
     let q = QueryArgs {
         overlay,
         talk,
@@ -637,21 +618,16 @@ fn query_command(q: QueryCmd, talk: Talk, out: &mut impl Write) -> Result<i32> {
         analysis: &analysis,
         json,
     };
+    if motion {
+        return motion_cmd(&q, &opts, out);
+    }
     query_cmd(&q, &opts, out)
 }
 
-#[allow(clippy::too_many_arguments)]
-fn export_cmd(
-    clip: &str,
-    frame: u32,
-    before: f64,
-    after: f64,
-    file: &Path,
-    db: &Path,
-    json: bool,
-    talk: Talk,
-    out: &mut impl Write,
-) -> Result<i32> {
+/// `posedb export`.
+fn export_cmd(e: &ExportCmd, talk: Talk, out: &mut impl Write) -> Result<i32> {
+    let (clip, frame, before, after, json) = (e.clip.as_str(), e.frame, e.before, e.after, e.json);
+    let (file, db) = (e.out.as_path(), &db_path(e.db.clone()));
     if !(before.is_finite() && after.is_finite() && before >= 0.0 && after >= 0.0) {
         return Err(usage(format!(
             "--before and --after are seconds >= 0; got {before} and {after}"
@@ -1002,18 +978,10 @@ pub fn parse_frames(spec: &str, count: usize) -> Result<Vec<usize>> {
     Ok(frames)
 }
 
-#[allow(clippy::too_many_arguments)]
-fn motion_cmd(
-    file: &Path,
-    spec: &str,
-    analysis: &AnalysisOptions,
-    db: &Path,
-    opts: &SearchOptions,
-    json: bool,
-    talk: Talk,
-    picture: Option<&Path>,
-    out: &mut impl Write,
-) -> Result<i32> {
+/// `query --motion`: stretches like frames A..B of the file (`--frames`).
+fn motion_cmd(q: &QueryArgs, opts: &SearchOptions, out: &mut impl Write) -> Result<i32> {
+    let (file, analysis, db, json, talk) = (q.file, q.analysis, q.db, q.json, q.talk);
+    let (spec, picture) = (q.frames.unwrap_or_default(), q.render);
     let start = Instant::now();
     let clip = Clip::open_with(file, analysis)?;
     if !spec.contains("..") {

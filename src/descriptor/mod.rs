@@ -177,6 +177,7 @@ pub fn filled(d: &Directions) -> Directions {
 
 /// The three cloud forms `compare` can use.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum Form {
     /// Landmark bone directions weighted by canonical length (the default,
     /// what the store holds).
