@@ -66,7 +66,7 @@ fn check_whole(path: &Path) -> BTreeMap<String, u32> {
         .expect("every chunk has the size its clip implies");
     let mut chunks = 0u64;
     let mut out = BTreeMap::new();
-    for c in &snap.clips {
+    for c in snap.clips() {
         let frames = c.record.frame_count as usize;
         assert_eq!(
             bytes_per_clip.get(&c.id).copied().unwrap_or(0),

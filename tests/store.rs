@@ -239,10 +239,10 @@ fn reingest_is_a_no_op_and_changes_replace() {
     assert!(r1.skipped[0].reason.contains("bad.BVH") && r1.skipped[0].reason.contains("humanoid"));
     let names: Vec<String> = db.clips().unwrap().into_iter().map(|c| c.name).collect();
     assert_eq!(names, ["sub/cmu_12_01_walk.bvh", "sub/fair_dab_zup.bvh"]);
-    let g1 = db.snapshot().unwrap().generation;
+    let g1 = db.snapshot().unwrap().generation();
     let r2 = db.ingest(std::slice::from_ref(&lib)).unwrap();
     assert_eq!((r2.added, r2.replaced, r2.unchanged), (0, 0, 2));
-    assert_eq!(db.snapshot().unwrap().generation, g1, "nothing written");
+    assert_eq!(db.snapshot().unwrap().generation(), g1, "nothing written");
     // A changed file replaces its clip.
     let walk = Clip::open(&data("cmu_12_01_walk.bvh")).unwrap();
     let half = apply(

@@ -60,12 +60,12 @@ pub fn run(st: &Settings, copies: &[Retargeted]) -> Signature {
     let db = PoseDb::open_read_only(&store).expect("store");
     let snap = db.snapshot().expect("snapshot");
     let skeleton_of: HashMap<String, u64> = snap
-        .clips
+        .clips()
         .iter()
         .map(|c| (c.record.name.clone(), c.record.skeleton))
         .collect();
     let first_gid: HashMap<String, u64> = snap
-        .clips
+        .clips()
         .iter()
         .map(|c| (c.record.name.clone(), c.record.first_gid))
         .collect();

@@ -387,7 +387,7 @@ fn filter_rows(
     let mut rows = Vec::new();
     for (name, f) in filters {
         let kept: u64 = snap
-            .clips
+            .clips()
             .iter()
             .filter(|c| f.clips.is_empty() || posedb::glob::any(&f.clips, &c.record.name))
             .map(|c| c.record.frame_count as u64)

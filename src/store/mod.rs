@@ -642,13 +642,34 @@ pub fn chunk_position(frame: u32) -> (u32, usize) {
 pub struct Snapshot {
     path: PathBuf,
     descriptors: redb::ReadOnlyTable<(u64, u32), &'static [u8]>,
-    pub clips: Vec<StoredClip>,
-    pub skeletons: HashMap<u64, SkeletonRecord>,
-    pub generation: u64,
-    pub next_gid: u64,
+    pub(crate) clips: Vec<StoredClip>,
+    pub(crate) skeletons: HashMap<u64, SkeletonRecord>,
+    pub(crate) generation: u64,
+    pub(crate) next_gid: u64,
 }
 
 impl Snapshot {
+    /// The stored clips, in id order.
+    pub fn clips(&self) -> &[StoredClip] {
+        &self.clips
+    }
+
+    /// The stored skeletons by id.
+    pub fn skeletons(&self) -> &HashMap<u64, SkeletonRecord> {
+        &self.skeletons
+    }
+
+    /// The store's write generation when the snapshot was taken (each
+    /// commit that changes it counts one).
+    pub fn generation(&self) -> u64 {
+        self.generation
+    }
+
+    /// The global frame id the next stored frame gets.
+    pub fn next_gid(&self) -> u64 {
+        self.next_gid
+    }
+
     pub fn frame_count(&self) -> u64 {
         self.clips.iter().map(|c| c.record.frame_count as u64).sum()
     }
