@@ -502,11 +502,7 @@ fn prune_cmd(db: &Path, json: bool, out: &mut impl Write) -> Result<i32> {
     let mut pdb = PoseDb::open(db)?;
     let r = pdb.prune()?;
     if json {
-        writeln!(
-            out,
-            "{}",
-            serde_json::to_string_pretty(&json!({"removed": r.removed, "changed": r.changed}))?
-        )?;
+        writeln!(out, "{}", serde_json::to_string_pretty(&r)?)?;
     } else {
         for n in &r.removed {
             writeln!(out, "removed {n} (its source file is gone)")?;
@@ -1064,8 +1060,9 @@ fn matches_json(r: &crate::query::SearchResult) -> Vec<Value> {
         .iter()
         .enumerate()
         .map(|(i, m)| {
-            json!({"rank": i + 1, "clip": m.clip, "frame": m.frame, "time": m.time,
-                   "distance": m.distance, "similarity": m.similarity})
+            let mut v = serde_json::to_value(m).expect("a match serialises");
+            v["rank"] = json!(i + 1);
+            v
         })
         .collect()
 }
@@ -1311,17 +1308,7 @@ fn info_cmd(db: &Path, json: bool, out: &mut impl Write) -> Result<i32> {
     let pdb = PoseDb::open_read_only(db)?;
     let i = pdb.info()?;
     if json {
-        let v = json!({
-            "clips": i.clips,
-            "frames": i.frames,
-            "skeletons": i.skeletons,
-            "bytes": i.bytes,
-            "schema_version": i.schema_version,
-            "store_bytes": i.store_bytes,
-            "index_bytes": i.index_bytes,
-            "index_current": i.index_current,
-        });
-        writeln!(out, "{}", serde_json::to_string_pretty(&v)?)?;
+        writeln!(out, "{}", serde_json::to_string_pretty(&i)?)?;
     } else {
         writeln!(out, "store: {}", db.display())?;
         writeln!(
@@ -1351,14 +1338,10 @@ fn list_cmd(db: &Path, json: bool, out: &mut impl Write) -> Result<i32> {
     let pdb = PoseDb::open_read_only(db)?;
     let clips = pdb.clips()?;
     if json {
-        let v: Vec<Value> = clips
-            .iter()
-            .map(|c| json!({"clip": c.name, "frames": c.frames, "fps": c.fps, "skeleton": c.skeleton, "joints": c.joints, "rig": c.rig, "source": c.source}))
-            .collect();
         writeln!(
             out,
             "{}",
-            serde_json::to_string_pretty(&json!({ "clips": v }))?
+            serde_json::to_string_pretty(&json!({ "clips": clips }))?
         )?;
     } else {
         let w = clips.iter().map(|c| c.name.len()).max().unwrap_or(4).max(4);

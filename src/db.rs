@@ -40,7 +40,7 @@ pub enum Error {
 }
 
 /// What [`PoseDb::prune`] did.
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
 pub struct PruneReport {
     /// Clips whose source file is gone: removed.
     pub removed: Vec<String>,
@@ -58,9 +58,10 @@ pub struct Excerpt {
     pub source: PathBuf,
 }
 
-/// One stored clip, as `list` shows it.
-#[derive(Clone, Debug, PartialEq)]
+/// One stored clip, as `list` shows it (and `list --json` writes it).
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct ClipSummary {
+    #[serde(rename = "clip")]
     pub name: String,
     pub frames: u32,
     pub fps: f64,
@@ -72,8 +73,8 @@ pub struct ClipSummary {
     pub source: String,
 }
 
-/// What `info` reports.
-#[derive(Clone, Debug, PartialEq)]
+/// What `info` reports (and `info --json` writes).
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct Info {
     pub clips: usize,
     pub frames: u64,

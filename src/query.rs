@@ -187,11 +187,12 @@ impl Default for SearchOptions {
     }
 }
 
-/// One answer.
-#[derive(Clone, Debug, PartialEq)]
+/// One answer (as `query --json` writes it, without the store's ids).
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct Match {
     /// The clip's name (path relative to the folder it was ingested from).
     pub clip: String,
+    #[serde(skip)]
     pub clip_id: u64,
     /// Frame within the clip (0-based data line).
     pub frame: u32,
@@ -200,6 +201,7 @@ pub struct Match {
     pub distance: f32,
     pub similarity: f32,
     /// Global frame id in the store.
+    #[serde(skip)]
     pub gid: u64,
 }
 
