@@ -452,8 +452,21 @@ pub fn bodies(
             .sum();
         ranked.push((lab.cost + LEFT_OUT_WEIGHT * left_out / total, limbs, lab));
     }
-    // Stable: among equal costs the first choice (lowest mask) leads.
-    ranked.sort_by(|a, b| a.0.total_cmp(&b.0));
+    // Best first; among costs within 1e-6 of each other the first choice
+    // (lowest mask) leads, as when only the best was kept.
+    let lead = ranked
+        .iter()
+        .enumerate()
+        .fold(None::<(usize, f32)>, |b, (i, r)| match b {
+            Some((_, c)) if r.0 >= c - 1e-6 => b,
+            _ => Some((i, r.0)),
+        })
+        .map(|(i, _)| i);
+    if let Some(i) = lead {
+        let first = ranked.remove(i);
+        ranked.sort_by(|a, b| a.0.total_cmp(&b.0));
+        ranked.insert(0, first);
+    }
     // A limb runs from the torso out, never through the hierarchy's root
     // (the root is the pelvis, a node of the torso, or a floor node below
     // the pelvis whose other branches are IK helpers): choices that do are
@@ -466,7 +479,6 @@ pub fn bodies(
         return Err(AnalysisError::TooFewBranches);
     }
     let mut out = Vec::new();
-    let mut first_err = None;
     // The best choice for each pair of legs (what decides whether the
     // body stands): another head or pair of arms on the same legs is not
     // another try.
@@ -483,15 +495,13 @@ pub fn bodies(
         tried.push(legs);
         match body_of(h, tree, branches, &limbs, &lab) {
             Ok(b) => out.push(b),
-            Err(e) => {
-                first_err.get_or_insert(e);
-            }
+            // The best choice's reason is the answer (no mirror pair).
+            Err(e) if out.is_empty() => return Err(e),
+            // Another choice without a mirror pair is not tried.
+            Err(_) => {}
         }
     }
-    match first_err {
-        Some(e) if out.is_empty() => Err(e),
-        _ => Ok(out),
-    }
+    Ok(out)
 }
 
 /// The body of one labelled choice of five.
