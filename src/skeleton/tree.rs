@@ -69,7 +69,8 @@ fn is_copy(
         k += 1;
     }
     members.iter().all(|&v| {
-        (v != i && !h.nodes.iter().skip(v + 1).any(|c| c.parent == Some(v)))
+        // A leaf: no member hangs from it (its children are all members).
+        (v != i && !members.iter().any(|&m| h.nodes[m].parent == Some(v)))
             || grid.near(samples[0][v]).any(|j| {
                 !in_subtree[j]
                     && !ancestors.contains(&j)
@@ -377,8 +378,8 @@ impl BoneTree {
 /// share of their mean distance from the joint) share a head: the joint's
 /// bone ends there, and that point is where they branch. RobotExpressive's
 /// four palm bones start 1.37 past the elbow within 0.24 of each other
-/// (17%); a real hand's fingers spread wider (Mixamo's thumb and little
-/// finger over 40% of their length apart).
+/// (17%); a real hand's fingers start spread across the palm, and an
+/// ASF hand has two children (see [`SHARED_HEAD_MIN_CHILDREN`]).
 pub const SHARED_HEAD_SPREAD: f32 = 0.25;
 
 /// ... and only children this far from their parent (share of the
