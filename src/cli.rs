@@ -29,6 +29,31 @@ pub mod exit {
 }
 
 /// The store path: `--db`, else `$POSEDB_DB`, else `./posedb.redb`.
+/// `--db`, shared by the commands that open a store.
+#[derive(clap::Args, Debug, Clone)]
+struct StoreFlag {
+    /// The store (default: $POSEDB_DB, else ./posedb.redb).
+    #[arg(long)]
+    db: Option<PathBuf>,
+}
+
+impl StoreFlag {
+    fn path(&self) -> PathBuf {
+        db_path(self.db.clone())
+    }
+}
+
+/// `--ignore-joints`, shared by the commands that analyse a file.
+#[derive(clap::Args, Debug, Clone)]
+struct IgnoreFlag {
+    /// Leave these joints (and everything below them) out of the
+    /// analysis: name patterns with `*` and `?`, comma-separated
+    /// (e.g. `Prop*,*_ik`), for a rig whose extra branches the
+    /// analysis cannot tell from limbs.
+    #[arg(long, value_name = "GLOB[,GLOB]", value_delimiter = ',')]
+    ignore_joints: Vec<String>,
+}
+
 fn db_path(arg: Option<PathBuf>) -> PathBuf {
     arg.or_else(|| std::env::var_os("POSEDB_DB").map(PathBuf::from))
         .unwrap_or_else(|| PathBuf::from("posedb.redb"))
@@ -89,9 +114,8 @@ struct QueryCmd {
     /// How many matches.
     #[arg(long, default_value_t = 10)]
     k: usize,
-    /// The store (default: $POSEDB_DB, else ./posedb.redb).
-    #[arg(long)]
-    db: Option<PathBuf>,
+    #[command(flatten)]
+    store: StoreFlag,
     /// Group weights, e.g. left_leg=2,right_leg=2 (others stay 1).
     #[arg(long)]
     weights: Option<String>,
@@ -133,12 +157,8 @@ struct QueryCmd {
     /// With --render: draw each match over the query in grey.
     #[arg(long, requires = "render")]
     overlay: bool,
-    /// Leave these joints (and everything below them) out of the
-    /// analysis: name patterns with `*` and `?`, comma-separated
-    /// (e.g. `Prop*,*_ik`), for a rig whose extra branches the
-    /// analysis cannot tell from limbs.
-    #[arg(long, value_name = "GLOB[,GLOB]", value_delimiter = ',')]
-    ignore_joints: Vec<String>,
+    #[command(flatten)]
+    ignore: IgnoreFlag,
     /// Print JSON instead of text.
     #[arg(long)]
     json: bool,
@@ -161,9 +181,8 @@ struct ExportCmd {
     /// The BVH file to write.
     #[arg(long, short)]
     out: PathBuf,
-    /// The store (default: $POSEDB_DB, else ./posedb.redb).
-    #[arg(long)]
-    db: Option<PathBuf>,
+    #[command(flatten)]
+    store: StoreFlag,
     /// Print JSON instead of text.
     #[arg(long)]
     json: bool,
@@ -181,15 +200,10 @@ enum Command {
         /// .asf), .glb, .gltf, .fbx.
         #[arg(required = true)]
         paths: Vec<PathBuf>,
-        /// The store (default: $POSEDB_DB, else ./posedb.redb).
-        #[arg(long)]
-        db: Option<PathBuf>,
-        /// Leave these joints (and everything below them) out of the
-        /// analysis: name patterns with `*` and `?`, comma-separated
-        /// (e.g. `Prop*,*_ik`), for a rig whose extra branches the
-        /// analysis cannot tell from limbs.
-        #[arg(long, value_name = "GLOB[,GLOB]", value_delimiter = ',')]
-        ignore_joints: Vec<String>,
+        #[command(flatten)]
+        store: StoreFlag,
+        #[command(flatten)]
+        ignore: IgnoreFlag,
         /// Print the summary as JSON.
         /// Print JSON instead of text.
         #[arg(long)]
@@ -217,9 +231,8 @@ enum Command {
     /// Counts and sizes of a store.
     #[command(after_help = "Example:\n  posedb info --db poses.redb --json")]
     Info {
-        /// The store (default: $POSEDB_DB, else ./posedb.redb).
-        #[arg(long)]
-        db: Option<PathBuf>,
+        #[command(flatten)]
+        store: StoreFlag,
         /// Print JSON instead of text.
         #[arg(long)]
         json: bool,
@@ -227,9 +240,8 @@ enum Command {
     /// The stored clips.
     #[command(after_help = "Example:\n  posedb list --db poses.redb")]
     List {
-        /// The store (default: $POSEDB_DB, else ./posedb.redb).
-        #[arg(long)]
-        db: Option<PathBuf>,
+        #[command(flatten)]
+        store: StoreFlag,
         /// Print JSON instead of text.
         #[arg(long)]
         json: bool,
@@ -240,9 +252,8 @@ enum Command {
     Remove {
         /// The clip's stored name, or the path of the file it came from.
         clip: String,
-        /// The store (default: $POSEDB_DB, else ./posedb.redb).
-        #[arg(long)]
-        db: Option<PathBuf>,
+        #[command(flatten)]
+        store: StoreFlag,
         /// Print JSON instead of text.
         #[arg(long)]
         json: bool,
@@ -251,9 +262,8 @@ enum Command {
     /// changed since it was ingested (kept: ingest them again).
     #[command(after_help = "Example:\n  posedb prune --db poses.redb")]
     Prune {
-        /// The store (default: $POSEDB_DB, else ./posedb.redb).
-        #[arg(long)]
-        db: Option<PathBuf>,
+        #[command(flatten)]
+        store: StoreFlag,
         /// Print JSON instead of text.
         #[arg(long)]
         json: bool,
@@ -276,12 +286,8 @@ enum Command {
     Skeleton {
         /// The motion file (`FILE#ANIMATION` for one animation).
         file: PathBuf,
-        /// Leave these joints (and everything below them) out of the
-        /// analysis: name patterns with `*` and `?`, comma-separated
-        /// (e.g. `Prop*,*_ik`), for a rig whose extra branches the
-        /// analysis cannot tell from limbs.
-        #[arg(long, value_name = "GLOB[,GLOB]", value_delimiter = ',')]
-        ignore_joints: Vec<String>,
+        #[command(flatten)]
+        ignore: IgnoreFlag,
         /// Print JSON instead of text.
         #[arg(long)]
         json: bool,
@@ -296,12 +302,8 @@ enum Command {
         a: PathBuf,
         /// The file compared with it (every frame, without --frame-b).
         b: PathBuf,
-        /// Leave these joints (and everything below them) out of the
-        /// analysis: name patterns with `*` and `?`, comma-separated
-        /// (e.g. `Prop*,*_ik`), for a rig whose extra branches the
-        /// analysis cannot tell from limbs.
-        #[arg(long, value_name = "GLOB[,GLOB]", value_delimiter = ',')]
-        ignore_joints: Vec<String>,
+        #[command(flatten)]
+        ignore: IgnoreFlag,
         /// Frame of A (0-based data line of its MOTION section).
         #[arg(long, default_value_t = 0)]
         frame_a: usize,
@@ -409,13 +411,13 @@ fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
     match cli.command {
         Command::Ingest {
             paths,
-            db,
-            ignore_joints,
+            store,
+            ignore,
             json,
         } => ingest_cmd(
             &paths,
-            &db_path(db),
-            &analysis_options(ignore_joints)?,
+            &store.path(),
+            &analysis_options(ignore.ignore_joints)?,
             json,
             talk,
             out,
@@ -426,15 +428,13 @@ fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
             frame,
             out: svg,
         } => render_cmd(&file, frame, &svg, talk, out),
-        Command::Info { db, json } => info_cmd(&db_path(db), json, out),
-        Command::List { db, json } => list_cmd(&db_path(db), json, out),
-        Command::Remove { clip, db, json } => remove_cmd(&clip, &db_path(db), json, out),
-        Command::Prune { db, json } => prune_cmd(&db_path(db), json, out),
-        Command::Skeleton {
-            file,
-            ignore_joints,
-            json,
-        } => skeleton(&file, &analysis_options(ignore_joints)?, json, out),
+        Command::Info { store, json } => info_cmd(&store.path(), json, out),
+        Command::List { store, json } => list_cmd(&store.path(), json, out),
+        Command::Remove { clip, store, json } => remove_cmd(&clip, &store.path(), json, out),
+        Command::Prune { store, json } => prune_cmd(&store.path(), json, out),
+        Command::Skeleton { file, ignore, json } => {
+            skeleton(&file, &analysis_options(ignore.ignore_joints)?, json, out)
+        }
         Command::Export(e) => export_cmd(&e, talk, out),
         Command::Completions { shell } => {
             use clap::CommandFactory;
@@ -450,7 +450,7 @@ fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
             weights,
             align,
             form,
-            ignore_joints,
+            ignore,
             json,
         } => {
             let c = CompareArgs {
@@ -464,7 +464,7 @@ fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
                     weights: parse_weights(weights)?,
                 },
                 form,
-                analysis: analysis_options(ignore_joints)?,
+                analysis: analysis_options(ignore.ignore_joints)?,
                 json,
             };
             if k == 0 {
@@ -533,7 +533,7 @@ fn query_command(q: QueryCmd, talk: Talk, out: &mut impl Write) -> Result<i32> {
         frame,
         frames,
         k,
-        db,
+        store,
         weights,
         exact,
         candidates,
@@ -541,7 +541,7 @@ fn query_command(q: QueryCmd, talk: Talk, out: &mut impl Write) -> Result<i32> {
         motion,
         render,
         overlay,
-        ignore_joints,
+        ignore,
         json,
         exclude_self,
         per_clip,
@@ -549,7 +549,7 @@ fn query_command(q: QueryCmd, talk: Talk, out: &mut impl Write) -> Result<i32> {
         skeleton,
         min_similarity,
     } = q;
-    let analysis = analysis_options(ignore_joints)?;
+    let analysis = analysis_options(ignore.ignore_joints)?;
     if let Some(s) = min_similarity
         && !(0.0..=1.0).contains(&s)
     {
@@ -578,7 +578,7 @@ fn query_command(q: QueryCmd, talk: Talk, out: &mut impl Write) -> Result<i32> {
     if k == 0 {
         bail!("--k must be at least 1");
     }
-    let db = db_path(db);
+    let db = store.path();
     if exclude_self {
         match (&file, &clip) {
             (Some(f), _) => filter
@@ -623,7 +623,7 @@ fn query_command(q: QueryCmd, talk: Talk, out: &mut impl Write) -> Result<i32> {
 /// `posedb export`.
 fn export_cmd(e: &ExportCmd, talk: Talk, out: &mut impl Write) -> Result<i32> {
     let (clip, frame, before, after, json) = (e.clip.as_str(), e.frame, e.before, e.after, e.json);
-    let (file, db) = (e.out.as_path(), &db_path(e.db.clone()));
+    let (file, db) = (e.out.as_path(), &e.store.path());
     if !(before.is_finite() && after.is_finite() && before >= 0.0 && after >= 0.0) {
         return Err(usage(format!(
             "--before and --after are seconds >= 0; got {before} and {after}"
