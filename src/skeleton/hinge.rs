@@ -132,32 +132,15 @@ fn span(path: &[usize], samples: &[Vec<Vec3>], a: usize, b: usize) -> f32 {
     )
 }
 
-fn hinge_choice(
+/// The articulations of a limb among `nodes` (path positions with a bone
+/// before them): its first and last node and the bends between them.
+fn articulations(
     path: &[usize],
-    rest: &[Vec3],
     samples: &[Vec<Vec3>],
+    nodes: &[usize],
     distal_hub: Option<usize>,
-    straight: [f32; 3],
-    tip_is_end_site: bool,
-) -> [usize; 3] {
-    let seg_len = |a: usize, b: usize| span(path, samples, a, b);
-    let last = path.len() - 1;
-    let fallback = [0, last / 2, last];
-    // Path positions with a bone of non-zero length before them.
-    let mut nodes = vec![0usize];
-    for k in 1..path.len() {
-        let prev = *nodes.last().expect("non-empty");
-        if samples
-            .iter()
-            .any(|s| s[path[k]].distance(s[path[prev]]) > ZERO_BONE)
-        {
-            nodes.push(k);
-        }
-    }
-    if nodes.len() < 3 {
-        return fallback;
-    }
-    // Articulations. In a limb that moves (some angle of it changes by
+) -> Vec<usize> {
+    // In a limb that moves (some angle of it changes by
     // more than COLLINEAR_DEGREES over three or more frames): where the
     // angle changes, or is bent past HELD_BEND_DEGREES (a held elbow); a
     // small bend that never changes (a twist joint set at an angle, as
@@ -189,38 +172,97 @@ fn hinge_choice(
         }
     }
     joints.push(*nodes.last().expect("non-empty"));
-    let total: f32 = joints.windows(2).map(|w| seg_len(w[0], w[1])).sum();
-    // The nodes nearest the anatomical shares of the arc (the distal one the
-    // hub, when given): for a limb whose bends do not show its hinge.
-    let by_shares = |hub: Option<usize>| -> Option<[usize; 3]> {
-        let mut arc = vec![0.0f32; nodes.len()];
-        for k in 1..nodes.len() {
-            arc[k] = arc[k - 1] + seg_len(nodes[k - 1], nodes[k]);
-        }
-        let span = match hub {
-            Some(hb) => arc[nodes.iter().position(|&n| n == hb)?] / straight[2],
-            None => arc[nodes.len() - 1],
-        };
-        let mut picked = [0usize; 3];
-        let mut from = 1;
-        for (i, f) in straight.iter().enumerate() {
-            if i == 2
-                && let Some(hb) = hub
-            {
-                picked[2] = hb;
-                break;
-            }
-            let upto = (nodes.len() - (2 - i)).max(from + 1).min(nodes.len());
-            let k = (from..upto).min_by(|&x, &y| {
-                (arc[x] - f * span)
-                    .abs()
-                    .total_cmp(&(arc[y] - f * span).abs())
-            })?;
-            picked[i] = nodes[k];
-            from = k + 1;
-        }
-        (picked[0] < picked[1] && picked[1] < picked[2]).then_some(picked)
+    joints
+}
+
+/// The nodes nearest the anatomical shares of the arc (the distal one the
+/// hub, when given): for a limb whose bends do not show its hinge.
+fn by_shares(
+    path: &[usize],
+    samples: &[Vec<Vec3>],
+    nodes: &[usize],
+    straight: [f32; 3],
+    hub: Option<usize>,
+) -> Option<[usize; 3]> {
+    let seg_len = |a: usize, b: usize| span(path, samples, a, b);
+    let mut arc = vec![0.0f32; nodes.len()];
+    for k in 1..nodes.len() {
+        arc[k] = arc[k - 1] + seg_len(nodes[k - 1], nodes[k]);
+    }
+    let span = match hub {
+        Some(hb) => arc[nodes.iter().position(|&n| n == hb)?] / straight[2],
+        None => arc[nodes.len() - 1],
     };
+    let mut picked = [0usize; 3];
+    let mut from = 1;
+    for (i, f) in straight.iter().enumerate() {
+        if i == 2
+            && let Some(hb) = hub
+        {
+            picked[2] = hb;
+            break;
+        }
+        let upto = (nodes.len() - (2 - i)).max(from + 1).min(nodes.len());
+        let k = (from..upto).min_by(|&x, &y| {
+            (arc[x] - f * span)
+                .abs()
+                .total_cmp(&(arc[y] - f * span).abs())
+        })?;
+        picked[i] = nodes[k];
+        from = k + 1;
+    }
+    (picked[0] < picked[1] && picked[1] < picked[2]).then_some(picked)
+}
+
+/// Path positions `a`, the node nearest the arc midpoint between `a` and
+/// `b`, and `b`.
+fn split(path: &[usize], samples: &[Vec<Vec3>], nodes: &[usize], a: usize, b: usize) -> [usize; 3] {
+    let seg_len = |x: usize, y: usize| span(path, samples, x, y);
+    let half = 0.5 * seg_len(a, b);
+    let mut best = (f32::INFINITY, a);
+    let mut acc = 0.0;
+    for w in nodes.windows(2).filter(|w| w[0] >= a && w[1] <= b) {
+        acc += seg_len(w[0], w[1]);
+        let d = (acc - half).abs();
+        if w[1] < b && d < best.0 {
+            best = (d, w[1]);
+        }
+    }
+    if best.1 == a {
+        [a, (a + b) / 2, b]
+    } else {
+        [a, best.1, b]
+    }
+}
+
+fn hinge_choice(
+    path: &[usize],
+    rest: &[Vec3],
+    samples: &[Vec<Vec3>],
+    distal_hub: Option<usize>,
+    straight: [f32; 3],
+    tip_is_end_site: bool,
+) -> [usize; 3] {
+    let seg_len = |a: usize, b: usize| span(path, samples, a, b);
+    let last = path.len() - 1;
+    let fallback = [0, last / 2, last];
+    // Path positions with a bone of non-zero length before them.
+    let mut nodes = vec![0usize];
+    for k in 1..path.len() {
+        let prev = *nodes.last().expect("non-empty");
+        if samples
+            .iter()
+            .any(|s| s[path[k]].distance(s[path[prev]]) > ZERO_BONE)
+        {
+            nodes.push(k);
+        }
+    }
+    if nodes.len() < 3 {
+        return fallback;
+    }
+    let joints = articulations(path, samples, &nodes, distal_hub);
+    let total: f32 = joints.windows(2).map(|w| seg_len(w[0], w[1])).sum();
+    let by_shares = |hub: Option<usize>| by_shares(path, samples, &nodes, straight, hub);
     let hub_at = distal_hub.and_then(|h| joints.iter().position(|&j| j == h));
     if joints.len() == 2 + usize::from(hub_at.is_some())
         && let Some(p) = by_shares(hub_at.map(|h| joints[h]))
@@ -228,24 +270,7 @@ fn hinge_choice(
         // Straight in every frame.
         return p;
     }
-    let split = |a: usize, b: usize| -> [usize; 3] {
-        // The node nearest the arc midpoint between path positions a and b.
-        let half = 0.5 * seg_len(a, b);
-        let mut best = (f32::INFINITY, a);
-        let mut acc = 0.0;
-        for w in nodes.windows(2).filter(|w| w[0] >= a && w[1] <= b) {
-            acc += seg_len(w[0], w[1]);
-            let d = (acc - half).abs();
-            if w[1] < b && d < best.0 {
-                best = (d, w[1]);
-            }
-        }
-        if best.1 == a {
-            [a, (a + b) / 2, b]
-        } else {
-            [a, best.1, b]
-        }
-    };
+    let split = |a: usize, b: usize| split(path, samples, &nodes, a, b);
     if let Some(hub) = distal_hub
         && let Some(h) = joints.iter().position(|&j| j == hub)
     {
@@ -324,70 +349,90 @@ fn hinge_choice(
         })
         .expect("two joints");
     let (start, end) = (joints[k - 1], joints[k]);
-    if start != nodes[0] {
-        // The hip or shoulder: the segment's start, or a node of it nearer
-        // its share of the whole chain (a clavicle in line with the arm).
-        let mut chain_arc = vec![0.0f32; nodes.len()];
-        for i in 1..nodes.len() {
-            chain_arc[i] = chain_arc[i - 1] + seg_len(nodes[i - 1], nodes[i]);
-        }
-        let whole = chain_arc[nodes.len() - 1].max(f32::MIN_POSITIVE);
-        let at = |v: usize| chain_arc[nodes.iter().position(|&n| n == v).expect("a node")] / whole;
-        let in_segment: Vec<usize> = nodes
-            .iter()
-            .copied()
-            .filter(|&v| v >= start && v <= end)
-            .collect();
-        let root = in_segment[..in_segment.len().saturating_sub(2).max(1)]
-            .iter()
-            .copied()
-            .min_by(|&x, &y| {
-                (at(x) - straight[0])
-                    .abs()
-                    .total_cmp(&(at(y) - straight[0]).abs())
-            })
-            .unwrap_or(start);
-        let inside: Vec<usize> = nodes
-            .iter()
-            .copied()
-            .filter(|&v| v > root && v <= end)
-            .collect();
-        let mut arc = Vec::with_capacity(inside.len());
-        let mut prev = root;
-        let mut acc = 0.0f32;
-        for &v in &inside {
-            acc += seg_len(prev, v);
-            arc.push(acc);
-            prev = v;
-        }
-        let span = acc.max(f32::MIN_POSITIVE);
-        // A segment ending at a bend before the tip ends at the ankle or
-        // wrist (the foot or hand bends off it); one ending at the tip
-        // holds the foot or hand too.
-        let ends_at_bend = end != *nodes.last().expect("non-empty");
-        let share = |i: usize| {
-            let to = if ends_at_bend { straight[2] } else { 1.0 };
-            (straight[i] - straight[0]) / (to - straight[0])
-        };
-        let nearest = |range: std::ops::Range<usize>, f: f32| {
-            range.min_by(|&x, &y| {
-                (arc[x] / span - f)
-                    .abs()
-                    .total_cmp(&(arc[y] / span - f).abs())
-            })
-        };
-        if ends_at_bend
-            && inside.len() >= 2
-            && let Some(m) = nearest(0..inside.len() - 1, share(1))
-        {
-            return [root, inside[m], end];
-        }
-        if inside.len() >= 2
-            && let Some(m) = nearest(0..inside.len() - 1, share(1))
-            && let Some(w) = nearest(m + 1..inside.len(), share(2))
-        {
-            return [root, inside[m], inside[w]];
-        }
+    if start != nodes[0]
+        && let Some(p) = merged_segment(path, samples, &nodes, (start, end), straight)
+    {
+        return p;
     }
     by_shares(None).unwrap_or_else(|| split(start, end))
+}
+
+/// Hip, knee and ankle (shoulder, elbow, wrist) when upper and lower limb
+/// are merged in the segment `start..end` (path positions) that starts at
+/// a bend: the hip or shoulder is that bend or the segment's node nearest
+/// its share of the chain (a clavicle in line with the arm), the others
+/// the nodes after it nearest their anatomical shares of the rest.
+/// `nodes` are the path positions with a bone before them.
+fn merged_segment(
+    path: &[usize],
+    samples: &[Vec<Vec3>],
+    nodes: &[usize],
+    (start, end): (usize, usize),
+    straight: [f32; 3],
+) -> Option<[usize; 3]> {
+    let seg_len = |a: usize, b: usize| span(path, samples, a, b);
+    // The hip or shoulder: the segment's start, or a node of it nearer
+    // its share of the whole chain (a clavicle in line with the arm).
+    let mut chain_arc = vec![0.0f32; nodes.len()];
+    for i in 1..nodes.len() {
+        chain_arc[i] = chain_arc[i - 1] + seg_len(nodes[i - 1], nodes[i]);
+    }
+    let whole = chain_arc[nodes.len() - 1].max(f32::MIN_POSITIVE);
+    let at = |v: usize| chain_arc[nodes.iter().position(|&n| n == v).expect("a node")] / whole;
+    let in_segment: Vec<usize> = nodes
+        .iter()
+        .copied()
+        .filter(|&v| v >= start && v <= end)
+        .collect();
+    let root = in_segment[..in_segment.len().saturating_sub(2).max(1)]
+        .iter()
+        .copied()
+        .min_by(|&x, &y| {
+            (at(x) - straight[0])
+                .abs()
+                .total_cmp(&(at(y) - straight[0]).abs())
+        })
+        .unwrap_or(start);
+    let inside: Vec<usize> = nodes
+        .iter()
+        .copied()
+        .filter(|&v| v > root && v <= end)
+        .collect();
+    let mut arc = Vec::with_capacity(inside.len());
+    let mut prev = root;
+    let mut acc = 0.0f32;
+    for &v in &inside {
+        acc += seg_len(prev, v);
+        arc.push(acc);
+        prev = v;
+    }
+    let span = acc.max(f32::MIN_POSITIVE);
+    // A segment ending at a bend before the tip ends at the ankle or
+    // wrist (the foot or hand bends off it); one ending at the tip
+    // holds the foot or hand too.
+    let ends_at_bend = end != *nodes.last().expect("non-empty");
+    let share = |i: usize| {
+        let to = if ends_at_bend { straight[2] } else { 1.0 };
+        (straight[i] - straight[0]) / (to - straight[0])
+    };
+    let nearest = |range: std::ops::Range<usize>, f: f32| {
+        range.min_by(|&x, &y| {
+            (arc[x] / span - f)
+                .abs()
+                .total_cmp(&(arc[y] / span - f).abs())
+        })
+    };
+    if ends_at_bend
+        && inside.len() >= 2
+        && let Some(m) = nearest(0..inside.len() - 1, share(1))
+    {
+        return Some([root, inside[m], end]);
+    }
+    if inside.len() >= 2
+        && let Some(m) = nearest(0..inside.len() - 1, share(1))
+        && let Some(w) = nearest(m + 1..inside.len(), share(2))
+    {
+        return Some([root, inside[m], inside[w]]);
+    }
+    None
 }
