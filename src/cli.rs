@@ -38,8 +38,12 @@ struct StoreFlag {
 }
 
 impl StoreFlag {
+    /// `--db`, else $POSEDB_DB, else ./posedb.redb.
     fn path(&self) -> PathBuf {
-        db_path(self.db.clone())
+        self.db
+            .clone()
+            .or_else(|| std::env::var_os("POSEDB_DB").map(PathBuf::from))
+            .unwrap_or_else(|| PathBuf::from("posedb.redb"))
     }
 }
 
@@ -54,9 +58,17 @@ struct IgnoreFlag {
     ignore_joints: Vec<String>,
 }
 
-fn db_path(arg: Option<PathBuf>) -> PathBuf {
-    arg.or_else(|| std::env::var_os("POSEDB_DB").map(PathBuf::from))
-        .unwrap_or_else(|| PathBuf::from("posedb.redb"))
+impl IgnoreFlag {
+    /// The analysis options it asks for (blank patterns dropped).
+    fn options(self) -> AnalysisOptions {
+        let ignore_joints: Vec<String> = self
+            .ignore_joints
+            .into_iter()
+            .map(|g| g.trim().to_string())
+            .filter(|g| !g.is_empty())
+            .collect();
+        AnalysisOptions { ignore_joints }
+    }
 }
 
 #[derive(Parser, Debug)]
@@ -414,14 +426,7 @@ fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
             store,
             ignore,
             json,
-        } => ingest_cmd(
-            &paths,
-            &store.path(),
-            &analysis_options(ignore.ignore_joints)?,
-            json,
-            talk,
-            out,
-        ),
+        } => ingest_cmd(&paths, &store.path(), &ignore.options(), json, talk, out),
         Command::Query(q) => query_command(q, talk, out),
         Command::Render {
             file,
@@ -432,9 +437,7 @@ fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
         Command::List { store, json } => list_cmd(&store.path(), json, out),
         Command::Remove { clip, store, json } => remove_cmd(&clip, &store.path(), json, out),
         Command::Prune { store, json } => prune_cmd(&store.path(), json, out),
-        Command::Skeleton { file, ignore, json } => {
-            skeleton(&file, &analysis_options(ignore.ignore_joints)?, json, out)
-        }
+        Command::Skeleton { file, ignore, json } => skeleton(&file, &ignore.options(), json, out),
         Command::Export(e) => export_cmd(&e, talk, out),
         Command::Completions { shell } => {
             use clap::CommandFactory;
@@ -464,7 +467,7 @@ fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
                     weights: parse_weights(weights)?,
                 },
                 form,
-                analysis: analysis_options(ignore.ignore_joints)?,
+                analysis: ignore.options(),
                 json,
             };
             if k == 0 {
@@ -549,7 +552,7 @@ fn query_command(q: QueryCmd, talk: Talk, out: &mut impl Write) -> Result<i32> {
         skeleton,
         min_similarity,
     } = q;
-    let analysis = analysis_options(ignore.ignore_joints)?;
+    let analysis = ignore.options();
     if let Some(s) = min_similarity
         && !(0.0..=1.0).contains(&s)
     {
@@ -1376,16 +1379,6 @@ fn remove_cmd(clip: &str, db: &Path, json: bool, out: &mut impl Write) -> Result
         writeln!(out, "removed {clip}")?;
     }
     Ok(exit::OK)
-}
-
-/// The analysis options of `--ignore-joints` (blank patterns dropped).
-fn analysis_options(ignore_joints: Vec<String>) -> Result<AnalysisOptions> {
-    let ignore_joints: Vec<String> = ignore_joints
-        .into_iter()
-        .map(|g| g.trim().to_string())
-        .filter(|g| !g.is_empty())
-        .collect();
-    Ok(AnalysisOptions { ignore_joints })
 }
 
 /// Per group, the joints the score measures, as (role, joints).

@@ -777,7 +777,7 @@ fn report_left_out(
         // A long branch on the torso (inside a limb it is a finger, a toe,
         // a face bone, or left out of the hand or foot and reported there):
         // its first node past where it leaves the body.
-        let path = tree.path(e.from, e.tip);
+        let path = &e.path;
         if ignored.iter().any(|g| path.contains(&g.node)) {
             continue;
         }
