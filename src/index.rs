@@ -19,13 +19,14 @@
 //! "The index key").
 
 use crate::descriptor::packing::{
-    INDEX_BITS, INDEX_FRAME_BYTES, decode_frame_bits, encode_frame_bits,
+    FRAME_BYTES, INDEX_BITS, INDEX_FRAME_BYTES, decode_frame, decode_frame_bits, encode_frame_bits,
 };
 use crate::descriptor::{DIRECTIONS, Directions, HIP_LINE, base_weights, filled};
 use crate::store::{Snapshot, StoreError};
 use kiddo::kd_tree::{ArchivedKdTree, KdTree};
 use kiddo::leaf_strategy::VecOfArenas;
 use kiddo::{Eytzinger, SquaredEuclidean};
+use rayon::prelude::*;
 use std::num::NonZero;
 use std::path::{Path, PathBuf};
 
@@ -446,23 +447,52 @@ pub struct Collected {
     pub frames: Vec<u8>,
 }
 
-/// Collects the keys of every live frame (see [`Collected`]).
+/// Frames decoded per parallel step of [`collect_keys`] (bounds its
+/// working copy of the packed frames to a few MB).
+const COLLECT_BATCH: usize = 1 << 16;
+
+/// Collects the keys of every live frame (see [`Collected`]): the packed
+/// frames are read in store order and decoded, keyed and re-packed in
+/// parallel, a batch at a time.
 pub fn collect_keys(snap: &Snapshot, proj: &Projection) -> Result<Collected, StoreError> {
     let n = snap.frame_count() as usize;
-    let mut keys = Vec::with_capacity(n);
-    let mut gids = Vec::with_capacity(n);
-    let mut frames = Vec::with_capacity(n * INDEX_FRAME_BYTES);
+    let mut out = Collected {
+        keys: Vec::with_capacity(n),
+        gids: Vec::with_capacity(n),
+        frames: Vec::with_capacity(n * INDEX_FRAME_BYTES),
+    };
+    let mut packed: Vec<u8> = Vec::with_capacity(COLLECT_BATCH * FRAME_BYTES);
+    let flush = |packed: &mut Vec<u8>, out: &mut Collected| {
+        let done: Vec<(Key, Vec<u8>)> = packed
+            .par_chunks_exact(FRAME_BYTES)
+            .with_min_len(1024)
+            .map(|b| {
+                let d = decode_frame(b);
+                let mut c = Vec::with_capacity(INDEX_FRAME_BYTES);
+                encode_frame_bits(&d, INDEX_BITS, &mut c);
+                (proj.key_of(&d), c)
+            })
+            .collect();
+        for (k, c) in done {
+            out.keys.push(k);
+            out.frames.extend_from_slice(&c);
+        }
+        packed.clear();
+    };
     snap.for_each_chunk(|clip, first, chunk| {
-        for (k, d) in chunk.iter().enumerate() {
-            keys.push(proj.key_of(&d));
-            gids.push((clip.record.first_gid + first as u64 + k as u64) as u32);
-            encode_frame_bits(&d, INDEX_BITS, &mut frames);
+        let base = clip.record.first_gid + first as u64;
+        out.gids
+            .extend((0..chunk.len() as u64).map(|k| (base + k) as u32));
+        packed.extend_from_slice(chunk.bytes());
+        if packed.len() >= COLLECT_BATCH * FRAME_BYTES {
+            flush(&mut packed, &mut out);
         }
     })?;
+    flush(&mut packed, &mut out);
     // Chunks come in (clip id, chunk) order; clip ids and first gids grow
     // together, so gids ascend: `item_of` relies on it.
-    debug_assert!(gids.windows(2).all(|w| w[0] < w[1]));
-    Ok(Collected { keys, gids, frames })
+    debug_assert!(out.gids.windows(2).all(|w| w[0] < w[1]));
+    Ok(out)
 }
 
 /// Builds the index of a snapshot in memory.

@@ -320,7 +320,7 @@ pub fn ingest(
     }
     // Parallel preparation, one committing thread (this one). The channel
     // is bounded so prepared clips cannot pile up in memory.
-    let (tx, rx) = std::sync::mpsc::sync_channel::<(usize, Prepared)>(4);
+    let (tx, rx) = std::sync::mpsc::sync_channel::<(usize, Prepared)>(QUEUED_FILES);
     let mut first_error: Option<StoreError> = None;
     std::thread::scope(|scope| {
         let found_ref = &found;
@@ -342,40 +342,56 @@ pub fn ingest(
                     let _ = tx.send((i, p));
                 });
         });
-        for (i, prepared) in rx {
-            let f = &found[i];
-            let outcome = match prepared {
-                Prepared::Unchanged(bytes) => {
-                    report.bytes_read += bytes;
-                    report.unchanged += 1;
-                    FileOutcome::Unchanged
-                }
-                Prepared::Bad(reason, bytes) => {
-                    report.bytes_read += bytes;
-                    report.skipped.push(Skipped {
-                        path: f.path.clone(),
-                        reason: reason.clone(),
-                    });
-                    FileOutcome::Skipped { reason }
-                }
-                Prepared::Clips(clips, notes, bytes) => {
-                    report.bytes_read += bytes;
-                    if first_error.is_some() {
-                        continue;
+        // The files prepared by now, committed together (one transaction).
+        while let Ok(first) = rx.recv() {
+            let mut group = vec![first];
+            let mut frames = group_frames(&group[0].1);
+            while frames < GROUP_FRAMES {
+                match rx.try_recv() {
+                    Ok(next) => {
+                        frames += group_frames(&next.1);
+                        group.push(next);
                     }
-                    match commit(store, f, clips, notes, &mut by_hash, &mut report) {
-                        Ok(o) => o,
-                        Err(e) => {
-                            first_error = Some(e);
-                            continue;
-                        }
+                    Err(_) => break,
+                }
+            }
+            if first_error.is_some() {
+                continue;
+            }
+            let mut batch = Batch::default();
+            for (i, prepared) in group {
+                let f = &found[i];
+                match prepared {
+                    Prepared::Unchanged(bytes) => {
+                        report.bytes_read += bytes;
+                        report.unchanged += 1;
+                        batch.done.push((i, FileOutcome::Unchanged));
+                    }
+                    Prepared::Bad(reason, bytes) => {
+                        report.bytes_read += bytes;
+                        report.skipped.push(Skipped {
+                            path: f.path.clone(),
+                            reason: reason.clone(),
+                        });
+                        batch.done.push((i, FileOutcome::Skipped { reason }));
+                    }
+                    Prepared::Clips(clips, notes, bytes) => {
+                        report.bytes_read += bytes;
+                        batch.admit(i, f, clips, notes, &mut by_hash, &mut report);
                     }
                 }
-            };
-            progress(Progress::File {
-                found: f,
-                outcome: &outcome,
-            });
+            }
+            match batch.commit(store, &mut report) {
+                Ok(done) => {
+                    for (i, outcome) in done {
+                        progress(Progress::File {
+                            found: &found[i],
+                            outcome: &outcome,
+                        });
+                    }
+                }
+                Err(e) => first_error = Some(e),
+            }
         }
     });
     if let Some(e) = first_error {
@@ -441,57 +457,121 @@ fn stored_hash<'a>(existing: &'a Known, f: &Found, opts: &AnalysisOptions) -> Op
         .map(|(h, _, _)| h)
 }
 
-/// Stores the clips of one file (one transaction each), unless its content
-/// is already stored under another name (then it is reported, not added).
-fn commit(
-    store: &Store,
-    f: &Found,
+/// Prepared files waiting for the committing thread, at most.
+const QUEUED_FILES: usize = 8;
+
+/// The committing thread takes every file prepared by the time it is free,
+/// up to this many frames, into one transaction: one fsync per group
+/// rather than per clip. Measured on the evaluation's 337,470-frame folder
+/// of 938 files (`posedb ingest`, 2 cores): one transaction per clip
+/// 133k frames/s; grouped, see ARCHITECTURE.md "Ingest".
+const GROUP_FRAMES: u64 = 200_000;
+
+fn group_frames(p: &Prepared) -> u64 {
+    match p {
+        Prepared::Clips(clips, _, _) => clips.iter().map(|c| c.record.frame_count as u64).sum(),
+        _ => 0,
+    }
+}
+
+/// One transaction's worth of files: their clips, and each file's outcome.
+#[derive(Default)]
+struct Batch {
     clips: Vec<NewClip>,
-    notes: Vec<String>,
-    by_hash: &mut HashMap<[u8; 32], String>,
-    report: &mut IngestReport,
-) -> Result<FileOutcome, StoreError> {
-    let hash = clips[0].record.content_hash;
-    let family = format!("{}#", f.name);
-    if let Some(other) = by_hash.get(&hash)
-        && *other != f.name
-        && !other.starts_with(&family)
-    {
-        let reason = format!(
-            "{}: same content as `{other}`, already stored; not added again",
-            f.path.display()
-        );
-        report.skipped.push(Skipped {
-            path: f.path.clone(),
-            reason: reason.clone(),
-        });
-        return Ok(FileOutcome::Skipped { reason });
-    }
-    by_hash.insert(hash, clips[0].record.name.clone());
-    for reason in notes {
-        report.skipped.push(Skipped {
-            path: f.path.clone(),
-            reason,
-        });
-    }
-    let (mut added, mut frames) = (0, 0u32);
-    for clip in clips {
-        let n = clip.record.frame_count;
-        match store.put_clip(clip)? {
-            PutOutcome::Added => {
-                added += 1;
-                report.added += 1;
-            }
-            PutOutcome::Replaced => report.replaced += 1,
+    /// Per file with clips in `clips`: its index, how many clips, frames.
+    owners: Vec<(usize, usize, u32)>,
+    /// Files decided without a write (unchanged, bad, a duplicate).
+    done: Vec<(usize, FileOutcome)>,
+}
+
+impl Batch {
+    /// Takes the clips of one file, unless its content is already stored
+    /// under another name (then it is reported, not added).
+    fn admit(
+        &mut self,
+        i: usize,
+        f: &Found,
+        clips: Vec<NewClip>,
+        notes: Vec<String>,
+        by_hash: &mut HashMap<[u8; 32], String>,
+        report: &mut IngestReport,
+    ) {
+        let hash = clips[0].record.content_hash;
+        let family = format!("{}#", f.name);
+        if let Some(other) = by_hash.get(&hash)
+            && *other != f.name
+            && !other.starts_with(&family)
+        {
+            let reason = format!(
+                "{}: same content as `{other}`, already stored; not added again",
+                f.path.display()
+            );
+            report.skipped.push(Skipped {
+                path: f.path.clone(),
+                reason: reason.clone(),
+            });
+            self.done.push((i, FileOutcome::Skipped { reason }));
+            return;
         }
-        frames = frames.saturating_add(n);
-        report.frames_added += n as u64;
+        by_hash.insert(hash, clips[0].record.name.clone());
+        for reason in notes {
+            report.skipped.push(Skipped {
+                path: f.path.clone(),
+                reason,
+            });
+        }
+        let frames = clips
+            .iter()
+            .fold(0u32, |n, c| n.saturating_add(c.record.frame_count));
+        self.owners.push((i, clips.len(), frames));
+        self.clips.extend(clips);
     }
-    Ok(if added > 0 {
-        FileOutcome::Added { frames }
-    } else {
-        FileOutcome::Replaced { frames }
-    })
+
+    /// Stores the clips in one transaction; returns every file's outcome,
+    /// in the order the files came.
+    fn commit(
+        self,
+        store: &Store,
+        report: &mut IngestReport,
+    ) -> Result<Vec<(usize, FileOutcome)>, StoreError> {
+        let Batch {
+            clips,
+            owners,
+            mut done,
+        } = self;
+        let frames: Vec<u32> = clips.iter().map(|c| c.record.frame_count).collect();
+        let outcomes = if clips.is_empty() {
+            Vec::new()
+        } else {
+            store.put_clips(clips)?
+        };
+        let mut at = 0;
+        for (i, n, file_frames) in owners {
+            let mut added = false;
+            for (o, &f) in outcomes[at..at + n].iter().zip(&frames[at..at + n]) {
+                match o {
+                    PutOutcome::Added => {
+                        added = true;
+                        report.added += 1;
+                    }
+                    PutOutcome::Replaced => report.replaced += 1,
+                }
+                report.frames_added += f as u64;
+            }
+            at += n;
+            let frames = file_frames;
+            done.push((
+                i,
+                if added {
+                    FileOutcome::Added { frames }
+                } else {
+                    FileOutcome::Replaced { frames }
+                },
+            ));
+        }
+        done.sort_by_key(|&(i, _)| i);
+        Ok(done)
+    }
 }
 
 fn prepare_file(f: &Found, stored_hash: Option<&[u8; 32]>, opts: &AnalysisOptions) -> Prepared {

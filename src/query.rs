@@ -500,6 +500,17 @@ impl Rerank<'_> {
                 n = (FAR_BUDGET_FACTOR * budget).min(index.len());
                 stable = 0;
                 last.clear();
+                // A far query's tree search costs nearly the same for 400
+                // keys as for 6,400 (its ball of candidates is wide
+                // either way; `examples/nearest_cost.rs`): every round it
+                // may still take is fetched now, once.
+                if fetched.len() < cap {
+                    fetched = index
+                        .nearest(&qkey, cap)
+                        .into_iter()
+                        .map(|(_, it)| it)
+                        .collect();
+                }
             }
         }
     }

@@ -374,9 +374,28 @@ impl Store {
 
     /// Stores one clip in one transaction, replacing a clip of the same name.
     pub fn put_clip(&self, clip: NewClip) -> Result<PutOutcome, StoreError> {
+        let mut outcomes = self.put_clips(vec![clip])?;
+        Ok(outcomes.pop().expect("one clip, one outcome"))
+    }
+
+    /// Stores clips in one transaction (all or none of them), each
+    /// replacing a clip of the same name, in order. One commit (one fsync)
+    /// for the lot: what a batch ingest uses to group the small files.
+    pub fn put_clips(&self, clips: Vec<NewClip>) -> Result<Vec<PutOutcome>, StoreError> {
         let db = self.writer()?;
         let d = |e: redb::Error| damaged(&self.path, e);
         let tx = db.begin_write().map_err(|e| d(e.into()))?;
+        let outcomes = clips
+            .into_iter()
+            .map(|clip| self.put_in(&tx, clip))
+            .collect::<Result<Vec<_>, _>>()?;
+        tx.commit().map_err(|e| d(e.into()))?;
+        Ok(outcomes)
+    }
+
+    /// One clip's rows, in a write transaction.
+    fn put_in(&self, tx: &redb::WriteTransaction, clip: NewClip) -> Result<PutOutcome, StoreError> {
+        let d = |e: redb::Error| damaged(&self.path, e);
         let outcome;
         {
             let mut meta = tx.open_table(META).map_err(|e| d(e.into()))?;
@@ -395,7 +414,7 @@ impl Store {
                     frames,
                 });
             }
-            outcome = if self.delete_clip_in(&tx, &clip.record.name)? {
+            outcome = if self.delete_clip_in(tx, &clip.record.name)? {
                 PutOutcome::Replaced
             } else {
                 PutOutcome::Added
@@ -459,7 +478,6 @@ impl Store {
             meta.insert(K_GENERATION, codec::u64_bytes(generation + 1).as_slice())
                 .map_err(|e| d(e.into()))?;
         }
-        tx.commit().map_err(|e| d(e.into()))?;
         Ok(outcome)
     }
 

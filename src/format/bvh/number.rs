@@ -1,11 +1,11 @@
 //! Decimal number parsing for the frame lines.
 //!
 //! Clinger's fast path: when the decimal significand has at most 19 digits
-//! and is below 2^53, and the decimal exponent is within +-22, one exact
-//! `f64` multiply or divide gives the correctly rounded value. Everything
-//! else (long significands, large exponents) falls back to `str::parse`,
-//! which is correct for all inputs. So the result always equals
-//! `str::parse::<f64>` on the accepted syntax.
+//! (leading zeros counted) and is below 2^53, and the decimal exponent is
+//! within +-22, one exact `f64` multiply or divide gives the correctly
+//! rounded value. Everything else (long significands, large exponents)
+//! falls back to `str::parse`, which is correct for all inputs. So the
+//! result always equals `str::parse::<f64>` on the accepted syntax.
 
 const POW10: [f64; 23] = [
     1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16,
@@ -16,62 +16,41 @@ const POW10: [f64; 23] = [
 /// Returns `None` for anything else, including `nan` and `inf`; may return
 /// an infinite value when the number overflows `f64`.
 pub fn parse_f64(s: &[u8]) -> Option<f64> {
-    let n = s.len();
-    let mut i = 0;
-    let neg = match s.first() {
-        Some(b'-') => {
-            i = 1;
-            true
-        }
-        Some(b'+') => {
-            i = 1;
-            false
-        }
-        Some(_) => false,
-        None => return None,
+    let (neg, body) = match s.first()? {
+        b'-' => (true, &s[1..]),
+        b'+' => (false, &s[1..]),
+        _ => (false, s),
     };
+    let n = body.len();
+    // Every digit goes into `mant`; past 19 digits it may wrap, and then
+    // the slow path below decides (so no per-digit bookkeeping here).
     let mut mant: u64 = 0;
-    let mut digits = 0u32; // significant digits taken into `mant`
-    let mut dropped = false; // digits beyond 19 were not taken
-    let mut exp10: i64 = 0;
-    let mut any = false;
-    while i < n && s[i].is_ascii_digit() {
-        any = true;
-        let d = (s[i] - b'0') as u64;
-        if digits < 19 {
-            if mant != 0 || d != 0 {
-                digits += 1;
+    let mut i = 0;
+    let digits = |i: &mut usize, mant: &mut u64| {
+        let start = *i;
+        while *i < n {
+            let d = body[*i].wrapping_sub(b'0');
+            if d > 9 {
+                break;
             }
-            mant = mant * 10 + d;
-        } else {
-            dropped = true;
-            exp10 += 1;
+            *mant = mant.wrapping_mul(10).wrapping_add(d as u64);
+            *i += 1;
         }
+        *i - start
+    };
+    let int_digits = digits(&mut i, &mut mant);
+    let mut frac_digits = 0;
+    if i < n && body[i] == b'.' {
         i += 1;
+        frac_digits = digits(&mut i, &mut mant);
     }
-    if i < n && s[i] == b'.' {
-        i += 1;
-        while i < n && s[i].is_ascii_digit() {
-            any = true;
-            let d = (s[i] - b'0') as u64;
-            if digits < 19 {
-                if mant != 0 || d != 0 {
-                    digits += 1;
-                }
-                mant = mant * 10 + d;
-                exp10 -= 1;
-            } else {
-                dropped = true;
-            }
-            i += 1;
-        }
-    }
-    if !any {
+    if int_digits + frac_digits == 0 {
         return None;
     }
-    if i < n && (s[i] == b'e' || s[i] == b'E') {
+    let mut exp10 = -(frac_digits as i64);
+    if i < n && (body[i] == b'e' || body[i] == b'E') {
         i += 1;
-        let eneg = match s.get(i) {
+        let eneg = match body.get(i) {
             Some(b'-') => {
                 i += 1;
                 true
@@ -84,9 +63,9 @@ pub fn parse_f64(s: &[u8]) -> Option<f64> {
         };
         let start = i;
         let mut e: i64 = 0;
-        while i < n && s[i].is_ascii_digit() {
+        while i < n && body[i].is_ascii_digit() {
             if e < 100_000 {
-                e = e * 10 + (s[i] - b'0') as i64;
+                e = e * 10 + (body[i] - b'0') as i64;
             }
             i += 1;
         }
@@ -98,7 +77,7 @@ pub fn parse_f64(s: &[u8]) -> Option<f64> {
     if i != n {
         return None;
     }
-    if !dropped && mant < (1u64 << 53) && (-22..=22).contains(&exp10) {
+    if int_digits + frac_digits <= 19 && mant < (1u64 << 53) && (-22..=22).contains(&exp10) {
         let m = mant as f64;
         let v = if exp10 >= 0 {
             m * POW10[exp10 as usize]
