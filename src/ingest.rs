@@ -6,11 +6,12 @@
 //! name is not parsed again; a changed file replaces its clip; a bad file is
 //! reported and skipped while the rest goes in.
 
-use crate::clip::Clip;
+use crate::clip::{Clip, ClipError};
+use crate::descriptor::Describer;
 use crate::descriptor::packing::{FRAME_BYTES, encode_frame};
-use crate::format::bvh;
+use crate::format::bvh::{self, Hierarchy, stream::Streamed};
 use crate::kinematics::Kinematics;
-use crate::skeleton::AnalysisOptions;
+use crate::skeleton::{Analysis, AnalysisOptions};
 use crate::store::codec::{ClipRecord, SkeletonRecord};
 use crate::store::{NewClip, PutOutcome, Store, StoreError};
 use rayon::prelude::*;
@@ -200,21 +201,38 @@ pub fn fingerprint(h: &bvh::Hierarchy, opts: &AnalysisOptions) -> [u8; 32] {
 /// Describes every frame of a clip: `frame_count * FRAME_BYTES` bytes.
 pub fn describe_frames(clip: &Clip) -> Vec<u8> {
     let m = &clip.bvh.motion;
-    let kin: &Kinematics = &clip.kinematics;
     let mut out = vec![0u8; m.frame_count * FRAME_BYTES];
+    describe_into(
+        &clip.kinematics,
+        &clip.describer,
+        &m.values,
+        m.stride,
+        &mut out,
+    );
+    out
+}
+
+/// Describes the frames in `values` (`stride` each) into `out`
+/// (`FRAME_BYTES` each), in parallel.
+fn describe_into(
+    kin: &Kinematics,
+    describer: &Describer,
+    values: &[f32],
+    stride: usize,
+    out: &mut [u8],
+) {
     out.par_chunks_mut(FRAME_BYTES)
-        .enumerate()
+        .zip(values.par_chunks(stride))
         .with_min_len(256)
         .for_each_init(
             || (Vec::new(), Vec::new(), Vec::with_capacity(FRAME_BYTES)),
-            |(pos, rots, bytes), (f, slot)| {
-                kin.positions_with(m.frame(f), pos, rots);
+            |(pos, rots, bytes), (slot, frame)| {
+                kin.positions_with(frame, pos, rots);
                 bytes.clear();
-                encode_frame(&clip.describer.directions(pos), bytes);
+                encode_frame(&describer.directions(pos), bytes);
                 slot.copy_from_slice(bytes);
             },
         );
-    out
 }
 
 /// The stored form of a clip analysed with `opts`.
@@ -225,48 +243,135 @@ pub fn prepare(
     content_hash: [u8; 32],
     file_bytes: u64,
 ) -> NewClip {
-    let h = &clip.bvh.hierarchy;
-    let joints: Vec<usize> = h.joints().map(|(i, _)| i).collect();
-    let mut joint_index = vec![u32::MAX; h.nodes.len()];
-    for (k, &i) in joints.iter().enumerate() {
-        joint_index[i] = k as u32;
-    }
-    let an = &clip.analysis;
-    let skeleton = SkeletonRecord {
-        fingerprint: fingerprint(h, opts),
-        joints: joints.iter().map(|&i| h.nodes[i].name.clone()).collect(),
-        parents: joints
-            .iter()
-            .map(|&i| h.nodes[i].parent.map_or(u32::MAX, |p| joint_index[p]))
-            .collect(),
-        groups: joints.iter().map(|&i| an.groups[i] as u8).collect(),
-        up_axis: (an.up.index * 2 + usize::from(!an.up.positive)) as u8,
-        size: an.size,
-    };
-    let source = std::fs::canonicalize(&clip.path)
-        .unwrap_or_else(|_| clip.path.clone())
-        .to_string_lossy()
-        .into_owned();
-    let record = ClipRecord {
-        name: name.to_string(),
-        source,
-        content_hash,
+    let described = Described {
+        hierarchy: &clip.bvh.hierarchy,
+        analysis: &clip.analysis,
+        path: &clip.path,
         frame_time: clip.bvh.motion.frame_time,
-        frame_count: clip.frame_count() as u32,
-        skeleton: 0,
-        first_gid: 0,
-        file_bytes,
-        ingested_unix: std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map(|d| d.as_secs())
-            .unwrap_or(0),
-        ignore_joints: opts.ignore_joints.clone(),
+        frame_count: clip.frame_count(),
     };
-    NewClip {
-        record,
-        skeleton,
-        frames: describe_frames(clip),
+    described.into_clip(opts, name, content_hash, file_bytes, describe_frames(clip))
+}
+
+/// What a stored clip is made of besides its frames.
+struct Described<'a> {
+    hierarchy: &'a Hierarchy,
+    analysis: &'a Analysis,
+    path: &'a Path,
+    frame_time: f64,
+    frame_count: usize,
+}
+
+impl Described<'_> {
+    fn into_clip(
+        self,
+        opts: &AnalysisOptions,
+        name: &str,
+        content_hash: [u8; 32],
+        file_bytes: u64,
+        frames: Vec<u8>,
+    ) -> NewClip {
+        let h = self.hierarchy;
+        let joints: Vec<usize> = h.joints().map(|(i, _)| i).collect();
+        let mut joint_index = vec![u32::MAX; h.nodes.len()];
+        for (k, &i) in joints.iter().enumerate() {
+            joint_index[i] = k as u32;
+        }
+        let an = self.analysis;
+        let skeleton = SkeletonRecord {
+            fingerprint: fingerprint(h, opts),
+            joints: joints.iter().map(|&i| h.nodes[i].name.clone()).collect(),
+            parents: joints
+                .iter()
+                .map(|&i| h.nodes[i].parent.map_or(u32::MAX, |p| joint_index[p]))
+                .collect(),
+            groups: joints.iter().map(|&i| an.groups[i] as u8).collect(),
+            up_axis: (an.up.index * 2 + usize::from(!an.up.positive)) as u8,
+            size: an.size,
+        };
+        let source = std::fs::canonicalize(self.path)
+            .unwrap_or_else(|_| self.path.to_path_buf())
+            .to_string_lossy()
+            .into_owned();
+        let record = ClipRecord {
+            name: name.to_string(),
+            source,
+            content_hash,
+            frame_time: self.frame_time,
+            frame_count: self.frame_count as u32,
+            skeleton: 0,
+            first_gid: 0,
+            file_bytes,
+            ingested_unix: std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map(|d| d.as_secs())
+                .unwrap_or(0),
+            ignore_joints: opts.ignore_joints.clone(),
+        };
+        NewClip {
+            record,
+            skeleton,
+            frames,
+        }
     }
+}
+
+/// BVH files over this many bytes are ingested streamed
+/// ([`prepare_streamed`]): read twice (a sample for the analysis, then
+/// every frame described as it is read) in bounded memory, rather than
+/// held whole with their values (about 1.5 times the file).
+pub const STREAM_BYTES: u64 = 64 << 20;
+
+/// A BVH file read a block at a time: its analysis from the frames
+/// [`crate::skeleton::analysis_frames`] names (the frames an analysis of
+/// the whole file reads, so both give the same clip), then each block of
+/// frames described as it is read. Memory: two blocks and the described
+/// frames (`FRAME_BYTES` each), whatever the file's size.
+pub fn prepare_streamed(
+    path: &Path,
+    name: &str,
+    stored_hash: Option<&[u8; 32]>,
+    opts: &AnalysisOptions,
+) -> Result<Option<NewClip>, ClipError> {
+    let s = Streamed::open(path)?;
+    let wanted = crate::skeleton::analysis_frames(s.declared_frames());
+    let (sample, hash) = s.sample(&wanted)?;
+    if stored_hash == Some(&hash) {
+        return Ok(None);
+    }
+    if sample.count != s.declared_frames() {
+        // The error the parser gives (a bad line before the end, or the
+        // count), not an analysis of the wrong frames.
+        let e = s.scan(None, |_, _| {}).err();
+        return Err(e.unwrap_or_else(|| s.count_error(sample.count)).into());
+    }
+    let kin = Kinematics::for_frames(&s.hierarchy, &sample);
+    let analysis =
+        crate::skeleton::analyse_frames(&s.hierarchy, &kin, &sample, opts).map_err(|error| {
+            ClipError::Analysis {
+                file: path.to_path_buf(),
+                error,
+            }
+        })?;
+    let describer = Describer::new(&analysis);
+    let stride = s.stride();
+    let mut frames: Vec<u8> = Vec::with_capacity(s.declared_frames().min(1 << 24) * FRAME_BYTES);
+    let count = s.scan(None, |_, values| {
+        let start = frames.len();
+        frames.resize(start + values.len() / stride * FRAME_BYTES, 0);
+        describe_into(&kin, &describer, values, stride, &mut frames[start..]);
+    })?;
+    let file_bytes = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
+    let described = Described {
+        hierarchy: &s.hierarchy,
+        analysis: &analysis,
+        path,
+        frame_time: s.frame_time(),
+        frame_count: count,
+    };
+    Ok(Some(
+        described.into_clip(opts, name, hash, file_bytes, frames),
+    ))
 }
 
 enum Prepared {
@@ -575,6 +680,19 @@ impl Batch {
 }
 
 fn prepare_file(f: &Found, stored_hash: Option<&[u8; 32]>, opts: &AnalysisOptions) -> Prepared {
+    let big = std::fs::metadata(&f.path).is_ok_and(|m| m.len() > STREAM_BYTES);
+    if big && crate::format::Kind::of(&f.path) == Some(crate::format::Kind::Bvh) {
+        let bytes = std::fs::metadata(&f.path).map_or(0, |m| m.len());
+        return match prepare_streamed(&f.path, &f.name, stored_hash, opts) {
+            Ok(Some(clip)) if clip.record.frame_count == 0 => Prepared::Bad(
+                format!("{}: the file has no frames", f.path.display()),
+                bytes,
+            ),
+            Ok(Some(clip)) => Prepared::Clips(vec![clip], Vec::new(), bytes),
+            Ok(None) => Prepared::Unchanged(bytes),
+            Err(e) => Prepared::Bad(e.to_string(), bytes),
+        };
+    }
     let m = match crate::format::MotionBytes::read(&f.path) {
         Ok(m) => m,
         Err(e) => return Prepared::Bad(e.to_string(), 0),
@@ -647,4 +765,69 @@ fn prepare_file(f: &Found, stored_hash: Option<&[u8; 32]>, opts: &AnalysisOption
         return Prepared::Bad(notes.join("; "), n);
     }
     Prepared::Clips(clips, notes, n)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The streamed path stores what the whole-file path stores, for every
+    /// shipped humanoid BVH (and refuses what it refuses, with the same
+    /// message).
+    #[test]
+    fn streamed_clips_equal_whole_file_clips() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+        let mut files: Vec<PathBuf> = ["", "bad"]
+            .iter()
+            .flat_map(|d| std::fs::read_dir(root.join(d)).expect("fixture folder"))
+            .map(|e| e.expect("entry").path())
+            .filter(|p| p.extension().is_some_and(|x| x == "bvh"))
+            .collect();
+        files.sort();
+        let opts = AnalysisOptions::default();
+        let (mut same, mut refused) = (0, 0);
+        for path in &files {
+            let whole = bvh::read_file(path)
+                .map_err(ClipError::from)
+                .and_then(|b| Clip::from_bvh_with(b, path, &opts));
+            let streamed = prepare_streamed(path, "x", None, &opts);
+            match (whole, streamed) {
+                (Ok(clip), Ok(Some(s))) => {
+                    let bytes = std::fs::read(path).expect("fixture");
+                    let hash = *blake3::hash(&bytes).as_bytes();
+                    let w = prepare(&clip, &opts, "x", hash, bytes.len() as u64);
+                    let strip = |mut r: ClipRecord| {
+                        r.ingested_unix = 0;
+                        r
+                    };
+                    assert_eq!(strip(s.record), strip(w.record), "{}", path.display());
+                    assert_eq!(s.skeleton, w.skeleton, "{}", path.display());
+                    assert!(s.frames == w.frames, "{}: frames differ", path.display());
+                    same += 1;
+                }
+                (Err(a), Err(b)) => {
+                    assert_eq!(a.to_string(), b.to_string());
+                    refused += 1;
+                }
+                (a, b) => panic!(
+                    "{}: whole {:?}, streamed {:?}",
+                    path.display(),
+                    a.err(),
+                    b.err()
+                ),
+            }
+        }
+        assert!(same >= 8 && refused >= 15, "same {same}, refused {refused}");
+    }
+
+    #[test]
+    fn a_stored_hash_makes_the_streamed_file_unchanged() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/cmu_12_01_walk.bvh");
+        let hash = *blake3::hash(&std::fs::read(&path).expect("fixture")).as_bytes();
+        let opts = AnalysisOptions::default();
+        assert!(matches!(
+            prepare_streamed(&path, "x", Some(&hash), &opts),
+            Ok(None)
+        ));
+    }
 }

@@ -1,6 +1,8 @@
-//! Resource bounds: a 1 GB BVH file ingests with memory bounded by a small
-//! multiple of the file (its text and its values are held at once; see
-//! `bvh::MAX_FILE_BYTES`), and a file over the cap is refused before it is
+//! Resource bounds: a 1 GB BVH file ingests streamed (`ingest::
+//! STREAM_BYTES`): its text is never held whole, so the peak is well under
+//! the file's size (what remains grows with the frames: their descriptors
+//! and the index built over them); and a file over the cap of the commands
+//! that read a file whole (`bvh::MAX_FILE_BYTES`) is refused before it is
 //! read. The peak resident memory comes from the command's own `--json`
 //! report (`peak_rss_bytes`, Linux `VmHWM`).
 
@@ -49,8 +51,10 @@ fn a_1_gb_file_ingests_with_bounded_memory() {
         peak as f64 / size as f64,
         v["seconds"].as_f64().unwrap()
     );
+    // Measured: 0.41x (438 MB for 1.35M frames; held whole, before
+    // streaming, 1.49 GB, 1.4x).
     assert!(
-        (peak as f64) < 2.0 * size as f64,
+        (peak as f64) < 0.6 * size as f64,
         "peak RSS {peak} for a file of {size}"
     );
 }

@@ -25,7 +25,7 @@
 //! A node's global transform is its parent's global transform times its local
 //! transform; an End Site is a point at its OFFSET in its parent's frame.
 
-use crate::format::bvh::Hierarchy;
+use crate::format::bvh::{Frames, Hierarchy, spaced};
 
 pub mod locals;
 use glam::{Quat, Vec3};
@@ -48,6 +48,9 @@ struct NodePlan {
 /// hips (a local translation that happens to be near the world position)
 /// at 0.49 (`variants::rerig`'s IK targets on `tests/data/fair_dab_zup.bvh`).
 pub const WORLD_CHANNELS: f32 = 0.25;
+
+/// Frames (evenly spaced) the world-position channel test reads.
+pub const WORLD_TEST_FRAMES: usize = 16;
 
 /// Forward kinematics for one hierarchy.
 #[derive(Clone, Debug)]
@@ -109,34 +112,35 @@ impl Kinematics {
 
     /// Forward kinematics for a file: non-root position channels whose values
     /// are the joint's world position rather than a local translation are
-    /// ignored. The test, per joint over up to 16 evenly spaced frames: the
+    /// ignored. The test, per joint over up to [`WORLD_TEST_FRAMES`] evenly
+    /// spaced frames: the
     /// median distance of the values to the joint's world position (computed
     /// from OFFSETs) is below [`WORLD_CHANNELS`] times their median distance
     /// to the OFFSET.
     pub fn for_motion(h: &Hierarchy, m: &crate::format::bvh::Motion) -> Self {
+        Kinematics::for_frames(h, m)
+    }
+
+    /// As [`Kinematics::for_motion`], reading only the frames
+    /// [`WORLD_TEST_FRAMES`] names.
+    pub fn for_frames(h: &Hierarchy, m: &dyn Frames) -> Self {
         let mut k = Kinematics::new(h);
         let suspects: Vec<usize> = (0..k.plan.len())
             .filter(|&i| {
                 k.plan[i].parent.is_some() && k.plan[i].positions.iter().any(Option::is_some)
             })
             .collect();
-        if suspects.is_empty() || m.frame_count == 0 {
+        if suspects.is_empty() || m.count() == 0 {
             return k;
         }
         let mut with_offsets = k.clone();
         for &i in &suspects {
             with_offsets.plan[i].positions = [None; 3];
         }
-        let n = m.frame_count.min(16);
         let mut d_local = vec![Vec::new(); k.plan.len()];
         let mut d_world = vec![Vec::new(); k.plan.len()];
         let mut pos = Vec::new();
-        for s in 0..n {
-            let f = if n == 1 {
-                0
-            } else {
-                s * (m.frame_count - 1) / (n - 1)
-            };
+        for f in spaced(m.count(), WORLD_TEST_FRAMES) {
             let frame = m.frame(f);
             with_offsets.positions(frame, &mut pos);
             for &i in &suspects {

@@ -45,7 +45,7 @@ pub mod up;
 
 pub use names::name_side;
 
-use crate::format::bvh::{Bvh, Hierarchy};
+use crate::format::bvh::{Bvh, Frames, Hierarchy, spaced};
 use crate::kinematics::Kinematics;
 use glam::{Mat3, Vec3};
 use std::fmt;
@@ -352,24 +352,38 @@ pub fn analyse_with_options(
     kin: &Kinematics,
     opts: &AnalysisOptions,
 ) -> Result<Analysis, AnalysisError> {
-    let m = &bvh.motion;
+    analyse_frames(&bvh.hierarchy, kin, &bvh.motion, opts)
+}
+
+/// As [`analyse_with_options`], reading only the frames
+/// [`analysis_frames`] names (a file streamed past holds no others).
+pub fn analyse_frames(
+    h: &Hierarchy,
+    kin: &Kinematics,
+    m: &dyn Frames,
+    opts: &AnalysisOptions,
+) -> Result<Analysis, AnalysisError> {
     let mut samples: Vec<Vec<Vec3>> = Vec::new();
-    if m.frame_count == 0 {
+    if m.count() == 0 {
         samples.push(kin.rest_positions());
-    } else {
-        let n = m.frame_count.min(SAMPLE_FRAMES);
-        for s in 0..n {
-            let f = if n == 1 {
-                0
-            } else {
-                s * (m.frame_count - 1) / (n - 1)
-            };
-            let mut p = Vec::new();
-            kin.positions(m.frame(f), &mut p);
-            samples.push(p);
-        }
     }
-    analyse_samples(&bvh.hierarchy, &kin.rest_positions(), &samples, opts)
+    for f in spaced(m.count(), SAMPLE_FRAMES) {
+        let mut p = Vec::new();
+        kin.positions(m.frame(f), &mut p);
+        samples.push(p);
+    }
+    analyse_samples(h, &kin.rest_positions(), &samples, opts)
+}
+
+/// Every frame the analysis of a motion of `count` frames reads, with the
+/// forward kinematics it builds ([`Kinematics::for_frames`]): ascending.
+pub fn analysis_frames(count: usize) -> Vec<usize> {
+    let mut v: Vec<usize> = spaced(count, SAMPLE_FRAMES)
+        .chain(spaced(count, crate::kinematics::WORLD_TEST_FRAMES))
+        .collect();
+    v.sort_unstable();
+    v.dedup();
+    v
 }
 
 pub(crate) fn median(mut v: Vec<f32>) -> f32 {

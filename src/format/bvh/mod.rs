@@ -140,6 +140,60 @@ pub struct Motion {
     pub values: Vec<f32>,
 }
 
+/// Frame lines by index: a whole [`Motion`], or only the few frames an
+/// analysis reads of a file streamed past ([`SampledFrames`]).
+pub trait Frames {
+    /// Frames of the motion (all of them, not only those held).
+    fn count(&self) -> usize;
+    /// The values of frame `i` (one the source holds).
+    fn frame(&self, i: usize) -> &[f32];
+}
+
+impl Frames for Motion {
+    fn count(&self) -> usize {
+        self.frame_count
+    }
+    fn frame(&self, i: usize) -> &[f32] {
+        Motion::frame(self, i)
+    }
+}
+
+/// `n` (at most `count`) evenly spaced frame indices of a motion of
+/// `count` frames, first and last included: the frames every sampling of
+/// a motion reads (analysis, world-position channel test), so that a file
+/// read whole and one streamed read the same frames.
+pub fn spaced(count: usize, n: usize) -> impl Iterator<Item = usize> {
+    let n = n.min(count);
+    (0..n).map(move |s| if n == 1 { 0 } else { s * (count - 1) / (n - 1) })
+}
+
+/// Some frames of a motion of `count` frames, by index (ascending).
+#[derive(Clone, Debug, Default)]
+pub struct SampledFrames {
+    pub count: usize,
+    pub stride: usize,
+    /// The indices held, ascending.
+    pub index: Vec<usize>,
+    /// `index.len() * stride` values.
+    pub values: Vec<f32>,
+}
+
+impl Frames for SampledFrames {
+    fn count(&self) -> usize {
+        self.count
+    }
+    /// # Panics
+    /// When frame `i` is not held: a caller asked for a frame outside the
+    /// sample it built the source for (a bug, not bad input).
+    fn frame(&self, i: usize) -> &[f32] {
+        let k = self
+            .index
+            .binary_search(&i)
+            .unwrap_or_else(|_| panic!("frame {i} is not among the sampled frames"));
+        &self.values[k * self.stride..(k + 1) * self.stride]
+    }
+}
+
 impl Motion {
     pub fn frame(&self, i: usize) -> &[f32] {
         &self.values[i * self.stride..(i + 1) * self.stride]
@@ -429,6 +483,14 @@ impl<'a> Parser<'a> {
     }
 
     fn run(mut self) -> Result<Bvh, ParseError> {
+        let (hierarchy, head) = self.header()?;
+        let motion = self.frames(&head)?;
+        Ok(Bvh { hierarchy, motion })
+    }
+
+    /// Everything before the frame lines: the hierarchy and the MOTION
+    /// header.
+    fn header(&mut self) -> Result<(Hierarchy, MotionHeader), ParseError> {
         let bytes = self.lines.bytes;
         if bytes.iter().all(|&b| is_space(b)) {
             return Err(self.err(0, ParseErrorKind::Empty));
@@ -460,8 +522,8 @@ impl<'a> Parser<'a> {
             ));
         }
         let hierarchy = self.hierarchy()?;
-        let motion = self.motion(&hierarchy)?;
-        Ok(Bvh { hierarchy, motion })
+        let head = self.motion_header(&hierarchy)?;
+        Ok((hierarchy, head))
     }
 
     fn hierarchy(&mut self) -> Result<Hierarchy, ParseError> {
@@ -881,7 +943,7 @@ impl<'a> Parser<'a> {
         }
     }
 
-    fn motion(&mut self, h: &Hierarchy) -> Result<Motion, ParseError> {
+    fn motion_header(&mut self, h: &Hierarchy) -> Result<MotionHeader, ParseError> {
         let (frames_line, text) = self.next_text("`Frames: N`")?;
         let no = frames_line;
         let tok = self.header_value(no, text, "Frames:")?;
@@ -913,10 +975,24 @@ impl<'a> Parser<'a> {
                 },
             ));
         }
+        Ok(MotionHeader {
+            frames_line,
+            declared,
+            frame_time,
+            stride,
+        })
+    }
+
+    /// The frame lines, after [`Parser::header`].
+    fn frames(&mut self, head: &MotionHeader) -> Result<Motion, ParseError> {
+        let stride = head.stride;
         // Never trust `Frames:` for the allocation size: a lying header must
         // not allocate memory the data does not back.
         let remaining = self.lines.bytes.len() - self.lines.pos;
-        let cap = declared.saturating_mul(stride).min(remaining / 2 + stride);
+        let cap = head
+            .declared
+            .saturating_mul(stride)
+            .min(remaining / 2 + stride);
         let mut values: Vec<f32> = Vec::with_capacity(cap);
         let found = scan_frames(
             &self.lines.bytes[self.lines.pos..],
@@ -925,15 +1001,37 @@ impl<'a> Parser<'a> {
             &mut values,
         )
         .map_err(|(line, kind)| self.err(line, kind))?;
-        if found != declared {
-            return Err(self.err(frames_line, ParseErrorKind::FrameCount { declared, found }));
-        }
+        head.check_count(found)
+            .map_err(|kind| self.err(head.frames_line, kind))?;
         Ok(Motion {
             frame_count: found,
-            frame_time,
+            frame_time: head.frame_time,
             stride,
             values,
         })
+    }
+}
+
+/// The MOTION header: `Frames:` (and its line) and `Frame Time:`.
+#[derive(Clone, Debug)]
+struct MotionHeader {
+    frames_line: usize,
+    declared: usize,
+    frame_time: f64,
+    /// Values per frame line.
+    stride: usize,
+}
+
+impl MotionHeader {
+    fn check_count(&self, found: usize) -> Result<(), ParseErrorKind> {
+        if found == self.declared {
+            Ok(())
+        } else {
+            Err(ParseErrorKind::FrameCount {
+                declared: self.declared,
+                found,
+            })
+        }
     }
 }
 
@@ -1038,6 +1136,8 @@ fn scan_frames(
     }
     Ok(frames)
 }
+
+pub mod stream;
 
 #[cfg(test)]
 mod tests;
