@@ -448,43 +448,13 @@ pub fn ingest(
                 });
         });
         // The files prepared by now, committed together (one transaction).
-        while let Ok(first) = rx.recv() {
-            let mut group = vec![first];
-            let mut frames = group_frames(&group[0].1);
-            while frames < GROUP_FRAMES {
-                match rx.try_recv() {
-                    Ok(next) => {
-                        frames += group_frames(&next.1);
-                        group.push(next);
-                    }
-                    Err(_) => break,
-                }
-            }
+        while let Some(group) = next_group(&rx) {
             if first_error.is_some() {
                 continue;
             }
             let mut batch = Batch::default();
             for (i, prepared) in group {
-                let f = &found[i];
-                match prepared {
-                    Prepared::Unchanged(bytes) => {
-                        report.bytes_read += bytes;
-                        report.unchanged += 1;
-                        batch.done.push((i, FileOutcome::Unchanged));
-                    }
-                    Prepared::Bad(reason, bytes) => {
-                        report.bytes_read += bytes;
-                        report.skipped.push(Skipped {
-                            path: f.path.clone(),
-                            reason: reason.clone(),
-                        });
-                        batch.done.push((i, FileOutcome::Skipped { reason }));
-                    }
-                    Prepared::Clips(clips, notes, bytes) => {
-                        report.bytes_read += bytes;
-                        batch.admit(i, f, clips, notes, &mut by_hash, &mut report);
-                    }
-                }
+                batch.take(i, &found[i], prepared, &mut by_hash, &mut report);
             }
             match batch.commit(store, &mut report) {
                 Ok(done) => {
@@ -566,11 +536,31 @@ fn stored_hash<'a>(existing: &'a Known, f: &Found, opts: &AnalysisOptions) -> Op
 const QUEUED_FILES: usize = 8;
 
 /// The committing thread takes every file prepared by the time it is free,
-/// up to this many frames, into one transaction: one fsync per group
-/// rather than per clip. Measured on the evaluation's 337,470-frame folder
-/// of 938 files (`posedb ingest`, 2 cores): one transaction per clip
-/// 133k frames/s; grouped, see ARCHITECTURE.md "Ingest".
+/// up to this many frames (14 MB of descriptors), into one transaction:
+/// one fsync per group rather than per clip, and the preparing threads
+/// wait less on a full queue. On the evaluation's 337,470-frame folder of
+/// 938 files (`posedb ingest`, 2 cores, noisy): one transaction per clip
+/// 129-134k frames/s, grouped 137-161k (the same build otherwise). A
+/// kill loses at most the group being committed; nothing stored before.
 const GROUP_FRAMES: u64 = 200_000;
+
+/// The next prepared file and every one ready behind it, up to
+/// [`GROUP_FRAMES`]; `None` when preparation is over.
+fn next_group(rx: &std::sync::mpsc::Receiver<(usize, Prepared)>) -> Option<Vec<(usize, Prepared)>> {
+    let first = rx.recv().ok()?;
+    let mut frames = group_frames(&first.1);
+    let mut group = vec![first];
+    while frames < GROUP_FRAMES {
+        match rx.try_recv() {
+            Ok(next) => {
+                frames += group_frames(&next.1);
+                group.push(next);
+            }
+            Err(_) => break,
+        }
+    }
+    Some(group)
+}
 
 fn group_frames(p: &Prepared) -> u64 {
     match p {
@@ -590,6 +580,36 @@ struct Batch {
 }
 
 impl Batch {
+    /// Takes one prepared file: its outcome, or its clips to store.
+    fn take(
+        &mut self,
+        i: usize,
+        f: &Found,
+        prepared: Prepared,
+        by_hash: &mut HashMap<[u8; 32], String>,
+        report: &mut IngestReport,
+    ) {
+        match prepared {
+            Prepared::Unchanged(bytes) => {
+                report.bytes_read += bytes;
+                report.unchanged += 1;
+                self.done.push((i, FileOutcome::Unchanged));
+            }
+            Prepared::Bad(reason, bytes) => {
+                report.bytes_read += bytes;
+                report.skipped.push(Skipped {
+                    path: f.path.clone(),
+                    reason: reason.clone(),
+                });
+                self.done.push((i, FileOutcome::Skipped { reason }));
+            }
+            Prepared::Clips(clips, notes, bytes) => {
+                report.bytes_read += bytes;
+                self.admit(i, f, clips, notes, by_hash, report);
+            }
+        }
+    }
+
     /// Takes the clips of one file, unless its content is already stored
     /// under another name (then it is reported, not added).
     fn admit(

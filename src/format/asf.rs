@@ -119,7 +119,7 @@ pub fn parse_asf(bytes: &[u8], file: &Path) -> Result<Asf, ParseError> {
         .collect();
     let mut degrees = true;
     let mut root_order = Vec::new();
-    let mut root_axis = (vec![0usize, 1, 2], [0.0f64; 3]);
+    let mut root_axis = vec![0usize, 1, 2];
     let mut root_position = DVec3::ZERO;
     let mut bones: Vec<Bone> = Vec::new();
     let mut seen: std::collections::HashSet<String> = std::collections::HashSet::new();
@@ -142,40 +142,8 @@ pub fn parse_asf(bytes: &[u8], file: &Path) -> Result<Asf, ParseError> {
                 degrees = !toks.get(1).is_some_and(|u| u.eq_ignore_ascii_case("rad"));
             }
             "root" => match key.as_str() {
-                "order" => {
-                    root_order = toks[1..]
-                        .iter()
-                        .map(|t| {
-                            let lt = t.to_ascii_lowercase();
-                            let rot = lt.starts_with('r');
-                            let axis = lt.chars().nth(1).and_then(axis_of);
-                            match (lt.len(), axis) {
-                                (2, Some(a)) if rot || lt.starts_with('t') => Ok((rot, a)),
-                                _ => Err(err(
-                                    file,
-                                    no,
-                                    "TX TY TZ RX RY RZ in some order",
-                                    format!("`{t}`"),
-                                )),
-                            }
-                        })
-                        .collect::<Result<_, _>>()?;
-                }
-                "axis" => {
-                    let s = toks.get(1).copied().unwrap_or("");
-                    let order: Option<Vec<usize>> = s.chars().map(axis_of).collect();
-                    match order {
-                        Some(o) if o.len() == 3 => root_axis.0 = o,
-                        _ => {
-                            return Err(err(
-                                file,
-                                no,
-                                "a rotation order such as XYZ",
-                                format!("`{s}`"),
-                            ));
-                        }
-                    }
-                }
+                "order" => root_order = root_channel_order(file, no, &toks)?,
+                "axis" => root_axis = root_axis_order(file, no, &toks)?,
                 "position" | "orientation" => {
                     if toks.len() < 4 {
                         return Err(err(file, no, format!("3 numbers after {key}"), l));
@@ -194,123 +162,19 @@ pub fn parse_asf(bytes: &[u8], file: &Path) -> Result<Asf, ParseError> {
                 _ => {}
             },
             "bonedata" if key == "begin" => {
-                let mut name = None;
-                let mut dir = None;
-                let mut length = None;
-                let mut frame = DQuat::IDENTITY;
-                let mut dofs = Vec::new();
-                loop {
-                    let Some(&(bno, bl)) = lines.get(i) else {
-                        return Err(ParseError {
-                            file: file.to_path_buf(),
-                            line: no,
-                            kind: ParseErrorKind::UnexpectedEof {
-                                expected: "`end` closing the bone".into(),
-                            },
-                        });
-                    };
-                    i += 1;
-                    let bt: Vec<&str> = bl.split_whitespace().collect();
-                    match bt[0].to_ascii_lowercase().as_str() {
-                        "end" => break,
-                        "name" => name = bt.get(1).map(|s| s.to_string()),
-                        "direction" if bt.len() >= 4 => {
-                            dir = Some(DVec3::new(
-                                number(file, bno, bt[1])?,
-                                number(file, bno, bt[2])?,
-                                number(file, bno, bt[3])?,
-                            ))
-                        }
-                        "length" if bt.len() >= 2 => length = Some(number(file, bno, bt[1])?),
-                        "axis" if bt.len() >= 5 => {
-                            let order: Option<Vec<usize>> = bt[4].chars().map(axis_of).collect();
-                            let Some(order) = order.filter(|o| o.len() == 3) else {
-                                return Err(err(
-                                    file,
-                                    bno,
-                                    "axis A B C ORDER (ORDER such as XYZ)",
-                                    bl,
-                                ));
-                            };
-                            let ang = [
-                                number(file, bno, bt[1])?,
-                                number(file, bno, bt[2])?,
-                                number(file, bno, bt[3])?,
-                            ];
-                            let ang: Vec<f64> = order
-                                .iter()
-                                .map(|&a| if degrees { ang[a].to_radians() } else { ang[a] })
-                                .collect();
-                            frame = compose(&order, &ang);
-                        }
-                        "dof" => {
-                            for d in &bt[1..] {
-                                let ld = d.to_ascii_lowercase();
-                                match (
-                                    ld.strip_prefix('r')
-                                        .and_then(|a| a.chars().next())
-                                        .and_then(axis_of),
-                                    ld.len(),
-                                ) {
-                                    (Some(a), 2) => dofs.push(a),
-                                    _ => {
-                                        return Err(err(
-                                            file,
-                                            bno,
-                                            "rotation dofs rx, ry, rz (translation and length dofs are not read)",
-                                            format!("`{d}`"),
-                                        ));
-                                    }
-                                }
-                            }
-                        }
-                        _ => {}
-                    }
-                }
-                let (Some(name), Some(dir), Some(length)) = (name, dir, length) else {
-                    return Err(err(
-                        file,
-                        no,
-                        "a bone with name, direction and length",
-                        "a bone without them",
-                    ));
-                };
-                // The BVH reader's limits, so that whatever is read can be
-                // written back as BVH and read again.
-                if name.len() > crate::format::bvh::MAX_NAME_LEN {
-                    return Err(err(
-                        file,
-                        no,
-                        "a bone name of at most 1024 bytes",
-                        format!("one of {} bytes", name.len()),
-                    ));
-                }
-                if name.contains(['{', '}']) || name.chars().any(char::is_control) {
-                    return Err(err(
-                        file,
-                        no,
-                        "a bone name without braces or control characters",
-                        format!("`{}`", name.escape_debug()),
-                    ));
-                }
+                let bone = bone(file, &lines, &mut i, no, degrees)?;
                 if bones.len() >= crate::format::bvh::MAX_NODES / 2 {
                     return Err(err(file, no, "at most 50000 bones", "more"));
                 }
-                if !seen.insert(name.clone()) || name.eq_ignore_ascii_case("root") {
+                if !seen.insert(bone.name.clone()) || bone.name.eq_ignore_ascii_case("root") {
                     return Err(err(
                         file,
                         no,
                         "unique bone names (and none called root)",
-                        format!("a second `{name}`"),
+                        format!("a second `{}`", bone.name),
                     ));
                 }
-                bones.push(Bone {
-                    name,
-                    vector: dir * length,
-                    frame,
-                    dofs,
-                    line: no,
-                });
+                bones.push(bone);
             }
             "hierarchy" => {
                 if key == "begin" || key == "end" {
@@ -324,6 +188,186 @@ pub fn parse_asf(bytes: &[u8], file: &Path) -> Result<Asf, ParseError> {
     if bones.is_empty() {
         return Err(err(file, 0, "a :bonedata section with bones", "none"));
     }
+    let parent = parents(file, &bones, &hierarchy)?;
+    if root_order.is_empty() {
+        // TX TY TZ RX RY RZ.
+        root_order = (0..6).map(|c| (c >= 3, c % 3)).collect();
+    }
+    let ang: Vec<f64> = root_axis
+        .iter()
+        .map(|&a| orientation[a])
+        .map(|v| if degrees { v.to_radians() } else { v })
+        .collect();
+    let root_frame = compose(&root_axis, &ang);
+    Ok(Asf {
+        bones,
+        parent,
+        root_order,
+        root_frame,
+        root_position,
+        degrees,
+    })
+}
+
+/// The root's `order` line: (rotation?, axis) per channel.
+fn root_channel_order(
+    file: &Path,
+    no: usize,
+    toks: &[&str],
+) -> Result<Vec<(bool, usize)>, ParseError> {
+    toks[1..]
+        .iter()
+        .map(|t| {
+            let lt = t.to_ascii_lowercase();
+            let rot = lt.starts_with('r');
+            let axis = lt.chars().nth(1).and_then(axis_of);
+            match (lt.len(), axis) {
+                (2, Some(a)) if rot || lt.starts_with('t') => Ok((rot, a)),
+                _ => Err(err(
+                    file,
+                    no,
+                    "TX TY TZ RX RY RZ in some order",
+                    format!("`{t}`"),
+                )),
+            }
+        })
+        .collect::<Result<_, _>>()
+}
+
+/// The root's `axis` line: a rotation order such as XYZ.
+fn root_axis_order(file: &Path, no: usize, toks: &[&str]) -> Result<Vec<usize>, ParseError> {
+    let s = toks.get(1).copied().unwrap_or("");
+    let order: Option<Vec<usize>> = s.chars().map(axis_of).collect();
+    match order {
+        Some(o) if o.len() == 3 => Ok(o),
+        _ => Err(err(
+            file,
+            no,
+            "a rotation order such as XYZ",
+            format!("`{s}`"),
+        )),
+    }
+}
+
+/// One `begin` ... `end` block of :bonedata (`i` past its `begin` line,
+/// `no`), with the BVH reader's name limits.
+fn bone(
+    file: &Path,
+    lines: &[(usize, &str)],
+    i: &mut usize,
+    no: usize,
+    degrees: bool,
+) -> Result<Bone, ParseError> {
+    let mut name = None;
+    let mut dir = None;
+    let mut length = None;
+    let mut frame = DQuat::IDENTITY;
+    let mut dofs = Vec::new();
+    loop {
+        let Some(&(bno, bl)) = lines.get(*i) else {
+            return Err(ParseError {
+                file: file.to_path_buf(),
+                line: no,
+                kind: ParseErrorKind::UnexpectedEof {
+                    expected: "`end` closing the bone".into(),
+                },
+            });
+        };
+        *i += 1;
+        let bt: Vec<&str> = bl.split_whitespace().collect();
+        match bt[0].to_ascii_lowercase().as_str() {
+            "end" => break,
+            "name" => name = bt.get(1).map(|s| s.to_string()),
+            "direction" if bt.len() >= 4 => {
+                dir = Some(DVec3::new(
+                    number(file, bno, bt[1])?,
+                    number(file, bno, bt[2])?,
+                    number(file, bno, bt[3])?,
+                ))
+            }
+            "length" if bt.len() >= 2 => length = Some(number(file, bno, bt[1])?),
+            "axis" if bt.len() >= 5 => {
+                let order: Option<Vec<usize>> = bt[4].chars().map(axis_of).collect();
+                let Some(order) = order.filter(|o| o.len() == 3) else {
+                    return Err(err(file, bno, "axis A B C ORDER (ORDER such as XYZ)", bl));
+                };
+                let ang = [
+                    number(file, bno, bt[1])?,
+                    number(file, bno, bt[2])?,
+                    number(file, bno, bt[3])?,
+                ];
+                let ang: Vec<f64> = order
+                    .iter()
+                    .map(|&a| if degrees { ang[a].to_radians() } else { ang[a] })
+                    .collect();
+                frame = compose(&order, &ang);
+            }
+            "dof" => {
+                for d in &bt[1..] {
+                    let ld = d.to_ascii_lowercase();
+                    match (
+                        ld.strip_prefix('r')
+                            .and_then(|a| a.chars().next())
+                            .and_then(axis_of),
+                        ld.len(),
+                    ) {
+                        (Some(a), 2) => dofs.push(a),
+                        _ => {
+                            return Err(err(
+                                file,
+                                bno,
+                                "rotation dofs rx, ry, rz (translation and length dofs are not read)",
+                                format!("`{d}`"),
+                            ));
+                        }
+                    }
+                }
+            }
+            _ => {}
+        }
+    }
+    let (Some(name), Some(dir), Some(length)) = (name, dir, length) else {
+        return Err(err(
+            file,
+            no,
+            "a bone with name, direction and length",
+            "a bone without them",
+        ));
+    };
+    // The BVH reader's limits, so that whatever is read can be
+    // written back as BVH and read again.
+    if name.len() > crate::format::bvh::MAX_NAME_LEN {
+        return Err(err(
+            file,
+            no,
+            "a bone name of at most 1024 bytes",
+            format!("one of {} bytes", name.len()),
+        ));
+    }
+    if name.contains(['{', '}']) || name.chars().any(char::is_control) {
+        return Err(err(
+            file,
+            no,
+            "a bone name without braces or control characters",
+            format!("`{}`", name.escape_debug()),
+        ));
+    }
+    Ok(Bone {
+        name,
+        vector: dir * length,
+        frame,
+        dofs,
+        line: no,
+    })
+}
+
+/// Each bone's parent (`None`: the root) from the :hierarchy lines: every
+/// bone under exactly one parent, and no cycle (a linear check).
+fn parents(
+    file: &Path,
+    bones: &[Bone],
+    hierarchy: &[(usize, Vec<String>)],
+) -> Result<Vec<Option<usize>>, ParseError> {
     let index: HashMap<&str, usize> = bones
         .iter()
         .enumerate()
@@ -331,7 +375,7 @@ pub fn parse_asf(bytes: &[u8], file: &Path) -> Result<Asf, ParseError> {
         .collect();
     let mut parent: Vec<Option<usize>> = vec![None; bones.len()];
     let mut has_parent = vec![false; bones.len()];
-    for (no, names) in &hierarchy {
+    for (no, names) in hierarchy {
         let p = if names[0].eq_ignore_ascii_case("root") {
             None
         } else {
@@ -395,36 +439,7 @@ pub fn parse_asf(bytes: &[u8], file: &Path) -> Result<Asf, ParseError> {
             reaches[c] = true;
         }
     }
-    if root_order.is_empty() {
-        root_order = vec![
-            (false, 0),
-            (false, 1),
-            (false, 2),
-            (true, 0),
-            (true, 1),
-            (true, 2),
-        ];
-    }
-    let ang: Vec<f64> = root_axis
-        .0
-        .iter()
-        .map(|&a| {
-            if degrees {
-                orientation[a].to_radians()
-            } else {
-                orientation[a]
-            }
-        })
-        .collect();
-    let root_frame = compose(&root_axis.0, &ang);
-    Ok(Asf {
-        bones,
-        parent,
-        root_order,
-        root_frame,
-        root_position,
-        degrees,
-    })
+    Ok(parent)
 }
 
 /// One AMC frame: root translation, root rotation, bone rotations M.

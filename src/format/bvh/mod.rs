@@ -527,18 +527,11 @@ impl<'a> Parser<'a> {
     }
 
     fn hierarchy(&mut self) -> Result<Hierarchy, ParseError> {
-        let mut nodes: Vec<Node> = Vec::new();
-        // Joint names and the line each was declared on.
-        let mut names: std::collections::HashMap<String, usize> = std::collections::HashMap::new();
-        // Open blocks: index of the node each `{` belongs to.
-        let mut stack: Vec<usize> = Vec::new();
-        // A node whose `{` has not been seen yet.
-        let mut pending: Option<usize> = None;
-        let mut channel_count = 0usize;
+        let mut h = Building::default();
         loop {
-            let expected = if pending.is_some() {
+            let expected = if h.pending.is_some() {
                 "`{`"
-            } else if stack.is_empty() {
+            } else if h.stack.is_empty() {
                 "ROOT or MOTION"
             } else {
                 "JOINT, End Site, OFFSET, CHANNELS or `}`"
@@ -548,143 +541,13 @@ impl<'a> Parser<'a> {
                 Some(i) => (&text[..i], text[i..].trim_start()),
                 None => (text, ""),
             };
-            if let Some(p) = pending {
-                if kw != "{" {
-                    return Err(self.err(
-                        no,
-                        ParseErrorKind::Expected {
-                            expected: format!("`{{` to open `{}`", nodes[p].name),
-                            found: describe(text),
-                        },
-                    ));
-                }
-                pending = None;
-                stack.push(p);
-                if stack.len() > MAX_DEPTH {
-                    return Err(self.err(no, ParseErrorKind::TooDeep));
-                }
-                if !rest.is_empty() {
-                    return Err(self.err(
-                        no,
-                        ParseErrorKind::Expected {
-                            expected: "nothing after `{`".into(),
-                            found: describe(rest),
-                        },
-                    ));
-                }
+            if let Some(p) = h.pending {
+                self.open_pending(&mut h, p, no, kw, text, rest)?;
                 continue;
             }
             let lower = kw.to_ascii_lowercase();
             match lower.as_str() {
-                "root" | "joint" | "end" => {
-                    let is_root = lower == "root";
-                    let end_site = lower == "end";
-                    if is_root != stack.is_empty() {
-                        let expected = if is_root {
-                            "JOINT or End Site inside a joint (ROOT opens a new hierarchy only at the top level)"
-                        } else {
-                            "ROOT or MOTION at the top level"
-                        };
-                        return Err(self.err(
-                            no,
-                            ParseErrorKind::Expected {
-                                expected: expected.into(),
-                                found: describe(text),
-                            },
-                        ));
-                    }
-                    let (mut name, opens) = match rest.strip_suffix('{') {
-                        Some(n) => (n.trim_end().to_string(), true),
-                        None => (rest.to_string(), false),
-                    };
-                    if end_site {
-                        let site = name.split_ascii_whitespace().next().unwrap_or("");
-                        if !site.eq_ignore_ascii_case("site") {
-                            return Err(self.err(
-                                no,
-                                ParseErrorKind::Expected {
-                                    expected: "`End Site`".into(),
-                                    found: describe(text),
-                                },
-                            ));
-                        }
-                        let parent = *stack.last().expect("inside a block");
-                        if nodes[parent].end_site {
-                            return Err(self.err(
-                                no,
-                                ParseErrorKind::Expected {
-                                    expected: "`}` (an End Site has no children)".into(),
-                                    found: describe(text),
-                                },
-                            ));
-                        }
-                        name = format!("{} End", nodes[parent].name);
-                    } else {
-                        if name.is_empty() {
-                            return Err(self.err(
-                                no,
-                                ParseErrorKind::Expected {
-                                    expected: format!("a name after {kw}"),
-                                    found: "nothing".into(),
-                                },
-                            ));
-                        }
-                        if name.len() > MAX_NAME_LEN {
-                            return Err(
-                                self.err(no, ParseErrorKind::NameTooLong { len: name.len() })
-                            );
-                        }
-                        if name.contains(['{', '}']) {
-                            return Err(self.err(
-                                no,
-                                ParseErrorKind::Expected {
-                                    expected: format!(
-                                        "a name after {kw} (without braces), then `{{`"
-                                    ),
-                                    found: describe(&name),
-                                },
-                            ));
-                        }
-                        if let Some(&parent) = stack.last()
-                            && nodes[parent].end_site
-                        {
-                            return Err(self.err(
-                                no,
-                                ParseErrorKind::Expected {
-                                    expected: "`}` (an End Site has no children)".into(),
-                                    found: describe(text),
-                                },
-                            ));
-                        }
-                        if let Some(&first_line) = names.get(&name) {
-                            return Err(
-                                self.err(no, ParseErrorKind::DuplicateName { name, first_line })
-                            );
-                        }
-                        names.insert(name.clone(), no);
-                    }
-                    if nodes.len() >= MAX_NODES {
-                        return Err(self.err(no, ParseErrorKind::TooManyNodes));
-                    }
-                    nodes.push(Node {
-                        name,
-                        parent: stack.last().copied(),
-                        offset: [0.0; 3],
-                        channels: Vec::new(),
-                        first_channel: channel_count,
-                        end_site,
-                        line: no,
-                    });
-                    let idx = nodes.len() - 1;
-                    if opens {
-                        stack.push(idx);
-                        if stack.len() > MAX_DEPTH {
-                            return Err(self.err(no, ParseErrorKind::TooDeep));
-                        }
-                    } else {
-                        pending = Some(idx);
-                    }
-                }
+                "root" | "joint" | "end" => self.node(&mut h, no, kw, &lower, text, rest)?,
                 "{" => {
                     return Err(self.err(
                         no,
@@ -694,165 +557,10 @@ impl<'a> Parser<'a> {
                         },
                     ));
                 }
-                "}" => {
-                    if stack.pop().is_none() {
-                        return Err(self.err(no, ParseErrorKind::Unbalanced));
-                    }
-                    if !rest.is_empty() {
-                        // `} }` on one line: handle each brace.
-                        for tok in rest.split_ascii_whitespace() {
-                            if tok != "}" {
-                                return Err(self.err(
-                                    no,
-                                    ParseErrorKind::Expected {
-                                        expected: "a line holding only `}`".into(),
-                                        found: describe(text),
-                                    },
-                                ));
-                            }
-                            if stack.pop().is_none() {
-                                return Err(self.err(no, ParseErrorKind::Unbalanced));
-                            }
-                        }
-                    }
-                }
-                "offset" => {
-                    let Some(&cur) = stack.last() else {
-                        return Err(self.unexpected_top(no, text));
-                    };
-                    let mut vals = [0.0f64; 3];
-                    let mut n = 0;
-                    for tok in rest.split_ascii_whitespace() {
-                        if n == 3 {
-                            return Err(self.err(
-                                no,
-                                ParseErrorKind::Expected {
-                                    expected: "3 numbers after OFFSET".into(),
-                                    found: format!("more ({})", describe(tok)),
-                                },
-                            ));
-                        }
-                        vals[n] = self.number(no, tok)?;
-                        n += 1;
-                    }
-                    if n < 3 {
-                        return Err(self.err(
-                            no,
-                            ParseErrorKind::Expected {
-                                expected: "3 numbers after OFFSET".into(),
-                                found: format!("{n}"),
-                            },
-                        ));
-                    }
-                    nodes[cur].offset = vals;
-                }
-                "channels" => {
-                    let Some(&cur) = stack.last() else {
-                        return Err(self.unexpected_top(no, text));
-                    };
-                    if nodes[cur].end_site {
-                        return Err(self.err(
-                            no,
-                            ParseErrorKind::Expected {
-                                expected: "OFFSET or `}` in an End Site (it has no channels)"
-                                    .into(),
-                                found: describe(text),
-                            },
-                        ));
-                    }
-                    if !nodes[cur].channels.is_empty() {
-                        return Err(self.err(
-                            no,
-                            ParseErrorKind::Expected {
-                                expected: "one CHANNELS line per joint".into(),
-                                found: "a second CHANNELS line".into(),
-                            },
-                        ));
-                    }
-                    let mut toks = rest.split_ascii_whitespace();
-                    let count_tok = toks.next().ok_or_else(|| {
-                        self.err(
-                            no,
-                            ParseErrorKind::Expected {
-                                expected: "a channel count after CHANNELS".into(),
-                                found: "nothing".into(),
-                            },
-                        )
-                    })?;
-                    let declared: usize = count_tok.parse().map_err(|_| {
-                        self.err(
-                            no,
-                            ParseErrorKind::Expected {
-                                expected: "a channel count (0 to 6) after CHANNELS".into(),
-                                found: describe(count_tok),
-                            },
-                        )
-                    })?;
-                    if declared > 6 {
-                        return Err(
-                            self.err(no, ParseErrorKind::TooManyChannels { count: declared })
-                        );
-                    }
-                    let mut chans = Vec::with_capacity(declared);
-                    for tok in toks {
-                        let c = Channel::parse(tok).ok_or_else(|| {
-                            self.err(
-                                no,
-                                ParseErrorKind::UnknownChannel {
-                                    name: describe(tok).trim_matches('`').to_string(),
-                                },
-                            )
-                        })?;
-                        if chans.contains(&c) {
-                            return Err(self.err(
-                                no,
-                                ParseErrorKind::DuplicateChannel {
-                                    name: c.name().into(),
-                                },
-                            ));
-                        }
-                        chans.push(c);
-                    }
-                    if chans.len() != declared {
-                        return Err(self.err(
-                            no,
-                            ParseErrorKind::ChannelCount {
-                                declared,
-                                listed: chans.len(),
-                            },
-                        ));
-                    }
-                    nodes[cur].first_channel = channel_count;
-                    channel_count += chans.len();
-                    nodes[cur].channels = chans;
-                }
-                "motion" => {
-                    if let Some(&open) = stack.last() {
-                        return Err(self.err(
-                            no,
-                            ParseErrorKind::Expected {
-                                expected: format!(
-                                    "`}}` to close `{}` (opened on line {}) before MOTION",
-                                    nodes[open].name, nodes[open].line
-                                ),
-                                found: "MOTION".into(),
-                            },
-                        ));
-                    }
-                    if nodes.is_empty() {
-                        return Err(self.err(
-                            no,
-                            ParseErrorKind::Expected {
-                                expected: "a ROOT joint before MOTION".into(),
-                                found: "MOTION".into(),
-                            },
-                        ));
-                    }
-                    return Ok(Hierarchy {
-                        nodes,
-                        channel_count,
-                    });
-                }
+                "}" => self.close(&mut h, no, text, rest)?,
+                "offset" => self.offset(&mut h, no, text, rest)?,
+                "channels" => self.channels(&mut h, no, text, rest)?,
+                "motion" => return self.finish(&mut h, no),
                 _ => {
                     return Err(self.err(
                         no,
@@ -864,6 +572,366 @@ impl<'a> Parser<'a> {
                 }
             }
         }
+    }
+
+    /// The `{` of node `p` (named on the line before).
+    fn open_pending(
+        &self,
+        h: &mut Building,
+        p: usize,
+        no: usize,
+        kw: &str,
+        text: &str,
+        rest: &str,
+    ) -> Result<(), ParseError> {
+        if kw != "{" {
+            return Err(self.err(
+                no,
+                ParseErrorKind::Expected {
+                    expected: format!("`{{` to open `{}`", h.nodes[p].name),
+                    found: describe(text),
+                },
+            ));
+        }
+        h.pending = None;
+        h.stack.push(p);
+        if h.stack.len() > MAX_DEPTH {
+            return Err(self.err(no, ParseErrorKind::TooDeep));
+        }
+        if !rest.is_empty() {
+            return Err(self.err(
+                no,
+                ParseErrorKind::Expected {
+                    expected: "nothing after `{`".into(),
+                    found: describe(rest),
+                },
+            ));
+        }
+        Ok(())
+    }
+
+    /// `ROOT name`, `JOINT name` or `End Site`, with or without its `{`.
+    fn node(
+        &self,
+        h: &mut Building,
+        no: usize,
+        kw: &str,
+        lower: &str,
+        text: &str,
+        rest: &str,
+    ) -> Result<(), ParseError> {
+        let is_root = lower == "root";
+        let end_site = lower == "end";
+        if is_root != h.stack.is_empty() {
+            let expected = if is_root {
+                "JOINT or End Site inside a joint (ROOT opens a new hierarchy only at the top level)"
+            } else {
+                "ROOT or MOTION at the top level"
+            };
+            return Err(self.err(
+                no,
+                ParseErrorKind::Expected {
+                    expected: expected.into(),
+                    found: describe(text),
+                },
+            ));
+        }
+        let (mut name, opens) = match rest.strip_suffix('{') {
+            Some(n) => (n.trim_end().to_string(), true),
+            None => (rest.to_string(), false),
+        };
+        if end_site {
+            name = self.end_site_name(h, no, text, &name)?;
+        } else {
+            self.check_joint_name(h, no, kw, text, &name)?;
+            h.names.insert(name.clone(), no);
+        }
+        if h.nodes.len() >= MAX_NODES {
+            return Err(self.err(no, ParseErrorKind::TooManyNodes));
+        }
+        h.nodes.push(Node {
+            name,
+            parent: h.stack.last().copied(),
+            offset: [0.0; 3],
+            channels: Vec::new(),
+            first_channel: h.channel_count,
+            end_site,
+            line: no,
+        });
+        let idx = h.nodes.len() - 1;
+        if opens {
+            h.stack.push(idx);
+            if h.stack.len() > MAX_DEPTH {
+                return Err(self.err(no, ParseErrorKind::TooDeep));
+            }
+        } else {
+            h.pending = Some(idx);
+        }
+        Ok(())
+    }
+
+    /// The name of an `End Site` line: its joint's, with ` End`.
+    fn end_site_name(
+        &self,
+        h: &Building,
+        no: usize,
+        text: &str,
+        name: &str,
+    ) -> Result<String, ParseError> {
+        let site = name.split_ascii_whitespace().next().unwrap_or("");
+        if !site.eq_ignore_ascii_case("site") {
+            return Err(self.err(
+                no,
+                ParseErrorKind::Expected {
+                    expected: "`End Site`".into(),
+                    found: describe(text),
+                },
+            ));
+        }
+        let parent = *h.stack.last().expect("inside a block");
+        if h.nodes[parent].end_site {
+            return Err(self.err(
+                no,
+                ParseErrorKind::Expected {
+                    expected: "`}` (an End Site has no children)".into(),
+                    found: describe(text),
+                },
+            ));
+        }
+        Ok(format!("{} End", h.nodes[parent].name))
+    }
+
+    /// A joint's name: present, short, without braces, new, and not
+    /// inside an End Site.
+    fn check_joint_name(
+        &self,
+        h: &Building,
+        no: usize,
+        kw: &str,
+        text: &str,
+        name: &str,
+    ) -> Result<(), ParseError> {
+        if name.is_empty() {
+            return Err(self.err(
+                no,
+                ParseErrorKind::Expected {
+                    expected: format!("a name after {kw}"),
+                    found: "nothing".into(),
+                },
+            ));
+        }
+        if name.len() > MAX_NAME_LEN {
+            return Err(self.err(no, ParseErrorKind::NameTooLong { len: name.len() }));
+        }
+        if name.contains(['{', '}']) {
+            return Err(self.err(
+                no,
+                ParseErrorKind::Expected {
+                    expected: format!("a name after {kw} (without braces), then `{{`"),
+                    found: describe(name),
+                },
+            ));
+        }
+        if let Some(&parent) = h.stack.last()
+            && h.nodes[parent].end_site
+        {
+            return Err(self.err(
+                no,
+                ParseErrorKind::Expected {
+                    expected: "`}` (an End Site has no children)".into(),
+                    found: describe(text),
+                },
+            ));
+        }
+        if let Some(&first_line) = h.names.get(name) {
+            return Err(self.err(
+                no,
+                ParseErrorKind::DuplicateName {
+                    name: name.to_string(),
+                    first_line,
+                },
+            ));
+        }
+        Ok(())
+    }
+
+    /// `}` (or several on one line).
+    fn close(&self, h: &mut Building, no: usize, text: &str, rest: &str) -> Result<(), ParseError> {
+        if h.stack.pop().is_none() {
+            return Err(self.err(no, ParseErrorKind::Unbalanced));
+        }
+        if !rest.is_empty() {
+            // `} }` on one line: handle each brace.
+            for tok in rest.split_ascii_whitespace() {
+                if tok != "}" {
+                    return Err(self.err(
+                        no,
+                        ParseErrorKind::Expected {
+                            expected: "a line holding only `}`".into(),
+                            found: describe(text),
+                        },
+                    ));
+                }
+                if h.stack.pop().is_none() {
+                    return Err(self.err(no, ParseErrorKind::Unbalanced));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// `OFFSET x y z`.
+    fn offset(
+        &self,
+        h: &mut Building,
+        no: usize,
+        text: &str,
+        rest: &str,
+    ) -> Result<(), ParseError> {
+        let Some(&cur) = h.stack.last() else {
+            return Err(self.unexpected_top(no, text));
+        };
+        let mut vals = [0.0f64; 3];
+        let mut n = 0;
+        for tok in rest.split_ascii_whitespace() {
+            if n == 3 {
+                return Err(self.err(
+                    no,
+                    ParseErrorKind::Expected {
+                        expected: "3 numbers after OFFSET".into(),
+                        found: format!("more ({})", describe(tok)),
+                    },
+                ));
+            }
+            vals[n] = self.number(no, tok)?;
+            n += 1;
+        }
+        if n < 3 {
+            return Err(self.err(
+                no,
+                ParseErrorKind::Expected {
+                    expected: "3 numbers after OFFSET".into(),
+                    found: format!("{n}"),
+                },
+            ));
+        }
+        h.nodes[cur].offset = vals;
+        Ok(())
+    }
+
+    /// `CHANNELS n name...`.
+    fn channels(
+        &self,
+        h: &mut Building,
+        no: usize,
+        text: &str,
+        rest: &str,
+    ) -> Result<(), ParseError> {
+        let Some(&cur) = h.stack.last() else {
+            return Err(self.unexpected_top(no, text));
+        };
+        if h.nodes[cur].end_site {
+            return Err(self.err(
+                no,
+                ParseErrorKind::Expected {
+                    expected: "OFFSET or `}` in an End Site (it has no channels)".into(),
+                    found: describe(text),
+                },
+            ));
+        }
+        if !h.nodes[cur].channels.is_empty() {
+            return Err(self.err(
+                no,
+                ParseErrorKind::Expected {
+                    expected: "one CHANNELS line per joint".into(),
+                    found: "a second CHANNELS line".into(),
+                },
+            ));
+        }
+        let mut toks = rest.split_ascii_whitespace();
+        let count_tok = toks.next().ok_or_else(|| {
+            self.err(
+                no,
+                ParseErrorKind::Expected {
+                    expected: "a channel count after CHANNELS".into(),
+                    found: "nothing".into(),
+                },
+            )
+        })?;
+        let declared: usize = count_tok.parse().map_err(|_| {
+            self.err(
+                no,
+                ParseErrorKind::Expected {
+                    expected: "a channel count (0 to 6) after CHANNELS".into(),
+                    found: describe(count_tok),
+                },
+            )
+        })?;
+        if declared > 6 {
+            return Err(self.err(no, ParseErrorKind::TooManyChannels { count: declared }));
+        }
+        let mut chans = Vec::with_capacity(declared);
+        for tok in toks {
+            let c = Channel::parse(tok).ok_or_else(|| {
+                self.err(
+                    no,
+                    ParseErrorKind::UnknownChannel {
+                        name: describe(tok).trim_matches('`').to_string(),
+                    },
+                )
+            })?;
+            if chans.contains(&c) {
+                return Err(self.err(
+                    no,
+                    ParseErrorKind::DuplicateChannel {
+                        name: c.name().into(),
+                    },
+                ));
+            }
+            chans.push(c);
+        }
+        if chans.len() != declared {
+            return Err(self.err(
+                no,
+                ParseErrorKind::ChannelCount {
+                    declared,
+                    listed: chans.len(),
+                },
+            ));
+        }
+        h.nodes[cur].first_channel = h.channel_count;
+        h.channel_count += chans.len();
+        h.nodes[cur].channels = chans;
+        Ok(())
+    }
+
+    /// `MOTION`: the hierarchy is complete.
+    fn finish(&self, h: &mut Building, no: usize) -> Result<Hierarchy, ParseError> {
+        if let Some(&open) = h.stack.last() {
+            return Err(self.err(
+                no,
+                ParseErrorKind::Expected {
+                    expected: format!(
+                        "`}}` to close `{}` (opened on line {}) before MOTION",
+                        h.nodes[open].name, h.nodes[open].line
+                    ),
+                    found: "MOTION".into(),
+                },
+            ));
+        }
+        if h.nodes.is_empty() {
+            return Err(self.err(
+                no,
+                ParseErrorKind::Expected {
+                    expected: "a ROOT joint before MOTION".into(),
+                    found: "MOTION".into(),
+                },
+            ));
+        }
+        Ok(Hierarchy {
+            nodes: std::mem::take(&mut h.nodes),
+            channel_count: h.channel_count,
+        })
     }
 
     fn unexpected_top(&self, no: usize, text: &str) -> ParseError {
@@ -1010,6 +1078,19 @@ impl<'a> Parser<'a> {
             values,
         })
     }
+}
+
+/// A hierarchy being read.
+#[derive(Default)]
+struct Building {
+    nodes: Vec<Node>,
+    /// Joint names and the line each was declared on.
+    names: std::collections::HashMap<String, usize>,
+    /// Open blocks: index of the node each `{` belongs to.
+    stack: Vec<usize>,
+    /// A node whose `{` has not been seen yet.
+    pending: Option<usize>,
+    channel_count: usize,
 }
 
 /// The MOTION header: `Frames:` (and its line) and `Frame Time:`.
