@@ -640,14 +640,24 @@ fn export_cmd(e: &ExportCmd, talk: Talk, out: &mut impl Write) -> Result<i32> {
     )?;
     let frames = ex.bvh.motion.frame_count;
     if json {
-        let v = json!({
-            "clip": clip,
-            "source": ex.source.to_string_lossy(),
-            "first_frame": ex.first_frame,
-            "frames": frames,
-            "frame_time": ex.bvh.motion.frame_time,
-            "out": file.to_string_lossy(),
-        });
+        /// `export --json`.
+        #[derive(serde::Serialize)]
+        struct ExportJson<'a> {
+            clip: &'a str,
+            source: std::borrow::Cow<'a, str>,
+            first_frame: usize,
+            frames: usize,
+            frame_time: f64,
+            out: std::borrow::Cow<'a, str>,
+        }
+        let v = ExportJson {
+            clip,
+            source: ex.source.to_string_lossy(),
+            first_frame: ex.first_frame,
+            frames,
+            frame_time: ex.bvh.motion.frame_time,
+            out: file.to_string_lossy(),
+        };
         writeln!(out, "{}", serde_json::to_string_pretty(&v)?)?;
     } else if talk != Talk::Quiet {
         writeln!(
@@ -753,29 +763,29 @@ fn print_ingest(
     let fps = report.frames_added as f64 / report.seconds.max(1e-9);
     let mbps = report.bytes_read as f64 / 1e6 / report.seconds.max(1e-9);
     if json {
-        let skipped: Vec<Value> = report
-            .skipped
-            .iter()
-            .map(|s| json!({"path": s.path.to_string_lossy(), "reason": s.reason}))
-            .collect();
-        let v = json!({
-            "files": report.files,
-            "added": report.added,
-            "replaced": report.replaced,
-            "unchanged": report.unchanged,
-            "skipped": skipped,
-            "frames_added": report.frames_added,
-            "bytes_read": report.bytes_read,
-            "seconds": report.seconds,
-            "index_seconds": report.index_seconds,
-            "frames_per_second": fps,
-            "mb_per_second": mbps,
-            "clips": info.clips,
-            "frames": info.frames,
-            "skeletons": info.skeletons,
-            "bytes": info.bytes,
-            "peak_rss_bytes": peak_rss_bytes(),
-        });
+        /// `ingest --json`: the report, its rates, the store's counts.
+        #[derive(serde::Serialize)]
+        struct IngestJson<'a> {
+            #[serde(flatten)]
+            report: &'a crate::ingest::IngestReport,
+            frames_per_second: f64,
+            mb_per_second: f64,
+            clips: usize,
+            frames: u64,
+            skeletons: usize,
+            bytes: u64,
+            peak_rss_bytes: Option<u64>,
+        }
+        let v = IngestJson {
+            report,
+            frames_per_second: fps,
+            mb_per_second: mbps,
+            clips: info.clips,
+            frames: info.frames,
+            skeletons: info.skeletons,
+            bytes: info.bytes,
+            peak_rss_bytes: peak_rss_bytes(),
+        };
         writeln!(out, "{}", serde_json::to_string_pretty(&v)?)?;
     } else {
         writeln!(

@@ -29,10 +29,17 @@ pub struct Found {
 }
 
 /// Files and folders that were not stored; `reason` names the path.
-#[derive(Clone, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug, PartialEq, Eq, serde::Serialize)]
 pub struct Skipped {
+    /// Written lossily as UTF-8 (a non-UTF-8 name is reported, not an
+    /// error of the report).
+    #[serde(serialize_with = "lossy_path")]
     pub path: PathBuf,
     pub reason: String,
+}
+
+fn lossy_path<S: serde::Serializer>(p: &Path, s: S) -> Result<S::Ok, S::Error> {
+    s.serialize_str(&p.to_string_lossy())
 }
 
 /// A motion file: `.bvh`, or `.amc` (read with its `.asf`), any case.
@@ -154,8 +161,9 @@ pub enum Progress<'a> {
     Indexing { frames: u64 },
 }
 
-/// The summary of an ingest.
-#[derive(Clone, Debug, Default)]
+/// The summary of an ingest (`ingest --json` writes it, with the store's
+/// counts and rates beside it).
+#[derive(Clone, Debug, Default, serde::Serialize)]
 pub struct IngestReport {
     pub files: usize,
     pub added: usize,

@@ -1,0 +1,82 @@
+//! The evaluation's speed measurement on one existing store, by half:
+//! queries of skeletons in the store and of skeletons not in it (the
+//! evaluation's speed queries, its seed), each searched by the exact scan
+//! and through the index. Prints, per half, the median and 95th percentile
+//! of both, recall@10 and frames scored. For stores the evaluation grew
+//! (`target/posedb-eval-work/store-N.redb`) without its other phases:
+//!
+//! cargo run --release --example speed_halves -- STORE.redb [QUERIES [BUDGET]]
+use posedb::advanced::Internals;
+use posedb::db::PoseDb;
+use posedb::eval::quantile;
+use posedb::query::{QueryPose, SearchOptions};
+use std::path::Path;
+use std::time::Instant;
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let store = args.get(1).expect("STORE.redb");
+    let n: usize = args.get(2).map_or(200, |s| s.parse().expect("QUERIES"));
+    let budget: usize = args.get(3).map_or(posedb::query::DEFAULT_CANDIDATES, |s| {
+        s.parse().expect("BUDGET")
+    });
+    let db = PoseDb::open_read_only(Path::new(store)).expect("store");
+    let snap = db.snapshot().expect("snapshot");
+    let index = db.index_for(&snap).expect("index");
+    let (srcs, _) = posedb::eval::sources(Path::new("../shared/data/bvh"));
+    let queries = posedb::eval::speed_queries(&srcs, n, 1 ^ posedb::eval::SPEED_SEED);
+    let exact = SearchOptions {
+        exact: true,
+        ..SearchOptions::default()
+    };
+    let opts = SearchOptions {
+        candidates: budget,
+        ..SearchOptions::default()
+    };
+    println!(
+        "{store}: {} frames, {} queries, budget {budget}",
+        snap.frame_count(),
+        queries.len()
+    );
+    for held in [false, true] {
+        let (mut te, mut ti, mut scored) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut hits, mut total, mut first) = (0usize, 0usize, 0usize);
+        let half: Vec<_> = queries.iter().filter(|q| q.held_out == held).collect();
+        for q in &half {
+            let pose = QueryPose::of_frame(q.clip, q.frame);
+            let t = Instant::now();
+            let truth = posedb::query::search(&snap, None, &pose, &exact).expect("scan");
+            te.push(t.elapsed().as_secs_f64() * 1e3);
+            let t = Instant::now();
+            let got =
+                posedb::query::search(&snap, Some(index.as_ref()), &pose, &opts).expect("search");
+            ti.push(t.elapsed().as_secs_f64() * 1e3);
+            scored.push(got.candidates as f64);
+            let key = |m: &posedb::query::Match| (m.clip_id, m.frame);
+            hits += truth
+                .matches
+                .iter()
+                .filter(|m| got.matches.iter().any(|g| key(g) == key(m)))
+                .count();
+            total += truth.matches.len();
+            first += usize::from(got.matches.first().map(key) == truth.matches.first().map(key));
+        }
+        println!(
+            "{}: {} queries; exact median {:.1} ms p95 {:.1}; indexed median {:.2} ms p95 {:.2} ({:.0}x); recall@10 {:.3}, recall@1 {:.3}; frames scored median {:.0}",
+            if held {
+                "skeletons not in the store"
+            } else {
+                "stored skeletons"
+            },
+            half.len(),
+            quantile(&mut te.clone(), 0.5),
+            quantile(&mut te.clone(), 0.95),
+            quantile(&mut ti.clone(), 0.5),
+            quantile(&mut ti.clone(), 0.95),
+            quantile(&mut te, 0.5) / quantile(&mut ti, 0.5),
+            hits as f64 / total.max(1) as f64,
+            first as f64 / half.len().max(1) as f64,
+            quantile(&mut scored, 0.5),
+        );
+    }
+}
