@@ -152,31 +152,16 @@ fn main() {
             "hybrid: {c} cells built in {:.1} s",
             t.elapsed().as_secs_f64()
         );
-        for &(n, scan) in &[
+        let grid = [
             (400, 10_000),
             (800, 20_000),
             (1600, 20_000),
             (800, 50_000),
             (1600, 50_000),
             (3200, 100_000),
-        ] {
-            let (mut hits, mut total, mut ms) = (0, 0, Vec::new());
-            for (sq, truth) in held.iter().zip(&truths) {
-                let pose = QueryPose::of_frame(sq.clip, sq.frame);
-                let q = hip_flat(pose.directions()).to_vec();
-                let t = Instant::now();
-                let got = hy.nearest(&flats, &q, n, scan);
-                ms.push(t.elapsed().as_secs_f64() * 1e3);
-                hits += truth.iter().filter(|i| got.contains(i)).count();
-                total += truth.len();
-            }
-            ms.sort_by(f64::total_cmp);
-            println!(
-                "  top {n} of {scan} scanned: exact answers among them {:.3}, median {:.2} ms",
-                hits as f64 / total as f64,
-                ms[ms.len() / 2]
-            );
-        }
+        ];
+        let query = |p: &QueryPose| hip_flat(p.directions()).to_vec();
+        report(&hy, &flats, &grid, &held, &truths, &query);
     }
     for (name, data, dim) in [("key12", &keys, 12usize), ("flat48", &flats, 48)] {
         let t = Instant::now();
@@ -185,34 +170,50 @@ fn main() {
             "{name}: {c} cells built in {:.1} s",
             t.elapsed().as_secs_f64()
         );
-        for &(n, scan) in &[
+        let grid = [
             (400, 20_000),
             (800, 20_000),
             (800, 50_000),
             (1600, 50_000),
             (3200, 100_000),
             (6400, 100_000),
-        ] {
-            let (mut hits, mut total, mut ms) = (0, 0, Vec::new());
-            for (sq, truth) in held.iter().zip(&truths) {
-                let pose = QueryPose::of_frame(sq.clip, sq.frame);
-                let q: Vec<f32> = if dim == 12 {
-                    index.key_of(pose.directions()).to_vec()
-                } else {
-                    hip_flat(pose.directions()).to_vec()
-                };
-                let t = Instant::now();
-                let got = ivf.nearest(data, &q, n, scan);
-                ms.push(t.elapsed().as_secs_f64() * 1e3);
-                hits += truth.iter().filter(|i| got.contains(i)).count();
-                total += truth.len();
+        ];
+        let query = |p: &QueryPose| -> Vec<f32> {
+            if dim == 12 {
+                index.key_of(p.directions()).to_vec()
+            } else {
+                hip_flat(p.directions()).to_vec()
             }
-            ms.sort_by(f64::total_cmp);
-            println!(
-                "  top {n} of {scan} scanned: exact answers among them {:.3}, median {:.2} ms",
-                hits as f64 / total as f64,
-                ms[ms.len() / 2]
-            );
+        };
+        report(&ivf, data, &grid, &held, &truths, &query);
+    }
+}
+
+/// For each (n, scan) of `grid`: the share of the exact answers among the
+/// top n of `scan` items scanned, and the median time.
+fn report(
+    ivf: &Ivf,
+    data: &[f32],
+    grid: &[(usize, usize)],
+    held: &[&posedb::eval::SpeedQuery<'_>],
+    truths: &[Vec<u32>],
+    query: &dyn Fn(&QueryPose) -> Vec<f32>,
+) {
+    for &(n, scan) in grid {
+        let (mut hits, mut total, mut ms) = (0, 0, Vec::new());
+        for (sq, truth) in held.iter().zip(truths) {
+            let q = query(&QueryPose::of_frame(sq.clip, sq.frame));
+            let t = Instant::now();
+            let got = ivf.nearest(data, &q, n, scan);
+            ms.push(t.elapsed().as_secs_f64() * 1e3);
+            hits += truth.iter().filter(|i| got.contains(i)).count();
+            total += truth.len();
         }
+        ms.sort_by(f64::total_cmp);
+        println!(
+            "  top {n} of {scan} scanned: exact answers among them {:.3}, median {:.2} ms",
+            hits as f64 / total as f64,
+            ms[ms.len() / 2]
+        );
     }
 }

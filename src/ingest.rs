@@ -804,14 +804,7 @@ mod tests {
     /// message).
     #[test]
     fn streamed_clips_equal_whole_file_clips() {
-        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
-        let mut files: Vec<PathBuf> = ["", "bad"]
-            .iter()
-            .flat_map(|d| std::fs::read_dir(root.join(d)).expect("fixture folder"))
-            .map(|e| e.expect("entry").path())
-            .filter(|p| p.extension().is_some_and(|x| x == "bvh"))
-            .collect();
-        files.sort();
+        let files = bvh::fixture_files();
         let opts = AnalysisOptions::default();
         let (mut same, mut refused) = (0, 0);
         for path in &files {

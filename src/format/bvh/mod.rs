@@ -355,6 +355,16 @@ pub const MAX_FILE_BYTES: u64 = 2 << 30;
 /// Reads a file's bytes for parsing: a clear error for folders, unreadable
 /// files and files over [`MAX_FILE_BYTES`].
 pub fn read_bytes(path: &Path) -> Result<Vec<u8>, ReadError> {
+    check_size(path, MAX_FILE_BYTES, "(2 GiB) ")?;
+    std::fs::read(path).map_err(|error| ReadError::Io {
+        file: path.to_path_buf(),
+        error,
+    })
+}
+
+/// A clear error for a folder, an unreadable file and a file over `max`
+/// bytes (`max_words` names the size in words, e.g. `"(2 GiB) "`).
+fn check_size(path: &Path, max: u64, max_words: &str) -> Result<(), ReadError> {
     let io = |error| ReadError::Io {
         file: path.to_path_buf(),
         error,
@@ -365,14 +375,27 @@ pub fn read_bytes(path: &Path) -> Result<Vec<u8>, ReadError> {
             "it is a directory, not a BVH file",
         )));
     }
-    if meta.len() > MAX_FILE_BYTES {
+    if meta.len() > max {
         return Err(io(std::io::Error::other(format!(
-            "the file is {} bytes; files over {} bytes (2 GiB) are refused: split the take into shorter clips",
+            "the file is {} bytes; files over {max} bytes {max_words}are refused: split the take into shorter clips",
             meta.len(),
-            MAX_FILE_BYTES
         ))));
     }
-    std::fs::read(path).map_err(io)
+    Ok(())
+}
+
+/// The `.bvh` files of `tests/data` and `tests/data/bad`, sorted.
+#[cfg(test)]
+pub(crate) fn fixture_files() -> Vec<std::path::PathBuf> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+    let mut files: Vec<std::path::PathBuf> = ["", "bad"]
+        .iter()
+        .flat_map(|d| std::fs::read_dir(root.join(d)).expect("fixture folder"))
+        .map(|e| e.expect("entry").path())
+        .filter(|p| p.extension().is_some_and(|x| x == "bvh"))
+        .collect();
+    files.sort();
+    files
 }
 
 /// Reads and parses one BVH file.

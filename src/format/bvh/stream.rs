@@ -52,18 +52,7 @@ impl Streamed {
             file: path.to_path_buf(),
             error,
         };
-        let meta = std::fs::metadata(path).map_err(io)?;
-        if meta.is_dir() {
-            return Err(io(std::io::Error::other(
-                "it is a directory, not a BVH file",
-            )));
-        }
-        if meta.len() > MAX_STREAMED_BYTES {
-            return Err(io(std::io::Error::other(format!(
-                "the file is {} bytes; files over {MAX_STREAMED_BYTES} bytes are refused: split the take into shorter clips",
-                meta.len()
-            ))));
-        }
+        super::check_size(path, MAX_STREAMED_BYTES, "")?;
         // Read a prefix that ends at a line end, longer until the header
         // parses (or the limit is reached).
         let mut f = std::fs::File::open(path).map_err(io)?;
@@ -320,13 +309,7 @@ mod tests {
     #[test]
     fn streamed_equals_parsed_on_every_fixture() {
         let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
-        let mut files: Vec<PathBuf> = ["", "bad"]
-            .iter()
-            .flat_map(|d| std::fs::read_dir(root.join(d)).expect("fixture folder"))
-            .map(|e| e.expect("entry").path())
-            .filter(|p| p.extension().is_some_and(|x| x == "bvh"))
-            .collect();
-        files.sort();
+        let mut files = super::super::fixture_files();
         assert!(files.len() > 30, "fixtures found: {}", files.len());
         // Line ends of other systems, and a byte-order mark.
         let dir = tempfile::tempdir().expect("temporary folder");
