@@ -113,16 +113,15 @@ impl Kinematics {
     /// Forward kinematics for a file: non-root position channels whose values
     /// are the joint's world position rather than a local translation are
     /// ignored. The test, per joint over up to [`WORLD_TEST_FRAMES`] evenly
-    /// spaced frames: the
-    /// median distance of the values to the joint's world position (computed
-    /// from OFFSETs) is below [`WORLD_CHANNELS`] times their median distance
-    /// to the OFFSET.
+    /// spaced frames: the median distance of the values to the joint's
+    /// world position (computed from OFFSETs) is below [`WORLD_CHANNELS`]
+    /// times their median distance to the OFFSET.
     pub fn for_motion(h: &Hierarchy, m: &crate::format::bvh::Motion) -> Self {
         Kinematics::for_frames(h, m)
     }
 
-    /// As [`Kinematics::for_motion`], reading only the frames
-    /// [`WORLD_TEST_FRAMES`] names.
+    /// As [`Kinematics::for_motion`], reading only its evenly spaced test
+    /// frames (`spaced(count, WORLD_TEST_FRAMES)`).
     pub fn for_frames(h: &Hierarchy, m: &dyn Frames) -> Self {
         let mut k = Kinematics::new(h);
         let suspects: Vec<usize> = (0..k.plan.len())
