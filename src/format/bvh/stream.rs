@@ -65,13 +65,11 @@ impl Streamed {
                 .read_to_end(&mut prefix)
                 .map_err(io)?;
             let at_end = prefix.len() < want;
-            let cut = if at_end {
-                prefix.len()
-            } else {
-                prefix
-                    .iter()
-                    .rposition(|&b| b == b'\n')
-                    .map_or(0, |i| i + 1)
+            // A first line longer than the prefix is judged as it starts
+            // (it cannot complete a header).
+            let cut = match prefix.iter().rposition(|&b| b == b'\n') {
+                Some(i) if !at_end => i + 1,
+                _ => prefix.len(),
             };
             let bom = if prefix.starts_with(b"\xEF\xBB\xBF") {
                 3
@@ -396,6 +394,28 @@ mod tests {
         assert_eq!(got.index, wanted);
         for &f in &wanted {
             assert_eq!(super::super::Frames::frame(&got, f), b.motion.frame(f));
+        }
+    }
+
+    /// Files longer than the first read, without a line end in it: the
+    /// whole-file parser's error.
+    #[test]
+    fn a_long_first_line_is_the_parsers_error() {
+        let dir = tempfile::tempdir().expect("temporary folder");
+        for (name, bytes) in [
+            ("x.bvh", vec![b'x'; 300_000]),
+            ("nul.bvh", [b"HIERARCHY ".as_slice(), &[0u8; 300_000]].concat()),
+            ("h.bvh", [b"HIERARCHY".as_slice(), &[b' '; 300_000], b"\nROOT"].concat()),
+        ] {
+            let p = dir.path().join(name);
+            std::fs::write(&p, &bytes).expect("write");
+            let whole = super::super::parse(&bytes, &p).expect_err("bad file");
+            match Streamed::open(&p) {
+                Err(ReadError::Parse(e)) => {
+                    assert_eq!((e.line, &e.kind), (whole.line, &whole.kind), "{name}")
+                }
+                other => panic!("{name}: {:?}", other.err()),
+            }
         }
     }
 
