@@ -404,8 +404,14 @@ mod tests {
         let dir = tempfile::tempdir().expect("temporary folder");
         for (name, bytes) in [
             ("x.bvh", vec![b'x'; 300_000]),
-            ("nul.bvh", [b"HIERARCHY ".as_slice(), &[0u8; 300_000]].concat()),
-            ("h.bvh", [b"HIERARCHY".as_slice(), &[b' '; 300_000], b"\nROOT"].concat()),
+            (
+                "nul.bvh",
+                [b"HIERARCHY ".as_slice(), &[0u8; 300_000]].concat(),
+            ),
+            (
+                "h.bvh",
+                [b"HIERARCHY".as_slice(), &[b' '; 300_000], b"\nROOT"].concat(),
+            ),
         ] {
             let p = dir.path().join(name);
             std::fs::write(&p, &bytes).expect("write");
