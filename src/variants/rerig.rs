@@ -645,26 +645,29 @@ impl<'a> Builder<'a> {
         out
     }
 
+    /// The live specs (not removed) in parents-first order, children in
+    /// their order.
+    fn live_order(&self) -> Vec<usize> {
+        let alive = |i: usize| self.specs[i].node.parent != Some(usize::MAX);
+        let mut order = Vec::new();
+        let mut stack: Vec<usize> = (0..self.specs.len())
+            .filter(|&i| alive(i) && self.specs[i].node.parent.is_none())
+            .rev()
+            .collect();
+        while let Some(i) = stack.pop() {
+            order.push(i);
+            let mut ch: Vec<usize> = (0..self.specs.len())
+                .filter(|&c| alive(c) && self.specs[c].node.parent == Some(i))
+                .collect();
+            ch.reverse();
+            stack.extend(ch);
+        }
+        order
+    }
+
     /// The new rig's file.
     fn build(self) -> Bvh {
-        // Live specs in parents-first order.
-        let live: Vec<usize> = {
-            let alive = |i: usize| self.specs[i].node.parent != Some(usize::MAX);
-            let mut order = Vec::new();
-            let mut stack: Vec<usize> = (0..self.specs.len())
-                .filter(|&i| alive(i) && self.specs[i].node.parent.is_none())
-                .rev()
-                .collect();
-            while let Some(i) = stack.pop() {
-                order.push(i);
-                let mut ch: Vec<usize> = (0..self.specs.len())
-                    .filter(|&c| alive(c) && self.specs[c].node.parent == Some(i))
-                    .collect();
-                ch.reverse();
-                stack.extend(ch);
-            }
-            order
-        };
+        let live = self.live_order();
         let mut index = vec![usize::MAX; self.specs.len()];
         for (k, &i) in live.iter().enumerate() {
             index[i] = k;
