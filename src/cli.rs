@@ -11,7 +11,6 @@ use crate::skeleton::{AnalysisOptions, Group};
 use anyhow::{Context, Result, anyhow, bail};
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use serde_json::{Value, json};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -1017,12 +1016,18 @@ fn motion_cmd(q: &QueryArgs, opts: &SearchOptions, out: &mut impl Write) -> Resu
         render_stretches(&pdb, &q, &found, &opts.weights, (file, a, b), svg)?;
     }
     if json {
-        let m: Vec<Value> = found
-            .iter()
-            .enumerate()
-            .map(|(i, m)| json!({"rank": i + 1, "clip": m.clip, "frame": m.frame, "end_frame": m.end_frame, "time": m.time, "distance": m.distance, "similarity": m.similarity}))
-            .collect();
-        let v = json!({"matches": m, "seconds": seconds, "elapsed_ms": elapsed});
+        /// `query --motion --json`.
+        #[derive(serde::Serialize)]
+        struct MotionJson<'a> {
+            matches: Vec<Ranked<'a, crate::motion::MotionMatch>>,
+            seconds: f64,
+            elapsed_ms: f64,
+        }
+        let v = MotionJson {
+            matches: ranked(&found),
+            seconds,
+            elapsed_ms: elapsed,
+        };
         writeln!(out, "{}", serde_json::to_string_pretty(&v)?)?;
     } else {
         let w = found.iter().map(|m| m.clip.len()).max().unwrap_or(4).max(4);
@@ -1068,39 +1073,72 @@ struct QueryArgs<'a> {
     json: bool,
 }
 
-fn matches_json(r: &crate::query::SearchResult) -> Vec<Value> {
-    r.matches
+/// One listed match in `--json` output: its rank, the match, and (for a
+/// file's frame) its per-group distances after the pose's one turn.
+#[derive(serde::Serialize)]
+struct Ranked<'a, M> {
+    rank: usize,
+    #[serde(flatten)]
+    m: &'a M,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    groups: Option<std::collections::BTreeMap<&'static str, f32>>,
+}
+
+/// Matches ranked from 1.
+fn ranked<M>(matches: &[M]) -> Vec<Ranked<'_, M>> {
+    matches
         .iter()
         .enumerate()
-        .map(|(i, m)| {
-            let mut v = serde_json::to_value(m).expect("a match serialises");
-            v["rank"] = json!(i + 1);
-            v
+        .map(|(i, m)| Ranked {
+            rank: i + 1,
+            m,
+            groups: None,
         })
         .collect()
 }
 
-/// `matches_json` with each match's per-group distances (`{"left_leg":
-/// d, ...}`, after the pose's one turn, as the distance is computed).
-fn matches_json_with_groups(
+/// `ranked` with each match's per-group distances (`{"left_leg": d,
+/// ...}`, after the pose's one turn, as the distance is computed).
+fn ranked_with_groups<'a>(
     pdb: &PoseDb,
     pose: &crate::query::QueryPose,
     weights: &crate::align::Weights,
-    r: &crate::query::SearchResult,
-) -> Result<Vec<Value>> {
+    r: &'a crate::query::SearchResult,
+) -> Result<Vec<Ranked<'a, crate::query::Match>>> {
     let w = crate::align::direction_weights(weights);
-    let mut v = matches_json(r);
-    for (m, j) in r.matches.iter().zip(v.iter_mut()) {
-        if let Some(stored) = pdb.directions_of(m.gid)? {
+    let mut v = ranked(&r.matches);
+    for j in &mut v {
+        if let Some(stored) = pdb.directions_of(j.m.gid)? {
             let g = crate::align::group_distances(pose.directions(), &stored, &w);
-            let groups: serde_json::Map<String, Value> = Group::ALL
-                .iter()
-                .map(|grp| (grp.name().to_string(), json!(g[grp.index()])))
-                .collect();
-            j["groups"] = Value::Object(groups);
+            j.groups = Some(
+                Group::ALL
+                    .iter()
+                    .map(|grp| (grp.name(), g[grp.index()]))
+                    .collect(),
+            );
         }
     }
     Ok(v)
+}
+
+/// `query --json`: one query's answer.
+#[derive(serde::Serialize)]
+struct AnswerJson<'a> {
+    matches: Vec<Ranked<'a, crate::query::Match>>,
+    candidates: usize,
+    indexed: bool,
+    elapsed_ms: f64,
+    /// The stored frame asked for (`query --clip`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    query: Option<StoredFrame<'a>>,
+    peak_rss_bytes: Option<u64>,
+}
+
+/// A stored frame, by clip name and frame.
+#[derive(serde::Serialize)]
+struct StoredFrame<'a> {
+    clip: &'a str,
+    frame: u32,
 }
 
 fn print_table(r: &crate::query::SearchResult, out: &mut impl Write) -> Result<()> {
@@ -1173,22 +1211,21 @@ fn positions_query_cmd(
 /// JSON (with `query` describing what was asked, when given).
 fn print_result(
     r: &crate::query::SearchResult,
-    query: Option<Value>,
+    query: Option<StoredFrame<'_>>,
     json: bool,
     talk: Talk,
     elapsed: f64,
     out: &mut impl Write,
 ) -> Result<i32> {
     if json {
-        let mut v = json!({
-            "matches": matches_json(r),
-            "candidates": r.candidates,
-            "indexed": r.indexed,
-            "elapsed_ms": elapsed,
-        });
-        if let Some(q) = query {
-            v["query"] = q;
-        }
+        let v = AnswerJson {
+            matches: ranked(&r.matches),
+            candidates: r.candidates,
+            indexed: r.indexed,
+            elapsed_ms: elapsed,
+            query,
+            peak_rss_bytes: peak_rss_bytes(),
+        };
         writeln!(out, "{}", serde_json::to_string_pretty(&v)?)?;
     } else {
         print_table(r, out)?;
@@ -1219,7 +1256,7 @@ fn stored_query_cmd(
     let frame = u32::try_from(frame).unwrap_or(u32::MAX);
     let r = pdb.query_stored(name, frame, opts)?;
     let elapsed = start.elapsed().as_secs_f64() * 1e3;
-    let query = json!({"clip": name, "frame": frame});
+    let query = StoredFrame { clip: name, frame };
     print_result(&r, Some(query), json, talk, elapsed, out)
 }
 
@@ -1261,13 +1298,14 @@ fn query_cmd(q: &QueryArgs<'_>, opts: &SearchOptions, out: &mut impl Write) -> R
     if q.frames.is_none() {
         let r = &results[0];
         if q.json {
-            let v = json!({
-                "matches": matches_json_with_groups(&pdb, &poses[0], &opts.weights, r)?,
-                "candidates": r.candidates,
-                "indexed": r.indexed,
-                "elapsed_ms": elapsed,
-                "peak_rss_bytes": peak_rss_bytes(),
-            });
+            let v = AnswerJson {
+                matches: ranked_with_groups(&pdb, &poses[0], &opts.weights, r)?,
+                candidates: r.candidates,
+                indexed: r.indexed,
+                elapsed_ms: elapsed,
+                query: None,
+                peak_rss_bytes: peak_rss_bytes(),
+            };
             writeln!(out, "{}", serde_json::to_string_pretty(&v)?)?;
         } else {
             print_table(r, out)?;
@@ -1293,16 +1331,33 @@ fn query_cmd(q: &QueryArgs<'_>, opts: &SearchOptions, out: &mut impl Write) -> R
         return Ok(exit::OK);
     }
     if q.json {
-        let queries: Vec<Value> = frames
-            .iter()
-            .zip(&results)
-            .map(|(f, r)| json!({"frame": f, "matches": matches_json(r), "candidates": r.candidates}))
-            .collect();
-        let v = json!({
-            "queries": queries,
-            "elapsed_ms": elapsed,
-            "peak_rss_bytes": peak_rss_bytes(),
-        });
+        /// One frame's answer of `query --frames --json`.
+        #[derive(serde::Serialize)]
+        struct FrameAnswer<'a> {
+            frame: usize,
+            matches: Vec<Ranked<'a, crate::query::Match>>,
+            candidates: usize,
+        }
+        /// `query --frames --json`.
+        #[derive(serde::Serialize)]
+        struct FramesJson<'a> {
+            queries: Vec<FrameAnswer<'a>>,
+            elapsed_ms: f64,
+            peak_rss_bytes: Option<u64>,
+        }
+        let v = FramesJson {
+            queries: frames
+                .iter()
+                .zip(&results)
+                .map(|(&frame, r)| FrameAnswer {
+                    frame,
+                    matches: ranked(&r.matches),
+                    candidates: r.candidates,
+                })
+                .collect(),
+            elapsed_ms: elapsed,
+            peak_rss_bytes: peak_rss_bytes(),
+        };
         writeln!(out, "{}", serde_json::to_string_pretty(&v)?)?;
     } else {
         for (f, r) in frames.iter().zip(&results) {
@@ -1351,10 +1406,15 @@ fn list_cmd(db: &Path, json: bool, out: &mut impl Write) -> Result<i32> {
     let pdb = PoseDb::open_read_only(db)?;
     let clips = pdb.clips()?;
     if json {
+        /// `list --json`.
+        #[derive(serde::Serialize)]
+        struct ListJson<'a> {
+            clips: &'a [crate::db::ClipSummary],
+        }
         writeln!(
             out,
             "{}",
-            serde_json::to_string_pretty(&json!({ "clips": clips }))?
+            serde_json::to_string_pretty(&ListJson { clips: &clips })?
         )?;
     } else {
         let w = clips.iter().map(|c| c.name.len()).max().unwrap_or(4).max(4);
@@ -1384,7 +1444,16 @@ fn remove_cmd(clip: &str, db: &Path, json: bool, out: &mut impl Write) -> Result
         );
     }
     if json {
-        writeln!(out, "{}", json!({"removed": clip}))?;
+        /// `remove --json`.
+        #[derive(serde::Serialize)]
+        struct RemovedJson<'a> {
+            removed: &'a str,
+        }
+        writeln!(
+            out,
+            "{}",
+            serde_json::to_string(&RemovedJson { removed: clip })?
+        )?;
     } else {
         writeln!(out, "removed {clip}")?;
     }
@@ -1454,81 +1523,129 @@ fn left_out_nodes(h: &crate::format::bvh::Hierarchy, an: &crate::skeleton::Analy
     left_out
 }
 
+/// One joint in `skeleton --json`.
+#[derive(serde::Serialize)]
+struct JointJson<'a> {
+    name: &'a str,
+    parent: Option<&'a str>,
+    group: &'static str,
+    ignored: bool,
+}
+
+/// A branch the analysis left out, in `skeleton --json`.
+#[derive(serde::Serialize)]
+struct LeftOutJson<'a> {
+    joint: &'a str,
+    tip: &'a str,
+    why: &'static str,
+    length: f32,
+}
+
+/// Left and right agreement of the legs and the arms.
+#[derive(serde::Serialize)]
+struct SidesJson {
+    legs: f32,
+    arms: f32,
+}
+
 /// What `skeleton --json` prints.
-fn skeleton_json(
-    clip: &Clip,
-    opts: &AnalysisOptions,
-    landmarks: &[(Group, Roles)],
+#[derive(serde::Serialize)]
+struct SkeletonJson<'a> {
+    joints: Vec<JointJson<'a>>,
+    /// The groups the score uses: without the ignored branches.
+    groups: std::collections::BTreeMap<&'static str, Vec<&'a str>>,
+    landmarks:
+        std::collections::BTreeMap<&'static str, std::collections::BTreeMap<String, Vec<&'a str>>>,
+    ignored: Vec<LeftOutJson<'a>>,
+    ignore_joints: &'a [String],
+    up_axis: String,
+    facing: String,
+    facing_vector: [f32; 3],
+    size: f32,
+    side_cue: &'static str,
+    side_agreement: SidesJson,
+    names_agree: Option<bool>,
+    frames: usize,
+    fps: f64,
+    animation: Option<&'a str>,
+    sampled: Option<&'a str>,
+}
+
+/// What `skeleton --json` prints.
+fn skeleton_json<'a>(
+    clip: &'a Clip,
+    opts: &'a AnalysisOptions,
+    landmarks: &[(Group, Roles<'a>)],
     left_out: &[bool],
-) -> Value {
+) -> SkeletonJson<'a> {
     let h = &clip.bvh.hierarchy;
     let an = &clip.analysis;
-    let facing = crate::skeleton::Axis::nearest(an.facing);
-    let sides = &an.sides;
     let name = |i: usize| h.nodes[i].name.as_str();
-    let joints: Vec<Value> = h
+    let joints = h
         .joints()
-        .map(|(i, n)| {
-            json!({
-                "name": n.name,
-                "parent": n.parent.map(|p| h.nodes[p].name.clone()),
-                "group": an.groups[i].name(),
-                "ignored": left_out[i],
-            })
+        .map(|(i, n)| JointJson {
+            name: &n.name,
+            parent: n.parent.map(name),
+            group: an.groups[i].name(),
+            ignored: left_out[i],
         })
         .collect();
-    // The groups the score uses: without the ignored branches.
-    let mut groups = serde_json::Map::new();
-    for g in Group::ALL {
-        let names: Vec<&str> = h
-            .joints()
-            .filter(|(i, _)| an.groups[*i] == g && !left_out[*i])
-            .map(|(_, n)| n.name.as_str())
-            .collect();
-        groups.insert(g.name().into(), json!(names));
-    }
-    let mut marks = serde_json::Map::new();
-    for (g, roles) in landmarks {
-        let m: serde_json::Map<String, Value> = roles
-            .iter()
-            .map(|(role, j)| {
-                let key = role.split(' ').take(2).collect::<Vec<_>>().join("_");
-                (key, json!(j))
-            })
-            .collect();
-        marks.insert(g.name().into(), Value::Object(m));
-    }
-    let ignored: Vec<Value> = an
+    let groups = Group::ALL
+        .iter()
+        .map(|&g| {
+            let names = h
+                .joints()
+                .filter(|(i, _)| an.groups[*i] == g && !left_out[*i])
+                .map(|(_, n)| n.name.as_str())
+                .collect();
+            (g.name(), names)
+        })
+        .collect();
+    let landmarks = landmarks
+        .iter()
+        .map(|(g, roles)| {
+            let m = roles
+                .iter()
+                .map(|(role, j)| {
+                    let key = role.split(' ').take(2).collect::<Vec<_>>().join("_");
+                    (key, j.clone())
+                })
+                .collect();
+            (g.name(), m)
+        })
+        .collect();
+    let ignored = an
         .ignored
         .iter()
-        .map(|x| {
-            json!({
-                "joint": name(x.node),
-                "tip": name(x.tip),
-                "why": x.kind.name(),
-                "length": x.length,
-            })
+        .map(|x| LeftOutJson {
+            joint: name(x.node),
+            tip: name(x.tip),
+            why: x.kind.name(),
+            length: x.length,
         })
         .collect();
-    let v = json!({
-        "joints": joints,
-        "groups": groups,
-        "landmarks": marks,
-        "ignored": ignored,
-        "ignore_joints": opts.ignore_joints,
-        "up_axis": an.up.to_string(),
-        "facing": facing.to_string(),
-        "facing_vector": [an.facing.x, an.facing.y, an.facing.z],
-        "size": an.size,
-        "side_cue": sides.cue.name(),
-        "side_agreement": {"legs": sides.confidence[0], "arms": sides.confidence[1]},
-        "names_agree": sides.names_agree,
-        "frames": clip.frame_count(),
-        "fps": clip.bvh.motion.fps(),
-        "animation": clip.take.as_ref().map(|(name, _)| name),
-        "sampled": clip.take.as_ref().map(|(_, rate)| rate),
-    });
-    v
+    let sides = &an.sides;
+    SkeletonJson {
+        joints,
+        groups,
+        landmarks,
+        ignored,
+        ignore_joints: &opts.ignore_joints,
+        up_axis: an.up.to_string(),
+        facing: crate::skeleton::Axis::nearest(an.facing).to_string(),
+        facing_vector: an.facing.to_array(),
+        size: an.size,
+        side_cue: sides.cue.name(),
+        side_agreement: SidesJson {
+            legs: sides.confidence[0],
+            arms: sides.confidence[1],
+        },
+        names_agree: sides.names_agree,
+        frames: clip.frame_count(),
+        fps: clip.bvh.motion.fps(),
+        animation: clip.take.as_ref().map(|(name, _)| name.as_str()),
+        sampled: clip.take.as_ref().map(|(_, rate)| rate.as_str()),
+    }
 }
 
 fn skeleton(file: &Path, opts: &AnalysisOptions, json: bool, out: &mut impl Write) -> Result<i32> {
@@ -1654,20 +1771,33 @@ fn compare_cmd(c: &CompareArgs<'_>, out: &mut impl Write) -> Result<i32> {
         cb.check_frame(fb)?;
         let c = compare(&qa, &cb.cloud(fb, form), opts);
         if json {
-            let mut groups = serde_json::Map::new();
-            for g in Group::ALL {
-                let s = c.groups[g.index()];
-                groups.insert(
-                    g.name().into(),
-                    json!({"distance": s.distance, "points": s.points}),
-                );
+            /// One group's part of `compare --json`.
+            #[derive(serde::Serialize)]
+            struct GroupJson {
+                distance: f32,
+                points: usize,
             }
-            let v = json!({
-                "distance": c.distance,
-                "similarity": c.similarity,
-                "yaw_degrees": c.yaw_degrees(),
-                "groups": groups,
-            });
+            /// `compare --frame-b --json`.
+            #[derive(serde::Serialize)]
+            struct CompareJson {
+                distance: f32,
+                similarity: f32,
+                yaw_degrees: f32,
+                groups: std::collections::BTreeMap<&'static str, GroupJson>,
+            }
+            let v = CompareJson {
+                distance: c.distance,
+                similarity: c.similarity,
+                yaw_degrees: c.yaw_degrees(),
+                groups: Group::ALL
+                    .iter()
+                    .map(|g| {
+                        let s = c.groups[g.index()];
+                        let (distance, points) = (s.distance, s.points);
+                        (g.name(), GroupJson { distance, points })
+                    })
+                    .collect(),
+            };
             writeln!(out, "{}", serde_json::to_string_pretty(&v)?)?;
         } else {
             writeln!(
@@ -1695,17 +1825,31 @@ fn compare_cmd(c: &CompareArgs<'_>, out: &mut impl Write) -> Result<i32> {
     scored.truncate(k);
     let ft = cb.bvh.motion.frame_time;
     if json {
-        let matches: Vec<Value> = scored
-            .iter()
-            .map(|&(f, d)| {
-                json!({"frame": f, "time": f as f64 * ft, "distance": d, "similarity": crate::align::similarity(d)})
-            })
-            .collect();
-        writeln!(
-            out,
-            "{}",
-            serde_json::to_string_pretty(&json!({ "matches": matches }))?
-        )?;
+        /// One frame of B in `compare --json`.
+        #[derive(serde::Serialize)]
+        struct FrameJson {
+            frame: usize,
+            time: f64,
+            distance: f32,
+            similarity: f32,
+        }
+        /// `compare --json` (every frame of B).
+        #[derive(serde::Serialize)]
+        struct ScanJson {
+            matches: Vec<FrameJson>,
+        }
+        let v = ScanJson {
+            matches: scored
+                .iter()
+                .map(|&(frame, distance)| FrameJson {
+                    frame,
+                    time: frame as f64 * ft,
+                    distance,
+                    similarity: crate::align::similarity(distance),
+                })
+                .collect(),
+        };
+        writeln!(out, "{}", serde_json::to_string_pretty(&v)?)?;
     } else {
         writeln!(
             out,

@@ -132,10 +132,12 @@ pub fn distance<A: Borrow<Directions>, B: Borrow<Directions>>(q: &[A], x: &[B]) 
 /// A scored candidate: (distance, clip id, start frame).
 type Scored = (f32, u64, u32);
 
-/// One motion match: the stretch of `clip` starting at `frame`.
-#[derive(Clone, Debug, PartialEq)]
+/// One motion match: the stretch of `clip` starting at `frame` (as
+/// `query --motion --json` writes it, without the store's id).
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct MotionMatch {
     pub clip: String,
+    #[serde(skip)]
     pub clip_id: u64,
     /// The stretch's first frame.
     pub frame: u32,
