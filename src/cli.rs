@@ -27,8 +27,7 @@ pub mod exit {
     pub const SKIPPED: i32 = 3;
 }
 
-/// The store path: `--db`, else `$POSEDB_DB`, else `./posedb.redb`.
-/// `--db`, shared by the commands that open a store.
+/// The store path, `--db`, shared by the commands that open a store.
 #[derive(clap::Args, Debug, Clone)]
 struct StoreFlag {
     /// The store (default: $POSEDB_DB, else ./posedb.redb).
@@ -215,8 +214,7 @@ enum Command {
         store: StoreFlag,
         #[command(flatten)]
         ignore: IgnoreFlag,
-        /// Print the summary as JSON.
-        /// Print JSON instead of text.
+        /// Print the summary as JSON instead of text.
         #[arg(long)]
         json: bool,
     },
