@@ -45,6 +45,14 @@ impl StoreFlag {
     }
 }
 
+/// `--json`, shared by the commands that print a result.
+#[derive(clap::Args, Debug, Clone, Copy)]
+struct JsonFlag {
+    /// Print JSON instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
 /// `--ignore-joints`, shared by the commands that analyse a file.
 #[derive(clap::Args, Debug, Clone)]
 struct IgnoreFlag {
@@ -169,9 +177,8 @@ struct QueryCmd {
     overlay: bool,
     #[command(flatten)]
     ignore: IgnoreFlag,
-    /// Print JSON instead of text.
-    #[arg(long)]
-    json: bool,
+    #[command(flatten)]
+    output: JsonFlag,
 }
 
 /// The arguments of `posedb export`.
@@ -193,9 +200,68 @@ struct ExportCmd {
     out: PathBuf,
     #[command(flatten)]
     store: StoreFlag,
-    /// Print JSON instead of text.
+    #[command(flatten)]
+    output: JsonFlag,
+}
+
+/// The arguments of `posedb ingest`.
+#[derive(clap::Args, Debug)]
+struct IngestCmd {
+    /// Files and folders (walked recursively): .bvh, .amc (with its
+    /// .asf), .glb, .gltf, .fbx.
+    #[arg(required = true)]
+    paths: Vec<PathBuf>,
+    #[command(flatten)]
+    store: StoreFlag,
+    #[command(flatten)]
+    ignore: IgnoreFlag,
+    #[command(flatten)]
+    output: JsonFlag,
+}
+
+/// The arguments of `posedb render`.
+#[derive(clap::Args, Debug)]
+struct RenderCmd {
+    /// The motion file (`FILE#ANIMATION` for one animation).
+    file: PathBuf,
+    /// The frame to draw (0-based).
+    #[arg(long, default_value_t = 0)]
+    frame: usize,
+    /// The SVG file to write.
+    #[arg(long, short)]
+    out: PathBuf,
+}
+
+/// The arguments of `posedb compare`.
+#[derive(clap::Args, Debug)]
+struct CompareCmd {
+    /// The file of the query pose.
+    a: PathBuf,
+    /// The file compared with it (every frame, without --frame-b).
+    b: PathBuf,
+    #[command(flatten)]
+    ignore: IgnoreFlag,
+    /// Frame of A (0-based data line of its MOTION section).
+    #[arg(long, default_value_t = 0)]
+    frame_a: usize,
+    /// Frame of B; without it every frame of B is scanned.
     #[arg(long)]
-    json: bool,
+    frame_b: Option<usize>,
+    /// How many of B's frames to list in a scan.
+    #[arg(long, default_value_t = 10)]
+    k: usize,
+    /// Group weights, e.g. left_leg=2,right_leg=2 (others stay 1).
+    #[arg(long)]
+    weights: Option<String>,
+    /// One alignment for the whole pose, or one per group (the paper).
+    #[arg(long, value_enum, default_value_t = Align::Global)]
+    align: Align,
+    /// Cloud form: directions (proportion-blind, default), positions
+    /// (size-normalised, resampled) or joints (the paper: truncation).
+    #[arg(long, value_enum, default_value_t = Form::Directions)]
+    form: Form,
+    #[command(flatten)]
+    output: JsonFlag,
 }
 
 #[derive(Subcommand, Debug)]
@@ -205,19 +271,7 @@ enum Command {
     /// and copies of stored content are skipped; changed files replace
     /// their clip; bad files are reported and skipped (exit code 3).
     #[command(after_help = "Example:\n  posedb ingest ../shared/data/bvh --db poses.redb")]
-    Ingest {
-        /// Files and folders (walked recursively): .bvh, .amc (with its
-        /// .asf), .glb, .gltf, .fbx.
-        #[arg(required = true)]
-        paths: Vec<PathBuf>,
-        #[command(flatten)]
-        store: StoreFlag,
-        #[command(flatten)]
-        ignore: IgnoreFlag,
-        /// Print the summary as JSON instead of text.
-        #[arg(long)]
-        json: bool,
-    },
+    Ingest(IngestCmd),
     /// Find the stored frames most like frame N of FILE (any skeleton).
     #[command(
         after_help = "Examples:\n  posedb query tests/data/fair_dab_zup.bvh --frame 40 --k 10 --db poses.redb\n  posedb query tests/data/fair_dab_zup.bvh --frames 0..200:20 --db poses.redb\n  posedb query tests/data/cmu_12_01_walk.bvh --frames 60..180 --motion --db poses.redb\n  posedb query tests/data/fair_dab_zup.bvh --frame 40 --render matches.svg --db poses.redb"
@@ -227,33 +281,22 @@ enum Command {
     #[command(
         after_help = "Example:\n  posedb render tests/data/fair_dab_zup.bvh --frame 40 -o dab.svg"
     )]
-    Render {
-        /// The motion file (`FILE#ANIMATION` for one animation).
-        file: PathBuf,
-        /// The frame to draw (0-based).
-        #[arg(long, default_value_t = 0)]
-        frame: usize,
-        /// The SVG file to write.
-        #[arg(long, short)]
-        out: PathBuf,
-    },
+    Render(RenderCmd),
     /// Counts and sizes of a store.
     #[command(after_help = "Example:\n  posedb info --db poses.redb --json")]
     Info {
         #[command(flatten)]
         store: StoreFlag,
-        /// Print JSON instead of text.
-        #[arg(long)]
-        json: bool,
+        #[command(flatten)]
+        output: JsonFlag,
     },
     /// The stored clips.
     #[command(after_help = "Example:\n  posedb list --db poses.redb")]
     List {
         #[command(flatten)]
         store: StoreFlag,
-        /// Print JSON instead of text.
-        #[arg(long)]
-        json: bool,
+        #[command(flatten)]
+        output: JsonFlag,
     },
     /// Remove a clip (by the name `list` shows, or its source file), from
     /// the store and the index; the store file is compacted.
@@ -263,9 +306,8 @@ enum Command {
         clip: String,
         #[command(flatten)]
         store: StoreFlag,
-        /// Print JSON instead of text.
-        #[arg(long)]
-        json: bool,
+        #[command(flatten)]
+        output: JsonFlag,
     },
     /// Remove the clips whose source file is gone; list those whose source
     /// changed since it was ingested (kept: ingest them again).
@@ -273,9 +315,8 @@ enum Command {
     Prune {
         #[command(flatten)]
         store: StoreFlag,
-        /// Print JSON instead of text.
-        #[arg(long)]
-        json: bool,
+        #[command(flatten)]
+        output: JsonFlag,
     },
     /// Write the frames of a stored clip around a frame as a BVH file (same
     /// skeleton, same channels), read back from the file it was ingested
@@ -297,45 +338,15 @@ enum Command {
         file: PathBuf,
         #[command(flatten)]
         ignore: IgnoreFlag,
-        /// Print JSON instead of text.
-        #[arg(long)]
-        json: bool,
+        #[command(flatten)]
+        output: JsonFlag,
     },
     /// Compare frame N of A with frame M of B, or (without --frame-b) with
     /// every frame of B, listing B's best K frames.
     #[command(
         after_help = "Examples:\n  posedb compare a.bvh b.bvh --frame-a 10 --frame-b 12\n  posedb compare a.bvh b.bvh --frame-a 10 --k 5 --weights left_leg=2,right_leg=2"
     )]
-    Compare {
-        /// The file of the query pose.
-        a: PathBuf,
-        /// The file compared with it (every frame, without --frame-b).
-        b: PathBuf,
-        #[command(flatten)]
-        ignore: IgnoreFlag,
-        /// Frame of A (0-based data line of its MOTION section).
-        #[arg(long, default_value_t = 0)]
-        frame_a: usize,
-        /// Frame of B; without it every frame of B is scanned.
-        #[arg(long)]
-        frame_b: Option<usize>,
-        /// How many of B's frames to list in a scan.
-        #[arg(long, default_value_t = 10)]
-        k: usize,
-        /// Group weights, e.g. left_leg=2,right_leg=2 (others stay 1).
-        #[arg(long)]
-        weights: Option<String>,
-        /// One alignment for the whole pose, or one per group (the paper).
-        #[arg(long, value_enum, default_value_t = Align::Global)]
-        align: Align,
-        /// Cloud form: directions (proportion-blind, default), positions
-        /// (size-normalised, resampled) or joints (the paper: truncation).
-        #[arg(long, value_enum, default_value_t = Form::Directions)]
-        form: Form,
-        /// Print JSON instead of text.
-        #[arg(long)]
-        json: bool,
-    },
+    Compare(CompareCmd),
 }
 
 /// Runs the command line; returns the exit code.
@@ -418,30 +429,45 @@ fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
         Talk::Normal
     };
     match cli.command {
-        Command::Ingest {
+        Command::Ingest(IngestCmd {
             paths,
             store,
             ignore,
-            json,
-        } => ingest_cmd(&paths, &store.path(), &ignore.options(), json, talk, out),
+            output,
+        }) => ingest_cmd(
+            &paths,
+            &store.path(),
+            &ignore.options(),
+            output.json,
+            talk,
+            out,
+        ),
         Command::Query(q) => query_command(q, talk, out),
-        Command::Render {
+        Command::Render(RenderCmd {
             file,
             frame,
             out: svg,
-        } => render_cmd(&file, frame, &svg, talk, out),
-        Command::Info { store, json } => info_cmd(&store.path(), json, out),
-        Command::List { store, json } => list_cmd(&store.path(), json, out),
-        Command::Remove { clip, store, json } => remove_cmd(&clip, &store.path(), json, out),
-        Command::Prune { store, json } => prune_cmd(&store.path(), json, out),
-        Command::Skeleton { file, ignore, json } => skeleton(&file, &ignore.options(), json, out),
+        }) => render_cmd(&file, frame, &svg, talk, out),
+        Command::Info { store, output } => info_cmd(&store.path(), output.json, out),
+        Command::List { store, output } => list_cmd(&store.path(), output.json, out),
+        Command::Remove {
+            clip,
+            store,
+            output,
+        } => remove_cmd(&clip, &store.path(), output.json, out),
+        Command::Prune { store, output } => prune_cmd(&store.path(), output.json, out),
+        Command::Skeleton {
+            file,
+            ignore,
+            output,
+        } => skeleton(&file, &ignore.options(), output.json, out),
         Command::Export(e) => export_cmd(&e, talk, out),
         Command::Completions { shell } => {
             use clap::CommandFactory;
             clap_complete::generate(shell, &mut Cli::command(), "posedb", out);
             Ok(exit::OK)
         }
-        Command::Compare {
+        Command::Compare(CompareCmd {
             a,
             b,
             frame_a,
@@ -451,8 +477,9 @@ fn run(cli: Cli, out: &mut impl Write) -> Result<i32> {
             align,
             form,
             ignore,
-            json,
-        } => {
+            output,
+        }) => {
+            let json = output.json;
             let c = CompareArgs {
                 a: &a,
                 b: &b,
@@ -542,13 +569,14 @@ fn query_command(q: QueryCmd, talk: Talk, out: &mut impl Write) -> Result<i32> {
         render,
         overlay,
         ignore,
-        json,
+        output,
         exclude_self,
         per_clip,
         clips,
         skeleton,
         min_similarity,
     } = q;
+    let json = output.json;
     let analysis = ignore.options();
     if let Some(s) = min_similarity
         && !(0.0..=1.0).contains(&s)
@@ -596,11 +624,17 @@ fn query_command(q: QueryCmd, talk: Talk, out: &mut impl Write) -> Result<i32> {
         candidates,
         filter,
     };
+    let how = Asked {
+        db: &db,
+        opts: &opts,
+        json,
+        talk,
+    };
     if let Some(name) = &clip {
-        return stored_query_cmd(name, frame, &db, &opts, json, talk, out);
+        return stored_query_cmd(name, frame, &how, out);
     }
     if let Some(p) = &positions {
-        return positions_query_cmd(p, &db, &opts, json, talk, out);
+        return positions_query_cmd(p, &how, out);
     }
     let file = file.expect("clap: FILE or --clip");
     let q = QueryArgs {
@@ -622,7 +656,8 @@ fn query_command(q: QueryCmd, talk: Talk, out: &mut impl Write) -> Result<i32> {
 
 /// `posedb export`.
 fn export_cmd(e: &ExportCmd, talk: Talk, out: &mut impl Write) -> Result<i32> {
-    let (clip, frame, before, after, json) = (e.clip.as_str(), e.frame, e.before, e.after, e.json);
+    let (clip, frame, before, after, json) =
+        (e.clip.as_str(), e.frame, e.before, e.after, e.output.json);
     let (file, db) = (e.out.as_path(), &e.store.path());
     if !(before.is_finite() && after.is_finite() && before >= 0.0 && after >= 0.0) {
         return Err(usage(format!(
@@ -1167,15 +1202,23 @@ fn print_table(r: &crate::query::SearchResult, out: &mut impl Write) -> Result<(
     Ok(())
 }
 
-/// `query --positions FILE.json`: joint positions and a tree as the query.
-fn positions_query_cmd(
-    file: &Path,
-    db: &Path,
-    opts: &SearchOptions,
+/// How a query without a file of motion is answered: the store, the
+/// search's options, the output.
+struct Asked<'a> {
+    db: &'a Path,
+    opts: &'a SearchOptions,
     json: bool,
     talk: Talk,
-    out: &mut impl Write,
-) -> Result<i32> {
+}
+
+/// `query --positions FILE.json`: joint positions and a tree as the query.
+fn positions_query_cmd(file: &Path, how: &Asked<'_>, out: &mut impl Write) -> Result<i32> {
+    let Asked {
+        db,
+        opts,
+        json,
+        talk,
+    } = *how;
     #[derive(serde::Deserialize)]
     struct Pose {
         joints: Option<Vec<String>>,
@@ -1243,12 +1286,15 @@ fn print_result(
 fn stored_query_cmd(
     name: &str,
     frame: usize,
-    db: &Path,
-    opts: &SearchOptions,
-    json: bool,
-    talk: Talk,
+    how: &Asked<'_>,
     out: &mut impl Write,
 ) -> Result<i32> {
+    let Asked {
+        db,
+        opts,
+        json,
+        talk,
+    } = *how;
     let start = Instant::now();
     let pdb = PoseDb::open_read_only(db)?;
     let frame = u32::try_from(frame).unwrap_or(u32::MAX);
