@@ -278,6 +278,24 @@ fn element_weight(kind: CloudKind, a: Vec3, b: Vec3, w: f32) -> f32 {
     }
 }
 
+/// The `k` frames of `frames` nearest `query` (each compared as
+/// [`compare`] does): (frame, distance), nearest first, ties by frame.
+pub fn best_frames(
+    query: &Cloud,
+    frames: &[Cloud],
+    opts: &CompareOptions,
+    k: usize,
+) -> Vec<(usize, f32)> {
+    let mut scored: Vec<(usize, f32)> = frames
+        .iter()
+        .enumerate()
+        .map(|(f, c)| (f, compare(query, c, opts).distance))
+        .collect();
+    scored.sort_by(|x, y| x.1.total_cmp(&y.1).then(x.0.cmp(&y.0)));
+    scored.truncate(k);
+    scored
+}
+
 /// Compares two clouds (of one kind): aligns `b` onto `a` and scores.
 pub fn compare(a: &Cloud, b: &Cloud, opts: &CompareOptions) -> Comparison {
     let w = &opts.weights.0;

@@ -1859,14 +1859,7 @@ fn compare_cmd(c: &CompareArgs<'_>, out: &mut impl Write) -> Result<i32> {
         }
         return Ok(exit::OK);
     }
-    let clouds = cb.clouds(form);
-    let mut scored: Vec<(usize, f32)> = clouds
-        .iter()
-        .enumerate()
-        .map(|(f, c)| (f, compare(&qa, c, opts).distance))
-        .collect();
-    scored.sort_by(|x, y| x.1.total_cmp(&y.1).then(x.0.cmp(&y.0)));
-    scored.truncate(k);
+    let scored = crate::align::best_frames(&qa, &cb.clouds(form), opts, k);
     let ft = cb.bvh.motion.frame_time;
     if json {
         /// One frame of B in `compare --json`.

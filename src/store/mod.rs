@@ -72,6 +72,9 @@ pub enum StoreError {
     Damaged { path: PathBuf, detail: String },
     #[error("{}: a clip of {frames} frames is too large for one store (frame ids past 2^32)", path.display())]
     Full { path: PathBuf, frames: u64 },
+    /// A write through a handle opened read-only (`Store::open_read_only`).
+    #[error("{}: the store was opened read-only; it cannot be written through this handle", path.display())]
+    ReadOnly { path: PathBuf },
 }
 
 enum Handle {
@@ -247,7 +250,9 @@ impl Store {
     fn writer(&self) -> Result<&Database, StoreError> {
         match &self.db {
             Handle::Write(d) => Ok(d),
-            Handle::Read(_) => Err(self.err_damaged("opened read-only; cannot write")),
+            Handle::Read(_) => Err(StoreError::ReadOnly {
+                path: self.path.clone(),
+            }),
         }
     }
 
@@ -909,5 +914,17 @@ mod tests {
             open_error(p, io(std::io::ErrorKind::InvalidData)),
             StoreError::NotAStore { .. }
         ));
+    }
+
+    /// A write through a read-only handle is that, not damage.
+    #[test]
+    fn writing_through_a_read_only_handle_is_refused_as_such() {
+        let dir = tempfile::tempdir().expect("temporary folder");
+        let path = dir.path().join("s.redb");
+        drop(Store::open(&path).expect("a new store"));
+        let ro = Store::open_read_only(&path).expect("read-only");
+        let e = ro.remove_clip("x").expect_err("read-only");
+        assert!(matches!(e, StoreError::ReadOnly { .. }), "{e}");
+        assert!(e.to_string().contains("opened read-only"), "{e}");
     }
 }
