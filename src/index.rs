@@ -462,21 +462,27 @@ pub fn collect_keys(snap: &Snapshot, proj: &Projection) -> Result<Collected, Sto
         frames: Vec::with_capacity(n * INDEX_FRAME_BYTES),
     };
     let mut packed: Vec<u8> = Vec::with_capacity(COLLECT_BATCH * FRAME_BYTES);
+    // Each batch's keys and compact copies are written in place.
     let flush = |packed: &mut Vec<u8>, out: &mut Collected| {
-        let done: Vec<(Key, Vec<u8>)> = packed
-            .par_chunks_exact(FRAME_BYTES)
+        let n = packed.len() / FRAME_BYTES;
+        let (k0, f0) = (out.keys.len(), out.frames.len());
+        out.keys.resize(k0 + n, [0.0; KEY_DIMS]);
+        out.frames.resize(f0 + n * INDEX_FRAME_BYTES, 0);
+        out.keys[k0..]
+            .par_iter_mut()
+            .zip(out.frames[f0..].par_chunks_mut(INDEX_FRAME_BYTES))
+            .zip(packed.par_chunks_exact(FRAME_BYTES))
             .with_min_len(1024)
-            .map(|b| {
-                let d = decode_frame(b);
-                let mut c = Vec::with_capacity(INDEX_FRAME_BYTES);
-                encode_frame_bits(&d, INDEX_BITS, &mut c);
-                (proj.key_of(&d), c)
-            })
-            .collect();
-        for (k, c) in done {
-            out.keys.push(k);
-            out.frames.extend_from_slice(&c);
-        }
+            .for_each_init(
+                || Vec::with_capacity(INDEX_FRAME_BYTES),
+                |bytes, ((key, compact), b)| {
+                    let d = decode_frame(b);
+                    *key = proj.key_of(&d);
+                    bytes.clear();
+                    encode_frame_bits(&d, INDEX_BITS, bytes);
+                    compact.copy_from_slice(bytes);
+                },
+            );
         packed.clear();
     };
     snap.for_each_chunk(|clip, first, chunk| {

@@ -369,7 +369,7 @@ pub fn prepare_streamed(
         frames.resize(start + values.len() / stride * FRAME_BYTES, 0);
         describe_into(&kin, &describer, values, stride, &mut frames[start..]);
     })?;
-    let file_bytes = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
+    let file_bytes = s.file_bytes();
     let described = Described {
         hierarchy: &s.hierarchy,
         analysis: &analysis,
@@ -708,9 +708,8 @@ impl Batch {
 }
 
 fn prepare_file(f: &Found, stored_hash: Option<&[u8; 32]>, opts: &AnalysisOptions) -> Prepared {
-    let big = std::fs::metadata(&f.path).is_ok_and(|m| m.len() > STREAM_BYTES);
-    if big && crate::format::Kind::of(&f.path) == Some(crate::format::Kind::Bvh) {
-        let bytes = std::fs::metadata(&f.path).map_or(0, |m| m.len());
+    let bytes = std::fs::metadata(&f.path).map_or(0, |m| m.len());
+    if bytes > STREAM_BYTES && crate::format::Kind::of(&f.path) == Some(crate::format::Kind::Bvh) {
         return match prepare_streamed(&f.path, &f.name, stored_hash, opts) {
             Ok(Some(clip)) if clip.record.frame_count == 0 => Prepared::Bad(
                 format!("{}: the file has no frames", f.path.display()),

@@ -363,8 +363,9 @@ pub fn read_bytes(path: &Path) -> Result<Vec<u8>, ReadError> {
 }
 
 /// A clear error for a folder, an unreadable file and a file over `max`
-/// bytes (`max_words` names the size in words, e.g. `"(2 GiB) "`).
-fn check_size(path: &Path, max: u64, max_words: &str) -> Result<(), ReadError> {
+/// bytes (`max_words` names the size in words, e.g. `"(2 GiB) "`); else
+/// the file's size.
+fn check_size(path: &Path, max: u64, max_words: &str) -> Result<u64, ReadError> {
     let io = |error| ReadError::Io {
         file: path.to_path_buf(),
         error,
@@ -381,7 +382,7 @@ fn check_size(path: &Path, max: u64, max_words: &str) -> Result<(), ReadError> {
             meta.len(),
         ))));
     }
-    Ok(())
+    Ok(meta.len())
 }
 
 /// The `.bvh` files of `tests/data` and `tests/data/bad`, sorted.

@@ -38,6 +38,8 @@ pub struct Streamed {
     header_lines: usize,
     /// Bytes scanned per block (tests use tiny blocks).
     block: usize,
+    /// The file's size when it was opened.
+    file_bytes: u64,
 }
 
 impl Streamed {
@@ -52,7 +54,7 @@ impl Streamed {
             file: path.to_path_buf(),
             error,
         };
-        super::check_size(path, MAX_STREAMED_BYTES, "")?;
+        let file_bytes = super::check_size(path, MAX_STREAMED_BYTES, "")?;
         // Read a prefix that ends at a line end, longer until the header
         // parses (or the limit is reached).
         let mut f = std::fs::File::open(path).map_err(io)?;
@@ -86,6 +88,7 @@ impl Streamed {
                         data_start: (bom + p.lines.pos) as u64,
                         header_lines: p.lines.line,
                         block: block.max(1),
+                        file_bytes,
                     });
                 }
                 Err(e) if !at_end && matches!(e.kind, ParseErrorKind::UnexpectedEof { .. }) => {
@@ -106,6 +109,11 @@ impl Streamed {
                 Err(e) => return Err(e.into()),
             }
         }
+    }
+
+    /// The file's size when it was opened.
+    pub fn file_bytes(&self) -> u64 {
+        self.file_bytes
     }
 
     /// Frames the header declares (the scan checks it).
