@@ -933,8 +933,6 @@ fn render_stretches(
     (file, a, b): (&Path, usize, usize),
     svg: &Path,
 ) -> Result<()> {
-    let snap = pdb.snapshot_now()?;
-    let w = crate::align::direction_weights(weights);
     let name = file.file_name().map_or_else(
         || file.display().to_string(),
         |n| n.to_string_lossy().into_owned(),
@@ -944,27 +942,11 @@ fn render_stretches(
         label: vec!["query".into(), name, format!("frames {a}..{}", b + 1)],
     }];
     for (i, m) in found.iter().enumerate() {
-        let Some(c) = snap.clips.iter().find(|c| c.id == m.clip_id) else {
+        let Some(stored) = pdb.stretch_of(m, q.seconds)? else {
             continue;
         };
-        let r = &c.record;
-        let Some(frames) = crate::motion::sample_frames(
-            m.frame as usize,
-            q.seconds,
-            r.frame_time,
-            r.frame_count as usize,
-        ) else {
-            continue;
-        };
-        let gids: Vec<u64> = frames.iter().map(|&f| r.first_gid + f as u64).collect();
-        let stored: Vec<crate::descriptor::Directions> =
-            snap.frames(&gids)?.into_iter().map(|(_, d)| d).collect();
-        let (Some(first), Some(q0)) = (stored.first(), q.poses.first()) else {
-            continue;
-        };
-        let turn = glam::Mat3::from_rotation_y(crate::align::yaw(q0, first, &w));
         figs.push(crate::render::Animated {
-            poses: stored.iter().map(|d| d.map(|v| turn * v)).collect(),
+            poses: crate::render::stretch_onto(&q.poses, &stored, weights),
             label: vec![
                 format!("{}. {}", i + 1, m.clip),
                 format!("frames {}..{} ({:.2} s)", m.frame, m.end_frame + 1, m.time),
@@ -1033,15 +1015,9 @@ fn motion_cmd(q: &QueryArgs, opts: &SearchOptions, out: &mut impl Write) -> Resu
     if b <= a {
         bail!("--frames `{spec}`: a stretch needs at least two frames");
     }
-    let ft = clip.bvh.motion.frame_time;
-    let seconds = (b - a) as f64 * ft;
-    let sampled = crate::motion::sample_frames(a, seconds, ft, clip.frame_count())
+    let q = crate::motion::Stretch::of_clip(&clip, a, b)
         .context("the stretch runs past the end of the file")?;
-    let poses = sampled
-        .iter()
-        .map(|&f| crate::query::QueryPose::of_frame(&clip, f))
-        .collect();
-    let q = crate::motion::Stretch::new(poses, seconds);
+    let seconds = q.seconds;
     let pdb = PoseDb::open_read_only(db)?;
     let found = pdb.query_motion(&q, opts)?;
     let elapsed = start.elapsed().as_secs_f64() * 1e3;
@@ -1332,48 +1308,71 @@ fn query_cmd(q: &QueryArgs<'_>, opts: &SearchOptions, out: &mut impl Write) -> R
             (svg, q.overlay),
         )?;
     }
-    let how = |r: &crate::query::SearchResult| {
-        if r.indexed {
+    if q.frames.is_none() {
+        print_one_answer(
+            q,
+            &pdb,
+            &poses[0],
+            &results[0],
+            (&opts.weights, elapsed),
+            out,
+        )
+    } else {
+        print_frame_answers(q, &frames, &results, elapsed, out)
+    }
+}
+
+/// `query --frame`: one pose's answer, as a table or `--json` (with each
+/// match's per-group distances).
+fn print_one_answer(
+    q: &QueryArgs<'_>,
+    pdb: &PoseDb,
+    pose: &crate::query::QueryPose,
+    r: &crate::query::SearchResult,
+    (weights, elapsed): (&Weights, f64),
+    out: &mut impl Write,
+) -> Result<i32> {
+    if q.json {
+        let v = AnswerJson {
+            matches: ranked_with_groups(pdb, pose, weights, r)?,
+            candidates: r.candidates,
+            indexed: r.indexed,
+            elapsed_ms: elapsed,
+            query: None,
+            peak_rss_bytes: peak_rss_bytes(),
+        };
+        writeln!(out, "{}", serde_json::to_string_pretty(&v)?)?;
+        return Ok(exit::OK);
+    }
+    print_table(r, out)?;
+    if q.talk != Talk::Quiet {
+        let how = if r.indexed {
             "kd-tree"
         } else {
             "exhaustive scan"
-        }
-    };
-    if q.frames.is_none() {
-        let r = &results[0];
-        if q.json {
-            let v = AnswerJson {
-                matches: ranked_with_groups(&pdb, &poses[0], &opts.weights, r)?,
-                candidates: r.candidates,
-                indexed: r.indexed,
-                elapsed_ms: elapsed,
-                query: None,
-                peak_rss_bytes: peak_rss_bytes(),
-            };
-            writeln!(out, "{}", serde_json::to_string_pretty(&v)?)?;
-        } else {
-            print_table(r, out)?;
-            if q.talk != Talk::Quiet {
-                writeln!(
-                    out,
-                    "{} candidates ({}), {:.1} ms",
-                    r.candidates,
-                    how(r),
-                    elapsed
-                )?;
-            }
-            if q.talk == Talk::Verbose {
-                writeln!(
-                    out,
-                    "store {}: frames scored from the index's copies or the store: {}; frames stored after the index was built (scanned): {}",
-                    q.db.display(),
-                    r.candidates,
-                    r.unindexed
-                )?;
-            }
-        }
-        return Ok(exit::OK);
+        };
+        writeln!(out, "{} candidates ({how}), {elapsed:.1} ms", r.candidates)?;
     }
+    if q.talk == Talk::Verbose {
+        writeln!(
+            out,
+            "store {}: frames scored from the index's copies or the store: {}; frames stored after the index was built (scanned): {}",
+            q.db.display(),
+            r.candidates,
+            r.unindexed
+        )?;
+    }
+    Ok(exit::OK)
+}
+
+/// `query --frames`: one answer per frame, as tables or `--json`.
+fn print_frame_answers(
+    q: &QueryArgs<'_>,
+    frames: &[usize],
+    results: &[crate::query::SearchResult],
+    elapsed: f64,
+    out: &mut impl Write,
+) -> Result<i32> {
     if q.json {
         /// One frame's answer of `query --frames --json`.
         #[derive(serde::Serialize)]
@@ -1392,7 +1391,7 @@ fn query_cmd(q: &QueryArgs<'_>, opts: &SearchOptions, out: &mut impl Write) -> R
         let v = FramesJson {
             queries: frames
                 .iter()
-                .zip(&results)
+                .zip(results)
                 .map(|(&frame, r)| FrameAnswer {
                     frame,
                     matches: ranked(&r.matches),
@@ -1404,7 +1403,7 @@ fn query_cmd(q: &QueryArgs<'_>, opts: &SearchOptions, out: &mut impl Write) -> R
         };
         writeln!(out, "{}", serde_json::to_string_pretty(&v)?)?;
     } else {
-        for (f, r) in frames.iter().zip(&results) {
+        for (f, r) in frames.iter().zip(results) {
             writeln!(out, "frame {f} of {}:", q.file.display())?;
             print_table(r, out)?;
             writeln!(out)?;
@@ -1814,49 +1813,7 @@ fn compare_cmd(c: &CompareArgs<'_>, out: &mut impl Write) -> Result<i32> {
     if let Some(fb) = frame_b {
         cb.check_frame(fb)?;
         let c = compare(&qa, &cb.cloud(fb, form), opts);
-        if json {
-            /// One group's part of `compare --json`.
-            #[derive(serde::Serialize)]
-            struct GroupJson {
-                distance: f32,
-                points: usize,
-            }
-            /// `compare --frame-b --json`.
-            #[derive(serde::Serialize)]
-            struct CompareJson {
-                distance: f32,
-                similarity: f32,
-                yaw_degrees: f32,
-                groups: std::collections::BTreeMap<&'static str, GroupJson>,
-            }
-            let v = CompareJson {
-                distance: c.distance,
-                similarity: c.similarity,
-                yaw_degrees: c.yaw_degrees(),
-                groups: Group::ALL
-                    .iter()
-                    .map(|g| {
-                        let s = c.groups[g.index()];
-                        let (distance, points) = (s.distance, s.points);
-                        (g.name(), GroupJson { distance, points })
-                    })
-                    .collect(),
-            };
-            writeln!(out, "{}", serde_json::to_string_pretty(&v)?)?;
-        } else {
-            writeln!(
-                out,
-                "distance {:.5}  similarity {:.4}  yaw {:.1} deg",
-                c.distance,
-                c.similarity,
-                c.yaw_degrees()
-            )?;
-            writeln!(out, "{:<10} {:>10} {:>7}", "group", "distance", "points")?;
-            for g in Group::ALL {
-                let s = c.groups[g.index()];
-                writeln!(out, "{:<10} {:>10.5} {:>7}", g.name(), s.distance, s.points)?;
-            }
-        }
+        print_comparison(&c, json, out)?;
         return Ok(exit::OK);
     }
     let scored = crate::align::best_frames(&qa, &cb.clouds(form), opts, k);
@@ -1914,4 +1871,52 @@ fn compare_cmd(c: &CompareArgs<'_>, out: &mut impl Write) -> Result<i32> {
         }
     }
     Ok(exit::OK)
+}
+
+/// `compare --frame-b`: one pose against another, as a table or `--json`.
+fn print_comparison(c: &crate::align::Comparison, json: bool, out: &mut impl Write) -> Result<()> {
+    if json {
+        /// One group's part of `compare --json`.
+        #[derive(serde::Serialize)]
+        struct GroupJson {
+            distance: f32,
+            points: usize,
+        }
+        /// `compare --frame-b --json`.
+        #[derive(serde::Serialize)]
+        struct CompareJson {
+            distance: f32,
+            similarity: f32,
+            yaw_degrees: f32,
+            groups: std::collections::BTreeMap<&'static str, GroupJson>,
+        }
+        let v = CompareJson {
+            distance: c.distance,
+            similarity: c.similarity,
+            yaw_degrees: c.yaw_degrees(),
+            groups: Group::ALL
+                .iter()
+                .map(|g| {
+                    let s = c.groups[g.index()];
+                    let (distance, points) = (s.distance, s.points);
+                    (g.name(), GroupJson { distance, points })
+                })
+                .collect(),
+        };
+        writeln!(out, "{}", serde_json::to_string_pretty(&v)?)?;
+    } else {
+        writeln!(
+            out,
+            "distance {:.5}  similarity {:.4}  yaw {:.1} deg",
+            c.distance,
+            c.similarity,
+            c.yaw_degrees()
+        )?;
+        writeln!(out, "{:<10} {:>10} {:>7}", "group", "distance", "points")?;
+        for g in Group::ALL {
+            let s = c.groups[g.index()];
+            writeln!(out, "{:<10} {:>10.5} {:>7}", g.name(), s.distance, s.points)?;
+        }
+    }
+    Ok(())
 }

@@ -63,6 +63,23 @@ impl Stretch {
             seconds,
         }
     }
+
+    /// The stretch of `clip` from frame `a` to frame `b` (`b > a`): its
+    /// duration `(b - a)` frames, sampled at [`SAMPLES`] evenly spaced
+    /// times. `None` if `b <= a` or the stretch runs past the clip's end.
+    pub fn of_clip(clip: &crate::clip::Clip, a: usize, b: usize) -> Option<Stretch> {
+        if b <= a {
+            return None;
+        }
+        let ft = clip.bvh.motion.frame_time;
+        let seconds = (b - a) as f64 * ft;
+        let frames = sample_frames(a, seconds, ft, clip.frame_count())?;
+        let poses = frames
+            .iter()
+            .map(|&f| QueryPose::of_frame(clip, f))
+            .collect();
+        Some(Stretch::new(poses, seconds))
+    }
 }
 
 /// The frames (of a clip of `frames` frames at `frame_time`) a stretch

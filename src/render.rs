@@ -33,6 +33,22 @@ pub fn aligned_onto(query: &Directions, pose: &Directions, weights: &Weights) ->
     pose.map(|d| r * d)
 }
 
+/// A stretch of poses turned onto the query's stretch by the one turn
+/// that best aligns their first poses (the same turn for every pose, so
+/// the stretch keeps its own change of heading). An empty stretch stays
+/// empty.
+pub fn stretch_onto(
+    query: &[Directions],
+    stretch: &[Directions],
+    weights: &Weights,
+) -> Vec<Directions> {
+    let (Some(q0), Some(s0)) = (query.first(), stretch.first()) else {
+        return stretch.to_vec();
+    };
+    let r = Mat3::from_rotation_y(yaw(q0, s0, &direction_weights(weights)));
+    stretch.iter().map(|d| d.map(|v| r * v)).collect()
+}
+
 /// Colour of each group (by `Group::index`).
 const COLOURS: [&str; 6] = [
     "#1f5fd6", // left leg: blue
@@ -484,5 +500,34 @@ mod tests {
         for (p, q) in a.iter().zip(&back) {
             assert!(p.distance(*q) < 1e-4);
         }
+    }
+
+    #[test]
+    fn a_stretch_is_turned_by_its_first_pose_as_a_whole() {
+        let a = pose();
+        // The query turns by 0.2 rad per pose; the stored stretch is the
+        // same motion turned by 0.9 rad more.
+        let query: Vec<Directions> = (0..4)
+            .map(|j| a.map(|d| Mat3::from_rotation_y(0.2 * j as f32) * d))
+            .collect();
+        let stored: Vec<Directions> = query
+            .iter()
+            .map(|p| p.map(|d| Mat3::from_rotation_y(0.9) * d))
+            .collect();
+        let back = stretch_onto(&query, &stored, &Weights::default());
+        assert_eq!(back.len(), 4);
+        for (p, q) in query.iter().zip(&back) {
+            for (x, y) in p.iter().zip(q) {
+                assert!(x.distance(*y) < 1e-4);
+            }
+        }
+        // One turn for all: a stretch whose later poses turn differently
+        // keeps that difference.
+        let mut odd = stored.clone();
+        odd[3] = odd[3].map(|d| Mat3::from_rotation_y(0.5) * d);
+        let back = stretch_onto(&query, &odd, &Weights::default());
+        assert!(back[0][0].distance(query[0][0]) < 1e-4);
+        assert!(back[3][0].distance(query[3][0]) > 1e-2);
+        assert!(stretch_onto(&query, &[], &Weights::default()).is_empty());
     }
 }

@@ -81,3 +81,36 @@ fn a_walk_stretch_finds_the_walk_not_its_middle_pose_held_still() {
     // Indexed and exhaustive agree.
     assert_eq!(answers[0], answers[1]);
 }
+
+/// The library's side of `--motion`: a stretch of a clip sampled by
+/// `Stretch::of_clip`, searched, and each match's stored stretch read back
+/// by `PoseDb::stretch_of` gives the match's own distance.
+#[test]
+fn a_match_stretch_read_back_scores_its_reported_distance() {
+    use posedb::motion::{Stretch, distance};
+    let dir = tempfile::tempdir().unwrap();
+    let lib = dir.path().join("lib");
+    std::fs::create_dir(&lib).unwrap();
+    std::fs::copy(data("cmu_12_01_walk.bvh"), lib.join("walk.bvh")).unwrap();
+    let mut db = posedb::PoseDb::open(dir.path().join("s.redb")).unwrap();
+    db.ingest(&[lib]).unwrap();
+    let clip = posedb::Clip::open(&data("cmu_12_01_walk.bvh")).unwrap();
+    assert!(Stretch::of_clip(&clip, 100, 100).is_none());
+    assert!(Stretch::of_clip(&clip, 100, clip.frame_count() + 5).is_none());
+    let q = Stretch::of_clip(&clip, 100, 141).unwrap();
+    assert_eq!(q.poses.len(), posedb::motion::SAMPLES);
+    assert!((q.seconds - 41.0 * clip.bvh.motion.frame_time).abs() < 1e-9);
+    let opts = posedb::SearchOptions {
+        k: 3,
+        exact: true,
+        ..Default::default()
+    };
+    let found = db.query_motion(&q, &opts).unwrap();
+    assert!(!found.is_empty());
+    for m in &found {
+        let stored = db.stretch_of(m, q.seconds).unwrap().expect("stored");
+        assert_eq!(stored.len(), q.poses.len());
+        let d = distance(&q.poses, &stored);
+        assert!((d - m.distance).abs() < 1e-4, "{d} vs {}", m.distance);
+    }
+}
