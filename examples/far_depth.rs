@@ -2,15 +2,42 @@
 //! in key order: for each such speed query, the rank of its exact best
 //! match among all stored frames by (a) the 12-number key, (b) the full 48
 //! turned, weighted coordinates the key projects, (c) the aligned distance
-//! computed from the compact copies.
+//! computed from the compact copies, (d) the same weighted mean chord
+//! with both poses turned so that their hip lines point along +X (one
+//! fixed turn each, no alignment search: what a scan of hip-turned codes
+//! could rank by).
 //!
 //! cargo run --release --example far_depth -- STORE.redb [QUERIES]
 use posedb::advanced::Internals;
-use posedb::align::{direction_weights, distance};
+use posedb::align::{direction_weights, distance, pair_weight};
+use posedb::descriptor::{DIRECTIONS, Directions, HIP_LINE};
 use posedb::db::PoseDb;
 use posedb::index::{hip_flat, key_distance};
 use posedb::query::{QueryPose, SearchOptions};
 use std::path::Path;
+
+/// `d` turned about +Y so that its hip line points along +X.
+fn hip_turned(d: &Directions) -> Directions {
+    let h = d[HIP_LINE];
+    let theta = if h.x * h.x + h.z * h.z > 1e-12 {
+        h.z.atan2(h.x)
+    } else {
+        0.0
+    };
+    let (s, c) = theta.sin_cos();
+    d.map(|v| glam::Vec3::new(v.x * c + v.z * s, v.y, -v.x * s + v.z * c))
+}
+
+/// The weighted mean chord of two poses at no further turn.
+fn fixed_turn(a: &Directions, b: &Directions, w: &[f32; DIRECTIONS]) -> f32 {
+    let (mut num, mut den) = (0.0f32, 0.0f32);
+    for k in 0..DIRECTIONS {
+        let wk = pair_weight(a[k], b[k], w[k]);
+        num += wk * a[k].distance(b[k]);
+        den += wk;
+    }
+    if den > 0.0 { num / den } else { 0.0 }
+}
 
 fn main() {
     let store = std::env::args().nth(1).expect("STORE.redb");
@@ -27,6 +54,7 @@ fn main() {
         .collect();
     let keys: Vec<_> = dirs.iter().map(|d| index.key_of(d)).collect();
     let flats: Vec<_> = dirs.iter().map(hip_flat).collect();
+    let turned: Vec<_> = dirs.iter().map(hip_turned).collect();
     let w = direction_weights(&Default::default());
     let exact = SearchOptions {
         exact: true,
@@ -46,6 +74,8 @@ fn main() {
             .map(|f| f.iter().zip(&qf).map(|(a, b)| (a - b) * (a - b)).sum())
             .collect();
         let ad: Vec<f32> = dirs.iter().map(|d| distance(q, d, &w)).collect();
+        let qt = hip_turned(q);
+        let td: Vec<f32> = turned.iter().map(|d| fixed_turn(&qt, d, &w)).collect();
         let deepest = |v: &[f32]| {
             truth
                 .matches
@@ -62,13 +92,14 @@ fn main() {
             .and_then(|m| index.item_of(m.gid))
             .unwrap() as usize;
         println!(
-            "{}:{} d10 {:.3} | deepest of top 10 by key {} flat48 {} aligned {} | best: key dist {:.3} (nearest key {:.3}), flat48 {:.3}",
+            "{}:{} d10 {:.3} | deepest of top 10 by key {} flat48 {} aligned {} hip-turned chords {} | best: key dist {:.3} (nearest key {:.3}), flat48 {:.3}",
             sq.clip.path.file_name().unwrap().to_string_lossy(),
             sq.frame,
             truth.matches.last().map_or(0.0, |m| m.distance),
             deepest(&kd),
             deepest(&fd),
             deepest(&ad),
+            deepest(&td),
             kd[best].sqrt(),
             nearest_key,
             fd[best].sqrt(),

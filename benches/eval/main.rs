@@ -44,7 +44,9 @@ pub struct Args {
     /// Queries per invariance transform (default 100, --small 30).
     #[arg(long)]
     pub queries: Option<usize>,
-    /// Speed and recall queries (default 100, --small 60).
+    /// Speed and recall queries, alternately of each half (default 100, or
+    /// 400 when a size reaches 5,000,000 frames, to pin a recall of 0.99
+    /// in each half; --small 60).
     #[arg(long)]
     pub speed_queries: Option<usize>,
     /// Store sizes in frames, comma-separated (default
@@ -76,6 +78,15 @@ pub struct Args {
     #[arg(long, hide = true)]
     pub bench: bool,
 }
+
+/// A store of at least this many frames raises the default speed queries
+/// to [`BIG_STORE_QUERIES`].
+pub const BIG_STORE_FRAMES: u64 = 5_000_000;
+
+/// Speed queries by default when a size reaches [`BIG_STORE_FRAMES`]: 200
+/// of each half, so that a recall of 0.99 is 20 misses of 2,000 answers
+/// per half, not 5 of 500.
+pub const BIG_STORE_QUERIES: usize = 400;
 
 /// The settings a run uses, presets applied.
 pub struct Settings {
@@ -113,7 +124,13 @@ impl Settings {
         Settings {
             dir,
             queries: a.queries.unwrap_or(q),
-            speed_queries: a.speed_queries.unwrap_or(sq),
+            speed_queries: a.speed_queries.unwrap_or_else(|| {
+                let big = a
+                    .sizes
+                    .as_ref()
+                    .is_some_and(|v| v.iter().any(|&n| n >= BIG_STORE_FRAMES));
+                if big { BIG_STORE_QUERIES } else { sq }
+            }),
             sizes: a.sizes.clone().unwrap_or_else(|| sizes.to_vec()),
             sweep: a.sweep.clone().unwrap_or_else(|| sweep.to_vec()),
             seed: a.seed,

@@ -169,6 +169,47 @@ pub const TARGETS: &[Target] = &[
         },
     },
     Target {
+        name: "recall@10 of each half, largest store",
+        goal: Goal::AtLeast(0.99),
+        ci: false,
+        values: |r| {
+            r.speed
+                .largest()
+                .map(|x| {
+                    let mut v = vec![("stored skeletons".into(), x.recall_at_10_stored_rigs)];
+                    v.extend(
+                        x.recall_at_10_held_out
+                            .map(|h| ("skeletons not in the store".into(), h)),
+                    );
+                    v
+                })
+                .unwrap_or_default()
+        },
+    },
+    Target {
+        name: "median of skeletons not in the store over stored ones, at 1M frames (x)",
+        goal: Goal::Below(1.5),
+        ci: false,
+        values: |r| {
+            at_million(r)
+                .and_then(|x| Some(x.indexed_ms_median_held_out? / x.indexed_ms_median_stored_rigs))
+                .map(|v| vec![(String::new(), v)])
+                .unwrap_or_default()
+        },
+    },
+    Target {
+        name: "indexed median growth, 1M to the largest store (x)",
+        goal: Goal::Below(2.0),
+        ci: false,
+        values: |r| grown(r, |x| Some(x.indexed_ms_median)),
+    },
+    Target {
+        name: "ingest rate at the largest store over 1M's",
+        goal: Goal::AtLeast(0.8),
+        ci: false,
+        values: |r| grown(r, |x| x.ingest_frames_per_second),
+    },
+    Target {
         name: "indexed vs exact, largest store (x)",
         goal: Goal::AtLeast(50.0),
         ci: false,
@@ -192,7 +233,7 @@ pub const TARGETS: &[Target] = &[
     },
     Target {
         name: "bytes per frame, index included",
-        goal: Goal::Below(300.0),
+        goal: Goal::Below(200.0),
         ci: false,
         values: |r| {
             r.speed
@@ -204,7 +245,7 @@ pub const TARGETS: &[Target] = &[
     },
     Target {
         name: "ingest frames/s",
-        goal: Goal::AtLeast(100_000.0),
+        goal: Goal::AtLeast(200_000.0),
         ci: false,
         values: |r| {
             r.speed
@@ -232,6 +273,30 @@ pub const TARGETS: &[Target] = &[
         },
     },
 ];
+
+/// The row of the size nearest 1,000,000 frames (within a factor 1.5).
+fn at_million(r: &Report) -> Option<&crate::speed::Row> {
+    r.speed
+        .sizes
+        .iter()
+        .filter(|x| (x.frames as f64 / 1e6 - 1.0).abs() < 0.5)
+        .min_by_key(|x| x.frames.abs_diff(1_000_000))
+}
+
+/// `f` of the largest store over `f` at 1M frames, when the largest is at
+/// least 5 times bigger (none otherwise).
+fn grown(r: &Report, f: fn(&crate::speed::Row) -> Option<f64>) -> Vec<(String, f64)> {
+    let (Some(m), Some(l)) = (at_million(r), r.speed.largest()) else {
+        return Vec::new();
+    };
+    if l.frames < 5 * m.frames {
+        return Vec::new();
+    }
+    match (f(m), f(l)) {
+        (Some(a), Some(b)) if a > 0.0 => vec![(format!("{} frames", l.frames), b / a)],
+        _ => Vec::new(),
+    }
+}
 
 /// A target's verdict on one value.
 pub struct Verdict {
@@ -265,6 +330,10 @@ pub fn check(r: &Report) -> Vec<Verdict> {
 
 fn opt3(v: Option<f64>) -> String {
     v.map_or("-".into(), |x| format!("{x:.3}"))
+}
+
+fn opt1(v: Option<f64>) -> String {
+    v.map_or("-".into(), |x| format!("{x:.1}"))
 }
 
 fn opt2(v: Option<f64>) -> String {
@@ -445,6 +514,24 @@ pub fn markdown(r: &Report, plots: &[(String, String)], link_dir: &str) -> Strin
                 .map_or("-".into(), |b| format!("{:.0}", b as f64 / 1e6)),
         );
     }
+    let _ = writeln!(
+        s,
+        "\nEach size's phases and each half's tail (the grown library was written or found in {:.0} s):\n\n| frames | queries | ingest s | index build s | exact scans s | p95 ms, stored skeletons | p95 ms, not stored |\n|---|---|---|---|---|---|---|",
+        r.speed.library_seconds
+    );
+    for x in &r.speed.sizes {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} | {} | {:.2} | {} |",
+            x.frames,
+            x.queries,
+            opt1(x.ingest_seconds),
+            opt1(x.index_seconds),
+            opt1(x.exact_scan_seconds),
+            x.indexed_ms_p95_stored_rigs,
+            opt2(x.indexed_ms_p95_held_out),
+        );
+    }
     s += "\n## Candidate budget at the largest store\n\n| budget | indexed median ms | p95 | median / p95, stored skeletons | median / p95, not stored | speedup | recall@1 | recall@10 | recall@10 not stored | frames scored |\n|---|---|---|---|---|---|---|---|---|---|\n";
     for x in &r.speed.sweep {
         let _ = writeln!(
@@ -493,11 +580,17 @@ pub fn markdown(r: &Report, plots: &[(String, String)], link_dir: &str) -> Strin
         p.folder_files,
         p.folder_mb_per_s
     );
-    if let (Some(n), Some(l)) = (&r.speed.naive, r.speed.largest()) {
+    let naive_row = |n: &crate::speed::Naive| r.speed.sizes.iter().find(|x| x.frames == n.frames);
+    if let Some((n, l)) = r
+        .speed
+        .naive
+        .as_ref()
+        .and_then(|n| Some((n, naive_row(n)?)))
+    {
         let _ = writeln!(
             s,
-            "- Exhaustive search at the largest store: a plain loop of `posedb::compare` over decoded poses (one thread, what a script would do) {:.0} ms per query; posedb's exact scan (`--exact`) {:.0} ms; the index {:.2} ms.",
-            n.naive_ms_median, n.exact_ms_median, l.indexed_ms_median
+            "- Exhaustive search at {} frames (the largest store of at most `speed::NAIVE_MAX_FRAMES`): a plain loop of `posedb::compare` over decoded poses (one thread, what a script would do) {:.0} ms per query; posedb's exact scan (`--exact`) {:.0} ms; the index {:.2} ms.",
+            n.frames, n.naive_ms_median, n.exact_ms_median, l.indexed_ms_median
         );
     }
     if let Some(c) = r.speed.cli_ms_median {
@@ -538,10 +631,10 @@ pub fn write_plots(out: &Path, r: &Report) -> Vec<(String, String)> {
                 .collect(),
         },
     ];
-    if let (Some(last), Some(n)) = (sizes.last(), &r.speed.naive) {
+    if let Some(n) = &r.speed.naive {
         series.push(Series {
             name: "naive compare loop".into(),
-            points: vec![(last.frames as f64, n.naive_ms_median)],
+            points: vec![(n.frames as f64, n.naive_ms_median)],
         });
     }
     let log = |label: &str| Axis {

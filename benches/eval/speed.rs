@@ -46,6 +46,9 @@ pub struct Row {
     pub store_bytes: Option<u64>,
     pub index_bytes: Option<u64>,
     pub query_peak_rss_bytes: Option<u64>,
+    /// The exact scans that give the true answers of every query (this
+    /// size's phase time beside ingest and index).
+    pub exact_scan_seconds: Option<f64>,
 }
 
 /// Parse throughput, posedb against bvh_anim.
@@ -63,6 +66,8 @@ pub struct Parse {
 /// A plain loop of `compare` over decoded poses, one thread.
 #[derive(Serialize, Clone, Debug, Default)]
 pub struct Naive {
+    /// The store it ran on (the largest at most [`NAIVE_MAX_FRAMES`]).
+    pub frames: u64,
     pub naive_ms_median: f64,
     pub queries: usize,
     pub exact_ms_median: f64,
@@ -79,6 +84,8 @@ pub struct Speed {
     pub naive: Option<Naive>,
     /// `posedb query` from start to printed answer, largest store.
     pub cli_ms_median: Option<f64>,
+    /// Writing (or finding) the grown library.
+    pub library_seconds: f64,
     /// Query filters at the largest store: cost beside the unfiltered
     /// query, and agreement with the exact scan under the same filter.
     pub filters: Vec<FilterRow>,
@@ -168,6 +175,15 @@ struct Query {
     held_out: bool,
 }
 
+/// The naive peer decodes every stored frame into memory (about 0.5 KB a
+/// frame) and loops over them on one thread: it runs on the largest store
+/// of at most this many frames.
+pub const NAIVE_MAX_FRAMES: u64 = 2_000_000;
+
+/// Queries of each filter row (the first ones, alternately of each half):
+/// every filter's exact scan at 10M frames costs about 1.5 s a query.
+pub const FILTER_QUERIES: usize = 60;
+
 pub fn run(st: &Settings, srcs: &[Source]) -> Speed {
     let parse = parse_peers(srcs);
     let stored: Vec<&Clip> = srcs
@@ -193,6 +209,7 @@ pub fn run(st: &Settings, srcs: &[Source]) -> Speed {
     let lib = st.work.join(format!("library-{}", &key.to_hex()[..12]));
     let t = Instant::now();
     let copies = grow_library(&stored, max_copies, &lib).expect("library written");
+    let library_seconds = t.elapsed().as_secs_f64();
     say!(
         "library: {} copies of {} clips ({} frames each) ready in {:.0} s",
         max_copies,
@@ -210,9 +227,16 @@ pub fn run(st: &Settings, srcs: &[Source]) -> Speed {
             .collect();
     let mut out = Speed {
         parse,
+        library_seconds,
         ..Speed::default()
     };
     let largest = *st.sizes.iter().max().unwrap_or(&0);
+    let naive_at = st
+        .sizes
+        .iter()
+        .copied()
+        .filter(|&n| n <= NAIVE_MAX_FRAMES)
+        .max();
     for &target in &st.sizes {
         let n = target.div_ceil(base.max(1)) as usize;
         // A folder of links to the first n copies (clip names copyNNNN/...).
@@ -240,12 +264,14 @@ pub fn run(st: &Settings, srcs: &[Source]) -> Speed {
         let key = |m: &Match| (m.clip_id, m.frame);
         let mut t_exact = Vec::new();
         let mut truths = Vec::new();
+        let scans = Instant::now();
         for q in &queries {
             let t = Instant::now();
             let r = posedb::query::search(&snap, None, &q.pose, &exact_opts).expect("scan");
             t_exact.push(t.elapsed().as_secs_f64() * 1e3);
             truths.push(r.matches.iter().map(key).collect::<Vec<_>>());
         }
+        let exact_scan_seconds = scans.elapsed().as_secs_f64();
         let exact_med = quantile(&mut t_exact, 0.5);
         let exact_p95 = quantile(&mut t_exact, 0.95);
         let budgets: Vec<usize> = if target == largest {
@@ -329,12 +355,16 @@ pub fn run(st: &Settings, srcs: &[Source]) -> Speed {
                 row.store_bytes = Some(info.store_bytes);
                 row.index_bytes = Some(info.index_bytes);
                 row.query_peak_rss_bytes = cli_peak_rss(&store, &srcs[0]);
+                row.exact_scan_seconds = Some(exact_scan_seconds);
                 out.sizes.push(row);
             }
         }
-        if target == largest {
-            out.filters = filter_rows(&snap, index.as_ref(), &queries);
+        if naive_at == Some(target) {
             out.naive = Some(naive_peer(&snap, &queries, exact_med));
+        }
+        if target == largest {
+            let few = &queries[..queries.len().min(FILTER_QUERIES)];
+            out.filters = filter_rows(&snap, index.as_ref(), few);
             out.cli_ms_median = cli_latency(&store, &srcs[0]);
         }
     }
@@ -342,7 +372,7 @@ pub fn run(st: &Settings, srcs: &[Source]) -> Speed {
 }
 
 /// Filtered queries beside unfiltered ones on one store: a clip filter
-/// keeping one copy of the library (about 1/21 of the frames: served by a
+/// keeping one copy of the library (1/21 of the frames at 1M: served by a
 /// scan of those clips), one keeping a third of the copies (the index), at
 /// most one moment per clip, and a similarity floor.
 fn filter_rows(
@@ -351,7 +381,16 @@ fn filter_rows(
     queries: &[Query],
 ) -> Vec<FilterRow> {
     use posedb::query::Filter;
-    let third: Vec<String> = (0..7).map(|c| format!("copy{c:04}/*")).collect();
+    let copies = snap
+        .clips()
+        .iter()
+        .filter_map(|c| c.record.name.split_once('/').map(|(d, _)| d))
+        .collect::<std::collections::HashSet<_>>()
+        .len();
+    let third: Vec<String> = (0..copies.div_ceil(3))
+        .map(|c| format!("copy{c:04}/*"))
+        .collect();
+    let third_name = format!("--clips for {} of {copies} copies", third.len());
     let filters = [
         (
             "--clips 'copy0000/*' (one copy)",
@@ -361,7 +400,7 @@ fn filter_rows(
             },
         ),
         (
-            "--clips for 7 of 21 copies",
+            third_name.as_str(),
             Filter {
                 clips: third,
                 ..Default::default()
@@ -467,6 +506,7 @@ fn naive_peer(snap: &posedb::store::Snapshot, queries: &[Query], exact_med: f64)
     }
     let med = quantile(&mut ms, 0.5);
     Naive {
+        frames: snap.frame_count(),
         naive_ms_median: med,
         queries: ms.len(),
         exact_ms_median: exact_med,
