@@ -10,8 +10,8 @@
 //! cargo run --release --example far_depth -- STORE.redb [QUERIES]
 use posedb::advanced::Internals;
 use posedb::align::{direction_weights, distance, pair_weight};
-use posedb::descriptor::{DIRECTIONS, Directions, HIP_LINE};
 use posedb::db::PoseDb;
+use posedb::descriptor::{DIRECTIONS, Directions, HIP_LINE};
 use posedb::index::{hip_flat, key_distance};
 use posedb::query::{QueryPose, SearchOptions};
 use std::path::Path;

@@ -319,6 +319,12 @@ fn main() {
             }
             _ => out.display().to_string(),
         };
+        // The plots beside the markdown file: linked by their names alone.
+        let link = if link.is_empty() {
+            ".".to_string()
+        } else {
+            link
+        };
         let mut text = report::markdown(&report, &plots, &link);
         // Figures measured outside this evaluation (the Python package's
         // query cost, read speeds of other formats), each with the command
