@@ -941,8 +941,9 @@ fn render_stretches(
         poses: q.poses.clone(),
         label: vec!["query".into(), name, format!("frames {a}..{}", b + 1)],
     }];
-    for (i, m) in found.iter().enumerate() {
-        let Some(stored) = pdb.stretch_of(m, q.seconds)? else {
+    let stretches = pdb.stretches_of(found, q.seconds)?;
+    for (i, (m, stored)) in found.iter().zip(stretches).enumerate() {
+        let Some(stored) = stored else {
             continue;
         };
         figs.push(crate::render::Animated {

@@ -418,30 +418,36 @@ impl PoseDb {
         Ok(snap.frames(&[gid])?.into_iter().next().map(|(_, d)| d))
     }
 
-    /// The stored poses of a motion match's stretch (`seconds` long, as
-    /// the query's), sampled as the search sampled them; `None` if its clip
-    /// is no longer stored or the stretch runs past its end.
-    pub fn stretch_of(
+    /// The stored poses of each motion match's stretch (`seconds` long,
+    /// as the query's), sampled as the search sampled them, from one
+    /// snapshot; `None` for a match whose clip is no longer stored or whose
+    /// stretch runs past its end.
+    pub fn stretches_of(
         &self,
-        m: &crate::motion::MotionMatch,
+        found: &[crate::motion::MotionMatch],
         seconds: f64,
-    ) -> Result<Option<Vec<crate::descriptor::Directions>>, Error> {
+    ) -> Result<Vec<Option<Vec<crate::descriptor::Directions>>>, Error> {
         let snap = self.store.snapshot()?;
-        let Some(c) = snap.clips.iter().find(|c| c.id == m.clip_id) else {
-            return Ok(None);
-        };
-        let r = &c.record;
-        let Some(frames) = crate::motion::sample_frames(
-            m.frame as usize,
-            seconds,
-            r.frame_time,
-            r.frame_count as usize,
-        ) else {
-            return Ok(None);
-        };
-        let gids: Vec<u64> = frames.iter().map(|&f| r.first_gid + f as u64).collect();
-        let poses: Vec<_> = snap.frames(&gids)?.into_iter().map(|(_, d)| d).collect();
-        Ok((poses.len() == gids.len()).then_some(poses))
+        found
+            .iter()
+            .map(|m| {
+                let Some(c) = snap.clips.iter().find(|c| c.id == m.clip_id) else {
+                    return Ok(None);
+                };
+                let r = &c.record;
+                let Some(frames) = crate::motion::sample_frames(
+                    m.frame as usize,
+                    seconds,
+                    r.frame_time,
+                    r.frame_count as usize,
+                ) else {
+                    return Ok(None);
+                };
+                let gids: Vec<u64> = frames.iter().map(|&f| r.first_gid + f as u64).collect();
+                let poses: Vec<_> = snap.frames(&gids)?.into_iter().map(|(_, d)| d).collect();
+                Ok((poses.len() == gids.len()).then_some(poses))
+            })
+            .collect()
     }
 
     /// Removes a clip (by the name `clips` shows, or its source path),

@@ -84,7 +84,7 @@ fn a_walk_stretch_finds_the_walk_not_its_middle_pose_held_still() {
 
 /// The library's side of `--motion`: a stretch of a clip sampled by
 /// `Stretch::of_clip`, searched, and each match's stored stretch read back
-/// by `PoseDb::stretch_of` gives the match's own distance.
+/// by `PoseDb::stretches_of` gives the match's own distance.
 #[test]
 fn a_match_stretch_read_back_scores_its_reported_distance() {
     use posedb::motion::{Stretch, distance};
@@ -107,8 +107,10 @@ fn a_match_stretch_read_back_scores_its_reported_distance() {
     };
     let found = db.query_motion(&q, &opts).unwrap();
     assert!(!found.is_empty());
-    for m in &found {
-        let stored = db.stretch_of(m, q.seconds).unwrap().expect("stored");
+    let stretches = db.stretches_of(&found, q.seconds).unwrap();
+    assert_eq!(stretches.len(), found.len());
+    for (m, stored) in found.iter().zip(stretches) {
+        let stored = stored.expect("stored");
         assert_eq!(stored.len(), q.poses.len());
         let d = distance(&q.poses, &stored);
         assert!((d - m.distance).abs() < 1e-4, "{d} vs {}", m.distance);
