@@ -11,22 +11,11 @@
 use posedb::advanced::Internals;
 use posedb::align::{direction_weights, distance, pair_weight};
 use posedb::db::PoseDb;
-use posedb::descriptor::{DIRECTIONS, Directions, HIP_LINE};
+use posedb::descriptor::{DIRECTIONS, Directions};
+use posedb::index::cells::hip_turned;
 use posedb::index::{hip_flat, key_distance};
 use posedb::query::{QueryPose, SearchOptions};
 use std::path::Path;
-
-/// `d` turned about +Y so that its hip line points along +X.
-fn hip_turned(d: &Directions) -> Directions {
-    let h = d[HIP_LINE];
-    let theta = if h.x * h.x + h.z * h.z > 1e-12 {
-        h.z.atan2(h.x)
-    } else {
-        0.0
-    };
-    let (s, c) = theta.sin_cos();
-    d.map(|v| glam::Vec3::new(v.x * c + v.z * s, v.y, -v.x * s + v.z * c))
-}
 
 /// The weighted mean chord of two poses at no further turn.
 fn fixed_turn(a: &Directions, b: &Directions, w: &[f32; DIRECTIONS]) -> f32 {

@@ -11,7 +11,8 @@
 use posedb::advanced::Internals;
 use posedb::align::direction_weights;
 use posedb::db::PoseDb;
-use posedb::descriptor::{DIRECTIONS, Directions, HIP_LINE};
+use posedb::descriptor::{DIRECTIONS, Directions};
+use posedb::index::cells::hip_turned;
 use posedb::query::{QueryPose, SearchOptions};
 use rayon::prelude::*;
 use std::path::Path;
@@ -19,18 +20,6 @@ use std::time::Instant;
 
 /// Bytes of one frame's codes.
 const CODE: usize = 3 * DIRECTIONS;
-
-/// `d` turned about +Y so that its hip line points along +X.
-fn hip_turned(d: &Directions) -> Directions {
-    let h = d[HIP_LINE];
-    let theta = if h.x * h.x + h.z * h.z > 1e-12 {
-        h.z.atan2(h.x)
-    } else {
-        0.0
-    };
-    let (s, c) = theta.sin_cos();
-    d.map(|v| glam::Vec3::new(v.x * c + v.z * s, v.y, -v.x * s + v.z * c))
-}
 
 fn encode(d: &Directions) -> [i8; CODE] {
     let t = hip_turned(d);

@@ -1,13 +1,17 @@
 //! The search: "which stored frames look like this pose?", in two stages
-//! (kd-tree candidates, exact rerank) or as the exhaustive exact scan that
-//! is its oracle.
+//! (candidates from the index, exact rerank) or as the exhaustive exact
+//! scan that is its oracle.
 //!
 //! The indexed search takes the [`SearchOptions::candidates`] nearest keys
-//! and reranks them by the aligned distance computed from the index file's
-//! compact copy of each frame (10 bits per coordinate; no store reads), in
-//! rounds of twice as many until two rounds in a row leave the top k
-//! unchanged (at most 64 times the budget); a query whose k-th match is far
-//! ([`FAR_MATCH`]) restarts its rounds at [`FAR_BUDGET_FACTOR`] budgets.
+//! of the kd-tree and reranks them by the aligned distance computed from
+//! the index file's compact copy of each frame (its code, 8 bits per
+//! coordinate; no store reads), in rounds of twice as many until two rounds
+//! in a row leave the top k unchanged (at most 64 times the budget). A
+//! query whose k-th match after the first round is far ([`FAR_MATCH`]:
+//! typically a skeleton not in the store) takes its candidates from the
+//! index's cells instead: the [`FAR_CANDIDATES`] frames of lowest mean
+//! chord at the hip turn among the nearest cells' [`FAR_SCAN_SHARE`] of
+//! the frames (`crate::index::cells`).
 //! Then it reranks every frame within a moment of the best 2k moments the
 //! same way, scores the frames around the best 3k moments exactly from the
 //! store, and also every frame whose compact distance is within
@@ -41,33 +45,44 @@ use std::collections::{HashMap, HashSet};
 pub const STABLE_ROUNDS: usize = 2;
 
 /// A k-th match farther than this (mean chord) marks a query without close
-/// matches. Its exact top 10 lies deep in key order, among many near-ties:
-/// its rounds restart at [`FAR_BUDGET_FACTOR`] times the budget. At 1M
+/// matches. Its exact top 10 lies deep in key order, among many near-ties,
+/// but shallow by the mean chord at the hip turn: its candidates come from
+/// the index's cells ([`FAR_CANDIDATES`]). At 1M
 /// frames (100 queries, `examples/miss_list.rs`) the 10th match of every
 /// query of a stored skeleton was within 0.016 and of every query of a
 /// skeleton not in the store beyond 0.125: this is between the two (a
 /// reference pair is closer with odds of 3 in 100,000).
 pub const FAR_MATCH: f32 = 0.05;
 
-/// Where a far query's rounds restart, in budgets. Measured at 1M frames,
-/// budget 100, 100 queries (`cargo run --release --example miss_list`):
-/// without the restart recall@10 0.988 (one far query with all ten answers
-/// 6,400 keys deep, found at none); restarting at 4 budgets and asking one
-/// more stable round of far queries 0.999 at a 5.4-7.0 ms median (two
-/// runs), at 8 budgets without the extra round 0.999 at 5.5 ms.
-pub const FAR_BUDGET_FACTOR: usize = 8;
+/// Share of the indexed frames a far query's cell scan scores
+/// (`KeyIndex::nearest_by_chords`), nearest cells first. Measured at 1M
+/// frames, 30 queries of skeletons not in the store (`cargo run --release
+/// --example chord_cells -- STORE 30`): the exact top 10 among the first
+/// 400 scanned 0.893 at 1%, 0.933 at 2%, 1.000 at 5% and 10% (stored
+/// skeletons 1.000 at every share); the scan's median 1.75 ms at 5%.
+pub const FAR_SCAN_SHARE: f64 = 0.05;
+
+/// Frames a far query's cell scan scores at least (all of a smaller
+/// index): 20,000 codes cost about 0.7 ms on the evaluation machine.
+pub const FAR_MIN_SCAN: usize = 20_000;
+
+/// Frames a far query takes from its cell scan, best mean chord first,
+/// for the rerank: 400 held the far half's exact top 10 of an exhaustive
+/// scan by the same score at 1M (`examples/hip_scan.rs`: 0.980 at 200).
+pub const FAR_CANDIDATES: usize = 400;
 
 /// A bound on how far a distance from the index file's compact copy of a
-/// frame (10 bits per coordinate, chord error up to 0.0041 per direction)
-/// can be from the exact one (12 bits, up to 0.0010): measured at most
-/// 0.00165 over the 28,832 pairs of
+/// frame (its code: 8 bits per Cartesian coordinate, chord error up to
+/// 0.0069 per direction) can be from the exact one (12-bit octahedral, up
+/// to 0.0010): measured at most 0.0037 over the 28,832 pairs of
 /// `compact_distance_error_is_within_the_margin` (the shipped clips, which
-/// asserts the bound). The distance is a mean of chords at the turn the
-/// closed form picks, so the sum of the two per-direction errors bounds it
-/// only up to that turn's own change; the margin is measured, with room.
-/// Without this step 2 of 100 queries at 1M frames lost a true answer tied
-/// within 0.0002 with the one listed (descriptor version 2).
-pub const COMPACT_MARGIN: f32 = 0.003;
+/// asserts the bound; 0.00165 with the 10-bit octahedral copies of index
+/// format 6). The distance is a mean of chords at the turn the closed form
+/// picks, so the sum of the two per-direction errors bounds it only up to
+/// that turn's own change; the margin is measured, with room. Without this
+/// step 2 of 100 queries at 1M frames lost a true answer tied within
+/// 0.0002 with the one listed (descriptor version 2).
+pub const COMPACT_MARGIN: f32 = 0.006;
 
 /// The candidate rounds stop at this many times the budget.
 pub const MAX_ROUNDS_FACTOR: usize = 64;
@@ -118,6 +133,12 @@ pub struct Filter {
 }
 
 impl Filter {
+    /// Whether the answers come from a subset of the clips or moments
+    /// (not only without a few excluded clips).
+    fn narrows(&self) -> bool {
+        !self.clips.is_empty() || self.skeleton.is_some() || self.per_clip.is_some()
+    }
+
     fn restricts_clips(&self) -> bool {
         !self.clips.is_empty()
             || self.skeleton.is_some()
@@ -468,6 +489,7 @@ impl Rerank<'_> {
         let mut n = budget.min(index.len().max(1));
         let mut last: Vec<u64> = Vec::new();
         let mut stable = 0;
+        let mut cells_taken = false;
         // Nearest keys, fetched ahead: the first m of the n nearest are the
         // m nearest, so one tree query serves this round and the next ones.
         let mut fetched: Vec<u32> = Vec::new();
@@ -482,8 +504,8 @@ impl Rerank<'_> {
             }
             self.add_items(fetched[..n.min(fetched.len())].to_vec());
             let ranked = self.top(&self.approx, k);
-            // A query with no close match (its k-th match farther than
-            // FAR_MATCH) restarts its rounds deeper (FAR_BUDGET_FACTOR).
+            // A query with no close match: its k-th match is farther than
+            // FAR_MATCH (the k-th only gets nearer in later rounds).
             let far = matches!(ranked.last(), Some(&(d, _)) if ranked.len() == k && d > FAR_MATCH);
             let now: Vec<u64> = ranked.into_iter().map(|(_, g)| g).collect();
             stable = if now.len() == k && now == last {
@@ -496,21 +518,26 @@ impl Rerank<'_> {
             }
             last = now;
             n = (n * 2).min(index.len());
-            if far && n < FAR_BUDGET_FACTOR * budget {
-                n = (FAR_BUDGET_FACTOR * budget).min(index.len());
+            if far && !cells_taken {
+                // A query with no close match: its exact answers lie deep
+                // in key order but shallow by the mean chord at the hip
+                // turn. The cells give those, and the rounds stop, unless
+                // the filter keeps a subset of the clips or moments: the
+                // cells' best may then be few of the allowed ones, and
+                // the rounds go on until stable.
+                cells_taken = true;
+                let scan = ((FAR_SCAN_SHARE * index.len() as f64) as usize).max(FAR_MIN_SCAN);
+                let items: Vec<u32> = index
+                    .nearest_by_chords(self.q, &self.w, scan, FAR_CANDIDATES)
+                    .into_iter()
+                    .map(|(_, it)| it)
+                    .collect();
+                self.add_items(items);
+                if !self.opts.filter.narrows() {
+                    break;
+                }
                 stable = 0;
                 last.clear();
-                // A far query's tree search costs nearly the same for 400
-                // keys as for 6,400 (its ball of candidates is wide
-                // either way; `examples/nearest_cost.rs`): every round it
-                // may still take is fetched now, once.
-                if fetched.len() < cap {
-                    fetched = index
-                        .nearest(&qkey, cap)
-                        .into_iter()
-                        .map(|(_, it)| it)
-                        .collect();
-                }
             }
         }
     }
@@ -680,9 +707,9 @@ pub fn scan(
 mod tests {
     use super::*;
     use crate::clip::Clip;
-    use crate::descriptor::packing::{INDEX_BITS, decode_frame_bits, encode_frame_bits};
+    use crate::index::cells::{decode_code, encode_code};
 
-    /// The search ranks by distances to the index file's 10-bit copies and
+    /// The search ranks by distances to the index file's codes and
     /// scores exactly what could beat the k-th within COMPACT_MARGIN: the
     /// copies must stay that close to the stored frames' distances.
     #[test]
@@ -709,9 +736,7 @@ mod tests {
             for f in 0..c.frame_count() {
                 let dirs = c.directions(f);
                 let exact = quantise(&dirs);
-                let mut b10 = Vec::new();
-                encode_frame_bits(&dirs, INDEX_BITS, &mut b10);
-                let compact = decode_frame_bits(&b10, INDEX_BITS);
+                let compact = decode_code(&encode_code(&dirs));
                 for q in &queries {
                     let a = distance(q.directions(), &exact, &w);
                     let b = distance(q.directions(), &compact, &w);

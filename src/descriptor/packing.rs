@@ -8,7 +8,9 @@ use glam::Vec3;
 
 /// Bits per octahedral coordinate of a stored frame.
 pub const STORE_BITS: u32 = 12;
-/// Bits per coordinate of the compact copy kept in the index file.
+/// A narrower width, decoded by the same fast path as [`STORE_BITS`]: the
+/// index file's compact copy until format 6 (format 7 keeps 8-bit
+/// Cartesian codes, `crate::index::cells`).
 pub const INDEX_BITS: u32 = 10;
 
 /// Bytes of a frame packed at `bits` per coordinate (every direction, two

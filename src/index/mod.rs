@@ -18,11 +18,12 @@
 //! exhaustive scan (`benches/eval`, `examples/miss_list.rs`; ARCHITECTURE.md
 //! "The index key").
 
-use crate::descriptor::packing::{
-    FRAME_BYTES, INDEX_BITS, INDEX_FRAME_BYTES, decode_frame, decode_frame_bits, encode_frame_bits,
-};
-use crate::descriptor::{DIRECTIONS, Directions, HIP_LINE, base_weights, filled};
+pub mod cells;
+
+use crate::descriptor::packing::{FRAME_BYTES, decode_frame};
+use crate::descriptor::{DIRECTIONS, Directions, base_weights, filled};
 use crate::store::{Snapshot, StoreError};
+use cells::{CENTRE, CODE_BYTES, Cells, ChordQuery, decode_code, encode_code};
 use kiddo::kd_tree::{ArchivedKdTree, KdTree};
 use kiddo::leaf_strategy::VecOfArenas;
 use kiddo::{Eytzinger, SquaredEuclidean};
@@ -73,15 +74,7 @@ pub fn turned_flat(d: &Directions, theta: f32) -> Flat {
 
 /// A pose turned so that its hip line points along +X.
 pub fn hip_flat(d: &Directions) -> Flat {
-    let h = d[HIP_LINE];
-    // With x' = x cos + z sin and z' = -x sin + z cos, the turn
-    // atan2(z, x) takes (x, z) onto +X.
-    let theta = if h.x * h.x + h.z * h.z > 1e-12 {
-        h.z.atan2(h.x)
-    } else {
-        0.0
-    };
-    turned_flat(d, theta)
+    turned_flat(d, cells::hip_turn(d))
 }
 
 /// The linear map from a turned pose to its key: subtract the mean,
@@ -248,7 +241,7 @@ pub enum IndexError {
 }
 
 const MAGIC: &[u8; 8] = b"POSEDBKD";
-const FORMAT: u32 = 6;
+const FORMAT: u32 = 7;
 const KIDDO: &str = "kiddo-6.3";
 const HEADER: usize = 96;
 /// Projection floats after the header: mean, then the basis rows.
@@ -262,7 +255,8 @@ pub fn index_path(store: &Path) -> PathBuf {
     PathBuf::from(s)
 }
 
-/// What the search needs from an index.
+/// What the search needs from an index. Items are stored cell by cell
+/// ([`Cells`]); within a cell in gid order.
 pub trait KeyIndex: Sync {
     /// The key of a pose.
     fn key_of(&self, d: &Directions) -> Key;
@@ -273,11 +267,33 @@ pub trait KeyIndex: Sync {
     fn gid(&self, item: u32) -> u64;
     /// The item of a global frame id, if the index holds it.
     fn item_of(&self, gid: u64) -> Option<u32>;
-    /// The compact copy (`INDEX_BITS` per coordinate) of an item's frame.
-    fn frame(&self, item: u32) -> &[u8];
-    /// The compact copy of an item's frame, decoded.
+    /// The compact copy of an item's frame: its code
+    /// ([`cells::CODE_BYTES`]).
+    fn frame(&self, item: u32) -> &[u8] {
+        let o = item as usize * CODE_BYTES;
+        &self.codes()[o..o + CODE_BYTES]
+    }
+    /// Every item's code, in item order.
+    fn codes(&self) -> &[u8];
+    /// The cells the items are stored by.
+    fn cells(&self) -> &Cells;
+    /// The compact copy of an item's frame, decoded (turned to its hip
+    /// line: the distance does not depend on that turn).
     fn directions(&self, item: u32) -> Directions {
-        decode_frame_bits(self.frame(item), INDEX_BITS)
+        decode_code(self.frame(item))
+    }
+    /// The `n` items of lowest mean chord at the hip turn to `d`, scanning
+    /// the nearest cells until at least `scan` items were scored: (mean
+    /// chord, item), best first.
+    fn nearest_by_chords(
+        &self,
+        d: &Directions,
+        weights: &[f32; DIRECTIONS],
+        scan: usize,
+        n: usize,
+    ) -> Vec<(f32, u32)> {
+        let q = ChordQuery::new(d, weights);
+        cells::nearest_by_chords(&q, self.cells(), self.codes(), scan, n)
     }
     /// Items in the index.
     fn len(&self) -> usize;
@@ -292,10 +308,13 @@ pub trait KeyIndex: Sync {
 /// An index built in memory.
 pub struct OwnedIndex {
     tree: Tree,
-    /// Ascending (items are stored in gid order).
+    /// Each item's gid (items are in cell order).
     gids: Vec<u32>,
-    /// `INDEX_FRAME_BYTES` per item.
-    frames: Vec<u8>,
+    /// The items by ascending gid.
+    by_gid: Vec<u32>,
+    /// `CODE_BYTES` per item.
+    codes: Vec<u8>,
+    cells: Cells,
     next_gid: u64,
     projection: Projection,
 }
@@ -305,16 +324,40 @@ pub struct MappedIndex {
     map: memmap2::Mmap,
     n: usize,
     gids_off: usize,
-    frames_off: usize,
+    by_gid_off: usize,
+    codes_off: usize,
     tree_off: usize,
     tree_len: usize,
     generation: u64,
     next_gid: u64,
     projection: Projection,
+    cells: Cells,
 }
 
 fn nonzero(n: usize) -> NonZero<usize> {
     NonZero::new(n.max(1)).expect("n >= 1")
+}
+
+/// The item of `gid` by binary search over the items sorted by gid
+/// (`None` also for an out-of-range entry of a damaged file).
+fn find_item(
+    n: usize,
+    gid: u64,
+    by_gid: impl Fn(usize) -> u32,
+    gid_of: impl Fn(u32) -> Option<u32>,
+) -> Option<u32> {
+    let g = u32::try_from(gid).ok()?;
+    let (mut lo, mut hi) = (0usize, n);
+    while lo < hi {
+        let mid = (lo + hi) / 2;
+        let item = by_gid(mid);
+        match gid_of(item)?.cmp(&g) {
+            std::cmp::Ordering::Less => lo = mid + 1,
+            std::cmp::Ordering::Greater => hi = mid,
+            std::cmp::Ordering::Equal => return Some(item),
+        }
+    }
+    None
 }
 
 impl KeyIndex for OwnedIndex {
@@ -337,12 +380,18 @@ impl KeyIndex for OwnedIndex {
         self.gids[item as usize] as u64
     }
     fn item_of(&self, gid: u64) -> Option<u32> {
-        let g = u32::try_from(gid).ok()?;
-        self.gids.binary_search(&g).ok().map(|i| i as u32)
+        find_item(
+            self.gids.len(),
+            gid,
+            |i| self.by_gid[i],
+            |it| self.gids.get(it as usize).copied(),
+        )
     }
-    fn frame(&self, item: u32) -> &[u8] {
-        let o = item as usize * INDEX_FRAME_BYTES;
-        &self.frames[o..o + INDEX_FRAME_BYTES]
+    fn codes(&self) -> &[u8] {
+        &self.codes
+    }
+    fn cells(&self) -> &Cells {
+        &self.cells
     }
     fn len(&self) -> usize {
         self.gids.len()
@@ -353,8 +402,7 @@ impl KeyIndex for OwnedIndex {
 }
 
 impl MappedIndex {
-    fn gid_at(&self, item: usize) -> u32 {
-        let o = self.gids_off + 4 * item;
+    fn u32_at(&self, o: usize) -> u32 {
         u32::from_le_bytes(self.map[o..o + 4].try_into().expect("4 bytes"))
     }
 
@@ -395,24 +443,21 @@ impl KeyIndex for MappedIndex {
             .collect()
     }
     fn gid(&self, item: u32) -> u64 {
-        self.gid_at(item as usize) as u64
+        self.u32_at(self.gids_off + 4 * item as usize) as u64
     }
     fn item_of(&self, gid: u64) -> Option<u32> {
-        let g = u32::try_from(gid).ok()?;
-        let (mut lo, mut hi) = (0usize, self.n);
-        while lo < hi {
-            let mid = (lo + hi) / 2;
-            match self.gid_at(mid).cmp(&g) {
-                std::cmp::Ordering::Less => lo = mid + 1,
-                std::cmp::Ordering::Greater => hi = mid,
-                std::cmp::Ordering::Equal => return Some(mid as u32),
-            }
-        }
-        None
+        find_item(
+            self.n,
+            gid,
+            |i| self.u32_at(self.by_gid_off + 4 * i),
+            |it| ((it as usize) < self.n).then(|| self.u32_at(self.gids_off + 4 * it as usize)),
+        )
     }
-    fn frame(&self, item: u32) -> &[u8] {
-        let o = self.frames_off + item as usize * INDEX_FRAME_BYTES;
-        &self.map[o..o + INDEX_FRAME_BYTES]
+    fn codes(&self) -> &[u8] {
+        &self.map[self.codes_off..self.codes_off + self.n * CODE_BYTES]
+    }
+    fn cells(&self) -> &Cells {
+        &self.cells
     }
     fn len(&self) -> usize {
         self.n
@@ -439,12 +484,12 @@ pub fn fit_projection(snap: &Snapshot) -> Result<Projection, StoreError> {
     Ok(Projection::fit_poses(&poses))
 }
 
-/// Keys, gids (ascending) and compact frame copies of every live frame.
+/// Keys, gids (ascending) and codes of every live frame.
 pub struct Collected {
     pub keys: Vec<Key>,
     pub gids: Vec<u32>,
-    /// `INDEX_FRAME_BYTES` per frame.
-    pub frames: Vec<u8>,
+    /// `CODE_BYTES` per frame.
+    pub codes: Vec<u8>,
 }
 
 /// Frames decoded per parallel step of [`collect_keys`] (bounds its
@@ -452,37 +497,32 @@ pub struct Collected {
 const COLLECT_BATCH: usize = 1 << 16;
 
 /// Collects the keys of every live frame (see [`Collected`]): the packed
-/// frames are read in store order and decoded, keyed and re-packed in
+/// frames are read in store order and decoded, keyed and coded in
 /// parallel, a batch at a time.
 pub fn collect_keys(snap: &Snapshot, proj: &Projection) -> Result<Collected, StoreError> {
     let n = snap.frame_count() as usize;
     let mut out = Collected {
         keys: Vec::with_capacity(n),
         gids: Vec::with_capacity(n),
-        frames: Vec::with_capacity(n * INDEX_FRAME_BYTES),
+        codes: Vec::with_capacity(n * CODE_BYTES),
     };
     let mut packed: Vec<u8> = Vec::with_capacity(COLLECT_BATCH * FRAME_BYTES);
-    // Each batch's keys and compact copies are written in place.
+    // Each batch's keys and codes are written in place.
     let flush = |packed: &mut Vec<u8>, out: &mut Collected| {
         let n = packed.len() / FRAME_BYTES;
-        let (k0, f0) = (out.keys.len(), out.frames.len());
+        let (k0, f0) = (out.keys.len(), out.codes.len());
         out.keys.resize(k0 + n, [0.0; KEY_DIMS]);
-        out.frames.resize(f0 + n * INDEX_FRAME_BYTES, 0);
+        out.codes.resize(f0 + n * CODE_BYTES, 0);
         out.keys[k0..]
             .par_iter_mut()
-            .zip(out.frames[f0..].par_chunks_mut(INDEX_FRAME_BYTES))
+            .zip(out.codes[f0..].par_chunks_mut(CODE_BYTES))
             .zip(packed.par_chunks_exact(FRAME_BYTES))
             .with_min_len(1024)
-            .for_each_init(
-                || Vec::with_capacity(INDEX_FRAME_BYTES),
-                |bytes, ((key, compact), b)| {
-                    let d = decode_frame(b);
-                    *key = proj.key_of(&d);
-                    bytes.clear();
-                    encode_frame_bits(&d, INDEX_BITS, bytes);
-                    compact.copy_from_slice(bytes);
-                },
-            );
+            .for_each(|((key, code), b)| {
+                let d = decode_frame(b);
+                *key = proj.key_of(&d);
+                code.copy_from_slice(&encode_code(&d));
+            });
         packed.clear();
     };
     snap.for_each_chunk(|clip, first, chunk| {
@@ -496,7 +536,7 @@ pub fn collect_keys(snap: &Snapshot, proj: &Projection) -> Result<Collected, Sto
     })?;
     flush(&mut packed, &mut out);
     // Chunks come in (clip id, chunk) order; clip ids and first gids grow
-    // together, so gids ascend: `item_of` relies on it.
+    // together, so gids ascend.
     debug_assert!(out.gids.windows(2).all(|w| w[0] < w[1]));
     Ok(out)
 }
@@ -504,22 +544,86 @@ pub fn collect_keys(snap: &Snapshot, proj: &Projection) -> Result<Collected, Sto
 /// Builds the index of a snapshot in memory.
 pub fn build(snap: &Snapshot) -> Result<OwnedIndex, IndexError> {
     let projection = fit_projection(snap)?;
-    let Collected { keys, gids, frames } = collect_keys(snap, &projection)?;
-    let src: &[Key] = if keys.is_empty() {
+    let collected = collect_keys(snap, &projection)?;
+    build_from(collected, snap.next_gid, projection)
+}
+
+/// Builds an index from collected frames (gids ascending): fits the cells,
+/// stores the items cell by cell, builds the tree over their keys.
+pub fn build_from(
+    collected: Collected,
+    next_gid: u64,
+    projection: Projection,
+) -> Result<OwnedIndex, IndexError> {
+    let Collected { keys, gids, codes } = collected;
+    let n = gids.len();
+    let (centres, of) = cells::fit_and_assign(&codes, &base_weights());
+    let k = centres.len() / CENTRE;
+    // A counting sort by cell keeps gid order within a cell.
+    let mut offsets = vec![0u32; k + 1];
+    for &c in &of {
+        offsets[c as usize + 1] += 1;
+    }
+    for c in 0..k {
+        offsets[c + 1] += offsets[c];
+    }
+    let mut next = offsets.clone();
+    let mut by_gid = vec![0u32; n];
+    for (r, &c) in of.iter().enumerate() {
+        by_gid[r] = next[c as usize];
+        next[c as usize] += 1;
+    }
+    let mut new_gids = vec![0u32; n];
+    let mut new_keys = vec![[0.0f32; KEY_DIMS]; n];
+    let mut new_codes = vec![0u8; n * CODE_BYTES];
+    for r in 0..n {
+        let it = by_gid[r] as usize;
+        new_gids[it] = gids[r];
+        new_keys[it] = keys[r];
+        new_codes[it * CODE_BYTES..(it + 1) * CODE_BYTES]
+            .copy_from_slice(&codes[r * CODE_BYTES..(r + 1) * CODE_BYTES]);
+    }
+    drop((keys, codes));
+    let src: &[Key] = if new_keys.is_empty() {
         &[[0.0; KEY_DIMS]]
     } else {
-        &keys
+        &new_keys
     };
     let tree = Tree::new_from_slice(src).map_err(|e| IndexError::Tree {
         detail: format!("construction: {e}"),
     })?;
     Ok(OwnedIndex {
         tree,
-        gids,
-        frames,
-        next_gid: snap.next_gid,
+        gids: new_gids,
+        by_gid,
+        codes: new_codes,
+        cells: Cells { centres, offsets },
+        next_gid,
         projection,
     })
+}
+
+/// Byte offsets of the sections after the header (schema.md section 6).
+struct Layout {
+    gids: usize,
+    by_gid: usize,
+    codes: usize,
+    tree: usize,
+}
+
+impl Layout {
+    fn of(n: usize, cells: usize) -> Layout {
+        let gids = HEADER + 4 * PROJ_FLOATS + 4 * CENTRE * cells + 4 * (cells + 1);
+        let by_gid = gids + 4 * n;
+        let codes = by_gid + 4 * n;
+        let tree = (codes + CODE_BYTES * n).div_ceil(TREE_ALIGN) * TREE_ALIGN;
+        Layout {
+            gids,
+            by_gid,
+            codes,
+            tree,
+        }
+    }
 }
 
 /// Writes the index file atomically (temporary file, fsync, rename). The
@@ -534,12 +638,9 @@ pub fn write(path: &Path, index: &OwnedIndex, generation: u64) -> Result<(), Ind
             detail: format!("serialising: {e}"),
         })?;
     let n = index.gids.len();
-    let gids_off = HEADER + 4 * PROJ_FLOATS;
-    let gids_end = gids_off + 4 * n + INDEX_FRAME_BYTES * n;
-    // Page-aligned: the archived tree wants its own alignment (up to a
-    // cache line) relative to an aligned start.
-    let tree_off = gids_end.div_ceil(TREE_ALIGN) * TREE_ALIGN;
-    let mut buf = Vec::with_capacity(tree_off + tree_bytes.len());
+    let cells = index.cells.len();
+    let at = Layout::of(n, cells);
+    let mut buf = Vec::with_capacity(at.tree + tree_bytes.len());
     buf.extend_from_slice(MAGIC);
     buf.extend_from_slice(&FORMAT.to_le_bytes());
     buf.extend_from_slice(&(KEY_DIMS as u32).to_le_bytes());
@@ -550,16 +651,24 @@ pub fn write(path: &Path, index: &OwnedIndex, generation: u64) -> Result<(), Ind
     let mut kid = [0u8; 16];
     kid[..KIDDO.len()].copy_from_slice(KIDDO.as_bytes());
     buf.extend_from_slice(&kid);
+    buf.extend_from_slice(&(cells as u32).to_le_bytes());
     buf.resize(HEADER, 0);
     let p = &index.projection;
-    for v in p.mean.iter().chain(&p.basis) {
+    for v in p.mean.iter().chain(&p.basis).chain(&index.cells.centres) {
         buf.extend_from_slice(&v.to_le_bytes());
     }
-    for g in &index.gids {
-        buf.extend_from_slice(&g.to_le_bytes());
+    for v in index
+        .cells
+        .offsets
+        .iter()
+        .chain(&index.gids)
+        .chain(&index.by_gid)
+    {
+        buf.extend_from_slice(&v.to_le_bytes());
     }
-    buf.extend_from_slice(&index.frames);
-    buf.resize(tree_off, 0);
+    debug_assert_eq!(buf.len(), at.codes);
+    buf.extend_from_slice(&index.codes);
+    buf.resize(at.tree, 0);
     buf.extend_from_slice(&tree_bytes);
     let tmp = {
         let mut s = path.as_os_str().to_owned();
@@ -617,45 +726,65 @@ pub fn load(path: &Path) -> Result<Option<MappedIndex>, IndexError> {
     let next_gid = u64_at(24);
     let n = u64_at(32) as usize;
     let tree_len = u64_at(40) as usize;
-    let gids_off = HEADER + 4 * PROJ_FLOATS;
-    let frames_off = gids_off + 4 * n;
-    let tree_off = (frames_off + INDEX_FRAME_BYTES * n).div_ceil(TREE_ALIGN) * TREE_ALIGN;
-    if tree_off.checked_add(tree_len) != Some(map.len()) {
+    let cell_count = u32_at(64) as usize;
+    if n > u32::MAX as usize || cell_count == 0 || cell_count > cells::MAX_CELLS {
+        return Err(invalid(format!("{n} items in {cell_count} cells")));
+    }
+    let at = Layout::of(n, cell_count);
+    if at.tree.checked_add(tree_len) != Some(map.len()) {
         return Err(invalid(format!(
             "length {} does not match its header ({} items, {tree_len} tree bytes)",
             map.len(),
             n
         )));
     }
-    let floats: Vec<f32> = map[HEADER..gids_off]
+    let floats_end = HEADER + 4 * PROJ_FLOATS + 4 * CENTRE * cell_count;
+    let floats: Vec<f32> = map[HEADER..floats_end]
         .chunks_exact(4)
         .map(|b| f32::from_le_bytes(b.try_into().expect("4")))
         .collect();
     if floats.iter().any(|f| !f.is_finite()) {
-        return Err(invalid("non-finite projection".into()));
+        return Err(invalid("non-finite projection or cell centres".into()));
+    }
+    let offsets: Vec<u32> = map[floats_end..at.gids]
+        .chunks_exact(4)
+        .map(|b| u32::from_le_bytes(b.try_into().expect("4")))
+        .collect();
+    if offsets.first() != Some(&0)
+        || offsets.last().map(|&o| o as usize) != Some(n)
+        || offsets.windows(2).any(|w| w[0] > w[1])
+    {
+        return Err(invalid("cell offsets out of order".into()));
     }
     let projection = Projection {
         mean: floats[..FLAT].to_vec(),
-        basis: floats[FLAT..].to_vec(),
+        basis: floats[FLAT..PROJ_FLOATS].to_vec(),
     };
-    rkyv::access::<ArchivedTree, rkyv::rancor::Error>(&map[tree_off..tree_off + tree_len])
+    let cells = Cells {
+        centres: floats[PROJ_FLOATS..].to_vec(),
+        offsets,
+    };
+    rkyv::access::<ArchivedTree, rkyv::rancor::Error>(&map[at.tree..at.tree + tree_len])
         .map_err(|e| invalid(format!("kd-tree bytes: {e}")))?;
     Ok(Some(MappedIndex {
         map,
         n,
-        gids_off,
-        frames_off,
-        tree_off,
+        gids_off: at.gids,
+        by_gid_off: at.by_gid,
+        codes_off: at.codes,
+        tree_off: at.tree,
         tree_len,
         generation,
         next_gid,
         projection,
+        cells,
     }))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::descriptor::HIP_LINE;
 
     #[test]
     fn key_ignores_heading() {
@@ -728,7 +857,9 @@ mod tests {
         let index = OwnedIndex {
             tree,
             gids: (0..5000).collect(),
-            frames: vec![0; 5000 * INDEX_FRAME_BYTES],
+            by_gid: (0..5000).collect(),
+            codes: vec![0; 5000 * CODE_BYTES],
+            cells: Cells::single(5000),
             next_gid: 5000,
             projection,
         };
@@ -750,5 +881,106 @@ mod tests {
                 assert!((g - w).abs() <= 1e-4 * w.max(1.0), "{g} vs {w}");
             }
         }
+    }
+
+    /// An index over random poses with gaps in its gids (removed clips).
+    fn random_index(n: usize, seed: u64) -> OwnedIndex {
+        let mut rng = crate::variants::Rng::new(seed);
+        let poses: Vec<Directions> = (0..n)
+            .map(|_| {
+                std::array::from_fn(|_| {
+                    glam::Vec3::new(
+                        rng.range(-1.0, 1.0) as f32,
+                        rng.range(-1.0, 1.0) as f32,
+                        rng.range(-1.0, 1.0) as f32,
+                    )
+                    .normalize_or_zero()
+                })
+            })
+            .collect();
+        let projection = Projection::fit_poses(&poses);
+        let collected = Collected {
+            keys: poses.iter().map(|d| projection.key_of(d)).collect(),
+            gids: (0..n as u32).map(|i| 3 * i + i % 2).collect(),
+            codes: poses.iter().flat_map(encode_code).collect(),
+        };
+        build_from(collected, 3 * n as u64, projection).unwrap()
+    }
+
+    #[test]
+    fn items_are_stored_cell_by_cell_and_found_by_gid() {
+        let n = 4000;
+        let index = random_index(n, 21);
+        let cells = index.cells();
+        assert_eq!(cells.len(), cells::cell_count(n));
+        let mut seen = vec![false; n];
+        for c in 0..cells.len() {
+            let r = cells.items(c);
+            // gid order within a cell
+            assert!(
+                r.clone()
+                    .zip(r.clone().skip(1))
+                    .all(|(a, b)| index.gid(a as u32) < index.gid(b as u32))
+            );
+            for it in r {
+                seen[it] = true;
+            }
+        }
+        assert!(seen.iter().all(|&s| s));
+        for it in 0..n as u32 {
+            assert_eq!(index.item_of(index.gid(it)), Some(it));
+        }
+        // Gids the index does not hold.
+        for g in [1u64, 3 * n as u64 + 5, u64::MAX] {
+            assert_eq!(index.item_of(g), None, "{g}");
+        }
+        // Each item's code is its own frame's: the key stored with it is
+        // the key of the decoded code, up to the code's rounding.
+        for it in (0..n as u32).step_by(97) {
+            let tree_key = index
+                .nearest(&index.key_of(&index.directions(it)), 1)
+                .first()
+                .map(|&(d, _)| d)
+                .unwrap();
+            assert!(tree_key < 1e-3, "{it}: {tree_key}");
+        }
+    }
+
+    #[test]
+    fn the_index_file_reads_back_what_was_written() {
+        let n = 3000;
+        let index = random_index(n, 4);
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("s.redb.kdtree");
+        write(&path, &index, 9).unwrap();
+        let m = load(&path).unwrap().unwrap();
+        assert_eq!(m.generation(), 9);
+        assert_eq!(m.len(), n);
+        assert_eq!(m.covers_below(), index.covers_below());
+        assert_eq!(m.cells(), index.cells());
+        assert_eq!(m.codes(), index.codes());
+        assert_eq!(m.projection(), &index.projection);
+        for it in 0..n as u32 {
+            assert_eq!(m.gid(it), index.gid(it));
+            assert_eq!(m.item_of(m.gid(it)), Some(it));
+        }
+        let w = base_weights();
+        for it in (0..n as u32).step_by(301) {
+            let d = index.directions(it);
+            assert_eq!(
+                m.nearest(&m.key_of(&d), 7),
+                index.nearest(&index.key_of(&d), 7)
+            );
+            let a = m.nearest_by_chords(&d, &w, n / 20, 20);
+            assert_eq!(a, index.nearest_by_chords(&d, &w, n / 20, 20));
+            // A frame is its own best match by the mean chord.
+            assert_eq!(a[0].1, it);
+        }
+        // A damaged cell table is refused, not read.
+        let mut bytes = std::fs::read(&path).unwrap();
+        let at = HEADER + 4 * PROJ_FLOATS + 4 * CENTRE * index.cells().len() + 4;
+        bytes[at..at + 4].copy_from_slice(&u32::MAX.to_le_bytes());
+        std::fs::write(&path, &bytes).unwrap();
+        assert!(matches!(load(&path), Err(IndexError::Invalid { .. })));
     }
 }

@@ -1,0 +1,519 @@
+//! The index's second candidate source, for queries without close matches
+//! (skeletons not in the store, rare poses): every indexed frame's compact
+//! code (its directions turned to its hip line, 8 bits per coordinate),
+//! grouped into cells of similar poses; a query ranks the cells by their
+//! centre's mean chord to it and scans the nearest cells' codes with the
+//! same mean chord, taking the best as candidates for the exact rerank.
+//!
+//! Why this metric: with both poses turned once to their hip line, the
+//! weighted mean chord is the search's own distance without its turn
+//! search, and it ranks the exhaustive scan's top 10 of a far query within
+//! the first 96 of 1M frames where the kd-tree's squared key distance needs
+//! 8,320 (`examples/far_depth.rs`, ARCHITECTURE.md "The far half").
+//!
+//! The code is also the compact copy the rerank ranks by (the distance does
+//! not depend on how a stored pose is turned about the up axis).
+
+use crate::descriptor::{DIRECTIONS, Directions, HIP_LINE};
+use glam::Vec3;
+use rayon::prelude::*;
+
+/// Bytes of one frame's code: `x[16]`, then `y[16]`, then `z[16]`, each
+/// coordinate of the hip-turned direction times 127, rounded, as `i8`. A
+/// missing direction is all zeros (a unit vector has a coordinate of at
+/// least 0.577, so no present one codes to zeros).
+pub const CODE_BYTES: usize = 3 * DIRECTIONS;
+
+/// Coordinates of a cell centre (`x[16]`, `y[16]`, `z[16]`, unit scale).
+pub const CENTRE: usize = 3 * DIRECTIONS;
+
+const SCALE: f32 = 127.0;
+
+/// The turn about +Y (glam's `from_rotation_y`) that takes a pose's hip
+/// line onto +X; 0 when the hip line is vertical or missing.
+pub fn hip_turn(d: &Directions) -> f32 {
+    let h = d[HIP_LINE];
+    // With x' = x cos + z sin and z' = -x sin + z cos, the turn
+    // atan2(z, x) takes (x, z) onto +X.
+    if h.x * h.x + h.z * h.z > 1e-12 {
+        h.z.atan2(h.x)
+    } else {
+        0.0
+    }
+}
+
+/// `d` turned by [`hip_turn`].
+pub fn hip_turned(d: &Directions) -> Directions {
+    let (s, c) = hip_turn(d).sin_cos();
+    d.map(|v| Vec3::new(v.x * c + v.z * s, v.y, -v.x * s + v.z * c))
+}
+
+/// The code of a pose (see [`CODE_BYTES`]).
+pub fn encode_code(d: &Directions) -> [u8; CODE_BYTES] {
+    let t = hip_turned(d);
+    let mut out = [0u8; CODE_BYTES];
+    for (k, v) in t.iter().enumerate() {
+        for (j, x) in v.to_array().into_iter().enumerate() {
+            let q = (x * SCALE).round().clamp(-SCALE, SCALE) as i8;
+            out[j * DIRECTIONS + k] = q as u8;
+        }
+    }
+    out
+}
+
+/// The directions of a code (unit vectors, zeros where missing).
+pub fn decode_code(c: &[u8]) -> Directions {
+    std::array::from_fn(|k| {
+        let at = |j: usize| c[j * DIRECTIONS + k] as i8 as f32;
+        let v = Vec3::new(at(0), at(1), at(2));
+        if v == Vec3::ZERO {
+            Vec3::ZERO
+        } else {
+            v.normalize()
+        }
+    })
+}
+
+/// Cells of similar codes: the index's items are stored cell by cell, cell
+/// `c` holding items `offsets[c]..offsets[c + 1]`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Cells {
+    /// [`CENTRE`] floats per cell.
+    pub centres: Vec<f32>,
+    /// Cells + 1 ascending item offsets, the last the item count.
+    pub offsets: Vec<u32>,
+}
+
+impl Cells {
+    pub fn len(&self) -> usize {
+        self.offsets.len().saturating_sub(1)
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    pub fn items(&self, cell: usize) -> std::ops::Range<usize> {
+        self.offsets[cell] as usize..self.offsets[cell + 1] as usize
+    }
+    pub fn centre(&self, cell: usize) -> &[f32] {
+        &self.centres[cell * CENTRE..(cell + 1) * CENTRE]
+    }
+    /// One cell holding every item (an index too small to split).
+    pub fn single(n: usize) -> Cells {
+        Cells {
+            centres: vec![0.0; CENTRE],
+            offsets: vec![0, n as u32],
+        }
+    }
+}
+
+/// A query ready to score codes: its directions turned to its hip line,
+/// in code units, and the direction weights, zero where it has none.
+pub struct ChordQuery {
+    q: [[f32; DIRECTIONS]; 3],
+    w: [f32; DIRECTIONS],
+}
+
+impl ChordQuery {
+    pub fn new(d: &Directions, weights: &[f32; DIRECTIONS]) -> ChordQuery {
+        let t = hip_turned(d);
+        let mut q = [[0.0f32; DIRECTIONS]; 3];
+        let mut w = *weights;
+        for (k, v) in t.iter().enumerate() {
+            for (j, x) in v.to_array().into_iter().enumerate() {
+                q[j][k] = x * SCALE;
+            }
+            if *v == Vec3::ZERO {
+                w[k] = 0.0;
+            }
+        }
+        ChordQuery { q, w }
+    }
+
+    /// The weighted mean chord (in unit scale) to one code, directions
+    /// missing on either side left out, as the distance leaves them out;
+    /// f32::INFINITY when no direction is on both sides.
+    #[inline(always)]
+    pub fn score(&self, c: &[u8]) -> f32 {
+        let c: &[u8; CODE_BYTES] = c.try_into().expect("a code");
+        let (mut num, mut den) = (0.0f32, 0.0f32);
+        for k in 0..DIRECTIONS {
+            let x = c[k] as i8 as f32;
+            let y = c[DIRECTIONS + k] as i8 as f32;
+            let z = c[2 * DIRECTIONS + k] as i8 as f32;
+            let (dx, dy, dz) = (self.q[0][k] - x, self.q[1][k] - y, self.q[2][k] - z);
+            let chord = (dx * dx + dy * dy + dz * dz).sqrt();
+            let w = if x * x + y * y + z * z > 0.0 {
+                self.w[k]
+            } else {
+                0.0
+            };
+            num += w * chord;
+            den += w;
+        }
+        if den > 0.0 {
+            num / (den * SCALE)
+        } else {
+            f32::INFINITY
+        }
+    }
+
+    /// The mean chord to a cell centre (unit scale, not a unit vector).
+    pub fn score_centre(&self, centre: &[f32]) -> f32 {
+        let (mut num, mut den) = (0.0f32, 0.0f32);
+        for k in 0..DIRECTIONS {
+            let (x, y, z) = (
+                centre[k] * SCALE,
+                centre[DIRECTIONS + k] * SCALE,
+                centre[2 * DIRECTIONS + k] * SCALE,
+            );
+            let (dx, dy, dz) = (self.q[0][k] - x, self.q[1][k] - y, self.q[2][k] - z);
+            num += self.w[k] * (dx * dx + dy * dy + dz * dz).sqrt();
+            den += self.w[k];
+        }
+        if den > 0.0 {
+            num / (den * SCALE)
+        } else {
+            f32::INFINITY
+        }
+    }
+
+    /// [`ChordQuery::score`] of consecutive codes, appended to `out`.
+    pub fn score_run(&self, codes: &[u8], out: &mut Vec<f32>) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            // SAFETY: the CPU has the features the function is built for.
+            unsafe { self.score_run_avx2(codes, out) };
+            return;
+        }
+        self.score_run_portable(codes, out);
+    }
+
+    fn score_run_portable(&self, codes: &[u8], out: &mut Vec<f32>) {
+        out.extend(codes.chunks_exact(CODE_BYTES).map(|c| self.score(c)));
+    }
+
+    /// The same loop, compiled for AVX2 and FMA (the 16 directions are
+    /// two 8-lane vectors).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn score_run_avx2(&self, codes: &[u8], out: &mut Vec<f32>) {
+        out.extend(codes.chunks_exact(CODE_BYTES).map(|c| self.score(c)));
+    }
+
+    /// The cells in the order of their centre's mean chord to the query.
+    pub fn cell_order(&self, cells: &Cells) -> Vec<u32> {
+        let mut v: Vec<(f32, u32)> = (0..cells.len())
+            .map(|c| (self.score_centre(cells.centre(c)), c as u32))
+            .collect();
+        v.sort_by(|a, b| a.0.total_cmp(&b.0));
+        v.into_iter().map(|x| x.1).collect()
+    }
+}
+
+/// Scans the cells nearest the query until at least `scan` items (and at
+/// least `n`) have been scored; returns the `n` items of lowest mean
+/// chord, best first, with their scores.
+pub fn nearest_by_chords(
+    q: &ChordQuery,
+    cells: &Cells,
+    codes: &[u8],
+    scan: usize,
+    n: usize,
+) -> Vec<(f32, u32)> {
+    let total = cells.offsets.last().copied().unwrap_or(0) as usize;
+    let want = scan.max(n).min(total);
+    let order = q.cell_order(cells);
+    let mut runs: Vec<std::ops::Range<usize>> = Vec::new();
+    let mut taken = 0usize;
+    for &c in &order {
+        if taken >= want {
+            break;
+        }
+        let r = cells.items(c as usize);
+        taken += r.len();
+        runs.push(r);
+    }
+    let scored: Vec<(f32, u32)> = runs
+        .into_par_iter()
+        .flat_map_iter(|r| {
+            let mut s = Vec::with_capacity(r.len());
+            q.score_run(&codes[r.start * CODE_BYTES..r.end * CODE_BYTES], &mut s);
+            s.into_iter()
+                .zip(r.start as u32..)
+                .collect::<Vec<(f32, u32)>>()
+        })
+        .collect();
+    best(scored, n)
+}
+
+/// The `n` lowest of `v`, ascending (ties by item).
+pub fn best(mut v: Vec<(f32, u32)>, n: usize) -> Vec<(f32, u32)> {
+    let m = n.min(v.len());
+    if m == 0 {
+        return Vec::new();
+    }
+    let cmp = |a: &(f32, u32), b: &(f32, u32)| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
+    v.select_nth_unstable_by(m - 1, cmp);
+    v.truncate(m);
+    v.sort_by(cmp);
+    v
+}
+
+/// Cells for `n` items: about the square root of `n` (so that a cell
+/// holds about as many items as there are cells), between 1 and
+/// [`MAX_CELLS`].
+pub fn cell_count(n: usize) -> usize {
+    ((n as f64).sqrt().round() as usize).clamp(1, MAX_CELLS)
+}
+
+/// Most cells an index has.
+pub const MAX_CELLS: usize = 4096;
+/// Sample codes per cell the centres are fitted on.
+const SAMPLE_PER_CELL: usize = 24;
+/// Lloyd iterations of the fit.
+const FIT_ROUNDS: usize = 8;
+/// Coarse groups of centres searched per item at assignment.
+const PROBE_GROUPS: usize = 3;
+
+fn unit(c: &[u8]) -> [f32; CENTRE] {
+    std::array::from_fn(|i| c[i] as i8 as f32 / SCALE)
+}
+
+fn weighted_d2(a: &[f32], b: &[f32], w: &[f32; DIRECTIONS]) -> f32 {
+    let mut s = 0.0;
+    for k in 0..DIRECTIONS {
+        let dx = a[k] - b[k];
+        let dy = a[DIRECTIONS + k] - b[DIRECTIONS + k];
+        let dz = a[2 * DIRECTIONS + k] - b[2 * DIRECTIONS + k];
+        s += w[k] * (dx * dx + dy * dy + dz * dz);
+    }
+    s
+}
+
+fn nearest_of(x: &[f32], centres: &[f32], among: &[u32], w: &[f32; DIRECTIONS]) -> u32 {
+    let mut best = (f32::INFINITY, 0u32);
+    for &c in among {
+        let d = weighted_d2(x, &centres[c as usize * CENTRE..][..CENTRE], w);
+        if d < best.0 {
+            best = (d, c);
+        }
+    }
+    best.1
+}
+
+/// k-means (Lloyd, weighted squared distance, which the mean minimises) of
+/// `points` into `k` centres, seeded with evenly spaced points.
+fn kmeans(points: &[[f32; CENTRE]], k: usize, w: &[f32; DIRECTIONS]) -> Vec<f32> {
+    let k = k.clamp(1, points.len().max(1));
+    let mut centres: Vec<f32> = (0..k)
+        .flat_map(|j| {
+            points
+                .get(j * points.len() / k)
+                .copied()
+                .unwrap_or([0.0; CENTRE])
+        })
+        .collect();
+    let all: Vec<u32> = (0..k as u32).collect();
+    for _ in 0..FIT_ROUNDS {
+        let of: Vec<u32> = points
+            .par_iter()
+            .map(|p| nearest_of(p, &centres, &all, w))
+            .collect();
+        let mut sum = vec![0.0f64; k * CENTRE];
+        let mut count = vec![0usize; k];
+        for (p, &c) in points.iter().zip(&of) {
+            count[c as usize] += 1;
+            for (s, x) in sum[c as usize * CENTRE..][..CENTRE].iter_mut().zip(p) {
+                *s += *x as f64;
+            }
+        }
+        for c in 0..k {
+            // An empty cell keeps its centre.
+            if count[c] > 0 {
+                for i in 0..CENTRE {
+                    centres[c * CENTRE + i] = (sum[c * CENTRE + i] / count[c] as f64) as f32;
+                }
+            }
+        }
+    }
+    centres
+}
+
+/// Fits cell centres on an even sample of `codes` and assigns every code
+/// to one (the nearest centre among those of the [`PROBE_GROUPS`] nearest
+/// coarse groups of centres, so that assignment costs about twice the
+/// square root of the cells per item). Returns the centres and each
+/// item's cell.
+pub fn fit_and_assign(codes: &[u8], w: &[f32; DIRECTIONS]) -> (Vec<f32>, Vec<u32>) {
+    let n = codes.len() / CODE_BYTES;
+    let k = cell_count(n);
+    if k <= 1 {
+        let centre = vec![0.0; CENTRE];
+        return (centre, vec![0; n]);
+    }
+    let step = (n / (k * SAMPLE_PER_CELL)).max(1);
+    let sample: Vec<[f32; CENTRE]> = (0..n)
+        .step_by(step)
+        .map(|i| unit(&codes[i * CODE_BYTES..][..CODE_BYTES]))
+        .collect();
+    let centres = kmeans(&sample, k, w);
+    let k = centres.len() / CENTRE;
+    let centre_points: Vec<[f32; CENTRE]> = (0..k)
+        .map(|c| {
+            centres[c * CENTRE..][..CENTRE]
+                .try_into()
+                .expect("a centre")
+        })
+        .collect();
+    let g = (k as f64).sqrt().ceil() as usize;
+    let groups = kmeans(&centre_points, g, w);
+    let g = groups.len() / CENTRE;
+    let all_groups: Vec<u32> = (0..g as u32).collect();
+    let mut members: Vec<Vec<u32>> = vec![Vec::new(); g];
+    for (c, p) in centre_points.iter().enumerate() {
+        members[nearest_of(p, &groups, &all_groups, w) as usize].push(c as u32);
+    }
+    let of: Vec<u32> = codes
+        .par_chunks_exact(CODE_BYTES)
+        .with_min_len(4096)
+        .map(|code| {
+            let x = unit(code);
+            let mut near: Vec<(f32, usize)> = (0..g)
+                .map(|j| (weighted_d2(&x, &groups[j * CENTRE..][..CENTRE], w), j))
+                .collect();
+            near.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let among: Vec<u32> = near
+                .iter()
+                .take(PROBE_GROUPS)
+                .flat_map(|&(_, j)| members[j].iter().copied())
+                .collect();
+            nearest_of(&x, &centres, &among, w)
+        })
+        .collect();
+    (centres, of)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::descriptor::base_weights;
+
+    fn pose(rng: &mut crate::variants::Rng) -> Directions {
+        std::array::from_fn(|_| {
+            Vec3::new(
+                rng.range(-1.0, 1.0) as f32,
+                rng.range(-1.0, 1.0) as f32,
+                rng.range(-1.0, 1.0) as f32,
+            )
+            .normalize_or_zero()
+        })
+    }
+
+    #[test]
+    fn codes_round_trip_turned_to_the_hip_line() {
+        let mut rng = crate::variants::Rng::new(11);
+        for _ in 0..200 {
+            let mut d = pose(&mut rng);
+            d[3] = Vec3::ZERO;
+            let back = decode_code(&encode_code(&d));
+            let turned = hip_turned(&d);
+            assert_eq!(back[3], Vec3::ZERO);
+            for (a, b) in turned.iter().zip(&back) {
+                // Half a step in each coordinate: sqrt(3) / 254 before
+                // normalising.
+                assert!(a.distance(*b) <= 0.0069, "{a} {b}");
+            }
+            assert!(back[HIP_LINE].z.abs() < 0.01 && back[HIP_LINE].x > 0.0);
+        }
+    }
+
+    /// The scan's score against a plain, scalar mean chord of the decoded
+    /// codes, and the vectorised run against the scalar one.
+    #[test]
+    fn score_is_the_mean_chord_of_the_codes() {
+        let mut rng = crate::variants::Rng::new(5);
+        let w = base_weights();
+        let codes: Vec<u8> = (0..300)
+            .flat_map(|i| {
+                let mut d = pose(&mut rng);
+                if i % 5 == 0 {
+                    d[7] = Vec3::ZERO;
+                }
+                encode_code(&d)
+            })
+            .collect();
+        for _ in 0..20 {
+            let mut qd = pose(&mut rng);
+            qd[2] = Vec3::ZERO;
+            let q = ChordQuery::new(&qd, &w);
+            let qt = hip_turned(&qd);
+            let mut fast = Vec::new();
+            q.score_run(&codes, &mut fast);
+            let mut plain = Vec::new();
+            q.score_run_portable(&codes, &mut plain);
+            for (i, c) in codes.chunks_exact(CODE_BYTES).enumerate() {
+                let p: Directions = std::array::from_fn(|k| {
+                    Vec3::new(
+                        c[k] as i8 as f32,
+                        c[DIRECTIONS + k] as i8 as f32,
+                        c[2 * DIRECTIONS + k] as i8 as f32,
+                    ) / SCALE
+                });
+                let (mut num, mut den) = (0.0, 0.0);
+                for k in 0..DIRECTIONS {
+                    if qt[k] != Vec3::ZERO && p[k] != Vec3::ZERO {
+                        num += w[k] * qt[k].distance(p[k]);
+                        den += w[k];
+                    }
+                }
+                let want = num / den;
+                assert!((fast[i] - want).abs() < 1e-4, "{} vs {want}", fast[i]);
+                assert!((fast[i] - plain[i]).abs() < 1e-5);
+            }
+        }
+    }
+
+    /// The cell scan with every cell scanned is the exhaustive ranking by
+    /// the same score; every item lands in exactly one cell.
+    #[test]
+    fn scanning_every_cell_is_the_exhaustive_ranking() {
+        let mut rng = crate::variants::Rng::new(9);
+        let w = base_weights();
+        let n = 3000;
+        let raw: Vec<u8> = (0..n).flat_map(|_| encode_code(&pose(&mut rng))).collect();
+        let (centres, of) = fit_and_assign(&raw, &w);
+        let k = centres.len() / CENTRE;
+        assert!(k > 10 && of.iter().all(|&c| (c as usize) < k));
+        // Items stored cell by cell, as the index stores them.
+        let mut order: Vec<usize> = (0..n).collect();
+        order.sort_by_key(|&i| of[i]);
+        let codes: Vec<u8> = order
+            .iter()
+            .flat_map(|&i| raw[i * CODE_BYTES..][..CODE_BYTES].to_vec())
+            .collect();
+        let mut offsets = vec![0u32; k + 1];
+        for &c in &of {
+            offsets[c as usize + 1] += 1;
+        }
+        for c in 0..k {
+            offsets[c + 1] += offsets[c];
+        }
+        let cells = Cells { centres, offsets };
+        for _ in 0..10 {
+            let q = ChordQuery::new(&pose(&mut rng), &w);
+            let got = nearest_by_chords(&q, &cells, &codes, n, 50);
+            let mut all = Vec::new();
+            q.score_run_portable(&codes, &mut all);
+            let want = best(all.into_iter().zip(0u32..).collect(), 50);
+            assert_eq!(got.len(), 50);
+            for (g, w) in got.iter().zip(&want) {
+                assert!((g.0 - w.0).abs() < 1e-5, "{g:?} {w:?}");
+            }
+            // A partial scan scores at least the share asked for.
+            let part = nearest_by_chords(&q, &cells, &codes, n / 10, 50);
+            assert_eq!(part.len(), 50);
+            assert!(part.iter().zip(&want).all(|(p, w)| p.0 >= w.0 - 1e-6));
+        }
+    }
+}
