@@ -1,9 +1,11 @@
 //! The far-query candidate source on one store (`KeyIndex::nearest_by_chords`):
 //! for speed queries of each half, the share of the exhaustive scan's top
-//! 10 among the cell scan's first `FAR_CANDIDATES`, and the scan's median
+//! 10 among the cell scan's first `TAKE` (default `FAR_CANDIDATES`), and the scan's median
 //! time, by the share of the index scanned.
 //!
-//! cargo run --release --example chord_cells -- STORE.redb [QUERIES_PER_HALF]
+//! cargo run --release --example chord_cells -- STORE.redb [QUERIES_PER_HALF [TAKE [SEED]]]
+//!
+//! (seed 1 gives the evaluation's speed queries).
 use posedb::advanced::Internals;
 use posedb::align::direction_weights;
 use posedb::db::PoseDb;
@@ -15,6 +17,10 @@ fn main() {
     let args: Vec<String> = std::env::args().collect();
     let store = args.get(1).expect("STORE.redb");
     let per_half: usize = args.get(2).map_or(20, |s| s.parse().expect("N"));
+    let take: usize = args
+        .get(3)
+        .map_or(FAR_CANDIDATES, |s| s.parse().expect("TAKE"));
+    let seed: u64 = args.get(4).map_or(1, |s| s.parse().expect("SEED"));
     let db = PoseDb::open_read_only(Path::new(store)).expect("store");
     let snap = db.snapshot().expect("snapshot");
     let t = Instant::now();
@@ -31,8 +37,8 @@ fn main() {
         ..Default::default()
     };
     let (srcs, _) = posedb::eval::sources(Path::new("../shared/data/bvh"));
-    let queries = posedb::eval::speed_queries(&srcs, 4 * per_half, 1 ^ posedb::eval::SPEED_SEED);
-    let shares = [0.01f64, 0.02, 0.05, 0.1];
+    let queries = posedb::eval::speed_queries(&srcs, 2 * per_half, seed ^ posedb::eval::SPEED_SEED);
+    let shares = [0.05f64, 0.1, 0.15, 0.2];
     for held in [false, true] {
         let mut found = [0usize; 4];
         let mut times: [Vec<f64>; 4] = Default::default();
@@ -52,7 +58,7 @@ fn main() {
                     pose.directions(),
                     &w,
                     (share * index.len() as f64) as usize,
-                    FAR_CANDIDATES,
+                    take,
                 );
                 times[i].push(t.elapsed().as_secs_f64() * 1e3);
                 let mut items: Vec<u32> = got.into_iter().map(|x| x.1).collect();
@@ -74,7 +80,7 @@ fn main() {
         for (i, share) in shares.iter().enumerate() {
             times[i].sort_by(f64::total_cmp);
             println!(
-                "  scan {:>4.1}%: exact top 10 among the first {FAR_CANDIDATES} {:.3}; median {:.2} ms",
+                "  scan {:>4.1}%: exact top 10 among the first {take} {:.3}; median {:.2} ms",
                 share * 100.0,
                 found[i] as f64 / total.max(1) as f64,
                 times[i][times[i].len() / 2]

@@ -56,11 +56,13 @@ pub const FAR_MATCH: f32 = 0.05;
 
 /// Share of the indexed frames a far query's cell scan scores
 /// (`KeyIndex::nearest_by_chords`), nearest cells first. Measured at 1M
-/// frames, 30 queries of skeletons not in the store (`cargo run --release
-/// --example chord_cells -- STORE 30`): the exact top 10 among the first
-/// 400 scanned 0.893 at 1%, 0.933 at 2%, 1.000 at 5% and 10% (stored
-/// skeletons 1.000 at every share); the scan's median 1.75 ms at 5%.
-pub const FAR_SCAN_SHARE: f64 = 0.05;
+/// frames, 60 queries of skeletons not in the store for each of two query
+/// seeds other than the evaluation's (`cargo run --release --example
+/// chord_cells -- STORE 60 400 SEED`, seeds 7 and 8): the exact top 10
+/// among the first 400 scanned 0.967 / 0.963 at 5%, 0.997 / 0.982 at 10%,
+/// 0.997 / 0.998 at 15%, 0.998 / 0.998 at 20% and over every frame; the
+/// scan's median 2.0-2.1 ms at 15% (both cores).
+pub const FAR_SCAN_SHARE: f64 = 0.15;
 
 /// Frames a far query's cell scan scores at least (all of a smaller
 /// index): 20,000 codes cost about 0.7 ms on the evaluation machine.

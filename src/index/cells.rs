@@ -106,22 +106,40 @@ impl Cells {
     }
 }
 
-/// A query ready to score codes: its directions turned to its hip line,
-/// in code units, and the direction weights, zero where it has none.
+/// Further turns (degrees) at which a query is scored, besides its own hip
+/// turn: two rigs can place the hip joints so that the same pose's hip
+/// lines differ by 10-30 degrees, and such answers rank deep at the one
+/// turn. Measured at 1M frames over all stored frames, the exact top 10 of
+/// 60 queries of skeletons not in the store among the first 400 by the
+/// mean chord (`examples/chord_cells.rs`, three query seeds): 22, 26 and 4
+/// of 600 answers missed at the hip turn alone, 1, 1 and 2 with these.
+pub const TURNS_DEGREES: [f32; TURNS] = [-15.0, 0.0, 15.0];
+/// How many turns a query is scored at.
+pub const TURNS: usize = 3;
+
+/// A query ready to score codes: its directions turned to its hip line
+/// and by [`TURNS_DEGREES`] from there, in code units, and the direction
+/// weights, zero where it has none.
 pub struct ChordQuery {
-    q: [[f32; DIRECTIONS]; 3],
+    /// `[turn][coordinate][direction]`.
+    q: [[[f32; DIRECTIONS]; 3]; TURNS],
     w: [f32; DIRECTIONS],
 }
 
 impl ChordQuery {
     pub fn new(d: &Directions, weights: &[f32; DIRECTIONS]) -> ChordQuery {
-        let t = hip_turned(d);
-        let mut q = [[0.0f32; DIRECTIONS]; 3];
-        let mut w = *weights;
-        for (k, v) in t.iter().enumerate() {
-            for (j, x) in v.to_array().into_iter().enumerate() {
-                q[j][k] = x * SCALE;
+        let base = hip_turn(d);
+        let mut q = [[[0.0f32; DIRECTIONS]; 3]; TURNS];
+        for (qt, extra) in q.iter_mut().zip(TURNS_DEGREES) {
+            let (s, c) = (base + extra.to_radians()).sin_cos();
+            for (k, v) in d.iter().enumerate() {
+                qt[0][k] = (v.x * c + v.z * s) * SCALE;
+                qt[1][k] = v.y * SCALE;
+                qt[2][k] = (-v.x * s + v.z * c) * SCALE;
             }
+        }
+        let mut w = *weights;
+        for (k, v) in d.iter().enumerate() {
             if *v == Vec3::ZERO {
                 w[k] = 0.0;
             }
@@ -129,52 +147,58 @@ impl ChordQuery {
         ChordQuery { q, w }
     }
 
-    /// The weighted mean chord (in unit scale) to one code, directions
-    /// missing on either side left out, as the distance leaves them out;
-    /// f32::INFINITY when no direction is on both sides.
+    /// The lowest over the turns of the weighted mean chord (in unit
+    /// scale) to one code, directions missing on either side left out, as
+    /// the distance leaves them out; f32::INFINITY when no direction is on
+    /// both sides.
     #[inline(always)]
     pub fn score(&self, c: &[u8]) -> f32 {
         let c: &[u8; CODE_BYTES] = c.try_into().expect("a code");
-        let (mut num, mut den) = (0.0f32, 0.0f32);
+        let mut num = [0.0f32; TURNS];
+        let mut den = 0.0f32;
         for k in 0..DIRECTIONS {
             let x = c[k] as i8 as f32;
             let y = c[DIRECTIONS + k] as i8 as f32;
             let z = c[2 * DIRECTIONS + k] as i8 as f32;
-            let (dx, dy, dz) = (self.q[0][k] - x, self.q[1][k] - y, self.q[2][k] - z);
-            let chord = (dx * dx + dy * dy + dz * dz).sqrt();
             let w = if x * x + y * y + z * z > 0.0 {
                 self.w[k]
             } else {
                 0.0
             };
-            num += w * chord;
+            for (n, q) in num.iter_mut().zip(&self.q) {
+                let (dx, dy, dz) = (q[0][k] - x, q[1][k] - y, q[2][k] - z);
+                *n += w * (dx * dx + dy * dy + dz * dz).sqrt();
+            }
             den += w;
         }
         if den > 0.0 {
-            num / (den * SCALE)
+            num.into_iter().fold(f32::INFINITY, f32::min) / (den * SCALE)
         } else {
             f32::INFINITY
         }
     }
 
-    /// The mean chord to a cell centre (unit scale, not a unit vector).
+    /// The lowest over the turns of the mean chord to a cell centre (unit
+    /// scale, not a unit vector).
     pub fn score_centre(&self, centre: &[f32]) -> f32 {
-        let (mut num, mut den) = (0.0f32, 0.0f32);
-        for k in 0..DIRECTIONS {
-            let (x, y, z) = (
-                centre[k] * SCALE,
-                centre[DIRECTIONS + k] * SCALE,
-                centre[2 * DIRECTIONS + k] * SCALE,
-            );
-            let (dx, dy, dz) = (self.q[0][k] - x, self.q[1][k] - y, self.q[2][k] - z);
-            num += self.w[k] * (dx * dx + dy * dy + dz * dz).sqrt();
-            den += self.w[k];
+        let mut best = f32::INFINITY;
+        for q in &self.q {
+            let (mut num, mut den) = (0.0f32, 0.0f32);
+            for k in 0..DIRECTIONS {
+                let (x, y, z) = (
+                    centre[k] * SCALE,
+                    centre[DIRECTIONS + k] * SCALE,
+                    centre[2 * DIRECTIONS + k] * SCALE,
+                );
+                let (dx, dy, dz) = (q[0][k] - x, q[1][k] - y, q[2][k] - z);
+                num += self.w[k] * (dx * dx + dy * dy + dz * dz).sqrt();
+                den += self.w[k];
+            }
+            if den > 0.0 {
+                best = best.min(num / (den * SCALE));
+            }
         }
-        if den > 0.0 {
-            num / (den * SCALE)
-        } else {
-            f32::INFINITY
-        }
+        best
     }
 
     /// [`ChordQuery::score`] of consecutive codes, appended to `out`.
@@ -193,12 +217,63 @@ impl ChordQuery {
         out.extend(codes.chunks_exact(CODE_BYTES).map(|c| self.score(c)));
     }
 
-    /// The same loop, compiled for AVX2 and FMA (the 16 directions are
-    /// two 8-lane vectors).
+    /// [`ChordQuery::score`] in AVX2: a code's 16 directions are two
+    /// 8-lane vectors per coordinate.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
     unsafe fn score_run_avx2(&self, codes: &[u8], out: &mut Vec<f32>) {
-        out.extend(codes.chunks_exact(CODE_BYTES).map(|c| self.score(c)));
+        use std::arch::x86_64::*;
+        // SAFETY (every intrinsic below): the features are enabled for this
+        // function; every load reads 8 bytes within one 48-byte code, or
+        // 8 floats within the query's arrays.
+        unsafe {
+            let load_q = |a: &[f32; DIRECTIONS], h: usize| _mm256_loadu_ps(a.as_ptr().add(8 * h));
+            let q: [[[__m256; 2]; 3]; TURNS] = std::array::from_fn(|t| {
+                std::array::from_fn(|j| std::array::from_fn(|h| load_q(&self.q[t][j], h)))
+            });
+            let w = [load_q(&self.w, 0), load_q(&self.w, 1)];
+            let zero = _mm256_setzero_ps();
+            let hsum = |v: __m256| -> f32 {
+                let s = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps(v, 1));
+                let s = _mm_add_ps(s, _mm_movehl_ps(s, s));
+                let s = _mm_add_ss(s, _mm_shuffle_ps(s, s, 1));
+                _mm_cvtss_f32(s)
+            };
+            out.reserve(codes.len() / CODE_BYTES);
+            for c in codes.chunks_exact(CODE_BYTES) {
+                let p = c.as_ptr();
+                let lane = |o: usize| {
+                    _mm256_cvtepi32_ps(_mm256_cvtepi8_epi32(_mm_loadl_epi64(
+                        p.add(o) as *const __m128i
+                    )))
+                };
+                let mut num = [zero; TURNS];
+                let mut den = zero;
+                for h in 0..2 {
+                    let x = lane(8 * h);
+                    let y = lane(DIRECTIONS + 8 * h);
+                    let z = lane(2 * DIRECTIONS + 8 * h);
+                    let r = _mm256_fmadd_ps(z, z, _mm256_fmadd_ps(y, y, _mm256_mul_ps(x, x)));
+                    let wm = _mm256_and_ps(w[h], _mm256_cmp_ps(r, zero, _CMP_GT_OQ));
+                    den = _mm256_add_ps(den, wm);
+                    for (n, qt) in num.iter_mut().zip(&q) {
+                        let dx = _mm256_sub_ps(qt[0][h], x);
+                        let dy = _mm256_sub_ps(qt[1][h], y);
+                        let dz = _mm256_sub_ps(qt[2][h], z);
+                        let d2 =
+                            _mm256_fmadd_ps(dz, dz, _mm256_fmadd_ps(dy, dy, _mm256_mul_ps(dx, dx)));
+                        *n = _mm256_fmadd_ps(wm, _mm256_sqrt_ps(d2), *n);
+                    }
+                }
+                let den = hsum(den);
+                let best = num.into_iter().map(hsum).fold(f32::INFINITY, f32::min);
+                out.push(if den > 0.0 {
+                    best / (den * SCALE)
+                } else {
+                    f32::INFINITY
+                });
+            }
+        }
     }
 
     /// The cells in the order of their centre's mean chord to the query.
@@ -428,8 +503,9 @@ mod tests {
         }
     }
 
-    /// The scan's score against a plain, scalar mean chord of the decoded
-    /// codes, and the vectorised run against the scalar one.
+    /// The scan's score against a plain mean chord of the decoded codes,
+    /// lowest over the query's turns, and the AVX2 run against the
+    /// portable one.
     #[test]
     fn score_is_the_mean_chord_of_the_codes() {
         let mut rng = crate::variants::Rng::new(5);
@@ -447,7 +523,14 @@ mod tests {
             let mut qd = pose(&mut rng);
             qd[2] = Vec3::ZERO;
             let q = ChordQuery::new(&qd, &w);
-            let qt = hip_turned(&qd);
+            // The query at each turn, by glam's rotation matrix.
+            let turned: Vec<Directions> = TURNS_DEGREES
+                .iter()
+                .map(|e| {
+                    let r = glam::Mat3::from_rotation_y(hip_turn(&qd) + e.to_radians());
+                    qd.map(|v| r * v)
+                })
+                .collect();
             let mut fast = Vec::new();
             q.score_run(&codes, &mut fast);
             let mut plain = Vec::new();
@@ -460,14 +543,19 @@ mod tests {
                         c[2 * DIRECTIONS + k] as i8 as f32,
                     ) / SCALE
                 });
-                let (mut num, mut den) = (0.0, 0.0);
-                for k in 0..DIRECTIONS {
-                    if qt[k] != Vec3::ZERO && p[k] != Vec3::ZERO {
-                        num += w[k] * qt[k].distance(p[k]);
-                        den += w[k];
-                    }
-                }
-                let want = num / den;
+                let want = turned
+                    .iter()
+                    .map(|qt| {
+                        let (mut num, mut den) = (0.0, 0.0);
+                        for k in 0..DIRECTIONS {
+                            if qt[k] != Vec3::ZERO && p[k] != Vec3::ZERO {
+                                num += w[k] * qt[k].distance(p[k]);
+                                den += w[k];
+                            }
+                        }
+                        num / den
+                    })
+                    .fold(f32::INFINITY, f32::min);
                 assert!((fast[i] - want).abs() < 1e-4, "{} vs {want}", fast[i]);
                 assert!((fast[i] - plain[i]).abs() < 1e-5);
             }
