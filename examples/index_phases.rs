@@ -1,4 +1,5 @@
-//! The index build's phases on a store, timed (fit, keys, tree, write):
+//! The index build's phases on a store, timed (fit, keys and codes, cells
+//! and tree, write):
 //!
 //! cargo run --release --example index_phases -- STORE.redb
 use posedb::store::Store;
@@ -15,14 +16,15 @@ fn main() {
     let t = Instant::now();
     let c = posedb::index::collect_keys(&snap, &proj).expect("keys");
     let keys = t.elapsed().as_secs_f64();
+    let n = c.keys.len();
     let t = Instant::now();
-    let built = posedb::index::build(&snap).expect("build");
-    let all = t.elapsed().as_secs_f64();
+    let built = posedb::index::build_from(c, snap.next_gid(), proj).expect("build");
+    let rest = t.elapsed().as_secs_f64();
+    let dir = tempfile::tempdir().expect("temporary folder");
     let t = Instant::now();
-    posedb::index::write(Path::new("/tmp/exp/phases.kdtree"), &built, 0).expect("write");
+    posedb::index::write(&dir.path().join("phases.kdtree"), &built, 0).expect("write");
     let write = t.elapsed().as_secs_f64();
     println!(
-        "{} frames: fit {fit:.2} s, keys {keys:.2} s, build (fit+keys+tree) {all:.2} s, write {write:.2} s",
-        c.keys.len()
+        "{n} frames: fit {fit:.2} s, keys and codes {keys:.2} s, cells and tree {rest:.2} s, write {write:.2} s"
     );
 }

@@ -355,17 +355,27 @@ fn unit(c: &[u8]) -> [f32; CENTRE] {
     std::array::from_fn(|i| c[i] as i8 as f32 / SCALE)
 }
 
+/// Lanes of [`weighted_d2`]'s partial sums (so that the loop vectorises).
+const LANES: usize = 8;
+
+#[inline(always)]
 fn weighted_d2(a: &[f32], b: &[f32], w: &[f32; DIRECTIONS]) -> f32 {
-    let mut s = 0.0;
-    for k in 0..DIRECTIONS {
-        let dx = a[k] - b[k];
-        let dy = a[DIRECTIONS + k] - b[DIRECTIONS + k];
-        let dz = a[2 * DIRECTIONS + k] - b[2 * DIRECTIONS + k];
-        s += w[k] * (dx * dx + dy * dy + dz * dz);
+    let a: &[f32; CENTRE] = a.try_into().expect("a centre");
+    let b: &[f32; CENTRE] = b.try_into().expect("a centre");
+    let mut acc = [0.0f32; LANES];
+    for h in 0..DIRECTIONS / LANES {
+        for (l, s) in acc.iter_mut().enumerate() {
+            let k = h * LANES + l;
+            let dx = a[k] - b[k];
+            let dy = a[DIRECTIONS + k] - b[DIRECTIONS + k];
+            let dz = a[2 * DIRECTIONS + k] - b[2 * DIRECTIONS + k];
+            *s += w[k] * (dx * dx + dy * dy + dz * dz);
+        }
     }
-    s
+    acc.iter().sum()
 }
 
+#[inline(always)]
 fn nearest_of(x: &[f32], centres: &[f32], among: &[u32], w: &[f32; DIRECTIONS]) -> u32 {
     let mut best = (f32::INFINITY, 0u32);
     for &c in among {
@@ -378,7 +388,9 @@ fn nearest_of(x: &[f32], centres: &[f32], among: &[u32], w: &[f32; DIRECTIONS]) 
 }
 
 /// k-means (Lloyd, weighted squared distance, which the mean minimises) of
-/// `points` into `k` centres, seeded with evenly spaced points.
+/// `points` into `k` centres, seeded with evenly spaced points. Above
+/// [`PLAIN_CENTRES`] centres each round assigns by [`assign`]'s two-level
+/// search.
 fn kmeans(points: &[[f32; CENTRE]], k: usize, w: &[f32; DIRECTIONS]) -> Vec<f32> {
     let k = k.clamp(1, points.len().max(1));
     let mut centres: Vec<f32> = (0..k)
@@ -389,12 +401,8 @@ fn kmeans(points: &[[f32; CENTRE]], k: usize, w: &[f32; DIRECTIONS]) -> Vec<f32>
                 .unwrap_or([0.0; CENTRE])
         })
         .collect();
-    let all: Vec<u32> = (0..k as u32).collect();
     for _ in 0..FIT_ROUNDS {
-        let of: Vec<u32> = points
-            .par_iter()
-            .map(|p| nearest_of(p, &centres, &all, w))
-            .collect();
+        let of = assign(points.len(), |i| points[i], &centres, w);
         let mut sum = vec![0.0f64; k * CENTRE];
         let mut count = vec![0usize; k];
         for (p, &c) in points.iter().zip(&of) {
@@ -415,11 +423,113 @@ fn kmeans(points: &[[f32; CENTRE]], k: usize, w: &[f32; DIRECTIONS]) -> Vec<f32>
     centres
 }
 
+/// Up to this many centres, [`assign`] compares every point with every
+/// centre.
+const PLAIN_CENTRES: usize = 64;
+
+/// Each of `n` points' nearest centre: exhaustively up to
+/// [`PLAIN_CENTRES`] centres, else the nearest among those of the
+/// [`PROBE_GROUPS`] nearest of about sqrt(k) coarse groups of the centres
+/// (so about 4 sqrt(k) comparisons a point instead of k).
+fn assign(
+    n: usize,
+    point: impl Fn(usize) -> [f32; CENTRE] + Sync,
+    centres: &[f32],
+    w: &[f32; DIRECTIONS],
+) -> Vec<u32> {
+    let k = centres.len() / CENTRE;
+    if k <= PLAIN_CENTRES {
+        let all: Vec<u32> = (0..k as u32).collect();
+        return (0..n)
+            .into_par_iter()
+            .with_min_len(1024)
+            .map(|i| nearest_of(&point(i), centres, &all, w))
+            .collect();
+    }
+    let centre_points: Vec<[f32; CENTRE]> = (0..k)
+        .map(|c| {
+            centres[c * CENTRE..][..CENTRE]
+                .try_into()
+                .expect("a centre")
+        })
+        .collect();
+    let groups = kmeans(&centre_points, (k as f64).sqrt().ceil() as usize, w);
+    let g = groups.len() / CENTRE;
+    let all_groups: Vec<u32> = (0..g as u32).collect();
+    let mut members: Vec<Vec<u32>> = vec![Vec::new(); g];
+    for (c, p) in centre_points.iter().enumerate() {
+        members[nearest_of(p, &groups, &all_groups, w) as usize].push(c as u32);
+    }
+    (0..n)
+        .into_par_iter()
+        .with_min_len(1024)
+        .map_init(Vec::new, |among: &mut Vec<u32>, i| {
+            let x = point(i);
+            among.clear();
+            nearest_two_level(&x, &groups, &members, centres, among, w)
+        })
+        .collect()
+}
+
+/// The nearest centre by way of the nearest groups (see [`assign`]),
+/// compiled for AVX2 and FMA where the CPU has them.
+fn nearest_two_level(
+    x: &[f32],
+    groups: &[f32],
+    members: &[Vec<u32>],
+    centres: &[f32],
+    among: &mut Vec<u32>,
+    w: &[f32; DIRECTIONS],
+) -> u32 {
+    #[inline(always)]
+    fn body(
+        x: &[f32],
+        groups: &[f32],
+        members: &[Vec<u32>],
+        centres: &[f32],
+        among: &mut Vec<u32>,
+        w: &[f32; DIRECTIONS],
+    ) -> u32 {
+        // The PROBE_GROUPS nearest groups, kept sorted by insertion.
+        let mut near = [(f32::INFINITY, usize::MAX); PROBE_GROUPS];
+        for j in 0..members.len() {
+            let d = weighted_d2(x, &groups[j * CENTRE..][..CENTRE], w);
+            if d < near[PROBE_GROUPS - 1].0 {
+                let mut i = PROBE_GROUPS - 1;
+                while i > 0 && near[i - 1].0 > d {
+                    near[i] = near[i - 1];
+                    i -= 1;
+                }
+                near[i] = (d, j);
+            }
+        }
+        for &(_, j) in near.iter().filter(|n| n.1 != usize::MAX) {
+            among.extend_from_slice(&members[j]);
+        }
+        nearest_of(x, centres, among, w)
+    }
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn avx2(
+        x: &[f32],
+        groups: &[f32],
+        members: &[Vec<u32>],
+        centres: &[f32],
+        among: &mut Vec<u32>,
+        w: &[f32; DIRECTIONS],
+    ) -> u32 {
+        body(x, groups, members, centres, among, w)
+    }
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+        // SAFETY: the CPU has the features the function is built for.
+        return unsafe { avx2(x, groups, members, centres, among, w) };
+    }
+    body(x, groups, members, centres, among, w)
+}
+
 /// Fits cell centres on an even sample of `codes` and assigns every code
-/// to one (the nearest centre among those of the [`PROBE_GROUPS`] nearest
-/// coarse groups of centres, so that assignment costs about twice the
-/// square root of the cells per item). Returns the centres and each
-/// item's cell.
+/// to one ([`assign`]). Returns the centres and each item's cell.
 pub fn fit_and_assign(codes: &[u8], w: &[f32; DIRECTIONS]) -> (Vec<f32>, Vec<u32>) {
     let n = codes.len() / CODE_BYTES;
     let k = cell_count(n);
@@ -433,39 +543,12 @@ pub fn fit_and_assign(codes: &[u8], w: &[f32; DIRECTIONS]) -> (Vec<f32>, Vec<u32
         .map(|i| unit(&codes[i * CODE_BYTES..][..CODE_BYTES]))
         .collect();
     let centres = kmeans(&sample, k, w);
-    let k = centres.len() / CENTRE;
-    let centre_points: Vec<[f32; CENTRE]> = (0..k)
-        .map(|c| {
-            centres[c * CENTRE..][..CENTRE]
-                .try_into()
-                .expect("a centre")
-        })
-        .collect();
-    let g = (k as f64).sqrt().ceil() as usize;
-    let groups = kmeans(&centre_points, g, w);
-    let g = groups.len() / CENTRE;
-    let all_groups: Vec<u32> = (0..g as u32).collect();
-    let mut members: Vec<Vec<u32>> = vec![Vec::new(); g];
-    for (c, p) in centre_points.iter().enumerate() {
-        members[nearest_of(p, &groups, &all_groups, w) as usize].push(c as u32);
-    }
-    let of: Vec<u32> = codes
-        .par_chunks_exact(CODE_BYTES)
-        .with_min_len(4096)
-        .map(|code| {
-            let x = unit(code);
-            let mut near: Vec<(f32, usize)> = (0..g)
-                .map(|j| (weighted_d2(&x, &groups[j * CENTRE..][..CENTRE], w), j))
-                .collect();
-            near.sort_by(|a, b| a.0.total_cmp(&b.0));
-            let among: Vec<u32> = near
-                .iter()
-                .take(PROBE_GROUPS)
-                .flat_map(|&(_, j)| members[j].iter().copied())
-                .collect();
-            nearest_of(&x, &centres, &among, w)
-        })
-        .collect();
+    let of = assign(
+        n,
+        |i| unit(&codes[i * CODE_BYTES..][..CODE_BYTES]),
+        &centres,
+        w,
+    );
     (centres, of)
 }
 
@@ -603,5 +686,49 @@ mod tests {
             assert_eq!(part.len(), 50);
             assert!(part.iter().zip(&want).all(|(p, w)| p.0 >= w.0 - 1e-6));
         }
+    }
+
+    /// The two-level assignment against the exhaustive nearest centre: it
+    /// may pick another centre only when the nearest one's group is not
+    /// among the point's nearest groups. Uniformly random poses (no
+    /// families at all) get the nearest for 0.86 of points, these families
+    /// for all (asserted above 0.95).
+    #[test]
+    fn two_level_assignment_is_almost_always_the_nearest_centre() {
+        let mut rng = crate::variants::Rng::new(13);
+        let w = base_weights();
+        // Poses come in families (a motion's frames): 60 prototypes, each
+        // point one of them moved a little.
+        let protos: Vec<Directions> = (0..60).map(|_| pose(&mut rng)).collect();
+        let points: Vec<[f32; CENTRE]> = (0..6000)
+            .map(|i| {
+                let d = protos[i % protos.len()].map(|v| {
+                    let n = Vec3::new(
+                        rng.range(-0.15, 0.15) as f32,
+                        rng.range(-0.15, 0.15) as f32,
+                        rng.range(-0.15, 0.15) as f32,
+                    );
+                    (v + n).normalize_or_zero()
+                });
+                unit(&encode_code(&d))
+            })
+            .collect();
+        let centres = kmeans(&points[..3000], 400, &w);
+        let k = centres.len() / CENTRE;
+        assert!(k > PLAIN_CENTRES);
+        let got = assign(points.len(), |i| points[i], &centres, &w);
+        let all: Vec<u32> = (0..k as u32).collect();
+        let mut same = 0;
+        for (p, &g) in points.iter().zip(&got) {
+            let want = nearest_of(p, &centres, &all, &w);
+            let d = |c: u32| weighted_d2(p, &centres[c as usize * CENTRE..][..CENTRE], &w);
+            assert!(d(g) >= d(want) - 1e-5);
+            if d(g) <= d(want) + 1e-6 {
+                same += 1;
+            }
+        }
+        let share = same as f64 / points.len() as f64;
+        assert!(share > 0.95, "{share}");
+        eprintln!("two-level assignment: nearest centre for {share:.3} of points");
     }
 }
