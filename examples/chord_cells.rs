@@ -38,7 +38,7 @@ fn main() {
     };
     let (srcs, _) = posedb::eval::sources(Path::new("../shared/data/bvh"));
     let queries = posedb::eval::speed_queries(&srcs, 2 * per_half, seed ^ posedb::eval::SPEED_SEED);
-    let shares = [0.05f64, 0.1, 0.15, 0.2];
+    let shares = [0.015f64, 0.03, 0.047];
     for held in [false, true] {
         let mut found = [0usize; 4];
         let mut times: [Vec<f64>; 4] = Default::default();

@@ -10,8 +10,8 @@
 //! query whose k-th match after the first round is far ([`FAR_MATCH`]:
 //! typically a skeleton not in the store) takes its candidates from the
 //! index's cells instead: the [`FAR_CANDIDATES`] frames of lowest mean
-//! chord at the hip turn among the nearest cells' [`FAR_SCAN_SHARE`] of
-//! the frames (`crate::index::cells`).
+//! chord at the hip turn among the nearest [`FAR_SCAN_CELLS`] cells'
+//! frames (`crate::index::cells`).
 //! Then it reranks every frame within a moment of the best 2k moments the
 //! same way, scores the frames around the best 3k moments exactly from the
 //! store, and also every frame whose compact distance is within
@@ -54,15 +54,20 @@ pub const STABLE_ROUNDS: usize = 2;
 /// reference pair is closer with odds of 3 in 100,000).
 pub const FAR_MATCH: f32 = 0.05;
 
-/// Share of the indexed frames a far query's cell scan scores
-/// (`KeyIndex::nearest_by_chords`), nearest cells first. Measured at 1M
-/// frames, 60 queries of skeletons not in the store for each of two query
-/// seeds other than the evaluation's (`cargo run --release --example
-/// chord_cells -- STORE 60 400 SEED`, seeds 7 and 8): the exact top 10
-/// among the first 400 scanned 0.967 / 0.963 at 5%, 0.997 / 0.982 at 10%,
-/// 0.997 / 0.998 at 15%, 0.998 / 0.998 at 20% and over every frame; the
-/// scan's median 2.0-2.1 ms at 15% (both cores).
-pub const FAR_SCAN_SHARE: f64 = 0.15;
+/// Cells a far query's cell scan scores (`KeyIndex::nearest_by_chords`),
+/// nearest first, counted as this many times the index's mean cell size.
+/// With about sqrt(n) cells, a fixed count scans a share of the frames
+/// that falls as the store grows (15% at 1M frames, 4.7% at 10M), as an
+/// inverted file's probe count is kept. Measured with 60 queries of
+/// skeletons not in the store for each of two query seeds other than the
+/// evaluation's (`cargo run --release --example chord_cells -- STORE 60
+/// 400 SEED`, seeds 7 and 8): at 1M the exact top 10 among the first 400
+/// scanned 0.967 / 0.963 at 5% of the frames, 0.997 / 0.982 at 10%, 0.997
+/// / 0.998 at 15% and 20% and over every frame, the scan's median 2.0-2.1
+/// ms at 15%; at 10M (40 queries, seed 1) 0.985 alike at 1.5%, 3%, 4.7%
+/// and 15% (the 400 candidates, not the cells, bound it there), the scan's
+/// median 10.0 ms at 4.7% and 29.8 ms at 15%.
+pub const FAR_SCAN_CELLS: usize = 150;
 
 /// Frames a far query's cell scan scores at least (all of a smaller
 /// index): 20,000 codes cost about 0.7 ms on the evaluation machine.
@@ -528,7 +533,8 @@ impl Rerank<'_> {
                 // cells' best may then be few of the allowed ones, and
                 // the rounds go on until stable.
                 cells_taken = true;
-                let scan = ((FAR_SCAN_SHARE * index.len() as f64) as usize).max(FAR_MIN_SCAN);
+                let cell_size = index.len() / index.cells().len().max(1);
+                let scan = (FAR_SCAN_CELLS * cell_size).max(FAR_MIN_SCAN);
                 let items: Vec<u32> = index
                     .nearest_by_chords(self.q, &self.w, scan, FAR_CANDIDATES)
                     .into_iter()
