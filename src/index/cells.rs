@@ -471,8 +471,7 @@ fn assign(
         .collect()
 }
 
-/// The nearest centre by way of the nearest groups (see [`assign`]),
-/// compiled for AVX2 and FMA where the CPU has them.
+/// The nearest centre by way of the nearest groups (see [`assign`]).
 fn nearest_two_level(
     x: &[f32],
     groups: &[f32],
@@ -481,51 +480,23 @@ fn nearest_two_level(
     among: &mut Vec<u32>,
     w: &[f32; DIRECTIONS],
 ) -> u32 {
-    #[inline(always)]
-    fn body(
-        x: &[f32],
-        groups: &[f32],
-        members: &[Vec<u32>],
-        centres: &[f32],
-        among: &mut Vec<u32>,
-        w: &[f32; DIRECTIONS],
-    ) -> u32 {
-        // The PROBE_GROUPS nearest groups, kept sorted by insertion.
-        let mut near = [(f32::INFINITY, usize::MAX); PROBE_GROUPS];
-        for j in 0..members.len() {
-            let d = weighted_d2(x, &groups[j * CENTRE..][..CENTRE], w);
-            if d < near[PROBE_GROUPS - 1].0 {
-                let mut i = PROBE_GROUPS - 1;
-                while i > 0 && near[i - 1].0 > d {
-                    near[i] = near[i - 1];
-                    i -= 1;
-                }
-                near[i] = (d, j);
+    // The PROBE_GROUPS nearest groups, kept sorted by insertion.
+    let mut near = [(f32::INFINITY, usize::MAX); PROBE_GROUPS];
+    for j in 0..members.len() {
+        let d = weighted_d2(x, &groups[j * CENTRE..][..CENTRE], w);
+        if d < near[PROBE_GROUPS - 1].0 {
+            let mut i = PROBE_GROUPS - 1;
+            while i > 0 && near[i - 1].0 > d {
+                near[i] = near[i - 1];
+                i -= 1;
             }
+            near[i] = (d, j);
         }
-        for &(_, j) in near.iter().filter(|n| n.1 != usize::MAX) {
-            among.extend_from_slice(&members[j]);
-        }
-        nearest_of(x, centres, among, w)
     }
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
-    unsafe fn avx2(
-        x: &[f32],
-        groups: &[f32],
-        members: &[Vec<u32>],
-        centres: &[f32],
-        among: &mut Vec<u32>,
-        w: &[f32; DIRECTIONS],
-    ) -> u32 {
-        body(x, groups, members, centres, among, w)
+    for &(_, j) in near.iter().filter(|n| n.1 != usize::MAX) {
+        among.extend_from_slice(&members[j]);
     }
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
-        // SAFETY: the CPU has the features the function is built for.
-        return unsafe { avx2(x, groups, members, centres, among, w) };
-    }
-    body(x, groups, members, centres, among, w)
+    nearest_of(x, centres, among, w)
 }
 
 /// Fits cell centres on an even sample of `codes` and assigns every code
