@@ -97,13 +97,6 @@ impl Cells {
     pub fn centre(&self, cell: usize) -> &[f32] {
         &self.centres[cell * CENTRE..(cell + 1) * CENTRE]
     }
-    /// One cell holding every item (an index too small to split).
-    pub fn single(n: usize) -> Cells {
-        Cells {
-            centres: vec![0.0; CENTRE],
-            offsets: vec![0, n as u32],
-        }
-    }
 }
 
 /// Further turns (degrees) at which a query is scored, besides its own hip

@@ -859,7 +859,10 @@ mod tests {
             gids: (0..5000).collect(),
             by_gid: (0..5000).collect(),
             codes: vec![0; 5000 * CODE_BYTES],
-            cells: Cells::single(5000),
+            cells: Cells {
+                centres: vec![0.0; CENTRE],
+                offsets: vec![0, 5000],
+            },
             next_gid: 5000,
             projection,
         };
