@@ -42,10 +42,15 @@ pub fn hip_turn(d: &Directions) -> f32 {
     }
 }
 
+/// `d` turned about +Y by `theta` (glam's `from_rotation_y`).
+pub fn turned(d: &Directions, theta: f32) -> Directions {
+    let (s, c) = theta.sin_cos();
+    d.map(|v| Vec3::new(v.x * c + v.z * s, v.y, -v.x * s + v.z * c))
+}
+
 /// `d` turned by [`hip_turn`].
 pub fn hip_turned(d: &Directions) -> Directions {
-    let (s, c) = hip_turn(d).sin_cos();
-    d.map(|v| Vec3::new(v.x * c + v.z * s, v.y, -v.x * s + v.z * c))
+    turned(d, hip_turn(d))
 }
 
 /// The code of a pose (see [`CODE_BYTES`]).
@@ -124,11 +129,10 @@ impl ChordQuery {
         let base = hip_turn(d);
         let mut q = [[[0.0f32; DIRECTIONS]; 3]; TURNS];
         for (qt, extra) in q.iter_mut().zip(TURNS_DEGREES) {
-            let (s, c) = (base + extra.to_radians()).sin_cos();
-            for (k, v) in d.iter().enumerate() {
-                qt[0][k] = (v.x * c + v.z * s) * SCALE;
+            for (k, v) in turned(d, base + extra.to_radians()).iter().enumerate() {
+                qt[0][k] = v.x * SCALE;
                 qt[1][k] = v.y * SCALE;
-                qt[2][k] = (-v.x * s + v.z * c) * SCALE;
+                qt[2][k] = v.z * SCALE;
             }
         }
         let mut w = *weights;

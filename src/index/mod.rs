@@ -60,14 +60,12 @@ fn key_scales() -> [f32; DIRECTIONS] {
 /// A pose's directions turned about +Y by `theta` (glam's
 /// `from_rotation_y`), each scaled by [`key_scales`], flattened.
 pub fn turned_flat(d: &Directions, theta: f32) -> Flat {
-    let d = &filled(d);
-    let (s, c) = theta.sin_cos();
     let w = key_scales();
     let mut f = [0.0f32; FLAT];
-    for (i, p) in d.iter().enumerate() {
-        f[3 * i] = w[i] * (p.x * c + p.z * s);
+    for (i, p) in cells::turned(&filled(d), theta).iter().enumerate() {
+        f[3 * i] = w[i] * p.x;
         f[3 * i + 1] = w[i] * p.y;
-        f[3 * i + 2] = w[i] * (-p.x * s + p.z * c);
+        f[3 * i + 2] = w[i] * p.z;
     }
     f
 }
