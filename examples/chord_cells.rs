@@ -1,15 +1,17 @@
 //! The far-query candidate source on one store (`KeyIndex::nearest_by_chords`):
 //! for speed queries of each half, the share of the exhaustive scan's top
-//! 10 among the cell scan's first `TAKE` (default `FAR_CANDIDATES`), and the scan's median
-//! time, by the share of the index scanned.
+//! 10 among the cell scan's first `TAKE` (a comma-separated list; default
+//! `FAR_CANDIDATES`), and the scan's median time, by the share of the index
+//! scanned (percentages, comma-separated; default 1.5, 3 and 4.7) and at
+//! the search's own `FAR_SCAN_CELLS` cells.
 //!
-//! cargo run --release --example chord_cells -- STORE.redb [QUERIES_PER_HALF [TAKE [SEED]]]
+//! cargo run --release --example chord_cells -- STORE.redb [QUERIES_PER_HALF [TAKE,... [SEED [PERCENT,...]]]]
 //!
 //! (seed 1 gives the evaluation's speed queries).
 use posedb::advanced::Internals;
 use posedb::align::direction_weights;
 use posedb::db::PoseDb;
-use posedb::query::{FAR_CANDIDATES, QueryPose, SearchOptions};
+use posedb::query::{FAR_CANDIDATES, FAR_MIN_SCAN, FAR_SCAN_CELLS, QueryPose, SearchOptions};
 use std::path::Path;
 use std::time::Instant;
 
@@ -17,9 +19,9 @@ fn main() {
     let args: Vec<String> = std::env::args().collect();
     let store = args.get(1).expect("STORE.redb");
     let per_half: usize = args.get(2).map_or(20, |s| s.parse().expect("N"));
-    let take: usize = args
-        .get(3)
-        .map_or(FAR_CANDIDATES, |s| s.parse().expect("TAKE"));
+    let takes: Vec<usize> = args.get(3).map_or(vec![FAR_CANDIDATES], |s| {
+        s.split(',').map(|t| t.parse().expect("TAKE")).collect()
+    });
     let seed: u64 = args.get(4).map_or(1, |s| s.parse().expect("SEED"));
     let db = PoseDb::open_read_only(Path::new(store)).expect("store");
     let snap = db.snapshot().expect("snapshot");
@@ -38,10 +40,18 @@ fn main() {
     };
     let (srcs, _) = posedb::eval::sources(Path::new("../shared/data/bvh"));
     let queries = posedb::eval::speed_queries(&srcs, 2 * per_half, seed ^ posedb::eval::SPEED_SEED);
-    let shares = [0.015f64, 0.03, 0.047];
+    let cell_size = index.len() / index.cells().len().max(1);
+    let searched = (FAR_SCAN_CELLS * cell_size).max(FAR_MIN_SCAN) as f64 / index.len() as f64;
+    let mut shares: Vec<f64> = args.get(5).map_or(vec![0.015, 0.03, 0.047], |s| {
+        s.split(',')
+            .map(|p| p.parse::<f64>().expect("PERCENT") / 100.0)
+            .collect()
+    });
+    shares.push(searched.min(1.0));
+    let most = takes.iter().copied().max().unwrap_or(FAR_CANDIDATES);
     for held in [false, true] {
-        let mut found = [0usize; 4];
-        let mut times: [Vec<f64>; 4] = Default::default();
+        let mut found = vec![vec![0usize; takes.len()]; shares.len()];
+        let mut times: Vec<Vec<f64>> = vec![Vec::new(); shares.len()];
         let mut total = 0usize;
         for sq in queries.iter().filter(|q| q.held_out == held).take(per_half) {
             let pose = QueryPose::of_frame(sq.clip, sq.frame);
@@ -58,15 +68,18 @@ fn main() {
                     pose.directions(),
                     &w,
                     (share * index.len() as f64) as usize,
-                    take,
+                    most,
                 );
                 times[i].push(t.elapsed().as_secs_f64() * 1e3);
-                let mut items: Vec<u32> = got.into_iter().map(|x| x.1).collect();
-                items.sort_unstable();
-                found[i] += truth
-                    .iter()
-                    .filter(|it| items.binary_search(it).is_ok())
-                    .count();
+                // Best first: the first `take` are the best `take`.
+                for (j, &take) in takes.iter().enumerate() {
+                    let mut items: Vec<u32> = got.iter().take(take).map(|x| x.1).collect();
+                    items.sort_unstable();
+                    found[i][j] += truth
+                        .iter()
+                        .filter(|it| items.binary_search(it).is_ok())
+                        .count();
+                }
             }
         }
         println!(
@@ -79,10 +92,15 @@ fn main() {
         );
         for (i, share) in shares.iter().enumerate() {
             times[i].sort_by(f64::total_cmp);
+            let among: Vec<String> = takes
+                .iter()
+                .zip(&found[i])
+                .map(|(take, &f)| format!("{take}: {:.3}", f as f64 / total.max(1) as f64))
+                .collect();
             println!(
-                "  scan {:>4.1}%: exact top 10 among the first {take} {:.3}; median {:.2} ms",
+                "  scan {:>4.1}%: exact top 10 among the first {}; median {:.2} ms",
                 share * 100.0,
-                found[i] as f64 / total.max(1) as f64,
+                among.join(", "),
                 times[i][times[i].len() / 2]
             );
         }

@@ -5,13 +5,22 @@
 //! of both, recall@10 and frames scored. For stores the evaluation grew
 //! (`target/posedb-eval-work/store-N.redb`) without its other phases:
 //!
-//! cargo run --release --example speed_halves -- STORE.redb [QUERIES [BUDGET]]
+//! cargo run --release --example speed_halves -- STORE.redb [QUERIES [BUDGET [RERIGGED]]]
+//!
+//! With RERIGGED > 0, a third group: that many of the stored half's query
+//! frames on their clip re-rigged, each by the next transform of the
+//! evaluation's re-rig rows (`eval::crossrig::rerig_transforms`, all at
+//! once among them): stored motion on skeletons not in the store.
 use posedb::advanced::Internals;
 use posedb::db::PoseDb;
 use posedb::eval::quantile;
 use posedb::query::{QueryPose, SearchOptions};
 use std::path::Path;
 use std::time::Instant;
+
+/// A query frame: its clip, the frame, and the re-rig row it was made by
+/// (empty for the evaluation's own speed queries).
+type Asked<'a> = (&'a posedb::clip::Clip, usize, &'a str);
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -25,6 +34,39 @@ fn main() {
     let index = db.index_for(&snap).expect("index");
     let (srcs, _) = posedb::eval::sources(Path::new("../shared/data/bvh"));
     let queries = posedb::eval::speed_queries(&srcs, n, 1 ^ posedb::eval::SPEED_SEED);
+    let rerigged_n: usize = args.get(4).map_or(0, |s| s.parse().expect("RERIGGED"));
+    let rows = posedb::eval::crossrig::rerig_transforms(1);
+    let rerigged: Vec<(posedb::clip::Clip, usize, &str)> = queries
+        .iter()
+        .filter(|q| !q.held_out)
+        .take(rerigged_n)
+        .enumerate()
+        .filter_map(|(i, q)| {
+            let (row, steps) = &rows[i % rows.len()];
+            let c = posedb::eval::crossrig::rerigged(q.clip, steps).ok()?;
+            Some((c, q.frame, *row))
+        })
+        .collect();
+    let mut groups: Vec<(&str, Vec<Asked>)> = [false, true]
+        .into_iter()
+        .map(|held| {
+            let name = if held {
+                "skeletons not in the store"
+            } else {
+                "stored skeletons"
+            };
+            let g = queries
+                .iter()
+                .filter(|q| q.held_out == held)
+                .map(|q| (q.clip, q.frame, ""))
+                .collect();
+            (name, g)
+        })
+        .collect();
+    if !rerigged.is_empty() {
+        let g = rerigged.iter().map(|(c, f, r)| (c, *f, *r)).collect();
+        groups.push(("stored clips re-rigged", g));
+    }
     let exact = SearchOptions {
         exact: true,
         ..SearchOptions::default()
@@ -38,12 +80,11 @@ fn main() {
         snap.frame_count(),
         queries.len()
     );
-    for held in [false, true] {
+    for (name, half) in &groups {
         let (mut te, mut ti, mut scored) = (Vec::new(), Vec::new(), Vec::new());
         let (mut hits, mut total, mut first) = (0usize, 0usize, 0usize);
-        let half: Vec<_> = queries.iter().filter(|q| q.held_out == held).collect();
-        for q in &half {
-            let pose = QueryPose::of_frame(q.clip, q.frame);
+        for &(clip, frame, row) in half {
+            let pose = QueryPose::of_frame(clip, frame);
             let t = Instant::now();
             let truth = posedb::query::search(&snap, None, &pose, &exact).expect("scan");
             te.push(t.elapsed().as_secs_f64() * 1e3);
@@ -53,21 +94,20 @@ fn main() {
             ti.push(t.elapsed().as_secs_f64() * 1e3);
             scored.push(got.candidates as f64);
             let key = |m: &posedb::query::Match| (m.clip_id, m.frame);
-            hits += truth
+            let found = truth
                 .matches
                 .iter()
                 .filter(|m| got.matches.iter().any(|g| key(g) == key(m)))
                 .count();
+            if found < truth.matches.len() && !row.is_empty() {
+                println!("  {row}: {found} of {}", truth.matches.len());
+            }
+            hits += found;
             total += truth.matches.len();
             first += usize::from(got.matches.first().map(key) == truth.matches.first().map(key));
         }
         println!(
-            "{}: {} queries; exact median {:.1} ms p95 {:.1}; indexed median {:.2} ms p95 {:.2} ({:.0}x); recall@10 {:.3}, recall@1 {:.3}; frames scored median {:.0}",
-            if held {
-                "skeletons not in the store"
-            } else {
-                "stored skeletons"
-            },
+            "{name}: {} queries; exact median {:.1} ms p95 {:.1}; indexed median {:.2} ms p95 {:.2} ({:.0}x); recall@10 {:.3}, recall@1 {:.3}; frames scored median {:.0}",
             half.len(),
             quantile(&mut te.clone(), 0.5),
             quantile(&mut te.clone(), 0.95),

@@ -9,9 +9,10 @@
 //! in a row leave the top k unchanged (at most 64 times the budget). A
 //! query whose k-th match after the first round is far ([`FAR_MATCH`]:
 //! typically a skeleton not in the store) takes its candidates from the
-//! index's cells instead: the [`FAR_CANDIDATES`] frames of lowest mean
-//! chord at the hip turn among the nearest [`FAR_SCAN_CELLS`] cells'
-//! frames (`crate::index::cells`).
+//! index's cells instead: the frames of lowest mean chord at the hip turn
+//! among the nearest [`FAR_SCAN_CELLS`] cells' frames
+//! (`crate::index::cells`), best first, [`FAR_CANDIDATES`] and then rounds
+//! of twice as many until two rounds in a row leave the top k unchanged.
 //! Then it reranks every frame within a moment of the best 2k moments the
 //! same way, scores the frames around the best 3k moments exactly from the
 //! store, and also every frame whose compact distance is within
@@ -73,10 +74,22 @@ pub const FAR_SCAN_CELLS: usize = 150;
 /// index): 20,000 codes cost about 0.7 ms on the evaluation machine.
 pub const FAR_MIN_SCAN: usize = 20_000;
 
-/// Frames a far query takes from its cell scan, best mean chord first,
-/// for the rerank: 400 held the far half's exact top 10 of an exhaustive
-/// scan by the same score at 1M (`examples/hip_scan.rs`: 0.980 at 200).
+/// Frames a far query takes first from its cell scan, best mean chord
+/// first, for the rerank; then rounds of twice as many until two rounds in
+/// a row leave the top k unchanged (at most [`FAR_MAX_FACTOR`] times as
+/// many). 400 held the far half's exact top 10 of an exhaustive scan by
+/// the same score at 1M (`examples/hip_scan.rs`: 0.980 at 200), but not at
+/// 10M, where each pose has ten times the near-copies: there the first
+/// 400, 800, 2,000 and 4,000 held 0.988, 0.992, 0.997 and 1.000 of it (60
+/// queries of skeletons not in the store, `cargo run --release --example
+/// chord_cells -- STORE 60 400,800,1200,2000,4000 1`). With the rounds, the
+/// far half's recall@10 at 10M rose from 0.993 to 1.000 at an unchanged
+/// median (19.2 and 18.5 ms; 100 queries, `examples/speed_halves.rs`).
 pub const FAR_CANDIDATES: usize = 400;
+
+/// A far query takes at most this many times [`FAR_CANDIDATES`] from its
+/// cell scan (`Rerank::cell_rounds`).
+pub const FAR_MAX_FACTOR: usize = 16;
 
 /// A bound on how far a distance from the index file's compact copy of a
 /// frame (its code: 8 bits per Cartesian coordinate, chord error up to
@@ -533,20 +546,50 @@ impl Rerank<'_> {
                 // cells' best may then be few of the allowed ones, and
                 // the rounds go on until stable.
                 cells_taken = true;
-                let cell_size = index.len() / index.cells().len().max(1);
-                let scan = (FAR_SCAN_CELLS * cell_size).max(FAR_MIN_SCAN);
-                let items: Vec<u32> = index
-                    .nearest_by_chords(self.q, &self.w, scan, FAR_CANDIDATES)
-                    .into_iter()
-                    .map(|(_, it)| it)
-                    .collect();
-                self.add_items(items);
+                self.cell_rounds();
                 if !self.opts.filter.narrows() {
                     break;
                 }
                 stable = 0;
                 last.clear();
             }
+        }
+    }
+
+    /// A far query's candidates from the index's cells: the cell scan
+    /// ranks up to [`FAR_MAX_FACTOR`] times [`FAR_CANDIDATES`] frames by
+    /// mean chord, and they are taken best first, [`FAR_CANDIDATES`] and
+    /// then rounds of twice as many, until [`STABLE_ROUNDS`] rounds in a
+    /// row leave the top k unchanged (the tree's rule).
+    fn cell_rounds(&mut self) {
+        let (k, index) = (self.opts.k.max(1), self.index);
+        let cell_size = index.len() / index.cells().len().max(1);
+        let scan = (FAR_SCAN_CELLS * cell_size).max(FAR_MIN_SCAN);
+        let ranked: Vec<u32> = index
+            .nearest_by_chords(self.q, &self.w, scan, FAR_MAX_FACTOR * FAR_CANDIDATES)
+            .into_iter()
+            .map(|(_, it)| it)
+            .collect();
+        let (mut taken, mut m) = (0, FAR_CANDIDATES.min(ranked.len()));
+        let (mut last, mut stable) = (Vec::new(), 0);
+        loop {
+            self.add_items(ranked[taken..m].to_vec());
+            taken = m;
+            let now: Vec<u64> = self
+                .top(&self.approx, k)
+                .into_iter()
+                .map(|(_, g)| g)
+                .collect();
+            stable = if now.len() == k && now == last {
+                stable + 1
+            } else {
+                0
+            };
+            if stable >= STABLE_ROUNDS || m >= ranked.len() {
+                break;
+            }
+            last = now;
+            m = (2 * m).min(ranked.len());
         }
     }
 

@@ -298,3 +298,64 @@ fn rerigged_copies_keep_their_landmarks_and_find_their_source_frame() {
         failures.join("\n")
     );
 }
+
+#[test]
+fn the_hip_line_rerig_turns_the_hip_line_and_nothing_else() {
+    // variants::rerig::Rerig::HipLine: the thighs' starts turned about the
+    // up axis through their midpoint; each leg moves with its start and
+    // keeps its bones' directions. So of the 16 directions only the hip
+    // line changes, and its turn about +Y (the descriptor's up) is the
+    // rerig's angle: `degrees` alone, or within `stride` degrees of it.
+    use posedb::descriptor::{DIRECTIONS, HIP_LINE};
+    use posedb::variants::rerig::{Rerig, apply};
+    let heading = |v: glam::Vec3| v.z.atan2(v.x).to_degrees();
+    let (mut checked, mut widest) = (0, 0.0f32);
+    for path in fixtures() {
+        let original = Clip::open(&path).unwrap();
+        let file = path.file_name().unwrap().to_string_lossy().into_owned();
+        for (degrees, stride) in [(20.0, 0.0), (0.0, 25.0)] {
+            let t = Rerig::HipLine { degrees, stride };
+            let copy = Clip::from_bvh(apply(&original, &t), &path).unwrap();
+            assert_eq!(copy.frame_count(), original.frame_count(), "{file}");
+            let mut turns = Vec::new();
+            for f in 0..original.frame_count() {
+                let (a, b) = (original.directions(f), copy.directions(f));
+                for k in (0..DIRECTIONS).filter(|&k| k != HIP_LINE) {
+                    assert!(
+                        a[k].distance(b[k]) < 1e-3,
+                        "{file} {t:?} frame {f}: direction {k} moved from {} to {}",
+                        a[k],
+                        b[k]
+                    );
+                }
+                let (h, g) = (a[HIP_LINE], b[HIP_LINE]);
+                assert!((h.y - g.y).abs() < 1e-3, "{file} {t:?} frame {f}: {h} {g}");
+                // A turn by theta about +Y lowers atan2(z, x) by theta.
+                let turn = (heading(h) - heading(g) + 540.0).rem_euclid(360.0) - 180.0;
+                turns.push(turn);
+                checked += 1;
+            }
+            let (lo, hi) = turns
+                .iter()
+                .fold((f32::MAX, f32::MIN), |(l, h), &x| (l.min(x), h.max(x)));
+            if stride == 0.0 {
+                assert!(
+                    (lo - 20.0).abs() < 0.1 && (hi - 20.0).abs() < 0.1,
+                    "{file}: turns {lo:.2}..{hi:.2}, want 20"
+                );
+            } else {
+                assert!(
+                    lo >= -25.1 && hi <= 25.1,
+                    "{file}: turns {lo:.2}..{hi:.2}, want within 25"
+                );
+                widest = widest.max(hi - lo);
+            }
+        }
+    }
+    assert!(checked > 1000, "only {checked} frames");
+    // The walks' strides turn the hip line both ways.
+    assert!(
+        widest > 20.0,
+        "the stride turned the hip line {widest:.1} degrees at most"
+    );
+}

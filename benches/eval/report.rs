@@ -187,6 +187,18 @@ pub const TARGETS: &[Target] = &[
         },
     },
     Target {
+        name: "recall@10 of stored motion on re-rigged skeletons, largest store",
+        goal: Goal::AtLeast(0.99),
+        ci: false,
+        values: |r| {
+            r.speed
+                .largest()
+                .and_then(|x| x.recall_at_10_rerigged)
+                .map(|v| vec![(String::new(), v)])
+                .unwrap_or_default()
+        },
+    },
+    Target {
         name: "median of skeletons not in the store over stored ones, at 1M frames (x)",
         goal: Goal::Below(1.5),
         ci: false,
@@ -516,13 +528,14 @@ pub fn markdown(r: &Report, plots: &[(String, String)], link_dir: &str) -> Strin
     }
     let _ = writeln!(
         s,
-        "\nEach size's phases and each half's tail (the grown library was written or found in {:.0} s):\n\n| frames | queries | ingest s | index build s | exact scans s | p95 ms, stored skeletons | p95 ms, not stored |\n|---|---|---|---|---|---|---|",
-        r.speed.library_seconds
+        "\nEach size's phases and each half's tail (the grown library was written or found in {:.0} s), and stored motion on re-rigged skeletons (one in {} speed queries, of the stored half, its clip re-rigged by the next re-rig row of the invariance table: its near-copies are in the store):\n\n| frames | queries | ingest s | index build s | exact scans s | p95 ms, stored skeletons | p95 ms, not stored | re-rigged: queries | median / p95 ms | recall@10 |\n|---|---|---|---|---|---|---|---|---|---|",
+        r.speed.library_seconds,
+        crate::speed::RERIGGED_SHARE,
     );
     for x in &r.speed.sizes {
         let _ = writeln!(
             s,
-            "| {} | {} | {} | {} | {} | {:.2} | {} |",
+            "| {} | {} | {} | {} | {} | {:.2} | {} | {} | {} / {} | {} |",
             x.frames,
             x.queries,
             opt1(x.ingest_seconds),
@@ -530,6 +543,10 @@ pub fn markdown(r: &Report, plots: &[(String, String)], link_dir: &str) -> Strin
             opt1(x.exact_scan_seconds),
             x.indexed_ms_p95_stored_rigs,
             opt2(x.indexed_ms_p95_held_out),
+            x.rerigged_queries,
+            opt2(x.indexed_ms_median_rerigged),
+            opt2(x.indexed_ms_p95_rerigged),
+            opt3(x.recall_at_10_rerigged),
         );
     }
     s += "\n## Candidate budget at the largest store\n\n| budget | indexed median ms | p95 | median / p95, stored skeletons | median / p95, not stored | speedup | recall@1 | recall@10 | recall@10 not stored | frames scored |\n|---|---|---|---|---|---|---|---|---|---|\n";

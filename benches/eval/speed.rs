@@ -1,7 +1,8 @@
 //! Speed and index quality at growing store sizes: ingest, bytes per frame,
 //! the exhaustive exact scan against the indexed search (latency, recall,
 //! frames scored; each half of the queries apart: skeletons in the store
-//! and skeletons not in it), a sweep of the candidate budget at the largest
+//! and skeletons not in it; and stored motion on re-rigged skeletons), a
+//! sweep of the candidate budget at the largest
 //! size, and the peers (bvh_anim's parser, a plain loop of `compare`, the
 //! command line from start to answer).
 
@@ -49,6 +50,12 @@ pub struct Row {
     /// The exact scans that give the true answers of every query (this
     /// size's phase time beside ingest and index).
     pub exact_scan_seconds: Option<f64>,
+    /// Queries of stored motion on re-rigged skeletons (see
+    /// [`RERIGGED_SHARE`]), at the default budget.
+    pub rerigged_queries: usize,
+    pub indexed_ms_median_rerigged: Option<f64>,
+    pub indexed_ms_p95_rerigged: Option<f64>,
+    pub recall_at_10_rerigged: Option<f64>,
 }
 
 /// Parse throughput, posedb against bvh_anim.
@@ -184,6 +191,14 @@ pub const NAIVE_MAX_FRAMES: u64 = 2_000_000;
 /// every filter's exact scan at 10M frames costs about 1.5 s a query.
 pub const FILTER_QUERIES: usize = 60;
 
+/// One in this many speed queries is also asked on its clip re-rigged:
+/// the first of the stored half's frames, each clip re-rigged by the next
+/// row of the invariance table's re-rig transforms (all at once among
+/// them; `eval::crossrig::rerig_transforms`). Stored motion on skeletons
+/// not in the store, whose near-copies are in it: the hip line turned is
+/// among them, the case the far queries' cells missed at first.
+pub const RERIGGED_SHARE: usize = 4;
+
 pub fn run(st: &Settings, srcs: &[Source]) -> Speed {
     let parse = parse_peers(srcs);
     let stored: Vec<&Clip> = srcs
@@ -223,6 +238,22 @@ pub fn run(st: &Settings, srcs: &[Source]) -> Speed {
             .map(|q| Query {
                 pose: QueryPose::of_frame(q.clip, q.frame),
                 held_out: q.held_out,
+            })
+            .collect();
+    let rows = posedb::eval::crossrig::rerig_transforms(st.seed);
+    let rerigged: Vec<Query> =
+        posedb::eval::speed_queries(srcs, st.speed_queries, st.seed ^ posedb::eval::SPEED_SEED)
+            .into_iter()
+            .filter(|q| !q.held_out)
+            .take(st.speed_queries / RERIGGED_SHARE)
+            .enumerate()
+            .filter_map(|(i, q)| {
+                let (_, steps) = &rows[i % rows.len()];
+                let copy = posedb::eval::crossrig::rerigged(q.clip, steps).ok()?;
+                Some(Query {
+                    pose: QueryPose::of_frame(&copy, q.frame),
+                    held_out: true,
+                })
             })
             .collect();
     let mut out = Speed {
@@ -271,6 +302,13 @@ pub fn run(st: &Settings, srcs: &[Source]) -> Speed {
             t_exact.push(t.elapsed().as_secs_f64() * 1e3);
             truths.push(r.matches.iter().map(key).collect::<Vec<_>>());
         }
+        let rerig_truths: Vec<Vec<_>> = rerigged
+            .iter()
+            .map(|q| {
+                let r = posedb::query::search(&snap, None, &q.pose, &exact_opts).expect("scan");
+                r.matches.iter().map(key).collect()
+            })
+            .collect();
         let exact_scan_seconds = scans.elapsed().as_secs_f64();
         let exact_med = quantile(&mut t_exact, 0.5);
         let exact_p95 = quantile(&mut t_exact, 0.95);
@@ -347,6 +385,19 @@ pub fn run(st: &Settings, srcs: &[Source]) -> Speed {
                 out.sweep.push(row.clone());
             }
             if cands == posedb::query::DEFAULT_CANDIDATES {
+                let (mut ms, mut hits, mut total) = (Vec::new(), 0usize, 0usize);
+                for (q, truth) in rerigged.iter().zip(&rerig_truths) {
+                    let t = Instant::now();
+                    let r = posedb::query::search(&snap, Some(index.as_ref()), &q.pose, &opts)
+                        .expect("search");
+                    ms.push(t.elapsed().as_secs_f64() * 1e3);
+                    hits += r.matches.iter().filter(|m| truth.contains(&key(m))).count();
+                    total += truth.len();
+                }
+                row.rerigged_queries = rerigged.len();
+                row.indexed_ms_median_rerigged = opt(&mut ms, 0.5);
+                row.indexed_ms_p95_rerigged = opt(&mut ms, 0.95);
+                row.recall_at_10_rerigged = (total > 0).then(|| hits as f64 / total as f64);
                 row.ingest_frames_per_second = Some(rep.frames_added as f64 / rep.seconds);
                 row.ingest_mb_per_second = Some(rep.bytes_read as f64 / 1e6 / rep.seconds);
                 row.ingest_seconds = Some(rep.seconds);

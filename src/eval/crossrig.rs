@@ -193,6 +193,14 @@ pub fn rerig_transforms(seed: u64) -> Vec<(&'static str, Vec<Rerig>)> {
         },
         Rerig::IkTargets,
         Rerig::Tail,
+        Rerig::HipLine {
+            degrees: 20.0,
+            stride: 0.0,
+        },
+        Rerig::HipLine {
+            degrees: 0.0,
+            stride: 25.0,
+        },
     ];
     let mut out: Vec<(&'static str, Vec<Rerig>)> = single
         .iter()
@@ -241,6 +249,8 @@ fn rerig_row(t: &Rerig) -> &'static str {
         Rerig::Prop { .. } => "rerig: prop under a wrist",
         Rerig::IkTargets => "rerig: IK targets",
         Rerig::Tail => "rerig: tail",
+        Rerig::HipLine { stride, .. } if *stride == 0.0 => "rerig: hip line turned 20 degrees",
+        Rerig::HipLine { .. } => "rerig: hip line turning with the stride",
     }
 }
 

@@ -1,9 +1,9 @@
 //! Re-rig transforms: the same world pose on a skeleton built the way
 //! another rig family builds it (hip connectors up or down, collars higher
 //! or lower, another spine or neck, face bones, twist bones, other End Site
-//! lengths, an A-pose rest, a prop, IK helpers, a tail). The frames show the
-//! same pose as the original's, frame for frame, so the answer of a query
-//! is known.
+//! lengths, an A-pose rest, a prop, IK helpers, a tail, hip joints placed by
+//! another solver). The frames show the same pose as the original's, frame
+//! for frame, so the answer of a query is known.
 //!
 //! Each transform lists the new rig's nodes with how their world rotation
 //! and position follow the original's ([`Rot`], [`Pos`]); every frame's
@@ -15,10 +15,13 @@
 //!
 //! Every original joint that the new rig keeps is turned as it was (the
 //! A-pose rest aside, whose arm frames turn by a constant) and, but for
-//! [`Rerig::Collars`], where it was: the world pose is exact. Collars are
-//! rigid, so the arm below a moved clavicle start moves with the clavicle's
-//! end by what the clavicle turns in the frame (a few millimetres); the
-//! arm's bones keep their directions.
+//! [`Rerig::Collars`] and [`Rerig::HipLine`], where it was: the world pose
+//! is exact. Collars are rigid, so the arm below a moved clavicle start
+//! moves with the clavicle's end by what the clavicle turns in the frame (a
+//! few millimetres); the arm's bones keep their directions. The hip line's
+//! turn moves each leg with its thigh's start; the leg's bones keep their
+//! directions, and the hip line is the one direction of the pose that
+//! changes.
 
 use crate::clip::Clip;
 use crate::format::bvh::{Bvh, Channel, Node};
@@ -59,6 +62,16 @@ pub enum Rerig {
     IkTargets,
     /// A tail of four joints from the pelvis, 0.4 times the body size.
     Tail,
+    /// The thighs' starts placed by another solver: the line between them
+    /// turned about the up axis through their midpoint, by `degrees` in
+    /// every frame, plus `stride` degrees times how far the left knee is
+    /// ahead of the right (a fifth of the body size or more counting as
+    /// one; the pelvis turns with the stride, and solvers tell that turn
+    /// apart from the thighs' swing differently). The legs' bones keep
+    /// their world rotations and move with their starts. Two rigs of one
+    /// capture put the same pose's hip lines 10 to 30 degrees apart (the
+    /// far queries' misses in issue 16); nothing else of the pose changes.
+    HipLine { degrees: f64, stride: f64 },
 }
 
 impl Rerig {
@@ -78,6 +91,8 @@ impl Rerig {
             Rerig::Prop { .. } => "prop_under_wrist",
             Rerig::IkTargets => "ik_targets",
             Rerig::Tail => "tail",
+            Rerig::HipLine { stride, .. } if *stride == 0.0 => "hip_line_turned",
+            Rerig::HipLine { .. } => "hip_line_with_stride",
         }
     }
 }
@@ -134,6 +149,14 @@ enum Pos {
         u: f64,
         host: usize,
         v: DVec3,
+    },
+    /// An original node's position turned about `axis` through the
+    /// midpoint of original nodes `about` by `angles[frame]` (radians).
+    TurnedAbout {
+        orig: usize,
+        about: [usize; 2],
+        axis: DVec3,
+        angles: Vec<f64>,
     },
 }
 
@@ -597,6 +620,41 @@ impl<'a> Builder<'a> {
                     );
                 }
             }
+            Rerig::HipLine { degrees, stride } => {
+                let hips = an.landmarks.hips;
+                let knees = an.landmarks.knees;
+                let pelvis = an.pelvis;
+                // The pelvis's forward in each frame, flat on the floor.
+                let fwd_local = self.local_dir(pelvis, fwd);
+                let angles: Vec<f64> = self
+                    .world
+                    .iter()
+                    .map(|w| {
+                        let f = w[pelvis].0 * fwd_local;
+                        let f = (f - up * f.dot(up)).normalize_or(fwd);
+                        let ahead = (w[knees[0]].1 - w[knees[1]].1).dot(f) / (0.2 * size);
+                        (degrees + stride * ahead.clamp(-1.0, 1.0)).to_radians()
+                    })
+                    .collect();
+                for k in 0..2 {
+                    let hip = hips[k];
+                    self.specs[hip].pos = Pos::TurnedAbout {
+                        orig: hip,
+                        about: hips,
+                        axis: up,
+                        angles: angles.clone(),
+                    };
+                    for d in self.subtree(hip).into_iter().skip(1) {
+                        if let Pos::Orig(o) = self.specs[d].pos {
+                            self.specs[d].pos = Pos::Follow {
+                                orig: o,
+                                anchor: hip,
+                                anchor_orig: hip,
+                            };
+                        }
+                    }
+                }
+            }
             Rerig::Tail => {
                 let pelvis = an.pelvis;
                 let dir = (-fwd - 0.5 * up).normalize_or(-fwd);
@@ -707,6 +765,15 @@ impl<'a> Builder<'a> {
                     Pos::Along { chain, u, host, v } => {
                         let pts: Vec<DVec3> = chain.iter().map(|&c| w[c].1).collect();
                         along(&pts, *u) + w[*host].0 * *v
+                    }
+                    Pos::TurnedAbout {
+                        orig,
+                        about,
+                        axis,
+                        angles,
+                    } => {
+                        let m = 0.5 * (w[about[0]].1 + w[about[1]].1);
+                        m + DQuat::from_axis_angle(*axis, angles[f]) * (w[*orig].1 - m)
                     }
                 };
             }
