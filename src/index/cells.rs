@@ -352,10 +352,12 @@ fn unit(c: &[u8]) -> [f32; CENTRE] {
     std::array::from_fn(|i| c[i] as i8 as f32 / SCALE)
 }
 
-/// Lanes of [`weighted_d2`]'s partial sums (so that the loop vectorises).
+/// Lanes of the distances' partial sums (so that the loops vectorise).
 const LANES: usize = 8;
 
-#[inline(always)]
+/// The weighted squared distance of two centres' coordinates, plainly: the
+/// oracle of [`Prepared`].
+#[cfg(test)]
 fn weighted_d2(a: &[f32], b: &[f32], w: &[f32; DIRECTIONS]) -> f32 {
     let a: &[f32; CENTRE] = a.try_into().expect("a centre");
     let b: &[f32; CENTRE] = b.try_into().expect("a centre");
@@ -372,7 +374,8 @@ fn weighted_d2(a: &[f32], b: &[f32], w: &[f32; DIRECTIONS]) -> f32 {
     acc.iter().sum()
 }
 
-#[inline(always)]
+/// The nearest of `among` by [`weighted_d2`] (the tests' oracle).
+#[cfg(test)]
 fn nearest_of(x: &[f32], centres: &[f32], among: &[u32], w: &[f32; DIRECTIONS]) -> u32 {
     let mut best = (f32::INFINITY, 0u32);
     for &c in among {
@@ -424,10 +427,66 @@ fn kmeans(points: &[[f32; CENTRE]], k: usize, w: &[f32; DIRECTIONS]) -> Vec<f32>
 /// centre.
 const PLAIN_CENTRES: usize = 64;
 
+/// Centres made ready for ranking by the weighted squared distance:
+/// `|x - c|^2_w = |x|^2_w - 2 x.(w c) + |c|^2_w`, and `|x|^2_w` is the same
+/// for every centre, so `|c|^2_w - 2 x.(w c)` ranks them as
+/// [`weighted_d2`] does (up to rounding) with one multiply-add a
+/// coordinate instead of three subtractions and four products a direction.
+struct Prepared {
+    /// Each centre's coordinates times its direction's weight.
+    wc: Vec<f32>,
+    /// Each centre's `|c|^2_w`.
+    norm: Vec<f32>,
+}
+
+impl Prepared {
+    fn new(centres: &[f32], w: &[f32; DIRECTIONS]) -> Prepared {
+        let k = centres.len() / CENTRE;
+        let mut wc = vec![0.0f32; centres.len()];
+        let mut norm = vec![0.0f32; k];
+        for c in 0..k {
+            for i in 0..CENTRE {
+                let x = centres[c * CENTRE + i];
+                wc[c * CENTRE + i] = w[i % DIRECTIONS] * x;
+                norm[c] += w[i % DIRECTIONS] * x * x;
+            }
+        }
+        Prepared { wc, norm }
+    }
+
+    /// `|c|^2_w - 2 x.(w c)`: the weighted squared distance less `|x|^2_w`.
+    #[inline(always)]
+    fn score(&self, x: &[f32; CENTRE], c: usize) -> f32 {
+        let wc: &[f32; CENTRE] = self.wc[c * CENTRE..][..CENTRE]
+            .try_into()
+            .expect("a centre");
+        let mut acc = [0.0f32; LANES];
+        for h in 0..CENTRE / LANES {
+            for (l, s) in acc.iter_mut().enumerate() {
+                *s += x[h * LANES + l] * wc[h * LANES + l];
+            }
+        }
+        self.norm[c] - 2.0 * acc.iter().sum::<f32>()
+    }
+
+    #[inline(always)]
+    fn nearest(&self, x: &[f32; CENTRE], among: &[u32]) -> u32 {
+        let mut best = (f32::INFINITY, 0u32);
+        for &c in among {
+            let d = self.score(x, c as usize);
+            if d < best.0 {
+                best = (d, c);
+            }
+        }
+        best.1
+    }
+}
+
 /// Each of `n` points' nearest centre: exhaustively up to
 /// [`PLAIN_CENTRES`] centres, else the nearest among those of the
 /// [`PROBE_GROUPS`] nearest of about sqrt(k) coarse groups of the centres
-/// (so about 4 sqrt(k) comparisons a point instead of k).
+/// (so about 4 sqrt(k) comparisons a point instead of k). Distances are
+/// ranked in [`Prepared`]'s form.
 fn assign(
     n: usize,
     point: impl Fn(usize) -> [f32; CENTRE] + Sync,
@@ -435,12 +494,13 @@ fn assign(
     w: &[f32; DIRECTIONS],
 ) -> Vec<u32> {
     let k = centres.len() / CENTRE;
+    let prepared = Prepared::new(centres, w);
     if k <= PLAIN_CENTRES {
         let all: Vec<u32> = (0..k as u32).collect();
         return (0..n)
             .into_par_iter()
             .with_min_len(1024)
-            .map(|i| nearest_of(&point(i), centres, &all, w))
+            .map(|i| prepared.nearest(&point(i), &all))
             .collect();
     }
     let centre_points: Vec<[f32; CENTRE]> = (0..k)
@@ -452,10 +512,11 @@ fn assign(
         .collect();
     let groups = kmeans(&centre_points, (k as f64).sqrt().ceil() as usize, w);
     let g = groups.len() / CENTRE;
+    let grouped = Prepared::new(&groups, w);
     let all_groups: Vec<u32> = (0..g as u32).collect();
     let mut members: Vec<Vec<u32>> = vec![Vec::new(); g];
     for (c, p) in centre_points.iter().enumerate() {
-        members[nearest_of(p, &groups, &all_groups, w) as usize].push(c as u32);
+        members[grouped.nearest(p, &all_groups) as usize].push(c as u32);
     }
     (0..n)
         .into_par_iter()
@@ -463,24 +524,23 @@ fn assign(
         .map_init(Vec::new, |among: &mut Vec<u32>, i| {
             let x = point(i);
             among.clear();
-            nearest_two_level(&x, &groups, &members, centres, among, w)
+            nearest_two_level(&x, &grouped, &members, &prepared, among)
         })
         .collect()
 }
 
 /// The nearest centre by way of the nearest groups (see [`assign`]).
 fn nearest_two_level(
-    x: &[f32],
-    groups: &[f32],
+    x: &[f32; CENTRE],
+    groups: &Prepared,
     members: &[Vec<u32>],
-    centres: &[f32],
+    centres: &Prepared,
     among: &mut Vec<u32>,
-    w: &[f32; DIRECTIONS],
 ) -> u32 {
     // The PROBE_GROUPS nearest groups, kept sorted by insertion.
     let mut near = [(f32::INFINITY, usize::MAX); PROBE_GROUPS];
     for j in 0..members.len() {
-        let d = weighted_d2(x, &groups[j * CENTRE..][..CENTRE], w);
+        let d = groups.score(x, j);
         if d < near[PROBE_GROUPS - 1].0 {
             let mut i = PROBE_GROUPS - 1;
             while i > 0 && near[i - 1].0 > d {
@@ -493,7 +553,7 @@ fn nearest_two_level(
     for &(_, j) in near.iter().filter(|n| n.1 != usize::MAX) {
         among.extend_from_slice(&members[j]);
     }
-    nearest_of(x, centres, among, w)
+    centres.nearest(x, among)
 }
 
 /// Fits cell centres on an even sample of `codes` and assigns every code
@@ -661,6 +721,29 @@ mod tests {
     /// among the point's nearest groups. Uniformly random poses (no
     /// families at all) get the nearest for 0.86 of points, these families
     /// for all (asserted above 0.95).
+    #[test]
+    fn prepared_scores_are_the_weighted_squared_distance_less_the_point_norm() {
+        let mut rng = crate::variants::Rng::new(17);
+        let w = base_weights();
+        let points: Vec<[f32; CENTRE]> = (0..300)
+            .map(|_| unit(&encode_code(&pose(&mut rng))))
+            .collect();
+        let centres: Vec<f32> = points[..100].iter().flatten().copied().collect();
+        let prepared = Prepared::new(&centres, &w);
+        let all: Vec<u32> = (0..100).collect();
+        for x in &points[100..] {
+            let norm: f32 = (0..CENTRE).map(|i| w[i % DIRECTIONS] * x[i] * x[i]).sum();
+            for c in 0..100 {
+                let d2 = weighted_d2(x, &centres[c * CENTRE..][..CENTRE], &w);
+                let got = prepared.score(x, c) + norm;
+                assert!((got - d2).abs() < 1e-4, "{got} {d2}");
+            }
+            let (g, want) = (prepared.nearest(x, &all), nearest_of(x, &centres, &all, &w));
+            let d = |c: u32| weighted_d2(x, &centres[c as usize * CENTRE..][..CENTRE], &w);
+            assert!(d(g) <= d(want) + 1e-4);
+        }
+    }
+
     #[test]
     fn two_level_assignment_is_almost_always_the_nearest_centre() {
         let mut rng = crate::variants::Rng::new(13);
