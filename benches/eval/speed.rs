@@ -2,9 +2,9 @@
 //! the exhaustive exact scan against the indexed search (latency, recall,
 //! frames scored; each half of the queries apart: skeletons in the store
 //! and skeletons not in it; and stored motion on re-rigged skeletons), a
-//! sweep of the candidate budget at the largest
-//! size, and the peers (bvh_anim's parser, a plain loop of `compare`, the
-//! command line from start to answer).
+//! sweep of the candidate budget at the largest size, and the peers
+//! (bvh_anim's parser, a plain loop of `compare`, the command line from
+//! start to answer).
 
 use crate::{Settings, say};
 use posedb::advanced::Internals;

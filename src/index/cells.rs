@@ -716,11 +716,7 @@ mod tests {
         }
     }
 
-    /// The two-level assignment against the exhaustive nearest centre: it
-    /// may pick another centre only when the nearest one's group is not
-    /// among the point's nearest groups. Uniformly random poses (no
-    /// families at all) get the nearest for 0.86 of points, these families
-    /// for all (asserted above 0.95).
+    /// The dot-product form against the plain weighted squared distance.
     #[test]
     fn prepared_scores_are_the_weighted_squared_distance_less_the_point_norm() {
         let mut rng = crate::variants::Rng::new(17);
@@ -744,6 +740,11 @@ mod tests {
         }
     }
 
+    /// The two-level assignment against the exhaustive nearest centre: it
+    /// may pick another centre only when the nearest one's group is not
+    /// among the point's nearest groups. Uniformly random poses (no
+    /// families at all) get the nearest for 0.86 of points, these families
+    /// for all (asserted above 0.95).
     #[test]
     fn two_level_assignment_is_almost_always_the_nearest_centre() {
         let mut rng = crate::variants::Rng::new(13);

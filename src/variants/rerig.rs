@@ -401,15 +401,7 @@ impl<'a> Builder<'a> {
                         toward: next,
                         length,
                     };
-                    for d in self.subtree(next).into_iter().skip(1) {
-                        if let Pos::Orig(o) = self.specs[d].pos {
-                            self.specs[d].pos = Pos::Follow {
-                                orig: o,
-                                anchor: next,
-                                anchor_orig: next,
-                            };
-                        }
-                    }
+                    self.follow_below(next);
                 }
             }
             Rerig::SpineJoints { count, bend } => {
@@ -644,15 +636,7 @@ impl<'a> Builder<'a> {
                         axis: up,
                         angles: angles.clone(),
                     };
-                    for d in self.subtree(hip).into_iter().skip(1) {
-                        if let Pos::Orig(o) = self.specs[d].pos {
-                            self.specs[d].pos = Pos::Follow {
-                                orig: o,
-                                anchor: hip,
-                                anchor_orig: hip,
-                            };
-                        }
-                    }
+                    self.follow_below(hip);
                 }
             }
             Rerig::Tail => {
@@ -689,6 +673,20 @@ impl<'a> Builder<'a> {
             .into_iter()
             .map(|w| w.1)
             .collect()
+    }
+
+    /// Every node below `anchor` that sits where its original does moves
+    /// with `anchor` instead (by the anchor's displacement).
+    fn follow_below(&mut self, anchor: usize) {
+        for d in self.subtree(anchor).into_iter().skip(1) {
+            if let Pos::Orig(o) = self.specs[d].pos {
+                self.specs[d].pos = Pos::Follow {
+                    orig: o,
+                    anchor,
+                    anchor_orig: anchor,
+                };
+            }
+        }
     }
 
     /// Spec nodes below (and including) `root`.
