@@ -244,3 +244,48 @@ fn shared_data_landmarks_are_the_joints_the_names_say() {
         problems.join("\n")
     );
 }
+
+#[test]
+fn shared_data_twist_bones_in_the_limbs_keep_every_limb_joint() {
+    // variants::rerig's twist bones inside the limbs (half-way along the
+    // upper arms, forearms, thighs and shanks, in line with the bone): the
+    // copy's hips, knees, ankles, shoulders, elbows and wrists are the
+    // original's, by name. A twist joint is not a hinge: before it was
+    // told apart (skeleton::hinge's `inside_a_bone`), Bandai's rigs, whose
+    // hands end in a zero-length End Site, took the forearm's twist joint
+    // for the wrist (58 of 140 files). Two files still do: their hands
+    // never bend against the forearm in the sampled frames, so the motion
+    // cannot tell the wrist from the twist joint. They are asserted to,
+    // so that a fix shows here.
+    const KNOWN: [&str; 2] = ["dataset-1_bye_sad_001.bvh", "Joe/traj-example.bvh"];
+    let Some(dir) = shared() else { return };
+    let limbs = |c: &Clip| -> Vec<String> {
+        let l = &c.analysis.landmarks;
+        [l.hips, l.knees, l.ankles, l.shoulders, l.elbows, l.wrists]
+            .iter()
+            .flat_map(|p| p.iter().map(|&i| c.bvh.hierarchy.nodes[i].name.clone()))
+            .collect()
+    };
+    let twist = [posedb::variants::rerig::Rerig::TwistBones { in_chain: true }];
+    let (mut checked, mut problems) = (0, Vec::new());
+    for f in bvh_files(&dir) {
+        let Ok(clip) = Clip::open(&f) else { continue };
+        if clip.frame_count() < 2 {
+            continue;
+        }
+        let Ok(copy) = posedb::eval::crossrig::rerigged(&clip, &twist) else {
+            problems.push(format!("{}: the copy does not analyse", f.display()));
+            continue;
+        };
+        checked += 1;
+        let (want, got) = (limbs(&clip), limbs(&copy));
+        let known = KNOWN.iter().any(|k| f.ends_with(k));
+        if known && got == want {
+            problems.push(format!("{}: known failure now right: update", f.display()));
+        } else if !known && got != want {
+            problems.push(format!("{}: {got:?}, want {want:?}", f.display()));
+        }
+    }
+    assert!(checked > 100, "only {checked} files");
+    assert!(problems.is_empty(), "{}", problems.join("\n"));
+}

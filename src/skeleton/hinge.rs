@@ -107,18 +107,47 @@ pub fn hinge_joints(
         }
         let total = arc[last].max(f32::MIN_POSITIVE);
         let upto = if leaf_wrist { c + 1 } else { c };
-        if let Some(w) = (b + 1..upto)
-            .filter(|&k| len(k) > ZERO_BONE)
-            .min_by(|&x, &y| {
-                (arc[x] / total - straight[2])
-                    .abs()
-                    .total_cmp(&(arc[y] / total - straight[2]).abs())
-            })
-        {
+        // A joint inside a bone (a twist joint: the bones before and after
+        // it in line in every frame) is not a hinge; it competes only when
+        // every candidate is one.
+        let candidates: Vec<usize> = (b + 1..upto).filter(|&k| len(k) > ZERO_BONE).collect();
+        let hinges: Vec<usize> = candidates
+            .iter()
+            .copied()
+            .filter(|&k| !inside_a_bone(path, samples, k))
+            .collect();
+        let pool = if hinges.is_empty() {
+            candidates
+        } else {
+            hinges
+        };
+        if let Some(w) = pool.into_iter().min_by(|&x, &y| {
+            (arc[x] / total - straight[2])
+                .abs()
+                .total_cmp(&(arc[y] / total - straight[2]).abs())
+        }) {
             return [a, b, w];
         }
     }
     [a, b, c]
+}
+
+/// Whether path position `k` lies inside a bone: the bones before and
+/// after it (of non-zero length) stay in line, within
+/// [`COLLINEAR_DEGREES`], in every sampled frame (an inserted or twist
+/// joint; a wrist that never bends is one too).
+fn inside_a_bone(path: &[usize], samples: &[Vec<Vec3>], k: usize) -> bool {
+    if k == 0 || k + 1 >= path.len() {
+        return false;
+    }
+    let limit = COLLINEAR_DEGREES.to_radians().cos();
+    samples.iter().all(|s| {
+        let a = s[path[k]] - s[path[k - 1]];
+        let b = s[path[k + 1]] - s[path[k]];
+        a.length() > ZERO_BONE
+            && b.length() > ZERO_BONE
+            && a.normalize().dot(b.normalize()) >= limit
+    })
 }
 
 /// The median distance, over the samples, between path positions `a` and
