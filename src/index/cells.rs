@@ -437,6 +437,8 @@ struct Prepared {
     wc: Vec<f32>,
     /// Each centre's `|c|^2_w`.
     norm: Vec<f32>,
+    /// Whether [`Prepared::scores`] may use its AVX2 form.
+    avx2: bool,
 }
 
 impl Prepared {
@@ -451,7 +453,11 @@ impl Prepared {
                 norm[c] += w[i % DIRECTIONS] * x * x;
             }
         }
-        Prepared { wc, norm }
+        Prepared {
+            wc,
+            norm,
+            avx2: avx2_fma(),
+        }
     }
 
     /// `|c|^2_w - 2 x.(w c)`: the weighted squared distance less `|x|^2_w`.
@@ -469,16 +475,75 @@ impl Prepared {
         self.norm[c] - 2.0 * acc.iter().sum::<f32>()
     }
 
+    /// [`Prepared::score`] of each centre of `among`, into `out` (cleared
+    /// first): in AVX2 and FMA where the CPU has them.
+    fn scores(&self, x: &[f32; CENTRE], among: &[u32], out: &mut Vec<f32>) {
+        out.clear();
+        #[cfg(target_arch = "x86_64")]
+        if self.avx2 {
+            // SAFETY: `avx2` is set only where the CPU has AVX2 and FMA.
+            unsafe { self.scores_avx2(x, among, out) };
+            return;
+        }
+        out.extend(among.iter().map(|&c| self.score(x, c as usize)));
+    }
+
+    /// [`Prepared::score`] in AVX2: a centre's 48 coordinates are six
+    /// 8-lane vectors, the point's are loaded once.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn scores_avx2(&self, x: &[f32; CENTRE], among: &[u32], out: &mut Vec<f32>) {
+        use std::arch::x86_64::*;
+        const V: usize = CENTRE / 8;
+        out.reserve(among.len());
+        // SAFETY (every intrinsic below): the features are enabled for this
+        // function; every load reads 8 floats within the point or within
+        // one centre of `wc` (a centre's index is checked against `norm`,
+        // which has one entry per centre of `wc`).
+        unsafe {
+            let xs: [__m256; V] = std::array::from_fn(|h| _mm256_loadu_ps(x.as_ptr().add(8 * h)));
+            for &c in among {
+                let c = c as usize;
+                let norm = self.norm[c];
+                let p = self.wc.as_ptr().add(c * CENTRE);
+                let mut a0 = _mm256_mul_ps(xs[0], _mm256_loadu_ps(p));
+                let mut a1 = _mm256_mul_ps(xs[1], _mm256_loadu_ps(p.add(8)));
+                for h in (2..V).step_by(2) {
+                    a0 = _mm256_fmadd_ps(xs[h], _mm256_loadu_ps(p.add(8 * h)), a0);
+                    a1 = _mm256_fmadd_ps(xs[h + 1], _mm256_loadu_ps(p.add(8 * h + 8)), a1);
+                }
+                let v = _mm256_add_ps(a0, a1);
+                let s = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps(v, 1));
+                let s = _mm_add_ps(s, _mm_movehl_ps(s, s));
+                let s = _mm_add_ss(s, _mm_shuffle_ps(s, s, 1));
+                out.push(norm - 2.0 * _mm_cvtss_f32(s));
+            }
+        }
+    }
+
+    /// The centre of `among` with the lowest score (the first of equals).
     #[inline(always)]
-    fn nearest(&self, x: &[f32; CENTRE], among: &[u32]) -> u32 {
+    fn nearest(&self, x: &[f32; CENTRE], among: &[u32], buf: &mut Vec<f32>) -> u32 {
+        self.scores(x, among, buf);
         let mut best = (f32::INFINITY, 0u32);
-        for &c in among {
-            let d = self.score(x, c as usize);
+        for (&d, &c) in buf.iter().zip(among) {
             if d < best.0 {
                 best = (d, c);
             }
         }
         best.1
+    }
+}
+
+/// Whether the CPU has AVX2 and FMA.
+fn avx2_fma() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
     }
 }
 
@@ -500,7 +565,9 @@ fn assign(
         return (0..n)
             .into_par_iter()
             .with_min_len(1024)
-            .map(|i| prepared.nearest(&point(i), &all))
+            .map_init(Vec::new, |buf: &mut Vec<f32>, i| {
+                prepared.nearest(&point(i), &all, buf)
+            })
             .collect();
     }
     let centre_points: Vec<[f32; CENTRE]> = (0..k)
@@ -515,45 +582,58 @@ fn assign(
     let grouped = Prepared::new(&groups, w);
     let all_groups: Vec<u32> = (0..g as u32).collect();
     let mut members: Vec<Vec<u32>> = vec![Vec::new(); g];
+    let mut buf = Vec::new();
     for (c, p) in centre_points.iter().enumerate() {
-        members[grouped.nearest(p, &all_groups) as usize].push(c as u32);
+        members[grouped.nearest(p, &all_groups, &mut buf) as usize].push(c as u32);
     }
+    let two_level = TwoLevel {
+        groups: &grouped,
+        all_groups: &all_groups,
+        members: &members,
+        centres: &prepared,
+    };
     (0..n)
         .into_par_iter()
         .with_min_len(1024)
-        .map_init(Vec::new, |among: &mut Vec<u32>, i| {
-            let x = point(i);
-            among.clear();
-            nearest_two_level(&x, &grouped, &members, &prepared, among)
+        .map_init(Default::default, |bufs: &mut (Vec<u32>, Vec<f32>), i| {
+            two_level.nearest(&point(i), bufs)
         })
         .collect()
 }
 
-/// The nearest centre by way of the nearest groups (see [`assign`]).
-fn nearest_two_level(
-    x: &[f32; CENTRE],
-    groups: &Prepared,
-    members: &[Vec<u32>],
-    centres: &Prepared,
-    among: &mut Vec<u32>,
-) -> u32 {
-    // The PROBE_GROUPS nearest groups, kept sorted by insertion.
-    let mut near = [(f32::INFINITY, usize::MAX); PROBE_GROUPS];
-    for j in 0..members.len() {
-        let d = groups.score(x, j);
-        if d < near[PROBE_GROUPS - 1].0 {
-            let mut i = PROBE_GROUPS - 1;
-            while i > 0 && near[i - 1].0 > d {
-                near[i] = near[i - 1];
-                i -= 1;
+/// Centres grouped for [`assign`]'s two-level search.
+struct TwoLevel<'a> {
+    groups: &'a Prepared,
+    all_groups: &'a [u32],
+    /// Each group's centres.
+    members: &'a [Vec<u32>],
+    centres: &'a Prepared,
+}
+
+impl TwoLevel<'_> {
+    /// The nearest centre by way of the nearest groups (see [`assign`]);
+    /// `bufs` are scratch.
+    fn nearest(&self, x: &[f32; CENTRE], bufs: &mut (Vec<u32>, Vec<f32>)) -> u32 {
+        let (among, scores) = bufs;
+        self.groups.scores(x, self.all_groups, scores);
+        // The PROBE_GROUPS nearest groups, kept sorted by insertion.
+        let mut near = [(f32::INFINITY, usize::MAX); PROBE_GROUPS];
+        for (j, &d) in scores.iter().enumerate() {
+            if d < near[PROBE_GROUPS - 1].0 {
+                let mut i = PROBE_GROUPS - 1;
+                while i > 0 && near[i - 1].0 > d {
+                    near[i] = near[i - 1];
+                    i -= 1;
+                }
+                near[i] = (d, j);
             }
-            near[i] = (d, j);
         }
+        among.clear();
+        for &(_, j) in near.iter().filter(|n| n.1 != usize::MAX) {
+            among.extend_from_slice(&self.members[j]);
+        }
+        self.centres.nearest(x, among, scores)
     }
-    for &(_, j) in near.iter().filter(|n| n.1 != usize::MAX) {
-        among.extend_from_slice(&members[j]);
-    }
-    centres.nearest(x, among)
 }
 
 /// Fits cell centres on an even sample of `codes` and assigns every code
@@ -716,7 +796,8 @@ mod tests {
         }
     }
 
-    /// The dot-product form against the plain weighted squared distance.
+    /// The dot-product form, portable and in AVX2 (where the CPU has it),
+    /// against the plain weighted squared distance.
     #[test]
     fn prepared_scores_are_the_weighted_squared_distance_less_the_point_norm() {
         let mut rng = crate::variants::Rng::new(17);
@@ -726,15 +807,26 @@ mod tests {
             .collect();
         let centres: Vec<f32> = points[..100].iter().flatten().copied().collect();
         let prepared = Prepared::new(&centres, &w);
-        let all: Vec<u32> = (0..100).collect();
+        let mut portable = Prepared::new(&centres, &w);
+        portable.avx2 = false;
+        // Every centre, in an order that is not the stored one.
+        let all: Vec<u32> = (0..100).map(|c| (c * 37) % 100).collect();
+        let (mut fast, mut plain) = (Vec::new(), Vec::new());
         for x in &points[100..] {
             let norm: f32 = (0..CENTRE).map(|i| w[i % DIRECTIONS] * x[i] * x[i]).sum();
-            for c in 0..100 {
-                let d2 = weighted_d2(x, &centres[c * CENTRE..][..CENTRE], &w);
-                let got = prepared.score(x, c) + norm;
-                assert!((got - d2).abs() < 1e-4, "{got} {d2}");
+            prepared.scores(x, &all, &mut fast);
+            portable.scores(x, &all, &mut plain);
+            for (i, &c) in all.iter().enumerate() {
+                let d2 = weighted_d2(x, &centres[c as usize * CENTRE..][..CENTRE], &w);
+                for got in [prepared.score(x, c as usize), fast[i], plain[i]] {
+                    assert!((got + norm - d2).abs() < 1e-4, "{} {d2}", got + norm);
+                }
             }
-            let (g, want) = (prepared.nearest(x, &all), nearest_of(x, &centres, &all, &w));
+            let mut buf = Vec::new();
+            let (g, want) = (
+                prepared.nearest(x, &all, &mut buf),
+                nearest_of(x, &centres, &all, &w),
+            );
             let d = |c: u32| weighted_d2(x, &centres[c as usize * CENTRE..][..CENTRE], &w);
             assert!(d(g) <= d(want) + 1e-4);
         }
