@@ -59,11 +59,29 @@ pub fn encode_code(d: &Directions) -> [u8; CODE_BYTES] {
     let mut out = [0u8; CODE_BYTES];
     for (k, v) in t.iter().enumerate() {
         for (j, x) in v.to_array().into_iter().enumerate() {
-            let q = (x * SCALE).round().clamp(-SCALE, SCALE) as i8;
-            out[j * DIRECTIONS + k] = q as u8;
+            out[j * DIRECTIONS + k] = round_to_i8(x * SCALE) as u8;
         }
     }
     out
+}
+
+/// `v.clamp(-127, 127).round()` (half away from zero; 0 for NaN) as an
+/// integer, without the library call `f32::round` is without SSE4.1 (it
+/// was an eighth of the index build's "keys and codes" phase): the cast
+/// truncates, and `v - t` is exact for `|v| <= 127`.
+#[inline(always)]
+fn round_to_i8(v: f32) -> i8 {
+    let v = v.clamp(-SCALE, SCALE);
+    let t = v as i32;
+    let frac = v - t as f32;
+    let r = if frac >= 0.5 {
+        t + 1
+    } else if frac <= -0.5 {
+        t - 1
+    } else {
+        t
+    };
+    r as i8
 }
 
 /// The directions of a code (unit vectors, zeros where missing).
@@ -793,6 +811,36 @@ mod tests {
             let part = nearest_by_chords(&q, &cells, &codes, n / 10, 50);
             assert_eq!(part.len(), 50);
             assert!(part.iter().zip(&want).all(|(p, w)| p.0 >= w.0 - 1e-6));
+        }
+    }
+
+    /// The code's rounding against `f32::round` and `clamp`: every value
+    /// near each half step, the ends, beyond them and NaN.
+    #[test]
+    fn round_to_i8_is_round_then_clamp() {
+        let plain = |v: f32| v.round().clamp(-SCALE, SCALE) as i8;
+        let mut values = vec![
+            f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            1e9,
+            -1e9,
+            0.0,
+            -0.0,
+        ];
+        for i in -260..=260 {
+            let half = i as f32 * 0.5;
+            let mut v = half;
+            let mut w = half;
+            for _ in 0..4 {
+                v = v.next_up();
+                w = w.next_down();
+                values.extend([v, w]);
+            }
+            values.push(half);
+        }
+        for v in values {
+            assert_eq!(round_to_i8(v), plain(v), "{v}");
         }
     }
 

@@ -41,6 +41,8 @@ pub const KEY_DIMS: usize = 12;
 pub type Key = [f32; KEY_DIMS];
 /// Coordinates of a turned, weighted pose.
 pub const FLAT: usize = 3 * DIRECTIONS;
+/// Partial sums of [`Projection::key`]'s products.
+const KEY_LANES: usize = 8;
 pub type Flat = [f32; FLAT];
 
 /// Frames sampled (evenly) to fit the projection.
@@ -85,15 +87,25 @@ pub struct Projection {
 }
 
 impl Projection {
+    /// The key of a turned pose: each row's product with the centred pose,
+    /// summed in [`KEY_LANES`] partial sums (so that the loop vectorises;
+    /// one running sum made this a chain of 48 dependent additions a row,
+    /// most of the index build's "keys and codes" phase).
     pub fn key(&self, flat: &Flat) -> Key {
+        let mean: &[f32; FLAT] = self.mean[..FLAT].try_into().expect("the mean");
+        let centred: [f32; FLAT] = std::array::from_fn(|i| flat[i] - mean[i]);
         let mut k = [0.0f32; KEY_DIMS];
         for (j, out) in k.iter_mut().enumerate() {
-            let row = &self.basis[j * FLAT..(j + 1) * FLAT];
-            *out = row
-                .iter()
-                .zip(flat.iter().zip(&self.mean))
-                .map(|(b, (x, m))| b * (x - m))
-                .sum();
+            let row: &[f32; FLAT] = self.basis[j * FLAT..(j + 1) * FLAT]
+                .try_into()
+                .expect("a row");
+            let mut acc = [0.0f32; KEY_LANES];
+            for h in 0..FLAT / KEY_LANES {
+                for (l, s) in acc.iter_mut().enumerate() {
+                    *s += row[h * KEY_LANES + l] * centred[h * KEY_LANES + l];
+                }
+            }
+            *out = acc.iter().sum();
         }
         k
     }
