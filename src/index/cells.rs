@@ -66,9 +66,10 @@ pub fn encode_code(d: &Directions) -> [u8; CODE_BYTES] {
 }
 
 /// `v.clamp(-127, 127).round()` (half away from zero; 0 for NaN) as an
-/// integer, without the library call `f32::round` is without SSE4.1 (it
-/// was an eighth of the index build's "keys and codes" phase): the cast
-/// truncates, and `v - t` is exact for `|v| <= 127`.
+/// integer. `f32::round` is a call of libm's `roundf` unless SSE4.1 is
+/// enabled, and that call was an eighth of the index build's "keys and
+/// codes" phase. Here the cast truncates, and `v - t` is exact for
+/// `|v| <= 127`.
 #[inline(always)]
 fn round_to_i8(v: f32) -> i8 {
     let v = v.clamp(-SCALE, SCALE);
@@ -456,6 +457,7 @@ struct Prepared {
     /// Each centre's `|c|^2_w`.
     norm: Vec<f32>,
     /// Whether [`Prepared::scores`] may use its AVX2 form.
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
     avx2: bool,
 }
 
