@@ -90,7 +90,7 @@ impl Projection {
     /// The key of a turned pose: each row's product with the centred pose,
     /// summed in [`KEY_LANES`] partial sums (so that the loop vectorises;
     /// one running sum made this a chain of 48 dependent additions a row,
-    /// most of the index build's "keys and codes" phase).
+    /// about half of the index build's "keys and codes" phase).
     pub fn key(&self, flat: &Flat) -> Key {
         let mean: &[f32; FLAT] = self.mean[..FLAT].try_into().expect("the mean");
         let centred: [f32; FLAT] = std::array::from_fn(|i| flat[i] - mean[i]);
@@ -813,6 +813,26 @@ mod tests {
                 .map(|(a, b)| (a - b).abs())
                 .sum();
             assert!(diff < 1e-4, "{angle}: {diff}");
+        }
+    }
+
+    #[test]
+    fn key_is_each_row_times_the_centred_pose() {
+        // The partial sums against a plain sum in f64, on a fitted
+        // projection and random poses.
+        let mut rng = crate::variants::Rng::new(5);
+        let mut flat = || -> Flat { std::array::from_fn(|_| rng.range(-1.0, 1.0) as f32) };
+        let flats: Vec<Flat> = (0..500).map(|_| flat()).collect();
+        let p = Projection::fit(&flats);
+        for _ in 0..200 {
+            let f = flat();
+            let got = p.key(&f);
+            for (j, &g) in got.iter().enumerate() {
+                let want: f64 = (0..FLAT)
+                    .map(|i| p.basis[j * FLAT + i] as f64 * (f[i] as f64 - p.mean[i] as f64))
+                    .sum();
+                assert!((g as f64 - want).abs() < 1e-5, "{j}: {g} {want}");
+            }
         }
     }
 
