@@ -220,8 +220,7 @@ impl ChordQuery {
     /// [`ChordQuery::score`] of consecutive codes, appended to `out`.
     pub fn score_run(&self, codes: &[u8], out: &mut Vec<f32>) {
         #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
-        {
+        if avx2_fma() {
             // SAFETY: the CPU has the features the function is built for.
             unsafe { self.score_run_avx2(codes, out) };
             return;
@@ -249,12 +248,6 @@ impl ChordQuery {
             });
             let w = [load_q(&self.w, 0), load_q(&self.w, 1)];
             let zero = _mm256_setzero_ps();
-            let hsum = |v: __m256| -> f32 {
-                let s = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps(v, 1));
-                let s = _mm_add_ps(s, _mm_movehl_ps(s, s));
-                let s = _mm_add_ss(s, _mm_shuffle_ps(s, s, 1));
-                _mm_cvtss_f32(s)
-            };
             out.reserve(codes.len() / CODE_BYTES);
             for c in codes.chunks_exact(CODE_BYTES) {
                 let p = c.as_ptr();
@@ -282,7 +275,10 @@ impl ChordQuery {
                     }
                 }
                 let den = hsum(den);
-                let best = num.into_iter().map(hsum).fold(f32::INFINITY, f32::min);
+                let best = num
+                    .into_iter()
+                    .map(|v| hsum(v))
+                    .fold(f32::INFINITY, f32::min);
                 out.push(if den > 0.0 {
                     best / (den * SCALE)
                 } else {
@@ -371,7 +367,8 @@ fn unit(c: &[u8]) -> [f32; CENTRE] {
     std::array::from_fn(|i| c[i] as i8 as f32 / SCALE)
 }
 
-/// Lanes of the distances' partial sums (so that the loops vectorise).
+/// Lanes of [`weighted_d2`]'s partial sums.
+#[cfg(test)]
 const LANES: usize = 8;
 
 /// The weighted squared distance of two centres' coordinates, plainly: the
@@ -486,13 +483,7 @@ impl Prepared {
         let wc: &[f32; CENTRE] = self.wc[c * CENTRE..][..CENTRE]
             .try_into()
             .expect("a centre");
-        let mut acc = [0.0f32; LANES];
-        for h in 0..CENTRE / LANES {
-            for (l, s) in acc.iter_mut().enumerate() {
-                *s += x[h * LANES + l] * wc[h * LANES + l];
-            }
-        }
-        self.norm[c] - 2.0 * acc.iter().sum::<f32>()
+        self.norm[c] - 2.0 * super::dot(x, wc)
     }
 
     /// [`Prepared::score`] of each centre of `among`, into `out` (cleared
@@ -532,11 +523,7 @@ impl Prepared {
                     a0 = _mm256_fmadd_ps(xs[h], _mm256_loadu_ps(p.add(8 * h)), a0);
                     a1 = _mm256_fmadd_ps(xs[h + 1], _mm256_loadu_ps(p.add(8 * h + 8)), a1);
                 }
-                let v = _mm256_add_ps(a0, a1);
-                let s = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps(v, 1));
-                let s = _mm_add_ps(s, _mm_movehl_ps(s, s));
-                let s = _mm_add_ss(s, _mm_shuffle_ps(s, s, 1));
-                out.push(norm - 2.0 * _mm_cvtss_f32(s));
+                out.push(norm - 2.0 * hsum(_mm256_add_ps(a0, a1)));
             }
         }
     }
@@ -553,6 +540,17 @@ impl Prepared {
         }
         best.1
     }
+}
+
+/// The sum of a vector's 8 lanes.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn hsum(v: std::arch::x86_64::__m256) -> f32 {
+    use std::arch::x86_64::*;
+    let s = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps(v, 1));
+    let s = _mm_add_ps(s, _mm_movehl_ps(s, s));
+    let s = _mm_add_ss(s, _mm_shuffle_ps(s, s, 1));
+    _mm_cvtss_f32(s)
 }
 
 /// Whether the CPU has AVX2 and FMA.

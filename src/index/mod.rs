@@ -41,9 +41,23 @@ pub const KEY_DIMS: usize = 12;
 pub type Key = [f32; KEY_DIMS];
 /// Coordinates of a turned, weighted pose.
 pub const FLAT: usize = 3 * DIRECTIONS;
-/// Partial sums of [`Projection::key`]'s products.
-const KEY_LANES: usize = 8;
 pub type Flat = [f32; FLAT];
+/// Partial sums of [`dot`].
+const DOT_LANES: usize = 8;
+
+/// `a . b` in [`DOT_LANES`] partial sums, so that the loop vectorises (one
+/// running sum is a chain of 48 dependent additions): a key's row times
+/// the centred pose, a point times a cell centre.
+#[inline(always)]
+pub(crate) fn dot(a: &Flat, b: &Flat) -> f32 {
+    let mut acc = [0.0f32; DOT_LANES];
+    for h in 0..FLAT / DOT_LANES {
+        for (l, s) in acc.iter_mut().enumerate() {
+            *s += a[h * DOT_LANES + l] * b[h * DOT_LANES + l];
+        }
+    }
+    acc.iter().sum()
+}
 
 /// Frames sampled (evenly) to fit the projection.
 const FIT_SAMPLES: usize = 100_000;
@@ -87,27 +101,18 @@ pub struct Projection {
 }
 
 impl Projection {
-    /// The key of a turned pose: each row's product with the centred pose,
-    /// summed in [`KEY_LANES`] partial sums (so that the loop vectorises;
-    /// one running sum made this a chain of 48 dependent additions a row,
-    /// about half of the index build's "keys and codes" phase).
+    /// The key of a turned pose: each row's [`dot`] with the centred pose
+    /// (a single running sum was about half of the index build's "keys and
+    /// codes" phase).
     pub fn key(&self, flat: &Flat) -> Key {
-        let mean: &[f32; FLAT] = self.mean[..FLAT].try_into().expect("the mean");
-        let centred: [f32; FLAT] = std::array::from_fn(|i| flat[i] - mean[i]);
-        let mut k = [0.0f32; KEY_DIMS];
-        for (j, out) in k.iter_mut().enumerate() {
-            let row: &[f32; FLAT] = self.basis[j * FLAT..(j + 1) * FLAT]
+        let mean: &Flat = self.mean[..FLAT].try_into().expect("the mean");
+        let centred: Flat = std::array::from_fn(|i| flat[i] - mean[i]);
+        std::array::from_fn(|j| {
+            let row: &Flat = self.basis[j * FLAT..(j + 1) * FLAT]
                 .try_into()
                 .expect("a row");
-            let mut acc = [0.0f32; KEY_LANES];
-            for h in 0..FLAT / KEY_LANES {
-                for (l, s) in acc.iter_mut().enumerate() {
-                    *s += row[h * KEY_LANES + l] * centred[h * KEY_LANES + l];
-                }
-            }
-            *out = acc.iter().sum();
-        }
-        k
+            dot(row, &centred)
+        })
     }
 
     pub fn key_of(&self, d: &Directions) -> Key {
