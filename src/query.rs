@@ -7,12 +7,17 @@
 //! the index file's compact copy of each frame (its code, 8 bits per
 //! coordinate; no store reads), in rounds of twice as many until two rounds
 //! in a row leave the top k unchanged (at most 64 times the budget). A
-//! query whose k-th match after the first round is far ([`FAR_MATCH`]:
-//! typically a skeleton not in the store) takes its candidates from the
-//! index's cells instead: the frames of lowest mean chord at the hip turn
+//! query with no close match (typically a skeleton not in the store) takes
+//! its candidates from the index's cells instead. It is known by a probe
+//! before the tree is asked: no frame of the [`FAR_PROBE_CELLS`] cells
+//! nearest it is within [`FAR_MATCH`] by the mean chord; failing that, by
+//! a k-th match farther than [`FAR_MATCH`] after the tree's first round.
+//! Its candidates are the frames of lowest mean chord at the hip turn
 //! among the nearest [`FAR_SCAN_CELLS`] cells' frames
 //! (`crate::index::cells`), best first, [`FAR_CANDIDATES`] and then rounds
-//! of twice as many until two rounds in a row leave the top k unchanged.
+//! of twice as many until two rounds in a row leave the top k unchanged;
+//! if they leave its k-th match within [`FAR_MATCH`] after all, the tree's
+//! rounds follow.
 //! Then it reranks every frame within a moment of the best 2k moments the
 //! same way, scores the frames around the best 3k moments exactly from the
 //! store, and also every frame whose compact distance is within
@@ -35,6 +40,7 @@ use crate::align::{Weights, direction_weights, distance, similarity};
 use crate::descriptor::packing::quantise;
 use crate::descriptor::{DIRECTIONS, Directions};
 use crate::index::KeyIndex;
+use crate::index::cells::{ChordQuery, any_within_first, nearest_in_order};
 use crate::store::{Snapshot, StoreError};
 use rayon::prelude::*;
 use std::collections::{HashMap, HashSet};
@@ -46,7 +52,8 @@ use std::collections::{HashMap, HashSet};
 pub const STABLE_ROUNDS: usize = 2;
 
 /// A k-th match farther than this (mean chord) marks a query without close
-/// matches. Its exact top 10 lies deep in key order, among many near-ties,
+/// matches, and so does no frame within it among the first cells'
+/// ([`FAR_PROBE_CELLS`]). Its exact top 10 lies deep in key order, among many near-ties,
 /// but shallow by the mean chord at the hip turn: its candidates come from
 /// the index's cells ([`FAR_CANDIDATES`]). At 1M
 /// frames (100 queries, `examples/miss_list.rs`) the 10th match of every
@@ -54,6 +61,19 @@ pub const STABLE_ROUNDS: usize = 2;
 /// skeleton not in the store beyond 0.125: this is between the two (a
 /// reference pair is closer with odds of 3 in 100,000).
 pub const FAR_MATCH: f32 = 0.05;
+
+/// Cells whose frames every query scores first, nearest first by their
+/// centre's mean chord to it (`Rerank::probe_is_far`): when none of them
+/// is within [`FAR_MATCH`] by the mean chord, the query is far, and it
+/// takes its candidates from the cells without the kd-tree's first round,
+/// which costs such a query the most (at 10M frames 8.4 ms of its 21.7).
+/// At 1M frames (40 queries of each half, `cargo run --release --example
+/// far_probe -- STORE 40`) the lowest mean chord in the first 4 cells was
+/// 0.006-0.011 for every query of a stored skeleton, 0.129-0.386 for every
+/// query of a skeleton not in the store, and 0.007-0.018 for 39 of 40
+/// stored frames on a re-rigged skeleton (0.057 for the other); 1 or 2
+/// cells left a stored query at 0.071.
+pub const FAR_PROBE_CELLS: usize = 4;
 
 /// Cells a far query's cell scan scores (`KeyIndex::nearest_by_chords`),
 /// nearest first, counted as this many times the index's mean cell size.
@@ -425,6 +445,7 @@ pub fn search(
         active,
         approx: HashMap::new(),
         exact: HashMap::new(),
+        chords: None,
     };
     let unindexed = r.score_unindexed()?;
     r.rounds();
@@ -453,6 +474,9 @@ struct Rerank<'a> {
     approx: HashMap<u64, f32>,
     /// Exact distances, from the store.
     exact: HashMap<u64, f32>,
+    /// The query's mean chord scorer and the cells in the order of their
+    /// centre's mean chord to it, once needed.
+    chords: Option<(ChordQuery, Vec<u32>)>,
 }
 
 impl Rerank<'_> {
@@ -500,16 +524,67 @@ impl Rerank<'_> {
         collapse(self.snap, &mut v, n, self.opts.collapse, &self.active)
     }
 
-    /// Rounds of twice as many candidates until two rounds in a row leave
-    /// the top k unchanged (at most 64 times the budget).
+    /// The query's mean chord scorer and the cells' order for it.
+    fn chords(&mut self) -> &(ChordQuery, Vec<u32>) {
+        let (q, w, cells) = (self.q, &self.w, self.index.cells());
+        self.chords.get_or_insert_with(|| {
+            let cq = ChordQuery::new(q, w);
+            let order = cq.cell_order(cells);
+            (cq, order)
+        })
+    }
+
+    /// Whether no frame of the [`FAR_PROBE_CELLS`] cells nearest the query
+    /// is within [`FAR_MATCH`] of it by the mean chord.
+    fn probe_is_far(&mut self) -> bool {
+        let index = self.index;
+        let (cq, order) = self.chords();
+        !any_within_first(
+            cq,
+            index.cells(),
+            index.codes(),
+            order,
+            FAR_PROBE_CELLS,
+            FAR_MATCH,
+        )
+    }
+
+    /// Whether the k-th of the top k by the compact copies is farther than
+    /// [`FAR_MATCH`] (a query with no close match).
+    fn kth_is_far(&self, ranked: &[(f32, u64)]) -> bool {
+        matches!(ranked.last(), Some(&(d, _)) if ranked.len() == self.opts.k.max(1) && d > FAR_MATCH)
+    }
+
+    /// A query the probe finds far takes the cells' candidates first
+    /// ([`Rerank::cell_rounds`]), and stops there when they leave it far
+    /// and no filter narrows the answer; otherwise (and for every other
+    /// query) rounds of twice as many of the kd-tree's nearest keys until
+    /// two rounds in a row leave the top k unchanged (at most 64 times the
+    /// budget).
     fn rounds(&mut self) {
+        let k = self.opts.k.max(1);
+        let mut cells_taken = false;
+        if self.probe_is_far() {
+            cells_taken = true;
+            self.cell_rounds();
+            let ranked = self.top(&self.approx, k);
+            if self.kth_is_far(&ranked) && !self.opts.filter.narrows() {
+                return;
+            }
+        }
+        self.tree_rounds(cells_taken);
+    }
+
+    /// Rounds of twice as many of the kd-tree's nearest keys until two
+    /// rounds in a row leave the top k unchanged (at most 64 times the
+    /// budget); a far query turns to the cells once, unless `cells_taken`.
+    fn tree_rounds(&mut self, mut cells_taken: bool) {
         let (k, index) = (self.opts.k.max(1), self.index);
         let qkey = index.key_of(self.q);
         let budget = self.opts.candidates.max(k);
         let mut n = budget.min(index.len().max(1));
         let mut last: Vec<u64> = Vec::new();
         let mut stable = 0;
-        let mut cells_taken = false;
         // Nearest keys, fetched ahead: the first m of the n nearest are the
         // m nearest, so one tree query serves this round and the next ones.
         let mut fetched: Vec<u32> = Vec::new();
@@ -526,7 +601,7 @@ impl Rerank<'_> {
             let ranked = self.top(&self.approx, k);
             // A query with no close match: its k-th match is farther than
             // FAR_MATCH (the k-th only gets nearer in later rounds).
-            let far = matches!(ranked.last(), Some(&(d, _)) if ranked.len() == k && d > FAR_MATCH);
+            let far = self.kth_is_far(&ranked);
             let now: Vec<u64> = ranked.into_iter().map(|(_, g)| g).collect();
             stable = if now.len() == k && now == last {
                 stable + 1
@@ -565,11 +640,18 @@ impl Rerank<'_> {
         let (k, index) = (self.opts.k.max(1), self.index);
         let cell_size = index.len() / index.cells().len().max(1);
         let scan = (FAR_SCAN_CELLS * cell_size).max(FAR_MIN_SCAN);
-        let ranked: Vec<u32> = index
-            .nearest_by_chords(self.q, &self.w, scan, FAR_MAX_FACTOR * FAR_CANDIDATES)
-            .into_iter()
-            .map(|(_, it)| it)
-            .collect();
+        let (cq, order) = self.chords();
+        let ranked: Vec<u32> = nearest_in_order(
+            cq,
+            index.cells(),
+            index.codes(),
+            order,
+            scan,
+            FAR_MAX_FACTOR * FAR_CANDIDATES,
+        )
+        .into_iter()
+        .map(|(_, it)| it)
+        .collect();
         let (mut taken, mut m) = (0, FAR_CANDIDATES.min(ranked.len()));
         let (mut last, mut stable) = (Vec::new(), 0);
         loop {

@@ -134,6 +134,14 @@ pub const TURNS_DEGREES: [f32; TURNS] = [-15.0, 0.0, 15.0];
 /// How many turns a query is scored at.
 pub const TURNS: usize = 3;
 
+/// A [`ChordQuery`] as 8-lane vectors: `q[turn][coordinate][half]` and
+/// `w[half]`, each half 8 of the 16 directions.
+#[cfg(target_arch = "x86_64")]
+struct QueryLanes {
+    q: [[[std::arch::x86_64::__m256; 2]; 3]; TURNS],
+    w: [std::arch::x86_64::__m256; 2],
+}
+
 /// A query ready to score codes: its directions turned to its hip line
 /// and by [`TURNS_DEGREES`] from there, in code units, and the direction
 /// weights, zero where it has none.
@@ -232,68 +240,129 @@ impl ChordQuery {
         out.extend(codes.chunks_exact(CODE_BYTES).map(|c| self.score(c)));
     }
 
+    /// [`ChordQuery::score_centre`] of consecutive centres, appended to
+    /// `out`.
+    pub fn score_centres(&self, centres: &[f32], out: &mut Vec<f32>) {
+        #[cfg(target_arch = "x86_64")]
+        if avx2_fma() {
+            // SAFETY: the CPU has the features the function is built for.
+            unsafe { self.score_centres_avx2(centres, out) };
+            return;
+        }
+        out.extend(centres.chunks_exact(CENTRE).map(|c| self.score_centre(c)));
+    }
+
     /// [`ChordQuery::score`] in AVX2: a code's 16 directions are two
     /// 8-lane vectors per coordinate.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
     unsafe fn score_run_avx2(&self, codes: &[u8], out: &mut Vec<f32>) {
         use std::arch::x86_64::*;
-        // SAFETY (every intrinsic below): the features are enabled for this
-        // function; every load reads 8 bytes within one 48-byte code, or
-        // 8 floats within the query's arrays.
-        unsafe {
-            let load_q = |a: &[f32; DIRECTIONS], h: usize| _mm256_loadu_ps(a.as_ptr().add(8 * h));
-            let q: [[[__m256; 2]; 3]; TURNS] = std::array::from_fn(|t| {
-                std::array::from_fn(|j| std::array::from_fn(|h| load_q(&self.q[t][j], h)))
-            });
-            let w = [load_q(&self.w, 0), load_q(&self.w, 1)];
-            let zero = _mm256_setzero_ps();
-            out.reserve(codes.len() / CODE_BYTES);
-            for c in codes.chunks_exact(CODE_BYTES) {
-                let p = c.as_ptr();
-                let lane = |o: usize| {
-                    _mm256_cvtepi32_ps(_mm256_cvtepi8_epi32(_mm_loadl_epi64(
-                        p.add(o) as *const __m128i
-                    )))
-                };
-                let mut num = [zero; TURNS];
-                let mut den = zero;
-                for h in 0..2 {
-                    let x = lane(8 * h);
-                    let y = lane(DIRECTIONS + 8 * h);
-                    let z = lane(2 * DIRECTIONS + 8 * h);
-                    let r = _mm256_fmadd_ps(z, z, _mm256_fmadd_ps(y, y, _mm256_mul_ps(x, x)));
-                    let wm = _mm256_and_ps(w[h], _mm256_cmp_ps(r, zero, _CMP_GT_OQ));
-                    den = _mm256_add_ps(den, wm);
-                    for (n, qt) in num.iter_mut().zip(&q) {
-                        let dx = _mm256_sub_ps(qt[0][h], x);
-                        let dy = _mm256_sub_ps(qt[1][h], y);
-                        let dz = _mm256_sub_ps(qt[2][h], z);
-                        let d2 =
-                            _mm256_fmadd_ps(dz, dz, _mm256_fmadd_ps(dy, dy, _mm256_mul_ps(dx, dx)));
-                        *n = _mm256_fmadd_ps(wm, _mm256_sqrt_ps(d2), *n);
-                    }
-                }
-                let den = hsum(den);
-                let best = num
-                    .into_iter()
-                    .map(|v| hsum(v))
-                    .fold(f32::INFINITY, f32::min);
-                out.push(if den > 0.0 {
-                    best / (den * SCALE)
-                } else {
-                    f32::INFINITY
-                });
+        out.reserve(codes.len() / CODE_BYTES);
+        let lanes = self.lanes();
+        for c in codes.chunks_exact(CODE_BYTES) {
+            let p = c.as_ptr();
+            // SAFETY: every load reads 8 bytes within one 48-byte code.
+            let lane = |o: usize| unsafe {
+                _mm256_cvtepi32_ps(_mm256_cvtepi8_epi32(_mm_loadl_epi64(
+                    p.add(o) as *const __m128i
+                )))
+            };
+            out.push(self.chord_avx2(&lanes, lane, true));
+        }
+    }
+
+    /// [`ChordQuery::score_centre`] in AVX2, as [`ChordQuery::score_run_avx2`]
+    /// with the centre's unit-scale floats in code units and every
+    /// direction counted.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn score_centres_avx2(&self, centres: &[f32], out: &mut Vec<f32>) {
+        use std::arch::x86_64::*;
+        out.reserve(centres.len() / CENTRE);
+        let lanes = self.lanes();
+        let scale = _mm256_set1_ps(SCALE);
+        for c in centres.chunks_exact(CENTRE) {
+            let p = c.as_ptr();
+            // SAFETY: every load reads 8 floats within one centre.
+            let lane = |o: usize| unsafe { _mm256_mul_ps(scale, _mm256_loadu_ps(p.add(o))) };
+            out.push(self.chord_avx2(&lanes, lane, false));
+        }
+    }
+
+    /// The query's coordinates at each turn and its weights as 8-lane
+    /// vectors.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    fn lanes(&self) -> QueryLanes {
+        use std::arch::x86_64::*;
+        // SAFETY: every load reads 8 floats within one of the query's
+        // arrays of 16.
+        let load =
+            |a: &[f32; DIRECTIONS], h: usize| unsafe { _mm256_loadu_ps(a.as_ptr().add(8 * h)) };
+        QueryLanes {
+            q: std::array::from_fn(|t| {
+                std::array::from_fn(|j| std::array::from_fn(|h| load(&self.q[t][j], h)))
+            }),
+            w: [load(&self.w, 0), load(&self.w, 1)],
+        }
+    }
+
+    /// The lowest over the turns of the weighted mean chord to one pose
+    /// whose coordinate `j` of directions `8h..8h + 8` is `lane(16 j + 8
+    /// h)` in code units. With `masked`, directions that are zero on the
+    /// pose's side are left out ([`ChordQuery::score`]); without, every
+    /// direction counts ([`ChordQuery::score_centre`]).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    fn chord_avx2(
+        &self,
+        l: &QueryLanes,
+        lane: impl Fn(usize) -> std::arch::x86_64::__m256,
+        masked: bool,
+    ) -> f32 {
+        use std::arch::x86_64::*;
+        let zero = _mm256_setzero_ps();
+        let mut num = [zero; TURNS];
+        let mut den = zero;
+        for h in 0..2 {
+            let x = lane(8 * h);
+            let y = lane(DIRECTIONS + 8 * h);
+            let z = lane(2 * DIRECTIONS + 8 * h);
+            let wm = if masked {
+                let r = _mm256_fmadd_ps(z, z, _mm256_fmadd_ps(y, y, _mm256_mul_ps(x, x)));
+                _mm256_and_ps(l.w[h], _mm256_cmp_ps(r, zero, _CMP_GT_OQ))
+            } else {
+                l.w[h]
+            };
+            den = _mm256_add_ps(den, wm);
+            for (n, qt) in num.iter_mut().zip(&l.q) {
+                let dx = _mm256_sub_ps(qt[0][h], x);
+                let dy = _mm256_sub_ps(qt[1][h], y);
+                let dz = _mm256_sub_ps(qt[2][h], z);
+                let d2 = _mm256_fmadd_ps(dz, dz, _mm256_fmadd_ps(dy, dy, _mm256_mul_ps(dx, dx)));
+                *n = _mm256_fmadd_ps(wm, _mm256_sqrt_ps(d2), *n);
             }
+        }
+        let den = hsum(den);
+        let best = num
+            .into_iter()
+            .map(|v| hsum(v))
+            .fold(f32::INFINITY, f32::min);
+        if den > 0.0 {
+            best / (den * SCALE)
+        } else {
+            f32::INFINITY
         }
     }
 
     /// The cells in the order of their centre's mean chord to the query.
     pub fn cell_order(&self, cells: &Cells) -> Vec<u32> {
-        let mut v: Vec<(f32, u32)> = (0..cells.len())
-            .map(|c| (self.score_centre(cells.centre(c)), c as u32))
-            .collect();
-        v.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mut scores = Vec::new();
+        self.score_centres(&cells.centres[..cells.len() * CENTRE], &mut scores);
+        let mut v: Vec<(f32, u32)> = scores.into_iter().zip(0..).collect();
+        v.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         v.into_iter().map(|x| x.1).collect()
     }
 }
@@ -308,12 +377,24 @@ pub fn nearest_by_chords(
     scan: usize,
     n: usize,
 ) -> Vec<(f32, u32)> {
+    nearest_in_order(q, cells, codes, &q.cell_order(cells), scan, n)
+}
+
+/// [`nearest_by_chords`] with the cells' order ([`ChordQuery::cell_order`])
+/// given.
+pub fn nearest_in_order(
+    q: &ChordQuery,
+    cells: &Cells,
+    codes: &[u8],
+    order: &[u32],
+    scan: usize,
+    n: usize,
+) -> Vec<(f32, u32)> {
     let total = cells.offsets.last().copied().unwrap_or(0) as usize;
     let want = scan.max(n).min(total);
-    let order = q.cell_order(cells);
     let mut runs: Vec<std::ops::Range<usize>> = Vec::new();
     let mut taken = 0usize;
-    for &c in &order {
+    for &c in order {
         if taken >= want {
             break;
         }
@@ -321,8 +402,39 @@ pub fn nearest_by_chords(
         taken += r.len();
         runs.push(r);
     }
-    let scored: Vec<(f32, u32)> = runs
-        .into_par_iter()
+    best(score_runs(q, codes, runs), n)
+}
+
+/// Whether any item of the first `first` cells of `order` is within `bar`
+/// of the query by the mean chord. Scans in order and stops at the first
+/// such item (a query with a close match finds one early).
+pub fn any_within_first(
+    q: &ChordQuery,
+    cells: &Cells,
+    codes: &[u8],
+    order: &[u32],
+    first: usize,
+    bar: f32,
+) -> bool {
+    /// Codes scored between checks.
+    const RUN: usize = 256;
+    let mut s = Vec::with_capacity(RUN);
+    for &c in order.iter().take(first) {
+        let r = cells.items(c as usize);
+        for run in codes[r.start * CODE_BYTES..r.end * CODE_BYTES].chunks(RUN * CODE_BYTES) {
+            s.clear();
+            q.score_run(run, &mut s);
+            if s.iter().any(|&d| d <= bar) {
+                return true;
+            }
+        }
+    }
+    false
+}
+
+/// Every item of `runs` with its mean chord to the query, in parallel.
+fn score_runs(q: &ChordQuery, codes: &[u8], runs: Vec<std::ops::Range<usize>>) -> Vec<(f32, u32)> {
+    runs.into_par_iter()
         .flat_map_iter(|r| {
             let mut s = Vec::with_capacity(r.len());
             q.score_run(&codes[r.start * CODE_BYTES..r.end * CODE_BYTES], &mut s);
@@ -330,8 +442,7 @@ pub fn nearest_by_chords(
                 .zip(r.start as u32..)
                 .collect::<Vec<(f32, u32)>>()
         })
-        .collect();
-    best(scored, n)
+        .collect()
 }
 
 /// The `n` lowest of `v`, ascending (ties by item).
@@ -802,7 +913,7 @@ mod tests {
             let got = nearest_by_chords(&q, &cells, &codes, n, 50);
             let mut all = Vec::new();
             q.score_run_portable(&codes, &mut all);
-            let want = best(all.into_iter().zip(0u32..).collect(), 50);
+            let want = best(all.iter().copied().zip(0u32..).collect(), 50);
             assert_eq!(got.len(), 50);
             for (g, w) in got.iter().zip(&want) {
                 assert!((g.0 - w.0).abs() < 1e-5, "{g:?} {w:?}");
@@ -811,6 +922,75 @@ mod tests {
             let part = nearest_by_chords(&q, &cells, &codes, n / 10, 50);
             assert_eq!(part.len(), 50);
             assert!(part.iter().zip(&want).all(|(p, w)| p.0 >= w.0 - 1e-6));
+            // The cells' order is by the centres' scores; the probe is the
+            // lowest score over the first cells' items, plainly.
+            let order = q.cell_order(&cells);
+            let by_centre: Vec<f32> = order
+                .iter()
+                .map(|&c| q.score_centre(cells.centre(c as usize)))
+                .collect();
+            assert!(by_centre.windows(2).all(|p| p[0] <= p[1] + 1e-5));
+            for first in [1, 3, k] {
+                let lowest = order[..first]
+                    .iter()
+                    .flat_map(|&c| cells.items(c as usize))
+                    .map(|it| all[it])
+                    .fold(f32::INFINITY, f32::min);
+                for (bar, within) in [(lowest - 1e-4, false), (lowest + 1e-4, true)] {
+                    let got = any_within_first(&q, &cells, &codes, &order, first, bar);
+                    assert_eq!(got, within, "first {first}, lowest {lowest}");
+                }
+            }
+        }
+    }
+
+    /// A centre's score, in AVX2 where the CPU has it and portably, against
+    /// the weighted mean chord of the query turned by glam's rotation to
+    /// the centre's coordinates (a mean of unit vectors), every direction
+    /// of the query counted.
+    #[test]
+    fn centre_scores_are_the_mean_chord_to_the_centre() {
+        let mut rng = crate::variants::Rng::new(11);
+        let w = base_weights();
+        let centres: Vec<f32> = (0..40)
+            .flat_map(|_| {
+                let (a, b) = (pose(&mut rng), pose(&mut rng));
+                let mut c = [0.0f32; CENTRE];
+                for k in 0..DIRECTIONS {
+                    let m = (a[k] + b[k]) / 2.0;
+                    (c[k], c[DIRECTIONS + k], c[2 * DIRECTIONS + k]) = (m.x, m.y, m.z);
+                }
+                c
+            })
+            .collect();
+        for _ in 0..10 {
+            let mut qd = pose(&mut rng);
+            qd[4] = Vec3::ZERO;
+            let q = ChordQuery::new(&qd, &w);
+            let mut fast = Vec::new();
+            q.score_centres(&centres, &mut fast);
+            assert_eq!(fast.len(), 40);
+            for (i, c) in centres.chunks_exact(CENTRE).enumerate() {
+                let p: Directions = std::array::from_fn(|k| {
+                    Vec3::new(c[k], c[DIRECTIONS + k], c[2 * DIRECTIONS + k])
+                });
+                let want = TURNS_DEGREES
+                    .iter()
+                    .map(|e| {
+                        let r = glam::Mat3::from_rotation_y(hip_turn(&qd) + e.to_radians());
+                        let (mut num, mut den) = (0.0, 0.0);
+                        for k in 0..DIRECTIONS {
+                            if qd[k] != Vec3::ZERO {
+                                num += w[k] * (r * qd[k]).distance(p[k]);
+                                den += w[k];
+                            }
+                        }
+                        num / den
+                    })
+                    .fold(f32::INFINITY, f32::min);
+                assert!((fast[i] - want).abs() < 1e-4, "{} vs {want}", fast[i]);
+                assert!((q.score_centre(c) - want).abs() < 1e-4);
+            }
         }
     }
 
