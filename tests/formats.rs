@@ -336,3 +336,89 @@ fn shared_data_formats_humanoids_analyse_and_the_quadruped_is_refused() {
         r.skipped
     );
 }
+
+/// World positions of every frame of each take of an FBX file, by forward
+/// kinematics of the BVH the reader built, with how it was sampled.
+fn fbx_take_positions(
+    takes: &posedb::format::Takes,
+) -> Vec<(String, String, Vec<Vec<glam::Vec3>>)> {
+    takes
+        .takes
+        .iter()
+        .map(|t| {
+            let kin = Kinematics::new(&t.bvh.hierarchy);
+            let mut p = Vec::new();
+            let frames = (0..t.bvh.motion.frame_count)
+                .map(|f| {
+                    kin.positions(t.bvh.motion.frame(f), &mut p);
+                    p.clone()
+                })
+                .collect();
+            (t.name.clone(), t.rate.clone(), frames)
+        })
+        .collect()
+}
+
+/// ufbx's bake of each FBX stack (the fast path) against ufbx's
+/// evaluation of the scene at every frame (its oracle): the same takes,
+/// frames and joint positions, on the shipped FBX fixtures and every FBX
+/// file of `../shared/data/formats`.
+#[test]
+fn shared_data_fbx_bake_gives_the_poses_of_frame_by_frame_evaluation() {
+    let Some(dir) = shared_formats() else { return };
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir.join("fbx"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    files.extend(
+        [
+            "maya_game_sausage_7500_ascii_wiggle.fbx",
+            "maya_game_sausage_6100_ascii_wiggle.fbx",
+            "maya_game_sausage_6100_binary_wiggle.fbx",
+        ]
+        .map(fixture),
+    );
+    files.sort();
+    let mut baked = 0;
+    for file in &files {
+        let bytes = std::fs::read(file).unwrap();
+        let fast = posedb::format::fbx::takes(&bytes, file).unwrap();
+        let slow = posedb::format::fbx::takes_evaluated(&bytes, file).unwrap();
+        assert_eq!(fast.skipped, slow.skipped, "{}", file.display());
+        let (a, b) = (fbx_take_positions(&fast), fbx_take_positions(&slow));
+        assert_eq!(a.len(), b.len(), "{}", file.display());
+        for ((name, rate, x), (other, _, y)) in a.iter().zip(&b) {
+            assert_eq!(name, other);
+            assert_eq!(x.len(), y.len(), "{} {name}", file.display());
+            baked += usize::from(rate.contains("baked by ufbx"));
+            let size = y[0]
+                .iter()
+                .map(|p| p.distance(y[0][0]))
+                .fold(0.0f32, f32::max);
+            let worst = x
+                .iter()
+                .zip(y)
+                .flat_map(|(f, g)| f.iter().zip(g).map(|(p, q)| p.distance(*q)))
+                .fold(0.0f32, f32::max);
+            eprintln!("{} {name}: {rate}; worst {worst} of {size}", file.display());
+            assert!(
+                worst <= 1e-4 * size,
+                "{} {name}: a joint {worst} from ufbx's evaluation (rig size {size})",
+                file.display()
+            );
+        }
+    }
+    // The fast path is the one compared: every stack of these files is
+    // baked (none has a scaled rig that inherits scale unusually).
+    let takes: usize = files
+        .iter()
+        .map(|f| {
+            posedb::format::fbx::takes(&std::fs::read(f).unwrap(), f)
+                .unwrap()
+                .takes
+                .len()
+        })
+        .sum();
+    assert_eq!(baked, takes);
+    assert!(takes >= 5, "{takes} takes");
+}

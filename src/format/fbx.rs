@@ -8,11 +8,14 @@
 //! clusters, each one's parent its nearest ancestor among them, several
 //! tops joined under their lowest common ancestor node; with no bone at
 //! all, every node without a mesh, light or camera. The scene as loaded is
-//! the rest pose. Every animation stack is a take, evaluated by ufbx
-//! (`evaluate_scene`, its own evaluation of curves, layers, pivots and
-//! inherit modes) at the file's frame rate (30 fps when it declares none)
-//! from the stack's start to its end; a stack with no animation curve is
-//! skipped with that reason. World matrices go to
+//! the rest pose. Every animation stack is a take, sampled at the file's
+//! frame rate (30 fps when it declares none) from the stack's start to its
+//! end: baked by ufbx (`bake_anim`, its own evaluation of curves, layers
+//! and pivots, resampled at that rate) into each node's local transforms,
+//! composed from the root down; a scaled rig whose bones inherit scale
+//! unusually is evaluated by ufbx frame by frame instead (`evaluate_scene`,
+//! which copies the scene each frame, and which the bake is tested
+//! against). A stack with no animation curve is skipped with that reason. World matrices go to
 //! [`super::scene::to_bvh`]. Meshes, skin weights and blend shapes are not
 //! read.
 
@@ -101,8 +104,19 @@ fn skeleton(scene: &ufbx::Scene) -> Vec<(usize, Option<usize>)> {
     super::scene::joint_tree(&parent_of, &mut is_joint)
 }
 
-/// Every animation stack of an FBX file as a take.
+/// Every animation stack of an FBX file as a take, baked by ufbx
+/// ([`baked_frames`]) where it can be.
 pub fn takes(bytes: &[u8], file: &Path) -> Result<Takes, ReadError> {
+    read(bytes, file, true)
+}
+
+/// [`takes`] with every stack evaluated by ufbx frame by frame
+/// (`evaluate_scene`): slower, and the oracle the bake is tested against.
+pub fn takes_evaluated(bytes: &[u8], file: &Path) -> Result<Takes, ReadError> {
+    read(bytes, file, false)
+}
+
+fn read(bytes: &[u8], file: &Path, bake: bool) -> Result<Takes, ReadError> {
     let scene = load(bytes, file)?;
     let joints = skeleton(&scene);
     if joints.len() < 2 {
@@ -161,20 +175,23 @@ pub fn takes(bytes: &[u8], file: &Path) -> Result<Takes, ReadError> {
             ));
             continue;
         }
-        let mut frames = Vec::with_capacity(at.len());
-        for &t in &at {
-            let s = ufbx::evaluate_scene(&scene, &stack.anim, t, ufbx::EvaluateOpts::default())
-                .map_err(|e| {
-                    error(
-                        file,
-                        format!(
-                            "evaluating `{label}` at {t} s: {}",
-                            e.description.as_ref() as &str
-                        ),
-                    )
-                })?;
-            frames.push(pick(&s));
-        }
+        let baked = if bake {
+            baked_frames(&scene, &stack.anim, &joints, &at, fps)
+                .map_err(|e| error(file, format!("baking `{label}`: {e}")))?
+        } else {
+            None
+        };
+        let (frames, how) = match baked {
+            Some(frames) => (frames, "baked by ufbx"),
+            None => (
+                evaluated_frames(&scene, &stack.anim, &at, &pick, &label, file)?,
+                if bake {
+                    "evaluated by ufbx frame by frame (a scaled rig with bones that inherit scale unusually)"
+                } else {
+                    "evaluated by ufbx frame by frame"
+                },
+            ),
+        };
         let bvh = to_bvh(&Sampled {
             names: names.clone(),
             parents: parents.clone(),
@@ -186,7 +203,7 @@ pub fn takes(bytes: &[u8], file: &Path) -> Result<Takes, ReadError> {
         out.takes.push(Take {
             name: label,
             bvh,
-            rate: format!("sampled at {fps} fps, the file's frame rate"),
+            rate: format!("sampled at {fps} fps, the file's frame rate, {how}"),
         });
     }
     out.rest = Some(to_bvh(&Sampled {
@@ -198,4 +215,130 @@ pub fn takes(bytes: &[u8], file: &Path) -> Result<Takes, ReadError> {
         frame_time: 1.0 / fps,
     }));
     Ok(out)
+}
+
+/// The joints' world matrices at each time of `at`, each from a copy of
+/// the scene that ufbx evaluates there (`evaluate_scene`): the slow,
+/// general way, and the oracle of [`baked_frames`].
+fn evaluated_frames(
+    scene: &ufbx::Scene,
+    anim: &ufbx::Anim,
+    at: &[f64],
+    pick: &dyn Fn(&ufbx::Scene) -> Vec<DMat4>,
+    label: &str,
+    file: &Path,
+) -> Result<Vec<Vec<DMat4>>, ReadError> {
+    at.iter()
+        .map(|&t| {
+            let s = ufbx::evaluate_scene(scene, anim, t, ufbx::EvaluateOpts::default()).map_err(
+                |e| {
+                    error(
+                        file,
+                        format!(
+                            "evaluating `{label}` at {t} s: {}",
+                            e.description.as_ref() as &str
+                        ),
+                    )
+                },
+            )?;
+            Ok(pick(&s))
+        })
+        .collect()
+}
+
+/// The joints' world matrices at each time of `at`, from ufbx's own bake
+/// of the animation (`bake_anim`, resampled at `fps` without key
+/// reduction): every node from a joint up to the scene's root takes its
+/// local transform from its baked keys at that time (its loaded one when
+/// the stack does not animate it), and the world matrices are their
+/// products from the root down, as ufbx composes a node that inherits its
+/// parent's scale normally. `None` when a node on those chains inherits
+/// scale otherwise (segment scale compensation, component-wise scale) and
+/// some node there is scaled, where that product would be wrong: such a
+/// stack is evaluated frame by frame ([`evaluated_frames`]).
+fn baked_frames(
+    scene: &ufbx::Scene,
+    anim: &ufbx::Anim,
+    joints: &[(usize, Option<usize>)],
+    at: &[f64],
+    fps: f64,
+) -> Result<Option<Vec<Vec<DMat4>>>, String> {
+    let n = scene.nodes.len();
+    let parent = |i: usize| {
+        scene.nodes[i]
+            .parent
+            .as_ref()
+            .map(|p| p.element.typed_id as usize)
+    };
+    // The nodes on the joints' chains, each after its parent.
+    let mut on_chain = vec![false; n];
+    let mut order: Vec<usize> = Vec::new();
+    for &(j, _) in joints {
+        let mut up = Vec::new();
+        let mut at_node = Some(j);
+        while let Some(i) = at_node.filter(|&i| !on_chain[i]) {
+            on_chain[i] = true;
+            up.push(i);
+            at_node = parent(i);
+        }
+        order.extend(up.into_iter().rev());
+    }
+    let bake = ufbx::bake_anim(
+        scene,
+        anim,
+        ufbx::BakeOpts {
+            resample_rate: fps,
+            // Resample every curve, whatever its own key rate.
+            minimum_sample_rate: 1e9,
+            max_keyframe_segments: at.len().max(32),
+            key_reduction_enabled: false,
+            ..Default::default()
+        },
+    )
+    .map_err(|e| e.description.to_string())?;
+    let mut baked: Vec<Option<&ufbx::BakedNode>> = vec![None; n];
+    for b in bake.nodes.iter() {
+        if let Some(slot) = baked.get_mut(b.typed_id as usize) {
+            *slot = Some(b);
+        }
+    }
+    let unit = |v: &ufbx::Vec3| {
+        (v.x - 1.0).abs() < 1e-9 && (v.y - 1.0).abs() < 1e-9 && (v.z - 1.0).abs() < 1e-9
+    };
+    let scaled = order.iter().any(|&i| {
+        !unit(&scene.nodes[i].local_transform.scale)
+            || baked[i].is_some_and(|b| b.scale_keys.iter().any(|k| !unit(&k.value)))
+    });
+    let unusual = order
+        .iter()
+        .any(|&i| scene.nodes[i].inherit_mode != ufbx::InheritMode::Normal);
+    if scaled && unusual {
+        return Ok(None);
+    }
+    let vec = |v: ufbx::Vec3| glam::DVec3::new(v.x, v.y, v.z);
+    let quat = |q: ufbx::Quat| glam::DQuat::from_xyzw(q.x, q.y, q.z, q.w);
+    let mut world = vec![DMat4::IDENTITY; n];
+    let frames = at
+        .iter()
+        .map(|&t| {
+            for &i in &order {
+                let rest = &scene.nodes[i].local_transform;
+                let (tr, r, sc) = match baked[i] {
+                    Some(b) => (
+                        ufbx::evaluate_baked_vec3(&b.translation_keys, t),
+                        ufbx::evaluate_baked_quat(&b.rotation_keys, t),
+                        ufbx::evaluate_baked_vec3(&b.scale_keys, t),
+                    ),
+                    None => (rest.translation, rest.rotation, rest.scale),
+                };
+                let local = DMat4::from_scale_rotation_translation(vec(sc), quat(r), vec(tr));
+                world[i] = match parent(i) {
+                    Some(p) => world[p] * local,
+                    None => local,
+                };
+            }
+            joints.iter().map(|&(j, _)| world[j]).collect()
+        })
+        .collect();
+    Ok(Some(frames))
 }
