@@ -317,6 +317,7 @@ impl PoseDb {
     /// Every stored clip, by name.
     pub fn clips(&self) -> Result<Vec<ClipSummary>, Error> {
         let snap = self.store.snapshot()?;
+        let skeletons = snap.skeletons()?;
         let mut out: Vec<ClipSummary> = snap
             .clips
             .iter()
@@ -325,12 +326,10 @@ impl PoseDb {
                 frames: c.record.frame_count,
                 fps: 1.0 / c.record.frame_time,
                 skeleton: c.record.skeleton,
-                joints: snap
-                    .skeletons
+                joints: skeletons
                     .get(&c.record.skeleton)
                     .map_or(0, |s| s.joints.len()),
-                rig: snap
-                    .skeletons
+                rig: skeletons
                     .get(&c.record.skeleton)
                     .map_or_else(String::new, |s| {
                         let first: Vec<&str> =
@@ -532,7 +531,7 @@ impl PoseDb {
         Ok(Info {
             clips: snap.clips.len(),
             frames: snap.frame_count(),
-            skeletons: snap.skeletons.len(),
+            skeletons: snap.skeleton_count()? as usize,
             bytes: store_bytes + index_bytes,
             store_bytes,
             index_bytes,

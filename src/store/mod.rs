@@ -356,16 +356,11 @@ impl Store {
             }
         }
         clips.sort_by_key(|c| c.record.first_gid);
-        let mut skeletons = HashMap::new();
-        {
-            let t = txn.open_table(SKELETONS).map_err(|e| d(e.into()))?;
-            for row in t.iter().map_err(|e| d(e.into()))? {
-                let (k, v) = row.map_err(|e| d(e.into()))?;
-                let s: SkeletonRecord = codec::decode(v.value(), "skeleton")
-                    .map_err(|e: CodecError| self.err_damaged(e))?;
-                skeletons.insert(k.value(), s);
-            }
-        }
+        // The skeletons are read when asked for (`Snapshot::skeletons`): a
+        // query needs none, and a library of many rigs has many (27,872
+        // in the 10M-frame evaluation store, whose decoding was half of
+        // `posedb query`'s start).
+        let skeletons = txn.open_table(SKELETONS).map_err(|e| d(e.into()))?;
         let descriptors = txn.open_table(DESCRIPTORS).map_err(|e| d(e.into()))?;
         Ok(Snapshot {
             path: self.path.clone(),
@@ -666,7 +661,7 @@ pub struct Snapshot {
     path: PathBuf,
     descriptors: redb::ReadOnlyTable<(u64, u32), &'static [u8]>,
     pub(crate) clips: Vec<StoredClip>,
-    pub(crate) skeletons: HashMap<u64, SkeletonRecord>,
+    skeletons: redb::ReadOnlyTable<u64, &'static [u8]>,
     pub(crate) generation: u64,
     pub(crate) next_gid: u64,
 }
@@ -677,9 +672,21 @@ impl Snapshot {
         &self.clips
     }
 
-    /// The stored skeletons by id.
-    pub fn skeletons(&self) -> &HashMap<u64, SkeletonRecord> {
-        &self.skeletons
+    /// The stored skeletons by id, read from the store now.
+    pub fn skeletons(&self) -> Result<HashMap<u64, SkeletonRecord>, StoreError> {
+        let mut out = HashMap::new();
+        for row in self.skeletons.iter().map_err(|e| damaged(&self.path, e))? {
+            let (k, v) = row.map_err(|e| damaged(&self.path, e))?;
+            let s: SkeletonRecord = codec::decode(v.value(), "skeleton")
+                .map_err(|e: CodecError| damaged(&self.path, e))?;
+            out.insert(k.value(), s);
+        }
+        Ok(out)
+    }
+
+    /// How many skeletons are stored.
+    pub fn skeleton_count(&self) -> Result<u64, StoreError> {
+        self.skeletons.len().map_err(|e| damaged(&self.path, e))
     }
 
     /// The store's write generation when the snapshot was taken (each
