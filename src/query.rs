@@ -53,9 +53,9 @@ pub const STABLE_ROUNDS: usize = 2;
 
 /// A k-th match farther than this (mean chord) marks a query without close
 /// matches, and so does no frame within it among the first cells'
-/// ([`FAR_PROBE_CELLS`]). Its exact top 10 lies deep in key order, among many near-ties,
-/// but shallow by the mean chord at the hip turn: its candidates come from
-/// the index's cells ([`FAR_CANDIDATES`]). At 1M
+/// ([`FAR_PROBE_CELLS`]). Its exact top 10 lies deep in key order, among
+/// many near-ties, but shallow by the mean chord at the hip turn: its
+/// candidates come from the index's cells ([`FAR_CANDIDATES`]). At 1M
 /// frames (100 queries, `examples/miss_list.rs`) the 10th match of every
 /// query of a stored skeleton was within 0.016 and of every query of a
 /// skeleton not in the store beyond 0.125: this is between the two (a

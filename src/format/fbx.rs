@@ -15,9 +15,9 @@
 //! composed from the root down; a scaled rig whose bones inherit scale
 //! unusually is evaluated by ufbx frame by frame instead (`evaluate_scene`,
 //! which copies the scene each frame, and which the bake is tested
-//! against). A stack with no animation curve is skipped with that reason. World matrices go to
-//! [`super::scene::to_bvh`]. Meshes, skin weights and blend shapes are not
-//! read.
+//! against). A stack with no animation curve is skipped with that reason.
+//! World matrices go to [`super::scene::to_bvh`]. Meshes, skin weights and
+//! blend shapes are not read.
 
 use super::bvh::ReadError;
 use super::scene::{Sampled, sample_times, to_bvh};
