@@ -49,14 +49,58 @@ impl Clip {
     /// first usable one ([`Clip::take`] says which).
     pub fn open_with(path: &Path, opts: &AnalysisOptions) -> Result<Clip, ClipError> {
         let m = MotionBytes::read(path)?;
-        let multi = m.kind().has_takes();
-        let take = m.parse_take()?;
-        drop(m);
-        let mut c = Clip::from_bvh_with(take.bvh, path, opts)?;
-        if multi {
-            c.take = Some((take.name, take.rate));
+        if !m.kind().has_takes() {
+            let take = m.parse_take()?;
+            drop(m);
+            return Clip::from_bvh_with(take.bvh, path, opts);
         }
+        let all = m.takes()?;
+        // The take's analysis is its rig's, from all the file's takes
+        // (`analyse_takes`).
+        let names: Vec<String> = all.takes.iter().map(|t| t.name.clone()).collect();
+        let mut analyses = if all.takes.len() > 1 {
+            let bvhs: Vec<&Bvh> = all.takes.iter().map(|t| &t.bvh).collect();
+            analyse_takes(&bvhs, opts)
+        } else {
+            Vec::new()
+        };
+        let take = crate::format::pick_take(all, m.wanted_take(), path)?;
+        drop(m);
+        let analysis = match names.iter().position(|n| *n == take.name) {
+            Some(i) if i < analyses.len() => analyses.swap_remove(i),
+            // One take, or the rest pose of a file without usable
+            // animation.
+            _ => {
+                let kin = Kinematics::for_motion(&take.bvh.hierarchy, &take.bvh.motion);
+                skeleton::analyse_with_options(&take.bvh, &kin, opts)
+            }
+        };
+        let mut c = Clip::with_analysis(take.bvh, path, analysis)?;
+        c.take = Some((take.name, take.rate));
         Ok(c)
+    }
+
+    /// A parsed take with its analysis (or the analysis's error, which
+    /// `path` names).
+    pub fn with_analysis(
+        bvh: Bvh,
+        path: &Path,
+        analysis: Result<Analysis, AnalysisError>,
+    ) -> Result<Clip, ClipError> {
+        let analysis = analysis.map_err(|error| ClipError::Analysis {
+            file: path.to_path_buf(),
+            error,
+        })?;
+        let kinematics = Kinematics::for_motion(&bvh.hierarchy, &bvh.motion);
+        let describer = Describer::new(&analysis);
+        Ok(Clip {
+            path: path.to_path_buf(),
+            take: None,
+            bvh,
+            kinematics,
+            analysis,
+            describer,
+        })
     }
 
     /// Analyses an already parsed file; `path` names it in errors.
@@ -227,4 +271,88 @@ impl Clip {
             })
             .collect()
     }
+}
+
+/// The analyses of a file's takes (glTF animations, FBX stacks) as one
+/// rig's. Each take is analysed on its own frames. One rig has one
+/// anatomy, but one take's motion can hide it: in RobotExpressive's Death
+/// the head flies off (a bone of moving length), and its pole targets are
+/// then taken for legs. So when more than half of the takes of one
+/// hierarchy (the same joint names and parents) agree on the landmarks,
+/// every take of it gets the analysis of the first take with those
+/// landmarks, its facing taken again from its own first frame; a take
+/// whose own analysis failed gets it too. Without such a majority each
+/// take keeps its own analysis.
+pub fn analyse_takes(
+    bvhs: &[&Bvh],
+    opts: &AnalysisOptions,
+) -> Vec<Result<Analysis, AnalysisError>> {
+    let kins: Vec<Kinematics> = bvhs
+        .iter()
+        .map(|b| Kinematics::for_motion(&b.hierarchy, &b.motion))
+        .collect();
+    let mut own: Vec<Result<Analysis, AnalysisError>> = bvhs
+        .iter()
+        .zip(&kins)
+        .map(|(b, k)| skeleton::analyse_with_options(b, k, opts))
+        .collect();
+    let Some(first) = bvhs.first() else {
+        return own;
+    };
+    let joints = |b: &Bvh| -> Vec<(String, Option<usize>)> {
+        b.hierarchy
+            .nodes
+            .iter()
+            .map(|n| (n.name.clone(), n.parent))
+            .collect()
+    };
+    let rig = joints(first);
+    let same: Vec<bool> = bvhs.iter().map(|b| joints(b) == rig).collect();
+    let votes = |a: &Analysis| {
+        own.iter()
+            .zip(&same)
+            .filter(|(o, s)| **s && o.as_ref().is_ok_and(|o| o.landmarks == a.landmarks))
+            .count()
+    };
+    let rig_takes = same.iter().filter(|&&s| s).count();
+    let donor = own
+        .iter()
+        .zip(&same)
+        .enumerate()
+        .filter_map(|(i, (o, s))| o.as_ref().ok().filter(|_| *s).map(|a| (i, votes(a))))
+        .filter(|&(_, n)| 2 * n > rig_takes)
+        .map(|(i, _)| i)
+        .next();
+    let Some(d) = donor else {
+        return own;
+    };
+    let Ok(model) = own[d].clone() else {
+        return own;
+    };
+    for (i, o) in own.iter_mut().enumerate() {
+        let agrees = o.as_ref().is_ok_and(|a| a.landmarks == model.landmarks);
+        if same[i] && !agrees {
+            let mut a = model.clone();
+            a.facing = facing_at_first_frame(&a, bvhs[i], &kins[i]).unwrap_or(a.facing);
+            *o = Ok(a);
+        }
+    }
+    own
+}
+
+/// The facing of a take's first frame under an analysis (file axes, unit,
+/// horizontal): the up axis crossed with the line from the right hip to the
+/// left, as the analysis takes it for its own first frame; `None` when the
+/// take has no frames or the hip line is vertical.
+fn facing_at_first_frame(a: &Analysis, bvh: &Bvh, kin: &Kinematics) -> Option<glam::Vec3> {
+    if bvh.motion.frame_count == 0 {
+        return None;
+    }
+    let mut p = Vec::new();
+    kin.positions(bvh.motion.frame(0), &mut p);
+    let [l, r] = a.landmarks.hips;
+    let mut lat = a.to_canonical * (*p.get(l)? - *p.get(r)?);
+    lat.y = 0.0;
+    let f = lat.cross(glam::Vec3::Y);
+    (f.length() > 1e-12).then(|| (a.to_canonical.transpose() * f).normalize())
 }

@@ -756,13 +756,27 @@ fn prepare_file(f: &Found, stored_hash: Option<&[u8; 32]>, opts: &AnalysisOption
         );
     }
     let mut clips = Vec::with_capacity(takes.len());
-    for take in takes {
+    // Several takes: one rig, one analysis (`clip::analyse_takes`).
+    let analyses: Vec<Option<_>> = if takes.len() > 1 {
+        let bvhs: Vec<&crate::format::Bvh> = takes.iter().map(|t| &t.bvh).collect();
+        crate::clip::analyse_takes(&bvhs, opts)
+            .into_iter()
+            .map(Some)
+            .collect()
+    } else {
+        (0..takes.len()).map(|_| None).collect()
+    };
+    for (take, analysis) in takes.into_iter().zip(analyses) {
         let label = if plain {
             f.path.display().to_string()
         } else {
             format!("{}#{}", f.path.display(), take.name)
         };
-        let clip = match Clip::from_bvh_with(take.bvh, &f.path, opts) {
+        let made = match analysis {
+            Some(a) => Clip::with_analysis(take.bvh, &f.path, a),
+            None => Clip::from_bvh_with(take.bvh, &f.path, opts),
+        };
+        let clip = match made {
             Ok(c) => c,
             Err(e) if plain => return Prepared::Bad(e.to_string(), n),
             Err(e) => {

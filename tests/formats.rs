@@ -229,23 +229,13 @@ fn shared_data_formats_humanoids_analyse_and_the_quadruped_is_refused() {
     }
     // RobotExpressive: palm bones that start at the elbow joint, legs
     // without feet, IK feet and pole targets on a floor root, arms that
-    // reach farther than its legs. Every animation but Death, where its
-    // head flies off (a bone of moving length) so its pole targets are
-    // taken for legs: a known failure, asserted so a fix shows here.
+    // reach farther than its legs. Every animation, Death included: its
+    // head flies off (a bone of moving length), which alone took its pole
+    // targets for legs; the file's takes are analysed as one rig
+    // (`clip::analyse_takes`).
     let robot = dir.join("gltf/RobotExpressive.glb");
     for take in MotionBytes::read(&robot).unwrap().takes().unwrap().takes {
         let p = PathBuf::from(format!("{}#{}", robot.display(), take.name));
-        if take.name == "Death" {
-            let knees = Clip::open(&p).map(|c| {
-                let h = &c.bvh.hierarchy;
-                c.analysis.landmarks.knees.map(|k| h.nodes[k].name.clone())
-            });
-            assert!(
-                !matches!(&knees, Ok([l, r]) if l == "LowerLeg.L" && r == "LowerLeg.R"),
-                "Death is analysed right now: update this test"
-            );
-            continue;
-        }
         let clip = Clip::open(&p).unwrap();
         let h = &clip.bvh.hierarchy;
         let at = |n: &str| h.nodes.iter().position(|x| x.name == n).unwrap();
@@ -269,6 +259,24 @@ fn shared_data_formats_humanoids_analyse_and_the_quadruped_is_refused() {
             "{}",
             take.name
         );
+    }
+    // Ingest analyses the takes as one rig too: every stored take's
+    // skeleton has the head where the names say.
+    {
+        use posedb::advanced::Internals;
+        let tmp = tempfile::tempdir().unwrap();
+        let mut db = PoseDb::open(tmp.path().join("s.redb")).unwrap();
+        let r = db.ingest(std::slice::from_ref(&robot)).unwrap();
+        assert_eq!(r.added, 14, "{:?}", r.skipped);
+        let snap = db.snapshot().unwrap();
+        let skeletons = snap.skeletons().unwrap();
+        for c in snap.clips() {
+            let s = &skeletons[&c.record.skeleton];
+            let head = s.joints.iter().position(|j| j == "Head").unwrap();
+            let knee = s.joints.iter().position(|j| j == "LowerLeg.L").unwrap();
+            assert_eq!(s.groups[head], Group::Head as u8, "{}", c.record.name);
+            assert_eq!(s.groups[knee], Group::LeftLeg as u8, "{}", c.record.name);
+        }
     }
     // The Blender barbarian: its IK feet and pole targets are left out by
     // themselves; its swords (under the hands, longer than its stubby
@@ -421,4 +429,37 @@ fn shared_data_fbx_bake_gives_the_poses_of_frame_by_frame_evaluation() {
         .sum();
     assert_eq!(baked, takes);
     assert!(takes >= 5, "{takes} takes");
+}
+
+/// The takes of one rig share the analysis most of them agree on
+/// (`clip::analyse_takes`): a take whose own analysis fails gets the
+/// majority's; with no majority, each take keeps its own (here: the
+/// failure); takes of another hierarchy do not vote.
+#[test]
+fn takes_of_one_rig_share_the_majoritys_analysis() {
+    let good = read_motion(&common::data("cmu_01_01_cgspeed.bvh")).unwrap();
+    let opts = posedb::skeleton::AnalysisOptions::default();
+    // A take whose joints fly off to 1e20: refused on its own.
+    let mut bad = good.clone();
+    bad.motion.values.iter_mut().for_each(|v| *v = 1e20);
+    let kin = Kinematics::for_motion(&bad.hierarchy, &bad.motion);
+    assert!(posedb::skeleton::analyse_with_options(&bad, &kin, &opts).is_err());
+    let clip = Clip::from_bvh(good.clone(), Path::new("good.bvh")).unwrap();
+    let got = posedb::clip::analyse_takes(&[&good, &bad, &good], &opts);
+    let shared = got[1].as_ref().expect("the majority's analysis");
+    assert_eq!(shared.landmarks, clip.analysis.landmarks);
+    assert_eq!(shared.groups, clip.analysis.groups);
+    assert!(got.iter().all(|a| a.is_ok()));
+    // No majority: one good take of two.
+    let got = posedb::clip::analyse_takes(&[&good, &bad], &opts);
+    assert!(got[0].is_ok() && got[1].is_err());
+    // Takes of another hierarchy (a joint renamed) neither vote nor change:
+    // two of them beside one good take leave the failure alone, and they
+    // keep their own analyses.
+    let mut other = good.clone();
+    other.hierarchy.nodes[0].name.push_str("_other");
+    let got = posedb::clip::analyse_takes(&[&good, &other, &other, &bad], &opts);
+    assert!(got[0].is_ok() && got[1].is_ok() && got[2].is_ok() && got[3].is_err());
+    let got = posedb::clip::analyse_takes(&[&good, &good, &other, &bad], &opts);
+    assert!(got.iter().all(|a| a.is_ok()));
 }
