@@ -87,20 +87,8 @@ impl Clip {
         path: &Path,
         analysis: Result<Analysis, AnalysisError>,
     ) -> Result<Clip, ClipError> {
-        let analysis = analysis.map_err(|error| ClipError::Analysis {
-            file: path.to_path_buf(),
-            error,
-        })?;
         let kinematics = Kinematics::for_motion(&bvh.hierarchy, &bvh.motion);
-        let describer = Describer::new(&analysis);
-        Ok(Clip {
-            path: path.to_path_buf(),
-            take: None,
-            bvh,
-            kinematics,
-            analysis,
-            describer,
-        })
+        Clip::assemble(bvh, path, kinematics, analysis)
     }
 
     /// Analyses an already parsed file; `path` names it in errors.
@@ -111,13 +99,20 @@ impl Clip {
     /// As [`Clip::from_bvh`], with analysis options.
     pub fn from_bvh_with(bvh: Bvh, path: &Path, opts: &AnalysisOptions) -> Result<Clip, ClipError> {
         let kinematics = Kinematics::for_motion(&bvh.hierarchy, &bvh.motion);
-        let analysis =
-            skeleton::analyse_with_options(&bvh, &kinematics, opts).map_err(|error| {
-                ClipError::Analysis {
-                    file: path.to_path_buf(),
-                    error,
-                }
-            })?;
+        let analysis = skeleton::analyse_with_options(&bvh, &kinematics, opts);
+        Clip::assemble(bvh, path, kinematics, analysis)
+    }
+
+    fn assemble(
+        bvh: Bvh,
+        path: &Path,
+        kinematics: Kinematics,
+        analysis: Result<Analysis, AnalysisError>,
+    ) -> Result<Clip, ClipError> {
+        let analysis = analysis.map_err(|error| ClipError::Analysis {
+            file: path.to_path_buf(),
+            error,
+        })?;
         let describer = Describer::new(&analysis);
         Ok(Clip {
             path: path.to_path_buf(),
