@@ -272,12 +272,13 @@ impl Clip {
 /// rig's. Each take is analysed on its own frames. One rig has one
 /// anatomy, but one take's motion can hide it: in RobotExpressive's Death
 /// the head flies off (a bone of moving length), and its pole targets are
-/// then taken for legs. So when more than half of the takes of one
-/// hierarchy (the same joint names and parents) agree on the landmarks,
-/// every take of it gets the analysis of the first take with those
-/// landmarks, its facing taken again from its own first frame; a take
-/// whose own analysis failed gets it too. Without such a majority each
-/// take keeps its own analysis.
+/// then taken for legs. So when more than half of the takes with the
+/// first take's hierarchy (the same joint names and parents) agree on the
+/// landmarks, every take with that hierarchy gets the analysis of the
+/// first take with those landmarks, its facing taken again from its own
+/// first frame; a take whose own analysis failed gets it too. Without
+/// such a majority, and for takes of another hierarchy, each take keeps
+/// its own analysis.
 pub fn analyse_takes(
     bvhs: &[&Bvh],
     opts: &AnalysisOptions,
