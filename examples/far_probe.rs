@@ -32,18 +32,7 @@ fn main() {
     let w = direction_weights(&Default::default());
     let (srcs, _) = posedb::eval::sources(Path::new("../shared/data/bvh"));
     let queries = posedb::eval::speed_queries(&srcs, 2 * n, seed ^ posedb::eval::SPEED_SEED);
-    let rows = posedb::eval::crossrig::rerig_transforms(1);
-    let rerigged: Vec<(posedb::clip::Clip, usize)> = queries
-        .iter()
-        .filter(|q| !q.held_out)
-        .take(n)
-        .enumerate()
-        .filter_map(|(i, q)| {
-            let (_, steps) = &rows[i % rows.len()];
-            let c = posedb::eval::crossrig::rerigged(q.clip, steps).ok()?;
-            Some((c, q.frame))
-        })
-        .collect();
+    let rerigged = posedb::eval::crossrig::rerigged_queries(&queries, n, seed);
     let of_half = |held: bool| -> Vec<QueryPose> {
         queries
             .iter()
@@ -59,7 +48,7 @@ fn main() {
             "stored clips re-rigged",
             rerigged
                 .iter()
-                .map(|(c, f)| QueryPose::of_frame(c, *f))
+                .map(|(c, f, _)| QueryPose::of_frame(c, *f))
                 .collect(),
         ),
     ];

@@ -35,18 +35,7 @@ fn main() {
     let (srcs, _) = posedb::eval::sources(Path::new("../shared/data/bvh"));
     let queries = posedb::eval::speed_queries(&srcs, n, 1 ^ posedb::eval::SPEED_SEED);
     let rerigged_n: usize = args.get(4).map_or(0, |s| s.parse().expect("RERIGGED"));
-    let rows = posedb::eval::crossrig::rerig_transforms(1);
-    let rerigged: Vec<(posedb::clip::Clip, usize, &str)> = queries
-        .iter()
-        .filter(|q| !q.held_out)
-        .take(rerigged_n)
-        .enumerate()
-        .filter_map(|(i, q)| {
-            let (row, steps) = &rows[i % rows.len()];
-            let c = posedb::eval::crossrig::rerigged(q.clip, steps).ok()?;
-            Some((c, q.frame, *row))
-        })
-        .collect();
+    let rerigged = posedb::eval::crossrig::rerigged_queries(&queries, rerigged_n, 1);
     let mut groups: Vec<(&str, Vec<Asked>)> = [false, true]
         .into_iter()
         .map(|held| {

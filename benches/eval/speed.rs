@@ -240,22 +240,17 @@ pub fn run(st: &Settings, srcs: &[Source]) -> Speed {
                 held_out: q.held_out,
             })
             .collect();
-    let rows = posedb::eval::crossrig::rerig_transforms(st.seed);
-    let rerigged: Vec<Query> =
-        posedb::eval::speed_queries(srcs, st.speed_queries, st.seed ^ posedb::eval::SPEED_SEED)
-            .into_iter()
-            .filter(|q| !q.held_out)
-            .take(st.speed_queries / RERIGGED_SHARE)
-            .enumerate()
-            .filter_map(|(i, q)| {
-                let (_, steps) = &rows[i % rows.len()];
-                let copy = posedb::eval::crossrig::rerigged(q.clip, steps).ok()?;
-                Some(Query {
-                    pose: QueryPose::of_frame(&copy, q.frame),
-                    held_out: true,
-                })
-            })
-            .collect();
+    let rerigged: Vec<Query> = posedb::eval::crossrig::rerigged_queries(
+        &posedb::eval::speed_queries(srcs, st.speed_queries, st.seed ^ posedb::eval::SPEED_SEED),
+        st.speed_queries / RERIGGED_SHARE,
+        st.seed,
+    )
+    .into_iter()
+    .map(|(copy, frame, _)| Query {
+        pose: QueryPose::of_frame(&copy, frame),
+        held_out: true,
+    })
+    .collect();
     let mut out = Speed {
         parse,
         library_seconds,

@@ -294,3 +294,25 @@ pub fn rest_directions(clip: &Clip) -> Directions {
         .collect();
     clip.describer.directions(&pos)
 }
+
+/// The evaluation's stored motion on re-rigged skeletons: the first `n` of
+/// `queries` of stored skeletons, each on its clip re-rigged by the next
+/// row of [`rerig_transforms`]`(seed)`, as (the re-rigged clip, the frame,
+/// the row's name). A clip a re-rig refuses is left out.
+pub fn rerigged_queries(
+    queries: &[super::SpeedQuery],
+    n: usize,
+    seed: u64,
+) -> Vec<(Clip, usize, &'static str)> {
+    let rows = rerig_transforms(seed);
+    queries
+        .iter()
+        .filter(|q| !q.held_out)
+        .take(n)
+        .enumerate()
+        .filter_map(|(i, q)| {
+            let (row, steps) = &rows[i % rows.len()];
+            Some((rerigged(q.clip, steps).ok()?, q.frame, *row))
+        })
+        .collect()
+}
