@@ -387,7 +387,7 @@ fn shared_data_fbx_bake_gives_the_poses_of_frame_by_frame_evaluation() {
         .map(fixture),
     );
     files.sort();
-    let mut baked = 0;
+    let (mut baked, mut takes) = (0, 0);
     for file in &files {
         let bytes = std::fs::read(file).unwrap();
         let fast = posedb::format::fbx::takes(&bytes, file).unwrap();
@@ -395,6 +395,7 @@ fn shared_data_fbx_bake_gives_the_poses_of_frame_by_frame_evaluation() {
         assert_eq!(fast.skipped, slow.skipped, "{}", file.display());
         let (a, b) = (fbx_take_positions(&fast), fbx_take_positions(&slow));
         assert_eq!(a.len(), b.len(), "{}", file.display());
+        takes += a.len();
         for ((name, rate, x), (other, _, y)) in a.iter().zip(&b) {
             assert_eq!(name, other);
             assert_eq!(x.len(), y.len(), "{} {name}", file.display());
@@ -418,15 +419,6 @@ fn shared_data_fbx_bake_gives_the_poses_of_frame_by_frame_evaluation() {
     }
     // The fast path is the one compared: every stack of these files is
     // baked (none has a scaled rig that inherits scale unusually).
-    let takes: usize = files
-        .iter()
-        .map(|f| {
-            posedb::format::fbx::takes(&std::fs::read(f).unwrap(), f)
-                .unwrap()
-                .takes
-                .len()
-        })
-        .sum();
     assert_eq!(baked, takes);
     assert!(takes >= 5, "{takes} takes");
 }
