@@ -1,5 +1,6 @@
 //! Parse throughput (MB/s of BVH text), posedb vs the bvh_anim crate, on the
-//! shipped fixtures; plus forward kinematics and descriptors per frame.
+//! shipped fixtures; plus forward kinematics and descriptors per frame, and
+//! the skeleton analysis per file (paid once for every file ingested).
 //!
 //! cargo bench --bench parse
 
@@ -44,5 +45,21 @@ fn describe(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, parse, describe);
+fn analyse(c: &mut Criterion) {
+    let mut g = c.benchmark_group("analyse");
+    for name in [
+        "cmu_01_01_cgspeed.bvh",
+        "pybvh_test3_fingers.bvh",
+        "fair_dab_zup.bvh",
+    ] {
+        let bvh = posedb::format::bvh::read_file(&fixture(name)).unwrap();
+        let kin = posedb::kinematics::Kinematics::for_motion(&bvh.hierarchy, &bvh.motion);
+        g.bench_function(format!("file/{name}"), |b| {
+            b.iter(|| posedb::skeleton::analyse_with(black_box(&bvh), &kin).unwrap())
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, parse, describe, analyse);
 criterion_main!(benches);

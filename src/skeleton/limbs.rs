@@ -6,6 +6,7 @@
 use super::AnalysisError;
 use super::tree::BoneTree;
 use crate::format::bvh::Hierarchy;
+use std::collections::HashMap;
 
 /// Long branches considered: the first this many of the long-path
 /// decomposition. A humanoid has five; a prop, a weapon, a tail and a
@@ -123,10 +124,10 @@ pub fn long_branches(tree: &BoneTree, leaves: &[usize], root: usize) -> Vec<(usi
     };
     let n = tree.adj.len();
     let none = vec![false; n];
-    let Some(a) = farthest(&tree.distances(&[root]).dist, &none) else {
+    let Some(a) = farthest(&tree.from(root).dist, &none) else {
         return Vec::new();
     };
-    let from_a = tree.distances(&[a]);
+    let from_a = tree.from(a);
     let Some(b) = farthest(&from_a.dist, &none) else {
         return vec![(a, 0.0)];
     };
@@ -158,11 +159,9 @@ pub fn long_branches(tree: &BoneTree, leaves: &[usize], root: usize) -> Vec<(usi
 fn cut_limbs(h: &Hierarchy, tree: &BoneTree, tips: &[usize]) -> Result<Vec<Limb>, AnalysisError> {
     let n = tree.adj.len();
     let mut steiner = vec![false; n];
-    let from0 = tree.distances(&[tips[0]]);
+    let from0 = tree.from(tips[0]);
     for &t in tips {
-        for v in from0.path(t) {
-            steiner[v] = true;
-        }
+        from0.mark(t, &mut steiner);
     }
     let sdeg = |v: usize| tree.adj[v].iter().filter(|(u, _)| steiner[*u]).count();
     let mut limbs = Vec::with_capacity(tips.len());
@@ -243,7 +242,7 @@ struct TipOption {
 /// its path (for a rig whose wrist is a leaf but for a prop hanging from
 /// it).
 fn tip_options(tree: &BoneTree, l: &Limb, inner: bool) -> Vec<TipOption> {
-    let from = tree.distances(&[l.attach]);
+    let from = tree.from(l.attach);
     let on_path = |m: usize| inner && l.path.contains(&m);
     l.members
         .iter()
@@ -252,7 +251,8 @@ fn tip_options(tree: &BoneTree, l: &Limb, inner: bool) -> Vec<TipOption> {
         .map(|t| TipOption {
             tip: t,
             length: from.dist[t],
-            count: from.path(t).len(),
+            // The path from the attachment, attachment included.
+            count: from.hops[t].checked_add(1).unwrap_or(1),
         })
         .collect()
 }
@@ -302,12 +302,15 @@ struct Labelling {
 /// The best labelling of five limbs; legs are the pair farther from the
 /// head tip along the tree (by the frames when the tree cannot tell).
 /// `total` is the long branches' summed length (for [`LEFT_OUT_WEIGHT`]).
+/// `air` keeps the frames' distance cue of each head tip and pair of tips
+/// (the same ones come back in many choices of five).
 fn label(
     tree: &BoneTree,
     limbs: &[Limb],
     samples: &[Vec<glam::Vec3>],
     from_root: &[f32],
     total: f32,
+    air: &mut HashMap<(usize, usize, usize), f32>,
 ) -> Labelling {
     let options: Vec<Vec<TipOption>> = limbs.iter().map(|l| tip_options(tree, l, false)).collect();
     let mut pairs = vec![vec![(f32::INFINITY, 0usize, 0usize); 5]; 5];
@@ -345,8 +348,8 @@ fn label(
     };
     for head in 0..5 {
         let rest: Vec<usize> = (0..5).filter(|&k| k != head).collect();
-        let from_head = tree.distances(&[limbs[head].tip]).dist;
-        let from_attach = tree.distances(&[limbs[head].attach]).dist;
+        let from_head = &tree.from(limbs[head].tip).dist;
+        let from_attach = &tree.from(limbs[head].attach).dist;
         for (p, q) in [((0, 1), (2, 3)), ((0, 2), (1, 3)), ((0, 3), (1, 2))] {
             let (p, q) = ([rest[p.0], rest[p.1]], [rest[q.0], rest[q.1]]);
             let c = pairs[p[0]][p[1]].0 + pairs[q[0]][q[1]].0;
@@ -358,12 +361,16 @@ fn label(
             // The tree's cue (legs farther from the head) when it is clear;
             // else the frames' (the same distance through the air, over the
             // samples). Labelling against it costs its relative margin.
-            let mean_d = |x: [usize; 2]| -> f32 {
+            let mut mean_d = |x: [usize; 2]| -> f32 {
                 let (a, b) = tips(x);
-                samples
-                    .iter()
-                    .map(|s| s[a].distance(s[limbs[head].tip]) + s[b].distance(s[limbs[head].tip]))
-                    .sum()
+                let h = limbs[head].tip;
+                // The sum is the same either way round (a + b = b + a).
+                *air.entry((h, a.min(b), a.max(b))).or_insert_with(|| {
+                    samples
+                        .iter()
+                        .map(|s| s[a].distance(s[h]) + s[b].distance(s[h]))
+                        .sum()
+                })
             };
             let (cue_p, cue_q) = if (dp - dq).abs() > LEGS_TREE_MARGIN * dp.max(dq) {
                 (dp, dq)
@@ -428,13 +435,14 @@ pub fn bodies(
         return Err(AnalysisError::TooFewBranches);
     }
     let k = branches.len();
-    let from_root = tree.distances(&[root]).dist;
+    let from_root = &tree.from(root).dist;
     let total: f32 = branches
         .iter()
         .map(|b| b.1)
         .sum::<f32>()
         .max(f32::MIN_POSITIVE);
     let mut ranked: Vec<(f32, Vec<Limb>, Labelling)> = Vec::new();
+    let mut air = HashMap::new();
     // Every choice of five (at most C(8, 5) = 56).
     for mask in 0u32..(1 << k) {
         if mask.count_ones() != 5 {
@@ -445,7 +453,7 @@ pub fn bodies(
             .map(|i| branches[i].0)
             .collect();
         let limbs = cut_limbs(h, tree, &tips)?;
-        let lab = label(tree, &limbs, samples, &from_root, total);
+        let lab = label(tree, &limbs, samples, from_root, total, &mut air);
         let left_out: f32 = (0..k)
             .filter(|&i| mask & (1 << i) == 0)
             .map(|i| branches[i].1)
@@ -535,11 +543,9 @@ fn body_of(
         .map(|l| l.tip)
         .collect();
     let mut on_body = vec![false; tree.adj.len()];
-    let from_pelvis = tree.distances(&[legs[0].attach]);
+    let from_pelvis = tree.from(legs[0].attach);
     for &t in &used {
-        for v in from_pelvis.path(t) {
-            on_body[v] = true;
-        }
+        from_pelvis.mark(t, &mut on_body);
     }
     let onto: Vec<usize> = (0..on_body.len()).filter(|&v| on_body[v]).collect();
     let paths = tree.distances(&onto);

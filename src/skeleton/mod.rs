@@ -508,7 +508,7 @@ fn distal(
     limb: &limbs::Limb,
 ) -> (Vec<usize>, Vec<Ignored>) {
     let (tip, members) = (limb.tip, &limb.members);
-    let from = tree.distances(&[wrist]);
+    let from = tree.from(wrist);
     let limit = HAND_REACH * limb.length.max(f32::MIN_POSITIVE);
     let n = h.nodes.len();
     let mut member = vec![false; n];
@@ -673,19 +673,13 @@ fn body_leaves(h: &Hierarchy, tree: &BoneTree) -> Result<(usize, Vec<usize>), An
     let Some(&first_root) = roots.first() else {
         return Err(AnalysisError::TooFewEndPoints { found: 0 });
     };
-    let count = |r: usize| {
-        tree.distances(&[r])
-            .dist
-            .iter()
-            .filter(|d| d.is_finite())
-            .count()
-    };
+    let count = |r: usize| tree.from(r).dist.iter().filter(|d| d.is_finite()).count();
     let body_root = roots
         .iter()
         .copied()
         .max_by_key(|&r| (count(r), std::cmp::Reverse(r)))
         .unwrap_or(first_root);
-    let reachable = tree.distances(&[body_root]).dist;
+    let reachable = &tree.from(body_root).dist;
     let leaves: Vec<usize> = (0..n)
         .filter(|&i| {
             reachable[i].is_finite()

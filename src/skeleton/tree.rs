@@ -5,6 +5,7 @@
 use super::{IgnoredKind, median};
 use crate::format::bvh::Hierarchy;
 use glam::Vec3;
+use std::cell::OnceCell;
 
 /// A bone whose length varies by more than this share of its median over
 /// the sampled frames is not a bone but a moving helper (an IK target or a
@@ -168,6 +169,10 @@ pub struct BoneTree {
     pub children: Vec<Vec<usize>>,
     /// Whether each node belongs to the body (not cut off, not ignored).
     pub in_body: Vec<bool>,
+    /// The distances from each single node, computed when first asked
+    /// ([`BoneTree::from`]): the choice of five limbs asks for the same few
+    /// hundred times over.
+    from: Vec<OnceCell<Paths>>,
 }
 
 /// Distances from a set of sources and the predecessor of each node on its
@@ -175,6 +180,9 @@ pub struct BoneTree {
 pub struct Paths {
     pub dist: Vec<f32>,
     pub pred: Vec<usize>,
+    /// Bones on each node's path back to the sources (`usize::MAX` when
+    /// unreachable).
+    pub hops: Vec<usize>,
 }
 
 impl Paths {
@@ -189,6 +197,17 @@ impl Paths {
         }
         p.reverse();
         p
+    }
+
+    /// Sets `marks` on every node of [`Paths::path`]`(to)`, without
+    /// building it.
+    pub fn mark(&self, to: usize, marks: &mut [bool]) {
+        let mut v = to;
+        marks[v] = true;
+        while self.pred[v] != v && self.pred[v] != usize::MAX {
+            v = self.pred[v];
+            marks[v] = true;
+        }
     }
 }
 
@@ -310,6 +329,7 @@ impl BoneTree {
                 adj,
                 children,
                 in_body,
+                from: (0..n).map(|_| OnceCell::new()).collect(),
             },
             helpers,
         )
@@ -321,10 +341,12 @@ impl BoneTree {
         let n = self.adj.len();
         let mut dist = vec![f32::INFINITY; n];
         let mut pred = vec![usize::MAX; n];
+        let mut hops = vec![usize::MAX; n];
         let mut stack: Vec<usize> = Vec::new();
         for &s in sources {
             dist[s] = 0.0;
             pred[s] = s;
+            hops[s] = 0;
             stack.push(s);
         }
         // Visited is `pred`, not a finite distance: a sum of huge lengths
@@ -334,16 +356,23 @@ impl BoneTree {
                 if pred[v] == usize::MAX {
                     dist[v] = dist[u] + w;
                     pred[v] = u;
+                    hops[v] = hops[u] + 1;
                     stack.push(v);
                 }
             }
         }
-        Paths { dist, pred }
+        Paths { dist, pred, hops }
+    }
+
+    /// The distances from one node, as [`BoneTree::distances`] gives
+    /// them, computed once.
+    pub fn from(&self, source: usize) -> &Paths {
+        self.from[source].get_or_init(|| self.distances(&[source]))
     }
 
     /// The tree path from `from` to `to` (both included).
     pub fn path(&self, from: usize, to: usize) -> Vec<usize> {
-        self.distances(&[from]).path(to)
+        self.from(from).path(to)
     }
 
     /// Length of a path along the bones.
@@ -560,7 +589,16 @@ mod tests {
         assert_eq!(helpers, vec![(3, IgnoredKind::MovingBone)]);
         assert!(!t.in_body[3] && t.in_body[2]);
         assert_eq!(t.path(2, 0), vec![2, 1, 0]);
+        let mut marks = [false; 4];
+        t.from(0).mark(1, &mut marks);
+        assert_eq!(marks, [true, true, false, false]);
         assert_eq!(t.distances(&[0]).dist[2], 3.0);
+        assert_eq!(t.distances(&[0]).hops, vec![0, 1, 2, usize::MAX]);
+        // The cached distances are the computed ones.
+        for s in 0..4 {
+            let (a, b) = (t.from(s), t.distances(&[s]));
+            assert_eq!((&a.dist, &a.pred, &a.hops), (&b.dist, &b.pred, &b.hops));
+        }
         assert_eq!(t.reach(&h)[0], 3.0);
     }
 }

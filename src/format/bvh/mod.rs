@@ -1169,11 +1169,27 @@ fn scan_frames(
                 break;
             }
             let start = i;
-            while i < n && !is_space(bytes[i]) {
-                i += 1;
-            }
+            // The number read where it starts; a token that is not one
+            // whole (it runs on past the number, or is none) is read again
+            // whole, for its error.
+            let fused = match number::parse_prefix(&bytes[start..]) {
+                Some((v, k)) if start + k == n || is_space(bytes[start + k]) => Some((v, k)),
+                _ => None,
+            };
+            let parsed = match fused {
+                Some((v, k)) => {
+                    i = start + k;
+                    Some(v)
+                }
+                None => {
+                    while i < n && !is_space(bytes[i]) {
+                        i += 1;
+                    }
+                    parse_f64(&bytes[start..i])
+                }
+            };
             let tok = &bytes[start..i];
-            let v = match parse_f64(tok) {
+            let v = match parsed {
                 Some(v) => v as f32,
                 None => {
                     let t = String::from_utf8_lossy(tok).into_owned();

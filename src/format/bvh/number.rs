@@ -16,11 +16,42 @@ const POW10: [f64; 23] = [
 /// Returns `None` for anything else, including `nan` and `inf`; may return
 /// an infinite value when the number overflows `f64`.
 pub fn parse_f64(s: &[u8]) -> Option<f64> {
-    let (neg, body) = match s.first()? {
-        b'-' => (true, &s[1..]),
-        b'+' => (false, &s[1..]),
-        _ => (false, s),
+    match parse_prefix(s) {
+        Some((v, k)) if k == s.len() => Some(v),
+        _ => None,
+    }
+}
+
+/// Whether all 8 bytes of `v` (little-endian) are ASCII digits.
+#[inline]
+fn eight_digits(v: u64) -> bool {
+    (v & 0xF0F0_F0F0_F0F0_F0F0) == 0x3030_3030_3030_3030
+        && (v.wrapping_add(0x0606_0606_0606_0606) & 0xF0F0_F0F0_F0F0_F0F0) == 0x3030_3030_3030_3030
+}
+
+/// The value of 8 ASCII digits (little-endian bytes, the first digit in the
+/// lowest byte), combined in three multiplies (as fast_float does).
+#[inline]
+fn eight_digits_value(v: u64) -> u64 {
+    let v = v - 0x3030_3030_3030_3030;
+    let v = (v * 10) + (v >> 8);
+    let lo = (v & 0x0000_00FF_0000_00FF).wrapping_mul(100 + (1_000_000 << 32));
+    let hi = ((v >> 16) & 0x0000_00FF_0000_00FF).wrapping_mul(1 + (10_000 << 32));
+    (lo.wrapping_add(hi)) >> 32
+}
+
+/// The longest prefix of `s` that is a number of [`parse_f64`]'s syntax
+/// (digits read 8 at a time where 8 follow), as its value and length; `None`
+/// when `s` does not start with one, or starts with one cut short (`1e`,
+/// `1e+`). The caller checks what follows. `parse_f64(&s[..k])` equals the
+/// value for the returned `k`.
+pub fn parse_prefix(s: &[u8]) -> Option<(f64, usize)> {
+    let (neg, skip) = match s.first()? {
+        b'-' => (true, 1),
+        b'+' => (false, 1),
+        _ => (false, 0),
     };
+    let body = &s[skip..];
     let n = body.len();
     // Every digit goes into `mant`; past 19 digits it may wrap, and then
     // the slow path below decides (so no per-digit bookkeeping here).
@@ -28,6 +59,16 @@ pub fn parse_f64(s: &[u8]) -> Option<f64> {
     let mut i = 0;
     let digits = |i: &mut usize, mant: &mut u64| {
         let start = *i;
+        while *i + 8 <= n {
+            let word = u64::from_le_bytes(body[*i..*i + 8].try_into().expect("8 bytes"));
+            if !eight_digits(word) {
+                break;
+            }
+            *mant = mant
+                .wrapping_mul(100_000_000)
+                .wrapping_add(eight_digits_value(word));
+            *i += 8;
+        }
         while *i < n {
             let d = body[*i].wrapping_sub(b'0');
             if d > 9 {
@@ -74,9 +115,7 @@ pub fn parse_f64(s: &[u8]) -> Option<f64> {
         }
         exp10 += if eneg { -e } else { e };
     }
-    if i != n {
-        return None;
-    }
+    let len = skip + i;
     if int_digits + frac_digits <= 19 && mant < (1u64 << 53) && (-22..=22).contains(&exp10) {
         let m = mant as f64;
         let v = if exp10 >= 0 {
@@ -84,10 +123,11 @@ pub fn parse_f64(s: &[u8]) -> Option<f64> {
         } else {
             m / POW10[(-exp10) as usize]
         };
-        return Some(if neg { -v } else { v });
+        return Some((if neg { -v } else { v }, len));
     }
     // Slow path: the standard library is correct for every input we accept.
-    std::str::from_utf8(s).ok()?.parse::<f64>().ok()
+    let v = std::str::from_utf8(&s[..len]).ok()?.parse::<f64>().ok()?;
+    Some((v, len))
 }
 
 #[cfg(test)]
@@ -128,7 +168,56 @@ mod tests {
         assert_eq!(parse_f64(b"1e400"), Some(f64::INFINITY));
     }
 
+    #[test]
+    fn eight_digits_at_a_time() {
+        let word = |s: &[u8]| u64::from_le_bytes(s.try_into().unwrap());
+        assert_eq!(eight_digits_value(word(b"12345678")), 12_345_678);
+        assert_eq!(eight_digits_value(word(b"00000000")), 0);
+        assert_eq!(eight_digits_value(word(b"99999999")), 99_999_999);
+        assert!(eight_digits(word(b"01234567")));
+        // Every byte that is not a digit, in every place.
+        for place in 0..8 {
+            for b in 0..=255u8 {
+                let mut w = *b"55555555";
+                w[place] = b;
+                assert_eq!(eight_digits(word(&w)), b.is_ascii_digit(), "{b} at {place}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_prefix_stops_where_the_number_does() {
+        assert_eq!(parse_prefix(b"12.5 3"), Some((12.5, 4)));
+        assert_eq!(
+            parse_prefix(b"-0.0417083750417\n"),
+            Some((-0.0417083750417, 16))
+        );
+        assert_eq!(parse_prefix(b"1e5x"), Some((1e5, 3)));
+        assert_eq!(parse_prefix(b"1.5.3"), Some((1.5, 3)));
+        for cut in [&b"1e"[..], b"1e+ 2", b"- 1", b". 5", b"x1"] {
+            assert_eq!(parse_prefix(cut), None, "{:?}", cut);
+        }
+    }
+
     proptest! {
+        #[test]
+        fn the_prefix_of_a_token_and_what_follows_is_the_token(int in "[0-9]{0,30}", frac in proptest::option::of("[0-9]{0,30}"), exp in proptest::option::of(-330i32..330), sign in "[+-]?", tail in "[ \t\r\na-z.+-]{0,3}") {
+            let mut s = format!("{sign}{int}");
+            if let Some(f) = &frac { s.push('.'); s.push_str(f); }
+            if let Some(e) = exp { s.push_str(&format!("e{e}")); }
+            let token = s.clone();
+            s.push_str(&tail);
+            let want = parse_f64(token.as_bytes());
+            match parse_prefix(s.as_bytes()) {
+                // A number followed by a delimiter: the token's value.
+                Some((v, k)) if k == token.len() => prop_assert_eq!(Some(v.to_bits()), want.map(f64::to_bits), "{}", s),
+                // Longer: the tail continued it ("5" + "e" is not; "5" +
+                // ".": 5.), and that prefix parses as a token itself.
+                Some((v, k)) => prop_assert_eq!(parse_f64(&s.as_bytes()[..k]).map(f64::to_bits), Some(v.to_bits()), "{}", s),
+                None => prop_assert!(want.is_none() || !tail.is_empty(), "{}", s),
+            }
+        }
+
         #[test]
         fn equals_std_on_formatted_floats(x in proptest::num::f64::NORMAL | proptest::num::f64::SUBNORMAL | proptest::num::f64::ZERO) {
             for s in [format!("{x}"), format!("{x:e}"), format!("{x:.6}"), format!("{x:.3e}")] {
