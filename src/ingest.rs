@@ -544,26 +544,38 @@ fn stored_hash<'a>(existing: &'a Known, f: &Found, opts: &AnalysisOptions) -> Op
 const QUEUED_FILES: usize = 8;
 
 /// The committing thread takes every file prepared by the time it is free,
-/// up to this many frames (14 MB of descriptors), into one transaction:
-/// one fsync per group rather than per clip, and the preparing threads
-/// wait less on a full queue. On the evaluation's 337,470-frame folder of
-/// 938 files (`posedb ingest`, 2 cores, noisy): one transaction per clip
-/// 129-134k frames/s, grouped 137-161k (the same build otherwise). A
-/// kill loses at most the group being committed; nothing stored before.
+/// and those prepared within [`GROUP_WINDOW`] of the first, up to this many
+/// frames (14 MB of descriptors), into one transaction: one fsync per
+/// group rather than per clip, and the preparing threads wait less on a
+/// full queue. On the evaluation's 337,470-frame folder of 938 files
+/// (`posedb ingest`, 2 cores, noisy): one transaction per clip 129-134k
+/// frames/s, grouped 137-161k (the same build otherwise). A kill loses at
+/// most the group being committed; nothing stored before.
 const GROUP_FRAMES: u64 = 200_000;
 
-/// The next prepared file and every one ready behind it, up to
-/// [`GROUP_FRAMES`]; `None` when preparation is over.
+/// How long the committing thread waits for more prepared files before it
+/// commits a group. Without a wait it took the one or two files ready
+/// each time: 2,211 fdatasync calls for the 2,814 files of the 1M-frame
+/// evaluation folder (`strace -f -c`). A kill loses at most this much
+/// more work.
+const GROUP_WINDOW: std::time::Duration = std::time::Duration::from_millis(100);
+
+/// The next prepared file and every one ready behind it or within
+/// [`GROUP_WINDOW`] of it, up to [`GROUP_FRAMES`]; `None` when preparation
+/// is over.
 fn next_group(rx: &std::sync::mpsc::Receiver<(usize, Prepared)>) -> Option<Vec<(usize, Prepared)>> {
     let first = rx.recv().ok()?;
+    let deadline = Instant::now() + GROUP_WINDOW;
     let mut frames = group_frames(&first.1);
     let mut group = vec![first];
     while frames < GROUP_FRAMES {
-        match rx.try_recv() {
+        let wait = deadline.saturating_duration_since(Instant::now());
+        match rx.recv_timeout(wait) {
             Ok(next) => {
                 frames += group_frames(&next.1);
                 group.push(next);
             }
+            // The window is over, or preparation is.
             Err(_) => break,
         }
     }
