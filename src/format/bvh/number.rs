@@ -46,6 +46,12 @@ fn eight_digits_value(v: u64) -> u64 {
 /// `1e+`). The caller checks what follows. `parse_f64(&s[..k])` equals the
 /// value for the returned `k`.
 pub fn parse_prefix(s: &[u8]) -> Option<(f64, usize)> {
+    let n = scan(s)?;
+    Some((n.value(s)?, n.len))
+}
+
+/// The parts of the longest number at the start of `s` ([`parse_prefix`]).
+fn scan(s: &[u8]) -> Option<Scanned> {
     let (neg, skip) = match s.first()? {
         b'-' => (true, 1),
         b'+' => (false, 1),
@@ -116,18 +122,82 @@ pub fn parse_prefix(s: &[u8]) -> Option<(f64, usize)> {
         exp10 += if eneg { -e } else { e };
     }
     let len = skip + i;
-    if int_digits + frac_digits <= 19 && mant < (1u64 << 53) && (-22..=22).contains(&exp10) {
-        let m = mant as f64;
-        let v = if exp10 >= 0 {
-            m * POW10[exp10 as usize]
-        } else {
-            m / POW10[(-exp10) as usize]
-        };
-        return Some((if neg { -v } else { v }, len));
+    Some(Scanned {
+        neg,
+        mant,
+        digits: int_digits + frac_digits,
+        exp10,
+        len,
+    })
+}
+
+/// A number's parts as [`scan`] reads them: sign, every digit in `mant`
+/// (wrapped past 19 digits), the decimal exponent, the bytes taken.
+struct Scanned {
+    neg: bool,
+    mant: u64,
+    digits: usize,
+    exp10: i64,
+    len: usize,
+}
+
+impl Scanned {
+    /// Clinger's fast path applies: one exact operation rounds correctly.
+    fn fast(&self) -> bool {
+        self.digits <= 19 && self.mant < (1u64 << 53) && (-22..=22).contains(&self.exp10)
     }
-    // Slow path: the standard library is correct for every input we accept.
-    let v = std::str::from_utf8(&s[..len]).ok()?.parse::<f64>().ok()?;
-    Some((v, len))
+
+    /// The correctly rounded `f64`: the fast path, else the standard
+    /// library on the bytes.
+    fn value(&self, s: &[u8]) -> Option<f64> {
+        if self.fast() {
+            let m = self.mant as f64;
+            let v = if self.exp10 >= 0 {
+                m * POW10[self.exp10 as usize]
+            } else {
+                m / POW10[(-self.exp10) as usize]
+            };
+            return Some(if self.neg { -v } else { v });
+        }
+        // Slow path: the standard library is correct for every input we
+        // accept.
+        std::str::from_utf8(&s[..self.len])
+            .ok()?
+            .parse::<f64>()
+            .ok()
+    }
+}
+
+/// Inverse powers of ten, each the `f64` nearest `10^-k`.
+const INV_POW10: [f64; 23] = [
+    1e0, 1e-1, 1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-11, 1e-12, 1e-13, 1e-14,
+    1e-15, 1e-16, 1e-17, 1e-18, 1e-19, 1e-20, 1e-21, 1e-22,
+];
+
+/// `f64` units in the last place, either side of an `f32` rounding
+/// midpoint, within which the product by [`INV_POW10`] is not trusted: it
+/// is within 2 units of the exact quotient, and the correctly rounded
+/// quotient within half a unit of that.
+const MIDPOINT_GUARD: i64 = 4;
+
+/// As [`parse_prefix`], the value rounded to `f32` as `v as f32` rounds the
+/// `f64` (so equal to it, bit for bit), with a multiply where the `f64` path
+/// divides: the product is off the correctly rounded quotient by a few
+/// units of its last place, which changes its `f32` rounding only near the
+/// midpoint between two `f32` values; there the division decides.
+pub fn parse_prefix_f32(s: &[u8]) -> Option<(f32, usize)> {
+    let n = scan(s)?;
+    if n.fast() && n.exp10 < 0 {
+        let w = n.mant as f64 * INV_POW10[(-n.exp10) as usize];
+        // The low 29 bits of the f64 significand are what f32 rounds off;
+        // the midpoint is 1 << 28 of them.
+        let off = (w.to_bits() & ((1 << 29) - 1)) as i64 - (1 << 28);
+        if off.abs() > MIDPOINT_GUARD {
+            let v = w as f32;
+            return Some((if n.neg { -v } else { v }, n.len));
+        }
+    }
+    Some((n.value(s)? as f32, n.len))
 }
 
 #[cfg(test)]
@@ -186,6 +256,29 @@ mod tests {
     }
 
     #[test]
+    fn the_f32_path_near_f32_midpoints() {
+        // Decimals at and next to the midpoint between two f32 values (the
+        // multiply would round them wrong without the guard), and every f32
+        // printed shortest, over a spread of magnitudes.
+        let mut checked = 0;
+        for bits in (0x3000_0000u32..0x5000_0000).step_by(0x0001_3579) {
+            let a = f32::from_bits(bits);
+            let b = f32::from_bits(bits + 1);
+            let mid = (a as f64 + b as f64) / 2.0;
+            for x in [mid, mid.next_up(), mid.next_down(), a as f64] {
+                // 15 and 16 significant digits: the fast path's.
+                for s in [format!("{x:.14e}"), format!("{x:.15e}"), format!("{a}")] {
+                    let want = parse_prefix(s.as_bytes()).map(|(v, k)| ((v as f32).to_bits(), k));
+                    let got = parse_prefix_f32(s.as_bytes()).map(|(v, k)| (v.to_bits(), k));
+                    assert_eq!(got, want, "{s}");
+                    checked += 1;
+                }
+            }
+        }
+        assert!(checked > 10_000, "{checked}");
+    }
+
+    #[test]
     fn the_prefix_stops_where_the_number_does() {
         assert_eq!(parse_prefix(b"12.5 3"), Some((12.5, 4)));
         assert_eq!(
@@ -216,6 +309,21 @@ mod tests {
                 Some((v, k)) => prop_assert_eq!(parse_f64(&s.as_bytes()[..k]).map(f64::to_bits), Some(v.to_bits()), "{}", s),
                 None => prop_assert!(want.is_none() || !tail.is_empty(), "{}", s),
             }
+        }
+
+        #[test]
+        fn the_f32_path_is_the_f64_value_rounded(int in "[0-9]{0,12}", frac in "[0-9]{0,14}", exp in proptest::option::of(-30i32..30), tail in "[ \n]?") {
+            let mut s = int.clone();
+            if !frac.is_empty() { s.push('.'); s.push_str(&frac); }
+            if let Some(e) = exp { s.push_str(&format!("e{e}")); }
+            let want = parse_prefix(s.as_bytes()).map(|(v, k)| ((v as f32).to_bits(), k));
+            let got = parse_prefix_f32(s.as_bytes()).map(|(v, k)| (v.to_bits(), k));
+            prop_assert_eq!(got, want, "{}", s);
+            s.push_str(&tail);
+            let neg = format!("-{s}");
+            let want = parse_prefix(neg.as_bytes()).map(|(v, k)| ((v as f32).to_bits(), k));
+            let got = parse_prefix_f32(neg.as_bytes()).map(|(v, k)| (v.to_bits(), k));
+            prop_assert_eq!(got, want, "{}", neg);
         }
 
         #[test]
