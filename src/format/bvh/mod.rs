@@ -1169,28 +1169,12 @@ fn scan_frames(
                 break;
             }
             let start = i;
-            // The number read where it starts; a token that is not one
-            // whole (it runs on past the number, or is none) is read again
-            // whole, for its error.
-            let fused = match number::parse_prefix_f32(&bytes[start..]) {
-                Some((v, k)) if start + k == n || is_space(bytes[start + k]) => Some((v, k)),
-                _ => None,
-            };
-            let parsed = match fused {
-                Some((v, k)) => {
-                    i = start + k;
-                    Some(v)
-                }
-                None => {
-                    while i < n && !is_space(bytes[i]) {
-                        i += 1;
-                    }
-                    parse_f64(&bytes[start..i]).map(|v| v as f32)
-                }
-            };
+            while i < n && !is_space(bytes[i]) {
+                i += 1;
+            }
             let tok = &bytes[start..i];
-            let v = match parsed {
-                Some(v) => v,
+            let v = match parse_f64(tok) {
+                Some(v) => v as f32,
                 None => {
                     let t = String::from_utf8_lossy(tok).into_owned();
                     let lower = t.to_ascii_lowercase();
