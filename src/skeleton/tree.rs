@@ -171,7 +171,7 @@ pub struct BoneTree {
     pub in_body: Vec<bool>,
     /// The distances from each single node, computed when first asked
     /// ([`BoneTree::from`]): the choice of five limbs asks for the same few
-    /// hundred times over.
+    /// hundred times over. (The tree is not changed once built.)
     from: Vec<OnceCell<Paths>>,
 }
 
