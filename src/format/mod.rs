@@ -198,14 +198,14 @@ impl MotionBytes {
         })
     }
 
-    /// The motion, as a BVH: the animation `FILE#ANIMATION` named (by name
-    /// or index), else the first usable one; with its name (empty for a
-    /// BVH or AMC).
     /// The animation `FILE#ANIMATION` asked for, if any.
     pub fn wanted_take(&self) -> Option<&str> {
         self.take.as_deref()
     }
 
+    /// The motion, as a BVH: the animation `FILE#ANIMATION` named (by name
+    /// or index), else the first usable one; with its name (empty for a
+    /// BVH or AMC).
     pub fn parse_take(&self) -> Result<Take, ReadError> {
         let all = self.takes()?;
         pick_take(all, self.take.as_deref(), &self.path)
