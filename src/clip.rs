@@ -58,37 +58,28 @@ impl Clip {
         // The take's analysis is its rig's, from all the file's takes
         // (`analyse_takes`).
         let names: Vec<String> = all.takes.iter().map(|t| t.name.clone()).collect();
-        let mut analyses = if all.takes.len() > 1 {
-            let bvhs: Vec<&Bvh> = all.takes.iter().map(|t| &t.bvh).collect();
-            analyse_takes(&bvhs, opts)
-        } else {
-            Vec::new()
-        };
+        let mut analysed: Vec<(Kinematics, Result<Analysis, AnalysisError>)> =
+            if all.takes.len() > 1 {
+                let bvhs: Vec<&Bvh> = all.takes.iter().map(|t| &t.bvh).collect();
+                let kins = kinematics_of(&bvhs);
+                let analyses = analyse_takes(&bvhs, &kins, opts);
+                kins.into_iter().zip(analyses).collect()
+            } else {
+                Vec::new()
+            };
         let take = crate::format::pick_take(all, m.wanted_take(), path)?;
         drop(m);
-        let analysis = match names.iter().position(|n| *n == take.name) {
-            Some(i) if i < analyses.len() => analyses.swap_remove(i),
+        let mut c = match names.iter().position(|n| *n == take.name) {
+            Some(i) if i < analysed.len() => {
+                let (kin, analysis) = analysed.swap_remove(i);
+                Clip::with_analysis(take.bvh, path, kin, analysis)?
+            }
             // One take, or the rest pose of a file without usable
             // animation.
-            _ => {
-                let kin = Kinematics::for_motion(&take.bvh.hierarchy, &take.bvh.motion);
-                skeleton::analyse_with_options(&take.bvh, &kin, opts)
-            }
+            _ => Clip::from_bvh_with(take.bvh, path, opts)?,
         };
-        let mut c = Clip::with_analysis(take.bvh, path, analysis)?;
         c.take = Some((take.name, take.rate));
         Ok(c)
-    }
-
-    /// A parsed take with its analysis (or the analysis's error, which
-    /// `path` names).
-    pub fn with_analysis(
-        bvh: Bvh,
-        path: &Path,
-        analysis: Result<Analysis, AnalysisError>,
-    ) -> Result<Clip, ClipError> {
-        let kinematics = Kinematics::for_motion(&bvh.hierarchy, &bvh.motion);
-        Clip::assemble(bvh, path, kinematics, analysis)
     }
 
     /// Analyses an already parsed file; `path` names it in errors.
@@ -100,10 +91,13 @@ impl Clip {
     pub fn from_bvh_with(bvh: Bvh, path: &Path, opts: &AnalysisOptions) -> Result<Clip, ClipError> {
         let kinematics = Kinematics::for_motion(&bvh.hierarchy, &bvh.motion);
         let analysis = skeleton::analyse_with_options(&bvh, &kinematics, opts);
-        Clip::assemble(bvh, path, kinematics, analysis)
+        Clip::with_analysis(bvh, path, kinematics, analysis)
     }
 
-    fn assemble(
+    /// A parsed take with its forward kinematics
+    /// (`Kinematics::for_motion` of it) and its analysis (or the
+    /// analysis's error, which `path` names).
+    pub fn with_analysis(
         bvh: Bvh,
         path: &Path,
         kinematics: Kinematics,
@@ -279,17 +273,15 @@ impl Clip {
 /// first frame; a take whose own analysis failed gets it too. Without
 /// such a majority, and for takes of another hierarchy, each take keeps
 /// its own analysis.
+/// `kins` are the takes' forward kinematics ([`kinematics_of`]).
 pub fn analyse_takes(
     bvhs: &[&Bvh],
+    kins: &[Kinematics],
     opts: &AnalysisOptions,
 ) -> Vec<Result<Analysis, AnalysisError>> {
-    let kins: Vec<Kinematics> = bvhs
-        .iter()
-        .map(|b| Kinematics::for_motion(&b.hierarchy, &b.motion))
-        .collect();
     let mut own: Vec<Result<Analysis, AnalysisError>> = bvhs
         .iter()
-        .zip(&kins)
+        .zip(kins)
         .map(|(b, k)| skeleton::analyse_with_options(b, k, opts))
         .collect();
     let Some(first) = bvhs.first() else {
@@ -334,6 +326,14 @@ pub fn analyse_takes(
         }
     }
     own
+}
+
+/// Each take's forward kinematics, for [`analyse_takes`] and then its clip
+/// ([`Clip::with_analysis`]).
+pub fn kinematics_of(bvhs: &[&Bvh]) -> Vec<Kinematics> {
+    bvhs.iter()
+        .map(|b| Kinematics::for_motion(&b.hierarchy, &b.motion))
+        .collect()
 }
 
 /// The facing of a take's first frame under an analysis (file axes, unit,

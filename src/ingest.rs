@@ -771,10 +771,9 @@ fn prepare_file(f: &Found, stored_hash: Option<&[u8; 32]>, opts: &AnalysisOption
     // Several takes: one rig, one analysis (`clip::analyse_takes`).
     let analyses: Vec<Option<_>> = if takes.len() > 1 {
         let bvhs: Vec<&crate::format::Bvh> = takes.iter().map(|t| &t.bvh).collect();
-        crate::clip::analyse_takes(&bvhs, opts)
-            .into_iter()
-            .map(Some)
-            .collect()
+        let kins = crate::clip::kinematics_of(&bvhs);
+        let analyses = crate::clip::analyse_takes(&bvhs, &kins, opts);
+        kins.into_iter().zip(analyses).map(Some).collect()
     } else {
         (0..takes.len()).map(|_| None).collect()
     };
@@ -785,7 +784,7 @@ fn prepare_file(f: &Found, stored_hash: Option<&[u8; 32]>, opts: &AnalysisOption
             format!("{}#{}", f.path.display(), take.name)
         };
         let made = match analysis {
-            Some(a) => Clip::with_analysis(take.bvh, &f.path, a),
+            Some((kin, a)) => Clip::with_analysis(take.bvh, &f.path, kin, a),
             None => Clip::from_bvh_with(take.bvh, &f.path, opts),
         };
         let clip = match made {

@@ -437,21 +437,24 @@ fn takes_of_one_rig_share_the_majoritys_analysis() {
     let kin = Kinematics::for_motion(&bad.hierarchy, &bad.motion);
     assert!(posedb::skeleton::analyse_with_options(&bad, &kin, &opts).is_err());
     let clip = Clip::from_bvh(good.clone(), Path::new("good.bvh")).unwrap();
-    let got = posedb::clip::analyse_takes(&[&good, &bad, &good], &opts);
+    let takes = |bvhs: &[&posedb::format::Bvh]| {
+        posedb::clip::analyse_takes(bvhs, &posedb::clip::kinematics_of(bvhs), &opts)
+    };
+    let got = takes(&[&good, &bad, &good]);
     let shared = got[1].as_ref().expect("the majority's analysis");
     assert_eq!(shared.landmarks, clip.analysis.landmarks);
     assert_eq!(shared.groups, clip.analysis.groups);
     assert!(got.iter().all(|a| a.is_ok()));
     // No majority: one good take of two.
-    let got = posedb::clip::analyse_takes(&[&good, &bad], &opts);
+    let got = takes(&[&good, &bad]);
     assert!(got[0].is_ok() && got[1].is_err());
     // Takes of another hierarchy (a joint renamed) neither vote nor change:
     // two of them beside one good take leave the failure alone, and they
     // keep their own analyses.
     let mut other = good.clone();
     other.hierarchy.nodes[0].name.push_str("_other");
-    let got = posedb::clip::analyse_takes(&[&good, &other, &other, &bad], &opts);
+    let got = takes(&[&good, &other, &other, &bad]);
     assert!(got[0].is_ok() && got[1].is_ok() && got[2].is_ok() && got[3].is_err());
-    let got = posedb::clip::analyse_takes(&[&good, &good, &other, &bad], &opts);
+    let got = takes(&[&good, &good, &other, &bad]);
     assert!(got.iter().all(|a| a.is_ok()));
 }
