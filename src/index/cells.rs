@@ -133,6 +133,8 @@ impl Cells {
 pub const TURNS_DEGREES: [f32; TURNS] = [-15.0, 0.0, 15.0];
 /// How many turns a query is scored at.
 pub const TURNS: usize = 3;
+// The AVX2 scan reduces the three turns' sums and the weights' in one go.
+const _: () = assert!(TURNS == 3);
 
 /// A [`ChordQuery`] as 8-lane vectors: `q[turn][coordinate][half]` and
 /// `w[half]`, each half 8 of the 16 directions.
@@ -345,11 +347,8 @@ impl ChordQuery {
                 *n = _mm256_fmadd_ps(wm, _mm256_sqrt_ps(d2), *n);
             }
         }
-        let den = hsum(den);
-        let best = num
-            .into_iter()
-            .map(|v| hsum(v))
-            .fold(f32::INFINITY, f32::min);
+        let [n0, n1, n2, den] = hsum4([num[0], num[1], num[2], den]);
+        let best = n0.min(n1).min(n2);
         if den > 0.0 {
             best / (den * SCALE)
         } else {
@@ -402,7 +401,7 @@ pub fn nearest_in_order(
         taken += r.len();
         runs.push(r);
     }
-    best(score_runs(q, codes, runs), n)
+    lowest_of_runs(q, codes, runs, n)
 }
 
 /// Whether any item of the first `first` cells of `order` is within `bar`
@@ -432,17 +431,80 @@ pub fn any_within_first(
     false
 }
 
-/// Every item of `runs` with its mean chord to the query, in parallel.
-fn score_runs(q: &ChordQuery, codes: &[u8], runs: Vec<std::ops::Range<usize>>) -> Vec<(f32, u32)> {
-    runs.into_par_iter()
-        .flat_map_iter(|r| {
-            let mut s = Vec::with_capacity(r.len());
-            q.score_run(&codes[r.start * CODE_BYTES..r.end * CODE_BYTES], &mut s);
-            s.into_iter()
-                .zip(r.start as u32..)
-                .collect::<Vec<(f32, u32)>>()
+/// The `n` items of `runs` of lowest mean chord to the query, ascending
+/// (ties by item), scored in parallel: each worker keeps only what can
+/// still be among the `n` ([`Lowest`]), not every score.
+fn lowest_of_runs(
+    q: &ChordQuery,
+    codes: &[u8],
+    runs: Vec<std::ops::Range<usize>>,
+    n: usize,
+) -> Vec<(f32, u32)> {
+    // A few long pieces, each scored in turn into one buffer: the bar only
+    // drops once a buffer has seen many items.
+    let pieces = 2 * rayon::current_num_threads();
+    runs.par_chunks(runs.len().div_ceil(pieces).max(1))
+        .map(|piece| {
+            let (mut low, mut s) = (Lowest::new(n), Vec::new());
+            for r in piece {
+                s.clear();
+                q.score_run(&codes[r.start * CODE_BYTES..r.end * CODE_BYTES], &mut s);
+                for (&d, it) in s.iter().zip(r.start as u32..) {
+                    low.push(d, it);
+                }
+            }
+            low
         })
-        .collect()
+        .reduce(
+            || Lowest::new(n),
+            |mut a, b| {
+                for (d, it) in b.kept {
+                    a.push(d, it);
+                }
+                a
+            },
+        )
+        .finish()
+}
+
+/// The `n` lowest of a stream of scored items by (score, item), in a
+/// buffer of at most `2n` items (at least 1,024): when it fills, the lowest `n` are kept and the
+/// `n`-th one's score becomes the bar. An item scoring above the bar is
+/// dropped at once: `n` kept items rank before it.
+struct Lowest {
+    n: usize,
+    kept: Vec<(f32, u32)>,
+    bar: f32,
+}
+
+impl Lowest {
+    fn new(n: usize) -> Lowest {
+        Lowest {
+            n,
+            kept: Vec::new(),
+            bar: f32::INFINITY,
+        }
+    }
+
+    #[inline]
+    fn push(&mut self, d: f32, it: u32) {
+        // A NaN is kept (`best` ranks it last), as is a tie with the bar.
+        if d > self.bar || self.n == 0 {
+            return;
+        }
+        self.kept.push((d, it));
+        if self.kept.len() >= 2 * self.n.max(512) {
+            // The n-th lowest at n - 1, the lower ones before it.
+            self.kept
+                .select_nth_unstable_by(self.n - 1, by_score_then_item);
+            self.kept.truncate(self.n);
+            self.bar = self.kept[self.n - 1].0;
+        }
+    }
+
+    fn finish(self) -> Vec<(f32, u32)> {
+        best(self.kept, self.n)
+    }
 }
 
 /// The `n` lowest of `v`, ascending (ties by item).
@@ -451,11 +513,15 @@ pub fn best(mut v: Vec<(f32, u32)>, n: usize) -> Vec<(f32, u32)> {
     if m == 0 {
         return Vec::new();
     }
-    let cmp = |a: &(f32, u32), b: &(f32, u32)| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
-    v.select_nth_unstable_by(m - 1, cmp);
+    v.select_nth_unstable_by(m - 1, by_score_then_item);
     v.truncate(m);
-    v.sort_by(cmp);
+    v.sort_by(by_score_then_item);
     v
+}
+
+/// Scored items by score, then item.
+fn by_score_then_item(a: &(f32, u32), b: &(f32, u32)) -> std::cmp::Ordering {
+    a.0.total_cmp(&b.0).then(a.1.cmp(&b.1))
 }
 
 /// Cells for `n` items: about the square root of `n` (so that a cell
@@ -662,6 +728,24 @@ fn hsum(v: std::arch::x86_64::__m256) -> f32 {
     let s = _mm_add_ps(s, _mm_movehl_ps(s, s));
     let s = _mm_add_ss(s, _mm_shuffle_ps(s, s, 1));
     _mm_cvtss_f32(s)
+}
+
+/// The sums of four vectors' 8 lanes each, in one reduction.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn hsum4(v: [std::arch::x86_64::__m256; 4]) -> [f32; 4] {
+    use std::arch::x86_64::*;
+    // Adjacent lanes summed within each vector, then adjacent pairs of
+    // those: lane j of each 128-bit half of `c` holds the sum of that
+    // half's four lanes of vector j.
+    let a = _mm256_hadd_ps(v[0], v[1]);
+    let b = _mm256_hadd_ps(v[2], v[3]);
+    let c = _mm256_hadd_ps(a, b);
+    let s = _mm_add_ps(_mm256_castps256_ps128(c), _mm256_extractf128_ps(c, 1));
+    let mut out = [0.0f32; 4];
+    // SAFETY: `out` holds four floats.
+    unsafe { _mm_storeu_ps(out.as_mut_ptr(), s) };
+    out
 }
 
 /// Whether the CPU has AVX2 and FMA.
@@ -939,6 +1023,40 @@ mod tests {
                 for (bar, within) in [(lowest - 1e-4, false), (lowest + 1e-4, true)] {
                     let got = any_within_first(&q, &cells, &codes, &order, first, bar);
                     assert_eq!(got, within, "first {first}, lowest {lowest}");
+                }
+            }
+        }
+    }
+
+    /// The stream's lowest are `best` of everything pushed: with many
+    /// equal scores (ties with the bar), NaNs, and every `n` from none to
+    /// more than the items.
+    #[test]
+    fn lowest_of_a_stream_is_the_best_of_all() {
+        let mut rng = crate::variants::Rng::new(3);
+        for round in 0..40 {
+            let len = [0, 1, 700, 5000][round % 4];
+            let all: Vec<(f32, u32)> = (0..len)
+                .map(|i| {
+                    let r = rng.next_u64();
+                    let d = if r % 97 == 0 {
+                        f32::NAN
+                    } else {
+                        // Few distinct values: many ties.
+                        (r % 50) as f32 / 7.0
+                    };
+                    (d, (i as u32).wrapping_mul(2_654_435_761) % 100_000)
+                })
+                .collect();
+            for n in [0, 1, 10, 511, 600, 2000, 6000] {
+                let mut low = Lowest::new(n);
+                for &(d, it) in &all {
+                    low.push(d, it);
+                }
+                let (got, want) = (low.finish(), best(all.clone(), n));
+                assert_eq!(got.len(), want.len(), "len {len}, n {n}");
+                for (g, w) in got.iter().zip(&want) {
+                    assert!(g.0.total_cmp(&w.0).is_eq() && g.1 == w.1, "{g:?} {w:?}");
                 }
             }
         }
