@@ -1039,7 +1039,7 @@ mod tests {
             let all: Vec<(f32, u32)> = (0..len)
                 .map(|i| {
                     let r = rng.next_u64();
-                    let d = if r % 97 == 0 {
+                    let d = if r.is_multiple_of(97) {
                         f32::NAN
                     } else {
                         // Few distinct values: many ties.
