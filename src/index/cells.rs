@@ -458,8 +458,8 @@ fn lowest_of_runs(
         .reduce(
             || Lowest::new(n),
             |mut a, b| {
-                for (d, it) in b.kept {
-                    a.push(d, it);
+                for k in b.kept {
+                    a.push(from_total_order_bits((k >> 32) as u32), k as u32);
                 }
                 a
             },
@@ -468,13 +468,28 @@ fn lowest_of_runs(
 }
 
 /// The `n` lowest of a stream of scored items by (score, item), in a
-/// buffer of at most `2n` items (at least 1,024): when it fills, the lowest `n` are kept and the
-/// `n`-th one's score becomes the bar. An item scoring above the bar is
-/// dropped at once: `n` kept items rank before it.
+/// buffer of at most `2n` items (at least 1,024): when it fills, the lowest
+/// `n` are kept and the `n`-th one becomes the bar. An item above the bar
+/// is dropped at once: `n` kept items rank before it. Items are kept as
+/// one integer each, the score's total-order bits above the item, so that
+/// they compare as integers in the order [`best`] sorts them.
 struct Lowest {
     n: usize,
-    kept: Vec<(f32, u32)>,
-    bar: f32,
+    kept: Vec<u64>,
+    bar: u64,
+}
+
+/// `d`'s bits as an integer ordered as `f32::total_cmp` orders floats.
+#[inline(always)]
+fn total_order_bits(d: f32) -> u32 {
+    let b = d.to_bits();
+    if b >> 31 == 1 { !b } else { b | 1 << 31 }
+}
+
+/// The inverse of [`total_order_bits`].
+#[inline(always)]
+fn from_total_order_bits(k: u32) -> f32 {
+    f32::from_bits(if k >> 31 == 1 { k & !(1 << 31) } else { !k })
 }
 
 impl Lowest {
@@ -482,28 +497,37 @@ impl Lowest {
         Lowest {
             n,
             kept: Vec::new(),
-            bar: f32::INFINITY,
+            bar: u64::MAX,
         }
     }
 
     #[inline]
     fn push(&mut self, d: f32, it: u32) {
-        // A NaN is kept (`best` ranks it last), as is a tie with the bar.
-        if d > self.bar || self.n == 0 {
+        let key = (total_order_bits(d) as u64) << 32 | it as u64;
+        if key > self.bar || self.n == 0 {
             return;
         }
-        self.kept.push((d, it));
+        self.kept.push(key);
         if self.kept.len() >= 2 * self.n.max(512) {
             // The n-th lowest at n - 1, the lower ones before it.
-            self.kept
-                .select_nth_unstable_by(self.n - 1, by_score_then_item);
+            self.kept.select_nth_unstable(self.n - 1);
             self.kept.truncate(self.n);
-            self.bar = self.kept[self.n - 1].0;
+            self.bar = self.kept[self.n - 1];
         }
     }
 
-    fn finish(self) -> Vec<(f32, u32)> {
-        best(self.kept, self.n)
+    fn finish(mut self) -> Vec<(f32, u32)> {
+        let m = self.n.min(self.kept.len());
+        if m == 0 {
+            return Vec::new();
+        }
+        self.kept.select_nth_unstable(m - 1);
+        self.kept.truncate(m);
+        self.kept.sort_unstable();
+        self.kept
+            .into_iter()
+            .map(|k| (from_total_order_bits((k >> 32) as u32), k as u32))
+            .collect()
     }
 }
 
@@ -513,15 +537,11 @@ pub fn best(mut v: Vec<(f32, u32)>, n: usize) -> Vec<(f32, u32)> {
     if m == 0 {
         return Vec::new();
     }
-    v.select_nth_unstable_by(m - 1, by_score_then_item);
+    let cmp = |a: &(f32, u32), b: &(f32, u32)| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
+    v.select_nth_unstable_by(m - 1, cmp);
     v.truncate(m);
-    v.sort_by(by_score_then_item);
+    v.sort_by(cmp);
     v
-}
-
-/// Scored items by score, then item.
-fn by_score_then_item(a: &(f32, u32), b: &(f32, u32)) -> std::cmp::Ordering {
-    a.0.total_cmp(&b.0).then(a.1.cmp(&b.1))
 }
 
 /// Cells for `n` items: about the square root of `n` (so that a cell
@@ -1024,6 +1044,39 @@ mod tests {
                     let got = any_within_first(&q, &cells, &codes, &order, first, bar);
                     assert_eq!(got, within, "first {first}, lowest {lowest}");
                 }
+            }
+        }
+    }
+
+    /// The integer keys order floats as `total_cmp` does, and give them back.
+    #[test]
+    fn total_order_bits_order_as_total_cmp() {
+        let mut v = vec![
+            f32::NEG_INFINITY,
+            -1.5,
+            -0.0,
+            0.0,
+            1e-40,
+            0.25,
+            1.0,
+            f32::MAX,
+            f32::INFINITY,
+            f32::NAN,
+            -f32::NAN,
+        ];
+        let mut rng = crate::variants::Rng::new(4);
+        v.extend((0..500).map(|_| f32::from_bits(rng.next_u64() as u32)));
+        for a in &v {
+            assert_eq!(
+                from_total_order_bits(total_order_bits(*a)).to_bits(),
+                a.to_bits()
+            );
+            for b in &v {
+                assert_eq!(
+                    total_order_bits(*a).cmp(&total_order_bits(*b)),
+                    a.total_cmp(b),
+                    "{a} {b}"
+                );
             }
         }
     }
