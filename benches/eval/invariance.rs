@@ -8,7 +8,7 @@ use crate::{Settings, say};
 use posedb::clip::Clip;
 use posedb::db::PoseDb;
 use posedb::descriptor::Form;
-use posedb::eval::crossrig::{rerig_transforms, rerigged};
+use posedb::eval::crossrig::{accessory_transforms, rerig_transforms, rerigged};
 use posedb::eval::{
     ByName, Source, compose, hit_tolerance, invariance_transforms, is_hit, quantile,
 };
@@ -56,7 +56,11 @@ pub fn run(st: &Settings, srcs: &[Source]) -> Invariance {
         .iter()
         .map(|t| t.0)
         .collect();
-    let rerig_rows: Vec<&'static str> = rerig_transforms(st.seed).iter().map(|t| t.0).collect();
+    let rerig_rows: Vec<&'static str> = rerig_transforms(st.seed)
+        .iter()
+        .chain(&accessory_transforms())
+        .map(|t| t.0)
+        .collect();
     let mut rows: Vec<Row> = file_rows
         .iter()
         .map(|n| Row {
@@ -134,7 +138,8 @@ pub fn run(st: &Settings, srcs: &[Source]) -> Invariance {
             let copy = Clip::from_bvh(v.bvh.clone(), &src.clip.path).map_err(|e| e.to_string());
             score(&mut rows[ti], src, copy, &map, &mut rng);
         }
-        for (ri, (_, steps)) in rerig_transforms(st.seed ^ q as u64).iter().enumerate() {
+        let rerigs = rerig_transforms(st.seed ^ q as u64);
+        for (ri, (_, steps)) in rerigs.iter().chain(&accessory_transforms()).enumerate() {
             let src = &srcs[(rng.next_u64() % srcs.len() as u64) as usize];
             let copy = rerigged(&src.clip, steps);
             score(&mut rows[file_rows.len() + ri], src, copy, &|f| f, &mut rng);

@@ -230,6 +230,27 @@ pub fn rerig_transforms(seed: u64) -> Vec<(&'static str, Vec<Rerig>)> {
     out
 }
 
+/// Accessories of a game character that no rig of the evaluation has, as
+/// the Blender barbarian of `../shared/data/formats` has them (issue 13): a
+/// loincloth, props about half the body size in both hands, and those with
+/// IK targets on a floor root. The analysis was not designed for them and
+/// fails some (2026-12-21: it takes a loincloth for the arms of CMU's
+/// rigs), so they are rows of the evaluation's invariance table, which
+/// reports how often, and not of `tests/invariance.rs`, which requires
+/// every row of [`rerig_transforms`] to pass on the shipped files.
+pub fn accessory_transforms() -> Vec<(&'static str, Vec<Rerig>)> {
+    let cloth = Rerig::Loincloth { length: 0.25 };
+    let props = || (0..2).map(|side| Rerig::Prop { side, length: 0.5 });
+    vec![
+        ("rerig: loincloth", vec![cloth.clone()]),
+        ("rerig: props in both hands", props().collect()),
+        (
+            "rerig: props in both hands, IK targets and a loincloth",
+            props().chain([Rerig::IkTargets, cloth]).collect(),
+        ),
+    ]
+}
+
 /// The invariance row of a re-rig transform.
 fn rerig_row(t: &Rerig) -> &'static str {
     match t {
@@ -249,6 +270,7 @@ fn rerig_row(t: &Rerig) -> &'static str {
         Rerig::Prop { .. } => "rerig: prop under a wrist",
         Rerig::IkTargets => "rerig: IK targets",
         Rerig::Tail => "rerig: tail",
+        Rerig::Loincloth { .. } => "rerig: loincloth",
         Rerig::HipLine { stride, .. } if *stride == 0.0 => "rerig: hip line turned 20 degrees",
         Rerig::HipLine { .. } => "rerig: hip line turning with the stride",
     }

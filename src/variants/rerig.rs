@@ -62,6 +62,11 @@ pub enum Rerig {
     IkTargets,
     /// A tail of four joints from the pelvis, 0.4 times the body size.
     Tail,
+    /// A loincloth: two chains of two joints and an End Site hanging from
+    /// the pelvis, one in front and one behind, each `length` times the
+    /// body size (the Blender barbarian's are about 0.25: as long as its
+    /// stubby arms, half its legs), rigid with the pelvis.
+    Loincloth { length: f64 },
     /// The thighs' starts placed by another solver: the line between them
     /// turned about the up axis through their midpoint, by `degrees` in
     /// every frame, plus `stride` degrees times how far the left knee is
@@ -91,6 +96,7 @@ impl Rerig {
             Rerig::Prop { .. } => "prop_under_wrist",
             Rerig::IkTargets => "ik_targets",
             Rerig::Tail => "tail",
+            Rerig::Loincloth { .. } => "loincloth",
             Rerig::HipLine { stride, .. } if *stride == 0.0 => "hip_line_turned",
             Rerig::HipLine { .. } => "hip_line_with_stride",
         }
@@ -637,6 +643,28 @@ impl<'a> Builder<'a> {
                         angles: angles.clone(),
                     };
                     self.follow_below(hip);
+                }
+            }
+            Rerig::Loincloth { length } => {
+                let pelvis = an.pelvis;
+                for (name, side) in [("cloth_front", fwd), ("cloth_back", -fwd)] {
+                    // Hanging down from the pelvis's front or back, a little
+                    // away from the body.
+                    let start = side * 0.05 * size;
+                    let step = (-up + side * 0.15).normalize() * 0.5 * length * size;
+                    let mut parent = pelvis;
+                    for k in 0..2 {
+                        parent = self.push(
+                            new_node(format!("{name}{}", k + 1), parent, false),
+                            Rot::Of(pelvis, DQuat::IDENTITY),
+                            Pos::Rigid(pelvis, self.local_dir(pelvis, start + step * k as f64)),
+                        );
+                    }
+                    self.push(
+                        new_node(format!("{name} End"), parent, true),
+                        Rot::Of(pelvis, DQuat::IDENTITY),
+                        Pos::Rigid(pelvis, self.local_dir(pelvis, start + step * 2.0)),
+                    );
                 }
             }
             Rerig::Tail => {
