@@ -359,3 +359,49 @@ fn the_hip_line_rerig_turns_the_hip_line_and_nothing_else() {
         "the stride turned the hip line {widest:.1} degrees at most"
     );
 }
+
+#[test]
+fn a_loincloth_is_not_taken_for_the_arms_of_cmu_rigs() {
+    // A loincloth (two chains of a quarter of the body size from the
+    // pelvis, variants::rerig::Rerig::Loincloth) once made the best choice
+    // of five with the loincloth as the arms and the whole upper body, an
+    // arm and the head in it, as the head. A head that carries a branch as
+    // long as a limb does not stand, and the next choice on the same legs
+    // is the body. (Two other shipped rigs are refused with a loincloth:
+    // its pieces are over half their legs, as long as a limb; they are in
+    // the evaluation's invariance table, `eval::crossrig::accessory_transforms`.)
+    use posedb::variants::rerig::Rerig;
+    for path in fixtures().into_iter().filter(|p| {
+        p.file_name()
+            .is_some_and(|f| f.to_string_lossy().starts_with("cmu_"))
+    }) {
+        let original = Clip::open(&path).unwrap();
+        let copy =
+            posedb::eval::crossrig::rerigged(&original, &[Rerig::Loincloth { length: 0.25 }])
+                .unwrap();
+        let names = |c: &Clip| -> Vec<String> {
+            let m = &c.analysis.landmarks;
+            [m.hips, m.knees, m.ankles, m.shoulders, m.elbows, m.wrists]
+                .iter()
+                .flatten()
+                .map(|&i| c.bvh.hierarchy.nodes[i].name.clone())
+                .collect()
+        };
+        assert_eq!(names(&copy), names(&original), "{}", path.display());
+        // The cloth is there, and not in any limb.
+        let h = &copy.bvh.hierarchy;
+        let cloth: Vec<usize> = (0..h.nodes.len())
+            .filter(|&i| h.nodes[i].name.starts_with("cloth_"))
+            .collect();
+        assert_eq!(cloth.len(), 6, "{}", path.display());
+        for i in cloth {
+            assert_eq!(
+                copy.analysis.groups[i],
+                posedb::Group::Spine,
+                "{} {}",
+                path.display(),
+                h.nodes[i].name
+            );
+        }
+    }
+}

@@ -234,10 +234,12 @@ pub fn rerig_transforms(seed: u64) -> Vec<(&'static str, Vec<Rerig>)> {
 /// the Blender barbarian of `../shared/data/formats` has them (issue 13): a
 /// loincloth, props about half the body size in both hands, and those with
 /// IK targets on a floor root. The analysis was not designed for them and
-/// fails some (2026-12-21: it takes a loincloth for the arms of CMU's
-/// rigs), so they are rows of the evaluation's invariance table, which
-/// reports how often, and not of `tests/invariance.rs`, which requires
-/// every row of [`rerig_transforms`] to pass on the shipped files.
+/// fails some (on the shipped files, 7 of 1,247 checks: a loincloth over
+/// half the legs is refused as limb-like, props in both hands make one rig
+/// unanalysable and swap another's legs and arms with everything at
+/// once), so they are rows of the evaluation's invariance table, which
+/// reports how often, and not of `tests/invariance.rs`'s test of every row
+/// of [`rerig_transforms`] (its loincloth test covers the CMU rigs).
 pub fn accessory_transforms() -> Vec<(&'static str, Vec<Rerig>)> {
     let cloth = Rerig::Loincloth { length: 0.25 };
     let props = || (0..2).map(|side| Rerig::Prop { side, length: 0.5 });

@@ -422,15 +422,16 @@ fn label(
 pub const BODY_CANDIDATES: usize = 3;
 
 /// The choices of five limbs that make the best humanoids among the long
-/// branches, best first (the best for each of at most [`BODY_CANDIDATES`]
-/// pairs of legs), each with the branches left over.
+/// branches, best first: for each of at most [`BODY_CANDIDATES`] pairs of
+/// legs, the best choice and the next best on the same legs, each with the
+/// branches left over.
 pub fn bodies(
     h: &Hierarchy,
     tree: &BoneTree,
     branches: &[(usize, f32)],
     samples: &[Vec<glam::Vec3>],
     root: usize,
-) -> Result<Vec<Body>, AnalysisError> {
+) -> Result<Vec<Vec<Body>>, AnalysisError> {
     if branches.len() < 5 || branches[4].1 <= 0.0 {
         return Err(AnalysisError::TooFewBranches);
     }
@@ -486,29 +487,35 @@ pub fn bodies(
     if ranked.is_empty() {
         return Err(AnalysisError::TooFewBranches);
     }
-    let mut out = Vec::new();
     // The best choice for each pair of legs (what decides whether the
-    // body stands): another head or pair of arms on the same legs is not
-    // another try.
+    // body stands), and the next best on the same legs (another head or
+    // pair of arms), tried only when the best one's head carries a limb.
+    let mut out: Vec<Vec<Body>> = Vec::new();
     let mut tried: Vec<[usize; 2]> = Vec::new();
     for (_, limbs, lab) in ranked {
         let mut legs = lab.leg_tips;
         legs.sort_unstable();
-        if tried.contains(&legs) {
+        if let Some(i) = tried.iter().position(|t| *t == legs) {
+            if out[i].len() == 1
+                && let Ok(b) = body_of(h, tree, branches, &limbs, &lab)
+            {
+                out[i].push(b);
+            }
             continue;
         }
         if tried.len() == BODY_CANDIDATES {
-            break;
+            continue;
         }
         tried.push(legs);
         match body_of(h, tree, branches, &limbs, &lab) {
-            Ok(b) => out.push(b),
+            Ok(b) => out.push(vec![b]),
             // The best choice's reason is the answer (no mirror pair).
-            Err(e) if out.is_empty() => return Err(e),
+            Err(e) if out.iter().all(|o| o.is_empty()) => return Err(e),
             // Another choice without a mirror pair is not tried.
-            Err(_) => {}
+            Err(_) => out.push(Vec::new()),
         }
     }
+    out.retain(|o| !o.is_empty());
     Ok(out)
 }
 

@@ -25,7 +25,9 @@
 //!    reselected among the limb's leaves to match each other, so a prop
 //!    under one wrist is not that arm's tip. The branches left over are
 //!    reported ([`Ignored`]); two or more limb-like ones on the torso make
-//!    a creature, which is refused.
+//!    a creature, which is refused, and one inside the head means the head
+//!    is the upper body (an arm and the real head in it): the next choice
+//!    on the same legs is tried.
 //! 4. [`hinge`]: the hinge of each limb (hip, knee, ankle; shoulder, elbow,
 //!    wrist) from where the chain bends in the motion.
 //! 5. [`head`]: the head's tip (its highest leaf), the skull (the joint the
@@ -169,6 +171,10 @@ pub enum AnalysisError {
         "cannot analyse as a humanoid: more than five limb-like branches ({extra} more on the body, the longest {length:.3} beside legs of {leg:.3}): not a humanoid (a quadruped or a creature? `--ignore-joints` leaves branches out)"
     )]
     ExtraLimbs { extra: usize, length: f32, leg: f32 },
+    #[error(
+        "cannot analyse as a humanoid: the limb taken for the head carries a branch as long as a limb ({length:.3}, beside legs of {leg:.3}): the arms or the head hang elsewhere (`--ignore-joints` leaves branches out)"
+    )]
+    HeadCarriesLimb { length: f32, leg: f32 },
     #[error(
         "cannot analyse as a humanoid: it stands on four legs (at rest, the limbs taken for arms reach the floor with the legs, and the spine lies level): a quadruped"
     )]
@@ -609,16 +615,37 @@ fn stand(
             in_limb[m] = true;
         }
     }
+    // As long as a limb: not a finger, an eye, a jaw or a breast bone.
+    let limb_long = |e: &&limbs::Extra| {
+        e.length > limbs::LIMB_LIKE_OF_HEAD_ARM * head_len.min(arm_len)
+            && e.length > limbs::LIMB_LIKE_OF_LEG * leg_len
+    };
     let limb_like: Vec<&limbs::Extra> = extras
         .iter()
         .filter(|e| {
             let below_pelvis = e.from != body_root && e.path.contains(&body_root);
-            !in_limb[e.from]
-                && !below_pelvis
-                && e.length > limbs::LIMB_LIKE_OF_HEAD_ARM * head_len.min(arm_len)
-                && e.length > limbs::LIMB_LIKE_OF_LEG * leg_len
+            !in_limb[e.from] && !below_pelvis && limb_long(e)
         })
         .collect();
+    // A branch as long as a limb inside the head: the limb taken for the
+    // head is the upper body, with an arm and the real head in it (a
+    // loincloth taken for the arms hangs from the legs' hub, and so does
+    // that "head").
+    let mut in_head = vec![false; tree.adj.len()];
+    for &m in &head.members {
+        in_head[m] = true;
+    }
+    if let Some(e) = extras
+        .iter()
+        .filter(|e| in_head[e.from])
+        .filter(limb_long)
+        .max_by(|a, b| a.length.total_cmp(&b.length))
+    {
+        return Err(AnalysisError::HeadCarriesLimb {
+            length: e.length,
+            leg: leg_len,
+        });
+    }
     let creature = |extra: usize| AnalysisError::ExtraLimbs {
         extra,
         length: limb_like.iter().map(|e| e.length).fold(0.0, f32::max),
@@ -706,30 +733,36 @@ fn stand_best(
     rest: &[Vec3],
     samples: &[Vec<Vec3>],
 ) -> Result<Stood, AnalysisError> {
-    let mut stood: Option<Stood> = None;
     let mut first_err: Option<AnalysisError> = None;
-    for (k, body) in limbs::bodies(h, tree, branches, samples, body_root)?
+    for (k, choices) in limbs::bodies(h, tree, branches, samples, body_root)?
         .into_iter()
         .enumerate()
     {
-        match stand(tree, body, body_root, rest, samples, k > 0) {
-            Ok(s) => {
-                stood = Some(s);
-                break;
-            }
-            Err(e) => {
-                let retry = matches!(
-                    e,
-                    AnalysisError::ExtraLimbs { .. } | AnalysisError::LegsNotOpposite { .. }
-                );
-                first_err.get_or_insert(e);
-                if !retry {
-                    break;
+        for (j, body) in choices.into_iter().enumerate() {
+            match stand(tree, body, body_root, rest, samples, k > 0 || j > 0) {
+                Ok(s) => return Ok(s),
+                Err(e) => {
+                    let retry = matches!(
+                        e,
+                        AnalysisError::ExtraLimbs { .. }
+                            | AnalysisError::LegsNotOpposite { .. }
+                            | AnalysisError::HeadCarriesLimb { .. }
+                    );
+                    // Only a head that carries a limb makes the same legs'
+                    // next choice (another head or arms) worth a try.
+                    let same_legs = matches!(e, AnalysisError::HeadCarriesLimb { .. });
+                    first_err.get_or_insert(e);
+                    if !retry {
+                        return Err(first_err.unwrap_or(AnalysisError::TooFewBranches));
+                    }
+                    if !same_legs {
+                        break;
+                    }
                 }
             }
         }
     }
-    stood.ok_or_else(|| first_err.unwrap_or(AnalysisError::TooFewBranches))
+    Err(first_err.unwrap_or(AnalysisError::TooFewBranches))
 }
 
 /// What was left out, into `ignored`: each cut subtree (moving helpers,
