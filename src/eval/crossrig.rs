@@ -234,10 +234,11 @@ pub fn rerig_transforms(seed: u64) -> Vec<(&'static str, Vec<Rerig>)> {
 /// the Blender barbarian of `../shared/data/formats` has them (issue 13): a
 /// loincloth, props about half the body size in both hands, and those with
 /// IK targets on a floor root. The analysis was not designed for them and
-/// fails some (on the shipped files, 7 of 1,247 checks: a loincloth over
+/// fails some (on the shipped files, 6 of 1,256 checks: a loincloth over
 /// half the legs is refused as limb-like, props in both hands make one rig
-/// unanalysable and swap another's legs and arms with everything at
-/// once), so they are rows of the evaluation's invariance table, which
+/// unanalysable and swap another's legs and arms with everything at once;
+/// `examples/accessory_check.rs` counts them on the shared data), so they
+/// are rows of the evaluation's invariance table, which
 /// reports how often, and not of `tests/invariance.rs`'s test of every row
 /// of [`rerig_transforms`] (its loincloth test covers the CMU rigs).
 pub fn accessory_transforms() -> Vec<(&'static str, Vec<Rerig>)> {

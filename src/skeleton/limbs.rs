@@ -422,16 +422,15 @@ fn label(
 pub const BODY_CANDIDATES: usize = 3;
 
 /// The choices of five limbs that make the best humanoids among the long
-/// branches, best first: for each of at most [`BODY_CANDIDATES`] pairs of
-/// legs, the best choice and the next best on the same legs, each with the
-/// branches left over.
+/// branches, by pair of legs (at most [`BODY_CANDIDATES`] pairs, the pair
+/// of the best choice first), each pair's choices best first.
 pub fn bodies(
     h: &Hierarchy,
     tree: &BoneTree,
     branches: &[(usize, f32)],
     samples: &[Vec<glam::Vec3>],
     root: usize,
-) -> Result<Vec<Vec<Body>>, AnalysisError> {
+) -> Result<Vec<Vec<Choice>>, AnalysisError> {
     if branches.len() < 5 || branches[4].1 <= 0.0 {
         return Err(AnalysisError::TooFewBranches);
     }
@@ -487,36 +486,44 @@ pub fn bodies(
     if ranked.is_empty() {
         return Err(AnalysisError::TooFewBranches);
     }
-    // The best choice for each pair of legs (what decides whether the
-    // body stands), and the next best on the same legs (another head or
-    // pair of arms), tried only when the best one's head carries a limb.
-    let mut out: Vec<Vec<Body>> = Vec::new();
+    // The choices on each of the first BODY_CANDIDATES pairs of legs (what
+    // decides whether the body stands), best first; their bodies are made
+    // when tried.
+    let mut out: Vec<Vec<Choice>> = Vec::new();
     let mut tried: Vec<[usize; 2]> = Vec::new();
     for (_, limbs, lab) in ranked {
         let mut legs = lab.leg_tips;
         legs.sort_unstable();
-        if let Some(i) = tried.iter().position(|t| *t == legs) {
-            if out[i].len() == 1
-                && let Ok(b) = body_of(h, tree, branches, &limbs, &lab)
-            {
-                out[i].push(b);
+        let choice = Choice { limbs, lab };
+        match tried.iter().position(|t| *t == legs) {
+            Some(i) => out[i].push(choice),
+            None if tried.len() < BODY_CANDIDATES => {
+                tried.push(legs);
+                out.push(vec![choice]);
             }
-            continue;
-        }
-        if tried.len() == BODY_CANDIDATES {
-            continue;
-        }
-        tried.push(legs);
-        match body_of(h, tree, branches, &limbs, &lab) {
-            Ok(b) => out.push(vec![b]),
-            // The best choice's reason is the answer (no mirror pair).
-            Err(e) if out.iter().all(|o| o.is_empty()) => return Err(e),
-            // Another choice without a mirror pair is not tried.
-            Err(_) => out.push(Vec::new()),
+            None => {}
         }
     }
-    out.retain(|o| !o.is_empty());
     Ok(out)
+}
+
+/// One labelled choice of five limbs.
+pub struct Choice {
+    limbs: Vec<Limb>,
+    lab: Labelling,
+}
+
+impl Choice {
+    /// Its body, with the branches left over; an error when its pairs are
+    /// not mirror-like once their tips are chosen.
+    pub fn body(
+        &self,
+        h: &Hierarchy,
+        tree: &BoneTree,
+        branches: &[(usize, f32)],
+    ) -> Result<Body, AnalysisError> {
+        body_of(h, tree, branches, &self.limbs, &self.lab)
+    }
 }
 
 /// The body of one labelled choice of five.

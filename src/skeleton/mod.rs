@@ -26,8 +26,8 @@
 //!    under one wrist is not that arm's tip. The branches left over are
 //!    reported ([`Ignored`]); two or more limb-like ones on the torso make
 //!    a creature, which is refused, and one inside the head means the head
-//!    is the upper body (an arm and the real head in it): the next choice
-//!    on the same legs is tried.
+//!    is the upper body (an arm and the real head in it): the next choices
+//!    on the same legs are tried.
 //! 4. [`hinge`]: the hinge of each limb (hip, knee, ankle; shoulder, elbow,
 //!    wrist) from where the chain bends in the motion.
 //! 5. [`head`]: the head's tip (its highest leaf), the skull (the joint the
@@ -738,7 +738,14 @@ fn stand_best(
         .into_iter()
         .enumerate()
     {
-        for (j, body) in choices.into_iter().enumerate() {
+        for (j, choice) in choices.iter().enumerate() {
+            let body = match choice.body(h, tree, branches) {
+                Ok(b) => b,
+                // The best choice's reason is the answer (no mirror pair).
+                Err(e) if k == 0 && j == 0 => return Err(e),
+                // Another choice without a mirror pair is not tried.
+                Err(_) => break,
+            };
             match stand(tree, body, body_root, rest, samples, k > 0 || j > 0) {
                 Ok(s) => return Ok(s),
                 Err(e) => {
