@@ -366,7 +366,7 @@ fn a_loincloth_is_not_taken_for_the_arms_of_cmu_rigs() {
     // pelvis, variants::rerig::Rerig::Loincloth) once made the best choice
     // of five with the loincloth as the arms and the whole upper body, an
     // arm and the head in it, as the head. A head that carries a branch as
-    // long as a limb does not stand, and the next choice on the same legs
+    // long as a limb does not stand, and a later choice on the same legs
     // is the body. (Two other shipped rigs are refused with a loincloth:
     // its pieces are over half their legs, as long as a limb; they are in
     // the evaluation's invariance table, `eval::crossrig::accessory_transforms`.)
