@@ -4,18 +4,8 @@
 //! ankles, shoulders, elbows, wrists, by name), per row.
 //!
 //! cargo run --release --example accessory_check -- ../shared/data/bvh
-use posedb::clip::Clip;
-use posedb::eval::crossrig::{accessory_transforms, rerigged};
+use posedb::eval::crossrig::{accessory_transforms, limb_joint_names, rerigged};
 use std::path::Path;
-
-fn limbs(c: &Clip) -> Vec<String> {
-    let m = &c.analysis.landmarks;
-    [m.hips, m.knees, m.ankles, m.shoulders, m.elbows, m.wrists]
-        .iter()
-        .flatten()
-        .map(|&i| c.bvh.hierarchy.nodes[i].name.clone())
-        .collect()
-}
 
 fn main() {
     let dir = std::env::args()
@@ -28,7 +18,7 @@ fn main() {
         for s in &srcs {
             if let Ok(copy) = rerigged(&s.clip, &steps) {
                 analysed += 1;
-                if limbs(&copy) == limbs(&s.clip) {
+                if limb_joint_names(&copy) == limb_joint_names(&s.clip) {
                     right += 1;
                 } else {
                     wrong.push(s.clip.path.display().to_string());

@@ -379,14 +379,7 @@ fn a_loincloth_is_not_taken_for_the_arms_of_cmu_rigs() {
         let copy =
             posedb::eval::crossrig::rerigged(&original, &[Rerig::Loincloth { length: 0.25 }])
                 .unwrap();
-        let names = |c: &Clip| -> Vec<String> {
-            let m = &c.analysis.landmarks;
-            [m.hips, m.knees, m.ankles, m.shoulders, m.elbows, m.wrists]
-                .iter()
-                .flatten()
-                .map(|&i| c.bvh.hierarchy.nodes[i].name.clone())
-                .collect()
-        };
+        let names = posedb::eval::crossrig::limb_joint_names;
         assert_eq!(names(&copy), names(&original), "{}", path.display());
         // The cloth is there, and not in any limb.
         let h = &copy.bvh.hierarchy;

@@ -254,6 +254,19 @@ pub fn accessory_transforms() -> Vec<(&'static str, Vec<Rerig>)> {
     ]
 }
 
+/// The names of a clip's limb joints (hips, knees, ankles, shoulders,
+/// elbows, wrists, each pair left then right): a re-rigged copy keeps the
+/// original's names, so an analysis that found the same limbs gives the
+/// same list.
+pub fn limb_joint_names(c: &Clip) -> Vec<String> {
+    let m = &c.analysis.landmarks;
+    [m.hips, m.knees, m.ankles, m.shoulders, m.elbows, m.wrists]
+        .iter()
+        .flatten()
+        .map(|&i| c.bvh.hierarchy.nodes[i].name.clone())
+        .collect()
+}
+
 /// The invariance row of a re-rig transform.
 fn rerig_row(t: &Rerig) -> &'static str {
     match t {
