@@ -39,6 +39,13 @@ pub struct Target {
     pub values: fn(&Report) -> Vec<(String, f64)>,
 }
 
+/// Whether an invariance row is one of the accessory re-rigs.
+fn is_accessory(row: &str) -> bool {
+    posedb::eval::crossrig::accessory_transforms()
+        .iter()
+        .any(|t| t.0 == row)
+}
+
 /// Every target of the evaluation.
 pub const TARGETS: &[Target] = &[
     Target {
@@ -53,7 +60,23 @@ pub const TARGETS: &[Target] = &[
                     x.name != posedb::eval::STRESS_NOISE
                         && !x.name.ends_with("all")
                         && !x.name.ends_with("all at once")
+                        && !is_accessory(&x.name)
                 })
+                .map(|x| (x.name.clone(), x.top1))
+                .collect()
+        },
+    },
+    Target {
+        // Rigs the analysis was not designed for
+        // (`eval::crossrig::accessory_transforms`): reported, not gating CI.
+        name: "invariance top-1, accessories",
+        goal: Goal::AtLeast(0.99),
+        ci: false,
+        values: |r| {
+            r.invariance
+                .rows
+                .iter()
+                .filter(|x| is_accessory(&x.name))
                 .map(|x| (x.name.clone(), x.top1))
                 .collect()
         },
