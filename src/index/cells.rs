@@ -459,7 +459,7 @@ fn lowest_of_runs(
             || Lowest::new(n),
             |mut a, b| {
                 for k in b.kept {
-                    a.push(from_total_order_bits((k >> 32) as u32), k as u32);
+                    a.push_key(k);
                 }
                 a
             },
@@ -503,7 +503,12 @@ impl Lowest {
 
     #[inline]
     fn push(&mut self, d: f32, it: u32) {
-        let key = (total_order_bits(d) as u64) << 32 | it as u64;
+        self.push_key((total_order_bits(d) as u64) << 32 | it as u64);
+    }
+
+    /// [`Lowest::push`] of an item already as its key.
+    #[inline]
+    fn push_key(&mut self, key: u64) {
         if key > self.bar || self.n == 0 {
             return;
         }

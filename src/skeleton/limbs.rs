@@ -489,22 +489,18 @@ pub fn bodies(
     // The choices on each of the first BODY_CANDIDATES pairs of legs (what
     // decides whether the body stands), best first; their bodies are made
     // when tried.
-    let mut out: Vec<Vec<Choice>> = Vec::new();
-    let mut tried: Vec<[usize; 2]> = Vec::new();
+    let mut out: Vec<([usize; 2], Vec<Choice>)> = Vec::new();
     for (_, limbs, lab) in ranked {
         let mut legs = lab.leg_tips;
         legs.sort_unstable();
         let choice = Choice { limbs, lab };
-        match tried.iter().position(|t| *t == legs) {
-            Some(i) => out[i].push(choice),
-            None if tried.len() < BODY_CANDIDATES => {
-                tried.push(legs);
-                out.push(vec![choice]);
-            }
+        match out.iter().position(|(l, _)| *l == legs) {
+            Some(i) => out[i].1.push(choice),
+            None if out.len() < BODY_CANDIDATES => out.push((legs, vec![choice])),
             None => {}
         }
     }
-    Ok(out)
+    Ok(out.into_iter().map(|(_, choices)| choices).collect())
 }
 
 /// One labelled choice of five limbs.

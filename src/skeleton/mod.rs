@@ -631,13 +631,9 @@ fn stand(
     // head is the upper body, with an arm and the real head in it (a
     // loincloth taken for the arms hangs from the legs' hub, and so does
     // that "head").
-    let mut in_head = vec![false; tree.adj.len()];
-    for &m in &head.members {
-        in_head[m] = true;
-    }
     if let Some(e) = extras
         .iter()
-        .filter(|e| in_head[e.from])
+        .filter(|e| head.members.contains(&e.from))
         .filter(limb_long)
         .max_by(|a, b| a.length.total_cmp(&b.length))
     {
