@@ -245,47 +245,76 @@ fn shared_data_landmarks_are_the_joints_the_names_say() {
     );
 }
 
-#[test]
-fn shared_data_twist_bones_in_the_limbs_keep_every_limb_joint() {
-    // variants::rerig's twist bones inside the limbs (half-way along the
-    // upper arms, forearms, thighs and shanks, in line with the bone): the
-    // copy's hips, knees, ankles, shoulders, elbows and wrists are the
-    // original's, by name. A twist joint is not a hinge: before it was
-    // told apart (skeleton::hinge's `inside_a_bone`), Bandai's rigs, whose
-    // hands end in a zero-length End Site, took the forearm's twist joint
-    // for the wrist (58 of 140 files). Two files still do: their hands
-    // never bend against the forearm in the sampled frames, so the motion
-    // cannot tell the wrist from the twist joint. They are asserted to,
-    // so that a fix shows here.
-    const KNOWN: [&str; 2] = ["dataset-1_bye_sad_001.bvh", "Joe/traj-example.bvh"];
+/// Each shared file of two frames or more, re-rigged by `steps`, keeps the
+/// original's hips, knees, ankles, shoulders, elbows and wrists (by name),
+/// except the `known` failures, which are asserted to fail (so that a fix
+/// shows).
+fn rerig_keeps_every_limb_joint(steps: &[posedb::variants::rerig::Rerig], known: &[&str]) {
     let Some(dir) = shared() else { return };
-    let limbs = |c: &Clip| -> Vec<String> {
-        let l = &c.analysis.landmarks;
-        [l.hips, l.knees, l.ankles, l.shoulders, l.elbows, l.wrists]
-            .iter()
-            .flat_map(|p| p.iter().map(|&i| c.bvh.hierarchy.nodes[i].name.clone()))
-            .collect()
-    };
-    let twist = [posedb::variants::rerig::Rerig::TwistBones { in_chain: true }];
+    let names = posedb::eval::crossrig::limb_joint_names;
     let (mut checked, mut problems) = (0, Vec::new());
     for f in bvh_files(&dir) {
         let Ok(clip) = Clip::open(&f) else { continue };
         if clip.frame_count() < 2 {
             continue;
         }
-        let Ok(copy) = posedb::eval::crossrig::rerigged(&clip, &twist) else {
+        let Ok(copy) = posedb::eval::crossrig::rerigged(&clip, steps) else {
             problems.push(format!("{}: the copy does not analyse", f.display()));
             continue;
         };
         checked += 1;
-        let (want, got) = (limbs(&clip), limbs(&copy));
-        let known = KNOWN.iter().any(|k| f.ends_with(k));
-        if known && got == want {
+        let (want, got) = (names(&clip), names(&copy));
+        let is_known = known.iter().any(|k| f.ends_with(k));
+        if is_known && got == want {
             problems.push(format!("{}: known failure now right: update", f.display()));
-        } else if !known && got != want {
+        } else if !is_known && got != want {
             problems.push(format!("{}: {got:?}, want {want:?}", f.display()));
         }
     }
     assert!(checked > 100, "only {checked} files");
     assert!(problems.is_empty(), "{}", problems.join("\n"));
+}
+
+#[test]
+fn shared_data_twist_bones_in_the_limbs_keep_every_limb_joint() {
+    // variants::rerig's twist bones inside the limbs (half-way along the
+    // upper arms, forearms, thighs and shanks, in line with the bone). A
+    // twist joint is not a hinge: before it was told apart
+    // (skeleton::hinge's `inside_a_bone`), Bandai's rigs, whose hands end
+    // in a zero-length End Site, took the forearm's twist joint for the
+    // wrist (58 of 140 files). Two files still do: their hands never bend
+    // against the forearm in the sampled frames, so the motion cannot tell
+    // the wrist from the twist joint.
+    rerig_keeps_every_limb_joint(
+        &[posedb::variants::rerig::Rerig::TwistBones { in_chain: true }],
+        &["dataset-1_bye_sad_001.bvh", "Joe/traj-example.bvh"],
+    );
+}
+
+#[test]
+fn shared_data_props_in_both_hands_keep_every_limb_joint() {
+    // A rigid prop of half the body size gripped in each hand
+    // (variants::rerig's Prop). In rigs whose hands have no fingers
+    // (Bandai's zero-length End Sites, Xia's, Joe's), the longest pair of
+    // tips was the props', and the shoulder, elbow and wrist were all put
+    // on the prop (83 of 140 files wrong). A tip past a rigid branch longer
+    // than a hand is not the limb's (skeleton::limbs' `not_held`). Known
+    // failures: five rigs whose wrist is a leaf joint, so the prop's tip is
+    // the only one (the hinge is put on the prop, or the arms are not
+    // found), and the Biovision example, whose two frames cannot show what
+    // moves rigidly.
+    let props: Vec<_> = (0..2)
+        .map(|side| posedb::variants::rerig::Rerig::Prop { side, length: 0.5 })
+        .collect();
+    rerig_keeps_every_limb_joint(
+        &props,
+        &[
+            "cmu_new2/dance.bvh",
+            "cmu_new2/frontkick001.bvh",
+            "cmu_new2/motorcycle.bvh",
+            "cmu_new3/cartwheel_clean.bvh",
+            "Joe/traj-example.bvh",
+            "cmu_daz_makehuman_rgbdacq/example.bvh",
+        ],
+    );
 }

@@ -257,6 +257,73 @@ fn tip_options(tree: &BoneTree, l: &Limb, inner: bool) -> Vec<TipOption> {
         .collect()
 }
 
+/// A limb's tip options without those past a held prop: a tip whose path
+/// leaves another option's path at a node `v`, reaches past `v` farther
+/// than a hand reaches past its wrist ([`super::HAND_REACH`] of the other
+/// option's length), and moves rigidly past `v` (no bend after `v` changes
+/// over the samples, while the limb's bends do) is something the hand
+/// holds (a sword, a prop gripped at a wrist without fingers), not the
+/// limb. A limb that does not move cannot show it: its options are kept.
+fn not_held(
+    tree: &BoneTree,
+    l: &Limb,
+    options: Vec<TipOption>,
+    samples: &[Vec<glam::Vec3>],
+) -> Vec<TipOption> {
+    if options.len() < 2 || samples.len() < 3 {
+        return options;
+    }
+    let from = tree.from(l.attach);
+    let paths: Vec<Vec<usize>> = options.iter().map(|o| from.path(o.tip)).collect();
+    let bends: Vec<Option<usize>> = paths.iter().map(|p| last_bend(p, samples)).collect();
+    if bends.iter().all(Option::is_none) {
+        return options;
+    }
+    let last_bend = |x: usize| bends[x].unwrap_or(0);
+    let held = |x: usize| {
+        (0..options.len()).any(|y| {
+            if y == x {
+                return false;
+            }
+            let (px, py) = (&paths[x], &paths[y]);
+            let shared = px.iter().zip(py).take_while(|(a, b)| a == b).count();
+            let Some(k) = shared.checked_sub(1) else {
+                return false;
+            };
+            let past = options[x].length - from.dist[px[k]];
+            past > super::HAND_REACH * options[y].length && last_bend(x) <= k
+        })
+    };
+    let kept: Vec<TipOption> = (0..options.len())
+        .filter(|&x| !held(x))
+        .map(|x| options[x])
+        .collect();
+    if kept.is_empty() { options } else { kept }
+}
+
+/// The last position of `path` (attachment first) whose bend changes over
+/// the samples by more than [`super::hinge::COLLINEAR_DEGREES`]; `None`
+/// when none does (or the samples are too few to tell).
+fn last_bend(path: &[usize], samples: &[Vec<glam::Vec3>]) -> Option<usize> {
+    if samples.len() < 3 {
+        return None;
+    }
+    let limit = super::hinge::COLLINEAR_DEGREES.to_radians();
+    (1..path.len().saturating_sub(1)).rev().find(|&k| {
+        let (lo, hi) = samples.iter().fold((f32::INFINITY, 0.0f32), |(lo, hi), s| {
+            let a = (s[path[k]] - s[path[k - 1]]).normalize_or_zero();
+            let b = (s[path[k + 1]] - s[path[k]]).normalize_or_zero();
+            let x = a.dot(b).clamp(-1.0, 1.0).acos();
+            (lo.min(x), hi.max(x))
+        });
+        hi - lo > limit
+    })
+}
+
+/// Each limb's tip options ([`not_held`]) by attachment, first node and
+/// whether inner nodes are options.
+type HeldCache = HashMap<(usize, usize, bool), Vec<TipOption>>;
+
 /// The tips of two limbs that make them most alike as a mirror pair (a
 /// prop under one wrist is then not that arm's tip), preferring the longest
 /// among near-equal pairs; with the pair's cost.
@@ -311,8 +378,16 @@ fn label(
     from_root: &[f32],
     total: f32,
     air: &mut HashMap<(usize, usize, usize), f32>,
+    held: &mut HeldCache,
 ) -> Labelling {
-    let options: Vec<Vec<TipOption>> = limbs.iter().map(|l| tip_options(tree, l, false)).collect();
+    let mut tips = |l: &Limb, inner: bool| -> Vec<TipOption> {
+        // A limb is its attachment and first node (the same ones come back
+        // in many choices of five).
+        held.entry((l.attach, l.path[1], inner))
+            .or_insert_with(|| not_held(tree, l, tip_options(tree, l, inner), samples))
+            .clone()
+    };
+    let options: Vec<Vec<TipOption>> = limbs.iter().map(|l| tips(l, false)).collect();
     let mut pairs = vec![vec![(f32::INFINITY, 0usize, 0usize); 5]; 5];
     for i in 0..5 {
         for j in (i + 1)..5 {
@@ -326,9 +401,9 @@ fn label(
             if (x.length - y.length).abs() > MIRROR_TOLERANCE * x.length.max(y.length) {
                 let longer = if x.length > y.length { i } else { j };
                 let (a, b) = if longer == i {
-                    (tip_options(tree, &limbs[i], true), options[j].clone())
+                    (tips(&limbs[i], true), options[j].clone())
                 } else {
-                    (options[i].clone(), tip_options(tree, &limbs[j], true))
+                    (options[i].clone(), tips(&limbs[j], true))
                 };
                 (c, x, y) = best_tips(&a, &b, attach);
                 let kept = if longer == i { x.length } else { y.length };
@@ -442,7 +517,7 @@ pub fn bodies(
         .sum::<f32>()
         .max(f32::MIN_POSITIVE);
     let mut ranked: Vec<(f32, Vec<Limb>, Labelling)> = Vec::new();
-    let mut air = HashMap::new();
+    let (mut air, mut held) = (HashMap::new(), HashMap::new());
     // Every choice of five (at most C(8, 5) = 56).
     for mask in 0u32..(1 << k) {
         if mask.count_ones() != 5 {
@@ -453,7 +528,7 @@ pub fn bodies(
             .map(|i| branches[i].0)
             .collect();
         let limbs = cut_limbs(h, tree, &tips)?;
-        let lab = label(tree, &limbs, samples, from_root, total, &mut air);
+        let lab = label(tree, &limbs, samples, from_root, total, &mut air, &mut held);
         let left_out: f32 = (0..k)
             .filter(|&i| mask & (1 << i) == 0)
             .map(|i| branches[i].1)
