@@ -361,33 +361,37 @@ fn the_hip_line_rerig_turns_the_hip_line_and_nothing_else() {
 }
 
 #[test]
-fn a_loincloth_is_not_taken_for_the_arms_of_cmu_rigs() {
+fn a_loincloth_is_not_taken_for_the_arms_nor_for_extra_limbs() {
     // A loincloth (two chains of a quarter of the body size from the
     // pelvis, variants::rerig::Rerig::Loincloth) once made the best choice
     // of five with the loincloth as the arms and the whole upper body, an
-    // arm and the head in it, as the head. A head that carries a branch as
-    // long as a limb does not stand, and a later choice on the same legs
-    // is the body. (Two other shipped rigs are refused with a loincloth:
-    // its pieces are over half their legs, as long as a limb; they are in
-    // the evaluation's invariance table, `eval::crossrig::accessory_transforms`.)
+    // arm and the head in it, as the head (the CMU rigs). A head that
+    // carries a branch as long as a limb does not stand, and a later
+    // choice on the same legs is the body. On rigs with shorter legs
+    // (fair_dab_zup, pybvh_test1_zup) its pieces are over half the legs,
+    // as long as a limb, and the rig was refused as a creature; a branch
+    // that moves rigidly with the torso where it leaves it, in a body that
+    // moves, is not a limb (limbs::Extra::rigid). The same loincloth
+    // swinging with the thighs is, so those two rigs are refused with it.
     use posedb::variants::rerig::Rerig;
-    for path in fixtures().into_iter().filter(|p| {
-        p.file_name()
-            .is_some_and(|f| f.to_string_lossy().starts_with("cmu_"))
-    }) {
+    let cloth = |swings| {
+        [Rerig::Loincloth {
+            length: 0.25,
+            swings,
+        }]
+    };
+    let names = posedb::eval::crossrig::limb_joint_names;
+    for path in fixtures() {
         let original = Clip::open(&path).unwrap();
-        let copy =
-            posedb::eval::crossrig::rerigged(&original, &[Rerig::Loincloth { length: 0.25 }])
-                .unwrap();
-        let names = posedb::eval::crossrig::limb_joint_names;
+        let copy = posedb::eval::crossrig::rerigged(&original, &cloth(false)).unwrap();
         assert_eq!(names(&copy), names(&original), "{}", path.display());
         // The cloth is there, and not in any limb.
         let h = &copy.bvh.hierarchy;
-        let cloth: Vec<usize> = (0..h.nodes.len())
+        let pieces: Vec<usize> = (0..h.nodes.len())
             .filter(|&i| h.nodes[i].name.starts_with("cloth_"))
             .collect();
-        assert_eq!(cloth.len(), 6, "{}", path.display());
-        for i in cloth {
+        assert_eq!(pieces.len(), 6, "{}", path.display());
+        for i in pieces {
             assert_eq!(
                 copy.analysis.groups[i],
                 posedb::Group::Spine,
@@ -395,6 +399,19 @@ fn a_loincloth_is_not_taken_for_the_arms_of_cmu_rigs() {
                 path.display(),
                 h.nodes[i].name
             );
+        }
+        let short_legs = ["fair_dab_zup.bvh", "pybvh_test1_zup.bvh"]
+            .iter()
+            .any(|f| path.ends_with(f));
+        match posedb::eval::crossrig::rerigged(&original, &cloth(true)) {
+            Err(e) if short_legs => assert!(
+                e.to_string().contains("more than five limb-like branches"),
+                "{}: {e}",
+                path.display()
+            ),
+            Err(e) => panic!("{}: {e}", path.display()),
+            Ok(_) if short_legs => panic!("{}: a swinging loincloth analysed", path.display()),
+            Ok(swinging) => assert_eq!(names(&swinging), names(&original), "{}", path.display()),
         }
     }
 }

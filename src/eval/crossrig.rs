@@ -242,7 +242,10 @@ pub fn rerig_transforms(seed: u64) -> Vec<(&'static str, Vec<Rerig>)> {
 /// reports how often, and not of `tests/invariance.rs`'s test of every row
 /// of [`rerig_transforms`] (its loincloth test covers the CMU rigs).
 pub fn accessory_transforms() -> Vec<(&'static str, Vec<Rerig>)> {
-    let cloth = Rerig::Loincloth { length: 0.25 };
+    let cloth = Rerig::Loincloth {
+        length: 0.25,
+        swings: false,
+    };
     let props = || (0..2).map(|side| Rerig::Prop { side, length: 0.5 });
     vec![
         ("rerig: loincloth", vec![cloth.clone()]),

@@ -102,6 +102,41 @@ pub struct Extra {
     pub path: Vec<usize>,
 }
 
+impl Extra {
+    /// Whether the branch moves rigidly with the body where it leaves it:
+    /// the angle at `from` between each other child of `from` and each
+    /// node of the branch changes by at most
+    /// [`super::hinge::COLLINEAR_DEGREES`] over the samples (at least
+    /// three). Cloth, hair or a weapon on the back that a retargeted
+    /// capture leaves at rest does; a creature's extra legs, which walk, do
+    /// not.
+    pub fn rigid(&self, tree: &BoneTree, samples: &[Vec<glam::Vec3>]) -> bool {
+        if samples.len() < 3 {
+            return false;
+        }
+        let limit = super::hinge::COLLINEAR_DEGREES.to_radians();
+        let from = self.from;
+        // Its children in the body: they move rigidly with it.
+        let body: Vec<usize> = tree.children[from]
+            .iter()
+            .copied()
+            .filter(|u| tree.in_body[*u] && !self.path.contains(u))
+            .collect();
+        !body.is_empty()
+            && body.iter().all(|&r| {
+                self.path[1..].iter().all(|&v| {
+                    let (lo, hi) = samples.iter().fold((f32::INFINITY, 0.0f32), |(lo, hi), s| {
+                        let a = (s[r] - s[from]).normalize_or_zero();
+                        let b = (s[v] - s[from]).normalize_or_zero();
+                        let x = a.dot(b).clamp(-1.0, 1.0).acos();
+                        (lo.min(x), hi.max(x))
+                    });
+                    hi - lo <= limit
+                })
+            })
+    }
+}
+
 /// The five limbs, not yet sided.
 #[derive(Clone, Debug)]
 pub struct Body {
@@ -304,7 +339,7 @@ fn not_held(
 /// The last position of `path` (attachment first) whose bend changes over
 /// the samples by more than [`super::hinge::COLLINEAR_DEGREES`]; `None`
 /// when none does (or the samples are too few to tell).
-fn last_bend(path: &[usize], samples: &[Vec<glam::Vec3>]) -> Option<usize> {
+pub fn last_bend(path: &[usize], samples: &[Vec<glam::Vec3>]) -> Option<usize> {
     if samples.len() < 3 {
         return None;
     }

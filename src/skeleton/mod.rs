@@ -620,11 +620,16 @@ fn stand(
         e.length > limbs::LIMB_LIKE_OF_HEAD_ARM * head_len.min(arm_len)
             && e.length > limbs::LIMB_LIKE_OF_LEG * leg_len
     };
+    // In a body that moves, a branch rigid with the torso where it leaves
+    // it (a loincloth, a cape) is not a limb.
+    let moving = legs
+        .iter()
+        .any(|l| limbs::last_bend(&l.path, samples).is_some());
     let limb_like: Vec<&limbs::Extra> = extras
         .iter()
         .filter(|e| {
             let below_pelvis = e.from != body_root && e.path.contains(&body_root);
-            !in_limb[e.from] && !below_pelvis && limb_long(e)
+            !in_limb[e.from] && !below_pelvis && limb_long(e) && !(moving && e.rigid(tree, samples))
         })
         .collect();
     // A branch as long as a limb inside the head: the limb taken for the

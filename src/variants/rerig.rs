@@ -65,8 +65,10 @@ pub enum Rerig {
     /// A loincloth: two chains of two joints and an End Site hanging from
     /// the pelvis, one in front and one behind, each `length` times the
     /// body size (the Blender barbarian's are about 0.25: as long as its
-    /// stubby arms, half its legs), rigid with the pelvis.
-    Loincloth { length: f64 },
+    /// stubby arms, half its legs), rigid with the pelvis; with `swings`,
+    /// each piece's lower joints move with a thigh instead (front with the
+    /// left, back with the right), as cloth that follows the legs.
+    Loincloth { length: f64, swings: bool },
     /// The thighs' starts placed by another solver: the line between them
     /// turned about the up axis through their midpoint, by `degrees` in
     /// every frame, plus `stride` degrees times how far the left knee is
@@ -645,26 +647,42 @@ impl<'a> Builder<'a> {
                     self.follow_below(hip);
                 }
             }
-            Rerig::Loincloth { length } => {
+            Rerig::Loincloth { length, swings } => {
                 let pelvis = an.pelvis;
-                for (name, side) in [("cloth_front", fwd), ("cloth_back", -fwd)] {
+                let p0 = self.world[0][pelvis].1;
+                for (thigh, (name, side)) in [("cloth_front", fwd), ("cloth_back", -fwd)]
+                    .into_iter()
+                    .enumerate()
+                {
                     // Hanging down from the pelvis's front or back, a little
                     // away from the body.
                     let start = side * 0.05 * size;
                     let step = (-up + side * 0.15).normalize() * 0.5 * length * size;
+                    // Where the piece's node `k` is (its first on the
+                    // pelvis), rigid with the pelvis or the thigh.
+                    let place = |r: &Self, k: usize| {
+                        let a = if *swings && k > 0 {
+                            an.landmarks.hips[thigh]
+                        } else {
+                            pelvis
+                        };
+                        let at = p0 + start + step * k as f64 - r.world[0][a].1;
+                        (
+                            Rot::Of(a, DQuat::IDENTITY),
+                            Pos::Rigid(a, r.local_dir(a, at)),
+                        )
+                    };
                     let mut parent = pelvis;
                     for k in 0..2 {
+                        let (rot, pos) = place(self, k);
                         parent = self.push(
                             new_node(format!("{name}{}", k + 1), parent, false),
-                            Rot::Of(pelvis, DQuat::IDENTITY),
-                            Pos::Rigid(pelvis, self.local_dir(pelvis, start + step * k as f64)),
+                            rot,
+                            pos,
                         );
                     }
-                    self.push(
-                        new_node(format!("{name} End"), parent, true),
-                        Rot::Of(pelvis, DQuat::IDENTITY),
-                        Pos::Rigid(pelvis, self.local_dir(pelvis, start + step * 2.0)),
-                    );
+                    let (rot, pos) = place(self, 2);
+                    self.push(new_node(format!("{name} End"), parent, true), rot, pos);
                 }
             }
             Rerig::Tail => {
