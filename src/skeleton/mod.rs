@@ -629,8 +629,9 @@ fn stand(
         .iter()
         .filter(|e| {
             let below_pelvis = e.from != body_root && e.path.contains(&body_root);
-            !in_limb[e.from] && !below_pelvis && limb_long(e) && !(moving && e.rigid(tree, samples))
+            !in_limb[e.from] && !below_pelvis && limb_long(e)
         })
+        .filter(|e| !moving || !e.rigid(tree, samples))
         .collect();
     // A branch as long as a limb inside the head: the limb taken for the
     // head is the upper body, with an arm and the real head in it (a
