@@ -280,39 +280,48 @@ fn shared_data_formats_humanoids_analyse_and_the_quadruped_is_refused() {
     }
     // The Blender barbarian: its IK feet and pole targets are left out by
     // themselves; its swords (under the hands, longer than its stubby
-    // arms) and loincloth (as long) must be named. Without that it is
-    // refused, not analysed wrong.
+    // arms) and its loincloth (two pieces from the pelvis, the front one
+    // over half the legs and swaying) once refused it unless named with
+    // `--ignore-joints`. Now the choice of five whose head is the head
+    // stands with the loincloth's piece left over (it could not pair with
+    // a leg), and the groups are right either way.
     let barbarian = dir.join("fbx/blender_293_barbarian_7400_binary.fbx");
-    let e = Clip::open(&barbarian).map(|_| ()).unwrap_err().to_string();
-    assert!(e.contains("cannot analyse as a humanoid"), "{e}");
-    let opts = posedb::skeleton::AnalysisOptions {
+    let named = posedb::skeleton::AnalysisOptions {
         ignore_joints: vec!["arme*".into(), "pagne*".into()],
     };
-    let clip = Clip::open_with(&barbarian, &opts).unwrap();
-    let h = &clip.bvh.hierarchy;
-    let at = |n: &str| h.nodes.iter().position(|x| x.name == n).unwrap();
-    for (joint, g) in [
-        ("pied_gauche", Group::LeftLeg),
-        ("pied_droit", Group::RightLeg),
-        ("main_gauche", Group::LeftArm),
-        ("main_droite", Group::RightArm),
-        ("tête", Group::Head),
-    ] {
-        assert_eq!(clip.analysis.groups[at(joint)], g, "{joint}");
-    }
-    let left_out: Vec<&str> = clip
-        .analysis
-        .ignored
-        .iter()
-        .map(|g| h.nodes[g.node].name.as_str())
-        .collect();
-    for helper in [
-        "pied_gauche.001",
-        "pied_droit.001",
-        "jambe_gauche.001",
-        "jambe_droite.001",
-    ] {
-        assert!(left_out.contains(&helper), "{helper}: {left_out:?}");
+    for opts in [posedb::skeleton::AnalysisOptions::default(), named] {
+        let clip = Clip::open_with(&barbarian, &opts).unwrap();
+        let h = &clip.bvh.hierarchy;
+        let at = |n: &str| h.nodes.iter().position(|x| x.name == n).unwrap();
+        for (joint, g) in [
+            ("jambe_gauche", Group::LeftLeg),
+            ("pied_gauche", Group::LeftLeg),
+            ("pied_droit", Group::RightLeg),
+            ("bras_gauche", Group::LeftArm),
+            ("main_gauche", Group::LeftArm),
+            ("main_droite", Group::RightArm),
+            ("tête", Group::Head),
+            ("torse", Group::Spine),
+            ("pagne_avant", Group::Spine),
+            ("pagne_arrière", Group::Spine),
+        ] {
+            assert_eq!(clip.analysis.groups[at(joint)], g, "{joint} {opts:?}");
+        }
+        let left_out: Vec<&str> = clip
+            .analysis
+            .ignored
+            .iter()
+            .map(|g| h.nodes[g.node].name.as_str())
+            .collect();
+        for helper in [
+            "pied_gauche.001",
+            "pied_droit.001",
+            "jambe_gauche.001",
+            "jambe_droite.001",
+            "pagne_avant",
+        ] {
+            assert!(left_out.contains(&helper), "{helper}: {left_out:?}");
+        }
     }
     // The quadruped, in each of its animations.
     for take in ["Survey", "Walk", "Run"] {

@@ -585,9 +585,12 @@ struct Stood {
 /// creature), the legs do not hang opposite the spine, or it stands on
 /// four legs. A branch that leaves the body through the hierarchy's root,
 /// below the pelvis (a floor root's IK targets and pole targets), is not
-/// on the torso. A choice other than the best (`second`) must leave no
-/// limb-like branch at all: a quadruped's tail and hind leg make a pair of
-/// legs that stands, with the other hind leg left over.
+/// on the torso, and in a body that moves neither is a branch rigid with
+/// the torso ([`limbs::Extra::rigid`]). A choice other than the best
+/// (`second`) must leave no limb-like branch that could pair with a leg:
+/// a quadruped's tail and hind leg make a pair of legs that stands, with
+/// the other hind leg left over (a loincloth's piece, half the leg, may
+/// be left over: the Blender barbarian's).
 fn stand(
     tree: &BoneTree,
     body: limbs::Body,
@@ -653,7 +656,11 @@ fn stand(
         length: limb_like.iter().map(|e| e.length).fold(0.0, f32::max),
         leg: leg_len,
     };
-    if limb_like.len() >= 2 || (second && !limb_like.is_empty()) {
+    // In a choice other than the best, a branch left over that could pair
+    // with a leg (a quadruped's other hind leg) refuses it; a shorter one
+    // (a loincloth's piece, half the leg) does not.
+    let pairs_with_leg = |e: &&limbs::Extra| e.length >= (1.0 - limbs::MIRROR_TOLERANCE) * leg_len;
+    if limb_like.len() >= 2 || (second && limb_like.iter().any(pairs_with_leg)) {
         return Err(creature(limb_like.len()));
     }
     let (spine_path, spine_len) = head::spine(tree, pelvis, &head, leg_len, samples);
