@@ -232,27 +232,34 @@ pub fn rerig_transforms(seed: u64) -> Vec<(&'static str, Vec<Rerig>)> {
 
 /// Accessories of a game character that no rig of the evaluation has, as
 /// the Blender barbarian of `../shared/data/formats` has them (issue 13): a
-/// loincloth, props about half the body size in both hands, and those with
-/// IK targets on a floor root. The analysis was not designed for them and
-/// fails some (on the shipped files, 6 of 1,256 checks: a loincloth over
-/// half the legs is refused as limb-like, props in both hands make one rig
-/// unanalysable and swap another's legs and arms with everything at once;
+/// loincloth (rigid with the pelvis, as a retargeted capture leaves it, or
+/// swinging with the thighs), props about half the body size in both
+/// hands, and those with IK targets on a floor root. The analysis was not
+/// designed for them and fails some (on the shipped files: a swinging
+/// loincloth over half the legs is refused as limb-like, props in both
+/// hands make `asf_dance.bvh` unanalysable; a prop gripped at a wrist that
+/// is a leaf joint has its arm's hinge put on it;
 /// `examples/accessory_check.rs` counts them on the shared data), so they
-/// are rows of the evaluation's invariance table, which
-/// reports how often, and not of `tests/invariance.rs`'s test of every row
-/// of [`rerig_transforms`] (its loincloth test covers the CMU rigs).
+/// are rows of the evaluation's invariance table, which reports how often,
+/// and not of `tests/invariance.rs`'s test of every row of
+/// [`rerig_transforms`] (its loincloth test covers both kinds on every
+/// fixture).
 pub fn accessory_transforms() -> Vec<(&'static str, Vec<Rerig>)> {
-    let cloth = Rerig::Loincloth {
+    let cloth = |swings| Rerig::Loincloth {
         length: 0.25,
-        swings: false,
+        swings,
     };
     let props = || (0..2).map(|side| Rerig::Prop { side, length: 0.5 });
     vec![
-        ("rerig: loincloth", vec![cloth.clone()]),
+        ("rerig: loincloth", vec![cloth(false)]),
+        (
+            "rerig: loincloth swinging with the thighs",
+            vec![cloth(true)],
+        ),
         ("rerig: props in both hands", props().collect()),
         (
             "rerig: props in both hands, IK targets and a loincloth",
-            props().chain([Rerig::IkTargets, cloth]).collect(),
+            props().chain([Rerig::IkTargets, cloth(false)]).collect(),
         ),
     ]
 }
