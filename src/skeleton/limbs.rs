@@ -298,21 +298,25 @@ fn tip_options(tree: &BoneTree, l: &Limb, inner: bool) -> Vec<TipOption> {
 /// option's length), and moves rigidly past `v` (no bend after `v` changes
 /// over the samples, while the limb's bends do) is something the hand
 /// holds (a sword, a prop gripped at a wrist without fingers), not the
-/// limb. A limb that does not move cannot show it: its options are kept.
+/// limb. `None` when the frames cannot tell (a limb that does not move,
+/// fewer than three samples).
 fn not_held(
     tree: &BoneTree,
     l: &Limb,
     options: Vec<TipOption>,
     samples: &[Vec<glam::Vec3>],
-) -> Vec<TipOption> {
-    if options.len() < 2 || samples.len() < 3 {
-        return options;
+) -> Option<Vec<TipOption>> {
+    if samples.len() < 3 {
+        return None;
+    }
+    if options.len() < 2 {
+        return Some(options);
     }
     let from = tree.from(l.attach);
     let paths: Vec<Vec<usize>> = options.iter().map(|o| from.path(o.tip)).collect();
     let bends: Vec<Option<usize>> = paths.iter().map(|p| last_bend(p, samples)).collect();
     if bends.iter().all(Option::is_none) {
-        return options;
+        return None;
     }
     let last_bend = |x: usize| bends[x].unwrap_or(0);
     let held = |x: usize| {
@@ -333,7 +337,7 @@ fn not_held(
         .filter(|&x| !held(x))
         .map(|x| options[x])
         .collect();
-    if kept.is_empty() { options } else { kept }
+    Some(if kept.is_empty() { options } else { kept })
 }
 
 /// The last position of `path` (attachment first) whose bend changes over
@@ -355,9 +359,38 @@ pub fn last_bend(path: &[usize], samples: &[Vec<glam::Vec3>]) -> Option<usize> {
     })
 }
 
-/// Each limb's tip options ([`not_held`]) by attachment, first node and
-/// whether inner nodes are options.
-type HeldCache = HashMap<(usize, usize, bool), Vec<TipOption>>;
+/// A limb's tip options, and those of them not past a held prop
+/// ([`not_held`]).
+#[derive(Clone)]
+struct TipSet {
+    all: Vec<TipOption>,
+    /// `None` when the frames cannot tell.
+    unheld: Option<Vec<TipOption>>,
+}
+
+impl TipSet {
+    /// Whether some tip is past a held prop.
+    fn holds(&self) -> bool {
+        self.unheld
+            .as_ref()
+            .is_some_and(|u| u.len() < self.all.len())
+    }
+
+    /// The options to pair with `other`'s: those not past a held prop
+    /// when this limb holds one and `other` holds one too or cannot tell
+    /// (a mirror pair holds alike; a head's top past the head joint,
+    /// beside its face bones, is not a prop for an arm's sake).
+    fn beside(&self, other: &TipSet) -> &[TipOption] {
+        match &self.unheld {
+            Some(u) if self.holds() && (other.holds() || other.unheld.is_none()) => u,
+            _ => &self.all,
+        }
+    }
+}
+
+/// Each limb's tip options by attachment, first node and whether inner
+/// nodes are options.
+type HeldCache = HashMap<(usize, usize, bool), TipSet>;
 
 /// The tips of two limbs that make them most alike as a mirror pair (a
 /// prop under one wrist is then not that arm's tip), preferring the longest
@@ -415,19 +448,24 @@ fn label(
     air: &mut HashMap<(usize, usize, usize), f32>,
     held: &mut HeldCache,
 ) -> Labelling {
-    let mut tips = |l: &Limb, inner: bool| -> Vec<TipOption> {
+    let mut tips = |l: &Limb, inner: bool| -> TipSet {
         // A limb is its attachment and first node (the same ones come back
         // in many choices of five).
         held.entry((l.attach, l.path[1], inner))
-            .or_insert_with(|| not_held(tree, l, tip_options(tree, l, inner), samples))
+            .or_insert_with(|| {
+                let all = tip_options(tree, l, inner);
+                let unheld = not_held(tree, l, all.clone(), samples);
+                TipSet { all, unheld }
+            })
             .clone()
     };
-    let options: Vec<Vec<TipOption>> = limbs.iter().map(|l| tips(l, false)).collect();
+    let pair_tips = |a: &TipSet, b: &TipSet, attach| best_tips(a.beside(b), b.beside(a), attach);
+    let options: Vec<TipSet> = limbs.iter().map(|l| tips(l, false)).collect();
     let mut pairs = vec![vec![(f32::INFINITY, 0usize, 0usize); 5]; 5];
     for i in 0..5 {
         for j in (i + 1)..5 {
             let attach = (limbs[i].attach, limbs[j].attach);
-            let (mut c, mut x, mut y) = best_tips(&options[i], &options[j], attach);
+            let (mut c, mut x, mut y) = pair_tips(&options[i], &options[j], attach);
             // No mirror-like pair of leaves: the longer limb may end inside
             // (a leaf wrist with a prop below it).
             // What is cut off below the inner tip is left out, as a branch
@@ -435,12 +473,17 @@ fn label(
             // the head is not preferred to two whole arms).
             if (x.length - y.length).abs() > MIRROR_TOLERANCE * x.length.max(y.length) {
                 let longer = if x.length > y.length { i } else { j };
-                let (a, b) = if longer == i {
-                    (tips(&limbs[i], true), options[j].clone())
+                // The longer limb is not cut inside what its hand holds,
+                // whatever the other limb holds.
+                let inner = tips(&limbs[longer], true);
+                let cut = inner.unheld.as_deref().unwrap_or(&inner.all);
+                let other = &options[if longer == i { j } else { i }];
+                let other = other.beside(&inner);
+                (c, x, y) = if longer == i {
+                    best_tips(cut, other, attach)
                 } else {
-                    (options[i].clone(), tips(&limbs[j], true))
+                    best_tips(other, cut, attach)
                 };
-                (c, x, y) = best_tips(&a, &b, attach);
                 let kept = if longer == i { x.length } else { y.length };
                 c += LEFT_OUT_WEIGHT * (limbs[longer].length - kept).max(0.0) / total;
             }
