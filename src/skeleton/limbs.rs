@@ -318,7 +318,8 @@ fn not_held(
     if bends.iter().all(Option::is_none) {
         return None;
     }
-    let last_bend = |x: usize| bends[x].unwrap_or(0);
+    // Where each option's path last bends (0: nowhere).
+    let bent_at = |x: usize| bends[x].unwrap_or(0);
     let held = |x: usize| {
         (0..options.len()).any(|y| {
             if y == x {
@@ -330,7 +331,7 @@ fn not_held(
                 return false;
             };
             let past = options[x].length - from.dist[px[k]];
-            past > super::HAND_REACH * options[y].length && last_bend(x) <= k
+            past > super::HAND_REACH * options[y].length && bent_at(x) <= k
         })
     };
     let kept: Vec<TipOption> = (0..options.len())
