@@ -1,6 +1,8 @@
 //! Ingest: folders and files -> stored clips. Files are found, read, hashed,
-//! parsed, analysed and described in parallel (rayon); one thread commits
-//! them, one transaction per file, in the order they finish.
+//! parsed, analysed and described in parallel (one worker per core); one
+//! thread commits them, a group of files per transaction, in the walk's
+//! order, so the same folder ingested into the same store gives the same
+//! clips, gids and index whatever the timing.
 //!
 //! Incremental: a file whose content hash equals the stored clip of the same
 //! name is not parsed again; a changed file replaces its clip; a bad file is
@@ -431,32 +433,50 @@ pub fn ingest(
             },
         });
     }
-    // Parallel preparation, one committing thread (this one). The channel
-    // is bounded so prepared clips cannot pile up in memory.
+    // Parallel preparation, one committing thread (this one), in the walk's
+    // order. Workers take the files in order and run at most
+    // QUEUED_FILES ahead of the next one to commit, so prepared clips
+    // cannot pile up in memory.
     let (tx, rx) = std::sync::mpsc::sync_channel::<(usize, Prepared)>(QUEUED_FILES);
+    let released = Released::default();
     let mut first_error: Option<StoreError> = None;
+    let conflict = name_conflicts(&found, &existing);
+    let next_file = std::sync::atomic::AtomicUsize::new(0);
     std::thread::scope(|scope| {
-        let found_ref = &found;
-        let existing_ref = &existing;
-        scope.spawn(move || {
-            let conflict = name_conflicts(found_ref, existing_ref);
-            found_ref
-                .par_iter()
-                .enumerate()
-                .for_each_with(tx, |tx, (i, f)| {
+        for _ in 0..rayon::current_num_threads().max(1) {
+            let tx = tx.clone();
+            let (found, existing, conflict) = (&found, &existing, &conflict);
+            let (next_file, released) = (&next_file, &released);
+            scope.spawn(move || {
+                loop {
+                    let i = next_file.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    if i >= found.len() {
+                        break;
+                    }
+                    released.wait_below(i);
                     let p = match &conflict[i] {
                         Some(reason) => Prepared::Bad(reason.clone(), 0),
                         None => {
                             // Unchanged: the same bytes analysed the same way.
-                            let same = stored_hash(existing_ref, f, opts);
-                            prepare_file(f, same, opts)
+                            let same = stored_hash(existing, &found[i], opts);
+                            prepare_file(&found[i], same, opts)
                         }
                     };
-                    let _ = tx.send((i, p));
-                });
-        });
+                    if tx.send((i, p)).is_err() {
+                        break;
+                    }
+                }
+            });
+        }
+        drop(tx);
+        let mut prepared = InOrder {
+            rx,
+            pending: std::collections::BTreeMap::new(),
+            next: 0,
+            released: &released,
+        };
         // The files prepared by now, committed together (one transaction).
-        while let Some(group) = next_group(&rx) {
+        while let Some(group) = next_group(&mut prepared) {
             if first_error.is_some() {
                 continue;
             }
@@ -540,7 +560,8 @@ fn stored_hash<'a>(existing: &'a Known, f: &Found, opts: &AnalysisOptions) -> Op
         .map(|(h, _, _)| h)
 }
 
-/// Prepared files waiting for the committing thread, at most.
+/// Prepared files waiting for the committing thread, at most; the workers
+/// run at most this many files ahead of the next one to commit.
 const QUEUED_FILES: usize = 8;
 
 /// The committing thread takes every file prepared by the time it is free,
@@ -560,26 +581,82 @@ const GROUP_FRAMES: u64 = 200_000;
 /// more work.
 const GROUP_WINDOW: std::time::Duration = std::time::Duration::from_millis(100);
 
-/// The next prepared file and every one ready behind it or within
-/// [`GROUP_WINDOW`] of it, up to [`GROUP_FRAMES`]; `None` when preparation
-/// is over.
-fn next_group(rx: &std::sync::mpsc::Receiver<(usize, Prepared)>) -> Option<Vec<(usize, Prepared)>> {
-    let first = rx.recv().ok()?;
+/// The next prepared file in order and every one ready after it or
+/// within [`GROUP_WINDOW`] of it, up to [`GROUP_FRAMES`]; `None` when
+/// preparation is over.
+fn next_group(prepared: &mut InOrder<'_>) -> Option<Vec<(usize, Prepared)>> {
+    let first = prepared.next(None)?;
     let deadline = Instant::now() + GROUP_WINDOW;
     let mut frames = group_frames(&first.1);
     let mut group = vec![first];
     while frames < GROUP_FRAMES {
-        let wait = deadline.saturating_duration_since(Instant::now());
-        match rx.recv_timeout(wait) {
-            Ok(next) => {
+        match prepared.next(Some(deadline)) {
+            Some(next) => {
                 frames += group_frames(&next.1);
                 group.push(next);
             }
             // The window is over, or preparation is.
-            Err(_) => break,
+            None => break,
         }
     }
     Some(group)
+}
+
+/// How many files (in the walk's order) the committing thread has taken;
+/// workers wait on it to stay at most [`QUEUED_FILES`] ahead.
+#[derive(Default)]
+struct Released {
+    taken: std::sync::Mutex<usize>,
+    moved: std::sync::Condvar,
+}
+
+impl Released {
+    /// Waits until file `i` is fewer than [`QUEUED_FILES`] past the next
+    /// one to commit.
+    fn wait_below(&self, i: usize) {
+        let mut taken = self.taken.lock().unwrap_or_else(|e| e.into_inner());
+        while i >= *taken + QUEUED_FILES {
+            taken = self.moved.wait(taken).unwrap_or_else(|e| e.into_inner());
+        }
+    }
+
+    fn set(&self, taken: usize) {
+        *self.taken.lock().unwrap_or_else(|e| e.into_inner()) = taken;
+        self.moved.notify_all();
+    }
+}
+
+/// The prepared files as they arrive, handed on in the walk's order.
+struct InOrder<'a> {
+    rx: std::sync::mpsc::Receiver<(usize, Prepared)>,
+    /// Arrived before their turn (at most [`QUEUED_FILES`]).
+    pending: std::collections::BTreeMap<usize, Prepared>,
+    next: usize,
+    released: &'a Released,
+}
+
+impl InOrder<'_> {
+    /// The next file in order; waits for it until `deadline` (`None`: as
+    /// long as it takes). `None` when it does not come in time, or
+    /// preparation is over.
+    fn next(&mut self, deadline: Option<Instant>) -> Option<(usize, Prepared)> {
+        loop {
+            if let Some(p) = self.pending.remove(&self.next) {
+                let i = self.next;
+                self.next += 1;
+                self.released.set(self.next);
+                return Some((i, p));
+            }
+            let (i, p) = match deadline {
+                None => self.rx.recv().ok()?,
+                Some(d) => self
+                    .rx
+                    .recv_timeout(d.saturating_duration_since(Instant::now()))
+                    .ok()?,
+            };
+            self.pending.insert(i, p);
+        }
+    }
 }
 
 fn group_frames(p: &Prepared) -> u64 {

@@ -223,6 +223,42 @@ fn collapsed_matches_are_distinct_moments() {
 }
 
 #[test]
+fn ingest_stores_files_in_the_walk_order_and_the_same_folder_gives_the_same_index() {
+    // Files are prepared in parallel and used to be committed in the order
+    // they finished, so two ingests of one folder gave other gids and
+    // another index. They are committed in the walk's order now.
+    let dir = tempfile::tempdir().unwrap();
+    let lib = dir.path().join("lib");
+    grown_folder(&lib, 3);
+    let (walked, _) = posedb::ingest::walk(std::slice::from_ref(&lib));
+    assert!(walked.len() >= 20, "{} files", walked.len());
+    let mut indexes = Vec::new();
+    for run in 0..2 {
+        let path = dir.path().join(format!("s{run}.redb"));
+        let mut db = PoseDb::open(&path).unwrap();
+        let r = db.ingest(std::slice::from_ref(&lib)).unwrap();
+        assert_eq!(r.added, walked.len(), "{:?}", r.skipped);
+        let snap = db.snapshot().unwrap();
+        let mut by_gid: Vec<(u64, String)> = snap
+            .clips()
+            .iter()
+            .map(|c| (c.record.first_gid, c.record.name.clone()))
+            .collect();
+        by_gid.sort();
+        let names: Vec<&str> = by_gid.iter().map(|(_, n)| n.as_str()).collect();
+        let want: Vec<&str> = walked.iter().map(|f| f.name.as_str()).collect();
+        assert_eq!(names, want, "run {run}");
+        drop(snap);
+        drop(db);
+        indexes.push(std::fs::read(dir.path().join(format!("s{run}.redb.kdtree"))).unwrap());
+    }
+    assert!(
+        indexes[0] == indexes[1],
+        "the two ingests built different indexes"
+    );
+}
+
+#[test]
 fn reingest_is_a_no_op_and_changes_replace() {
     let dir = tempfile::tempdir().unwrap();
     let lib = dir.path().join("lib");
