@@ -454,7 +454,7 @@ pub fn ingest(
                         break;
                     }
                     released.wait_below(i);
-                    let p = match &conflict[i] {
+                    let prepare = || match &conflict[i] {
                         Some(reason) => Prepared::Bad(reason.clone(), 0),
                         None => {
                             // Unchanged: the same bytes analysed the same way.
@@ -462,6 +462,18 @@ pub fn ingest(
                             prepare_file(&found[i], same, opts)
                         }
                     };
+                    // A panic (a bug) skips the file: the files after it
+                    // wait for its turn, so it must still arrive.
+                    let p = std::panic::catch_unwind(std::panic::AssertUnwindSafe(prepare))
+                        .unwrap_or_else(|_| {
+                            Prepared::Bad(
+                                format!(
+                                    "{}: internal error while preparing the file (a bug: please report it)",
+                                    found[i].path.display()
+                                ),
+                                0,
+                            )
+                        });
                     if tx.send((i, p)).is_err() {
                         break;
                     }
