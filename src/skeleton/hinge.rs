@@ -150,6 +150,21 @@ fn inside_a_bone(path: &[usize], samples: &[Vec<Vec3>], k: usize) -> bool {
     })
 }
 
+/// The least and greatest angle (radians) between the two directions
+/// `dirs` gives in each sample (a zero direction counts as at right
+/// angles).
+pub fn angle_range(samples: &[Vec<Vec3>], dirs: impl Fn(&[Vec3]) -> (Vec3, Vec3)) -> (f32, f32) {
+    samples.iter().fold((f32::INFINITY, 0.0f32), |(lo, hi), s| {
+        let (a, b) = dirs(s);
+        let x = a
+            .normalize_or_zero()
+            .dot(b.normalize_or_zero())
+            .clamp(-1.0, 1.0)
+            .acos();
+        (lo.min(x), hi.max(x))
+    })
+}
+
 /// The median distance, over the samples, between path positions `a` and
 /// `b`.
 fn span(path: &[usize], samples: &[Vec<Vec3>], a: usize, b: usize) -> f32 {
@@ -180,11 +195,8 @@ fn articulations(
     let ranges: Vec<(f32, f32)> = nodes
         .windows(3)
         .map(|w| {
-            samples.iter().fold((f32::INFINITY, 0.0f32), |(lo, hi), s| {
-                let a = (s[path[w[1]]] - s[path[w[0]]]).normalize_or_zero();
-                let b = (s[path[w[2]]] - s[path[w[1]]]).normalize_or_zero();
-                let x = a.dot(b).clamp(-1.0, 1.0).acos();
-                (lo.min(x), hi.max(x))
+            angle_range(samples, |s| {
+                (s[path[w[1]]] - s[path[w[0]]], s[path[w[2]]] - s[path[w[1]]])
             })
         })
         .collect();

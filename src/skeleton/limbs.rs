@@ -4,6 +4,7 @@
 //! helpers), reported rather than used.
 
 use super::AnalysisError;
+use super::hinge::angle_range;
 use super::tree::BoneTree;
 use crate::format::bvh::Hierarchy;
 use std::collections::HashMap;
@@ -125,12 +126,7 @@ impl Extra {
         !body.is_empty()
             && body.iter().all(|&r| {
                 self.path[1..].iter().all(|&v| {
-                    let (lo, hi) = samples.iter().fold((f32::INFINITY, 0.0f32), |(lo, hi), s| {
-                        let a = (s[r] - s[from]).normalize_or_zero();
-                        let b = (s[v] - s[from]).normalize_or_zero();
-                        let x = a.dot(b).clamp(-1.0, 1.0).acos();
-                        (lo.min(x), hi.max(x))
-                    });
+                    let (lo, hi) = angle_range(samples, |s| (s[r] - s[from], s[v] - s[from]));
                     hi - lo <= limit
                 })
             })
@@ -350,11 +346,8 @@ pub fn last_bend(path: &[usize], samples: &[Vec<glam::Vec3>]) -> Option<usize> {
     }
     let limit = super::hinge::COLLINEAR_DEGREES.to_radians();
     (1..path.len().saturating_sub(1)).rev().find(|&k| {
-        let (lo, hi) = samples.iter().fold((f32::INFINITY, 0.0f32), |(lo, hi), s| {
-            let a = (s[path[k]] - s[path[k - 1]]).normalize_or_zero();
-            let b = (s[path[k + 1]] - s[path[k]]).normalize_or_zero();
-            let x = a.dot(b).clamp(-1.0, 1.0).acos();
-            (lo.min(x), hi.max(x))
+        let (lo, hi) = angle_range(samples, |s| {
+            (s[path[k]] - s[path[k - 1]], s[path[k + 1]] - s[path[k]])
         });
         hi - lo > limit
     })
