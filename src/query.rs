@@ -40,7 +40,7 @@ use crate::align::{Weights, direction_weights, distance, similarity};
 use crate::descriptor::packing::quantise;
 use crate::descriptor::{DIRECTIONS, Directions};
 use crate::index::KeyIndex;
-use crate::index::cells::{ChordQuery, any_within_first, nearest_in_order};
+use crate::index::cells::{CellOrder, ChordQuery, any_within_first, nearest_in};
 use crate::store::{Snapshot, StoreError};
 use rayon::prelude::*;
 use std::collections::{HashMap, HashSet};
@@ -476,7 +476,7 @@ struct Rerank<'a> {
     exact: HashMap<u64, f32>,
     /// The query's mean chord scorer and the cells in the order of their
     /// centre's mean chord to it, once needed.
-    chords: Option<(ChordQuery, Vec<u32>)>,
+    chords: Option<(ChordQuery, CellOrder)>,
 }
 
 impl Rerank<'_> {
@@ -525,11 +525,11 @@ impl Rerank<'_> {
     }
 
     /// The query's mean chord scorer and the cells' order for it.
-    fn chords(&mut self) -> &(ChordQuery, Vec<u32>) {
+    fn chords(&mut self) -> &mut (ChordQuery, CellOrder) {
         let (q, w, cells) = (self.q, &self.w, self.index.cells());
         self.chords.get_or_insert_with(|| {
             let cq = ChordQuery::new(q, w);
-            let order = cq.cell_order(cells);
+            let order = CellOrder::new(&cq, cells);
             (cq, order)
         })
     }
@@ -543,7 +543,7 @@ impl Rerank<'_> {
             cq,
             index.cells(),
             index.codes(),
-            order,
+            order.first(FAR_PROBE_CELLS),
             FAR_PROBE_CELLS,
             FAR_MATCH,
         )
@@ -641,7 +641,7 @@ impl Rerank<'_> {
         let cell_size = index.len() / index.cells().len().max(1);
         let scan = (FAR_SCAN_CELLS * cell_size).max(FAR_MIN_SCAN);
         let (cq, order) = self.chords();
-        let ranked: Vec<u32> = nearest_in_order(
+        let ranked: Vec<u32> = nearest_in(
             cq,
             index.cells(),
             index.codes(),

@@ -255,22 +255,47 @@ impl ChordQuery {
     }
 
     /// [`ChordQuery::score`] in AVX2: a code's 16 directions are two
-    /// 8-lane vectors per coordinate.
+    /// 8-lane vectors per coordinate. Codes go [`BLOCK`] at a time: each
+    /// code's sums stay in vectors until the block's are reduced together
+    /// ([`sum_lanes8`]), one lane a code, and its scores are finished in
+    /// one go.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
     unsafe fn score_run_avx2(&self, codes: &[u8], out: &mut Vec<f32>) {
         use std::arch::x86_64::*;
         out.reserve(codes.len() / CODE_BYTES);
         let lanes = self.lanes();
-        for c in codes.chunks_exact(CODE_BYTES) {
-            let p = c.as_ptr();
-            // SAFETY: every load reads 8 bytes within one 48-byte code.
-            let lane = |o: usize| unsafe {
-                _mm256_cvtepi32_ps(_mm256_cvtepi8_epi32(_mm_loadl_epi64(
-                    p.add(o) as *const __m128i
-                )))
-            };
-            out.push(self.chord_avx2(&lanes, lane, true));
+        let blocks = codes.chunks_exact(BLOCK * CODE_BYTES);
+        let rest = blocks.remainder();
+        let zero = _mm256_setzero_ps();
+        let scale = _mm256_set1_ps(SCALE);
+        let none = _mm256_set1_ps(f32::INFINITY);
+        for block in blocks {
+            // sums[s][i]: sum `s` (the three turns' numerators, then the
+            // weights) of code `i`, by lanes.
+            let mut sums = [[zero; BLOCK]; TURNS + 1];
+            for i in 0..BLOCK {
+                let c: &[u8; CODE_BYTES] = block[i * CODE_BYTES..][..CODE_BYTES]
+                    .try_into()
+                    .expect("a code");
+                let [n0, n1, n2, den] = self.sums_avx2(&lanes, |o| code_lane(c, o), true);
+                sums[0][i] = n0;
+                sums[1][i] = n1;
+                sums[2][i] = n2;
+                sums[3][i] = den;
+            }
+            let [n0, n1, n2, den] = sums.map(|s| sum_lanes8(&s));
+            let best = _mm256_min_ps(n0, _mm256_min_ps(n1, n2));
+            let score = _mm256_div_ps(best, _mm256_mul_ps(den, scale));
+            let score = _mm256_blendv_ps(none, score, _mm256_cmp_ps(den, zero, _CMP_GT_OQ));
+            let mut got = [0.0f32; BLOCK];
+            // SAFETY: `got` holds eight floats.
+            unsafe { _mm256_storeu_ps(got.as_mut_ptr(), score) };
+            out.extend_from_slice(&got);
+        }
+        for c in rest.chunks_exact(CODE_BYTES) {
+            let c: &[u8; CODE_BYTES] = c.try_into().expect("a code");
+            out.push(self.chord_avx2(&lanes, |o| code_lane(c, o), true));
         }
     }
 
@@ -324,6 +349,26 @@ impl ChordQuery {
         lane: impl Fn(usize) -> std::arch::x86_64::__m256,
         masked: bool,
     ) -> f32 {
+        let [n0, n1, n2, den] = hsum4(self.sums_avx2(l, lane, masked));
+        let best = n0.min(n1).min(n2);
+        if den > 0.0 {
+            best / (den * SCALE)
+        } else {
+            f32::INFINITY
+        }
+    }
+
+    /// [`ChordQuery::chord_avx2`]'s sums by lanes, not yet added up: each
+    /// turn's weighted chords, then the weights counted.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    fn sums_avx2(
+        &self,
+        l: &QueryLanes,
+        lane: impl Fn(usize) -> std::arch::x86_64::__m256,
+        masked: bool,
+    ) -> [std::arch::x86_64::__m256; TURNS + 1] {
         use std::arch::x86_64::*;
         let zero = _mm256_setzero_ps();
         let mut num = [zero; TURNS];
@@ -347,22 +392,54 @@ impl ChordQuery {
                 *n = _mm256_fmadd_ps(wm, _mm256_sqrt_ps(d2), *n);
             }
         }
-        let [n0, n1, n2, den] = hsum4([num[0], num[1], num[2], den]);
-        let best = n0.min(n1).min(n2);
-        if den > 0.0 {
-            best / (den * SCALE)
-        } else {
-            f32::INFINITY
-        }
+        [num[0], num[1], num[2], den]
     }
 
     /// The cells in the order of their centre's mean chord to the query.
     pub fn cell_order(&self, cells: &Cells) -> Vec<u32> {
+        let mut order = CellOrder::new(self, cells);
+        order.first(cells.len()).to_vec()
+    }
+}
+
+/// The cells in the order of their centre's mean chord to a query
+/// ([`ChordQuery::cell_order`]), put in order only as far as asked: a
+/// query whose probe finds a close match wants 4 of the 3,167 cells of 10M
+/// frames, and sorting them all took 0.19 ms.
+pub struct CellOrder {
+    /// Each cell's centre score ([`total_order_bits`]) above its number:
+    /// the first `prefix.len()` in order, the rest after them unordered.
+    keys: Vec<u64>,
+    /// The cells of the ordered keys.
+    prefix: Vec<u32>,
+}
+
+impl CellOrder {
+    pub fn new(q: &ChordQuery, cells: &Cells) -> CellOrder {
         let mut scores = Vec::new();
-        self.score_centres(&cells.centres[..cells.len() * CENTRE], &mut scores);
-        let mut v: Vec<(f32, u32)> = scores.into_iter().zip(0..).collect();
-        v.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-        v.into_iter().map(|x| x.1).collect()
+        q.score_centres(&cells.centres[..cells.len() * CENTRE], &mut scores);
+        CellOrder {
+            keys: scores
+                .into_iter()
+                .zip(0u32..)
+                .map(|(d, c)| (total_order_bits(d) as u64) << 32 | c as u64)
+                .collect(),
+            prefix: Vec::new(),
+        }
+    }
+
+    /// The first `m` cells in order (every cell when there are fewer).
+    pub fn first(&mut self, m: usize) -> &[u32] {
+        let m = m.min(self.keys.len());
+        let done = self.prefix.len();
+        if m > done {
+            let rest = &mut self.keys[done..];
+            rest.select_nth_unstable(m - done - 1);
+            rest[..m - done].sort_unstable();
+            self.prefix
+                .extend(self.keys[done..m].iter().map(|&k| k as u32));
+        }
+        &self.prefix[..m]
     }
 }
 
@@ -376,7 +453,33 @@ pub fn nearest_by_chords(
     scan: usize,
     n: usize,
 ) -> Vec<(f32, u32)> {
-    nearest_in_order(q, cells, codes, &q.cell_order(cells), scan, n)
+    nearest_in(q, cells, codes, &mut CellOrder::new(q, cells), scan, n)
+}
+
+/// [`nearest_by_chords`] in `order`, putting only as many cells in order
+/// as the scan takes.
+pub fn nearest_in(
+    q: &ChordQuery,
+    cells: &Cells,
+    codes: &[u8],
+    order: &mut CellOrder,
+    scan: usize,
+    n: usize,
+) -> Vec<(f32, u32)> {
+    let total = cells.offsets.last().copied().unwrap_or(0) as usize;
+    let want = scan.max(n).min(total);
+    // Twice the cells of a mean size that would hold `want`, then twice as
+    // many until they hold it.
+    let mean = total.div_ceil(cells.len().max(1)).max(1);
+    let mut m = 2 * want.div_ceil(mean) + 8;
+    loop {
+        let first = order.first(m);
+        let held: usize = first.iter().map(|&c| cells.items(c as usize).len()).sum();
+        if held >= want || first.len() == cells.len() {
+            return nearest_in_order(q, cells, codes, first, scan, n);
+        }
+        m *= 2;
+    }
 }
 
 /// [`nearest_by_chords`] with the cells' order ([`ChordQuery::cell_order`])
@@ -773,6 +876,37 @@ fn hsum4(v: [std::arch::x86_64::__m256; 4]) -> [f32; 4] {
     out
 }
 
+/// Codes scored together by the AVX2 scan.
+#[cfg(target_arch = "x86_64")]
+const BLOCK: usize = 8;
+
+/// Eight coordinates of a code from byte `o` on, as floats.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+fn code_lane(c: &[u8; CODE_BYTES], o: usize) -> std::arch::x86_64::__m256 {
+    use std::arch::x86_64::*;
+    let eight: &[u8; 8] = c[o..o + 8].try_into().expect("8 bytes of a code");
+    // SAFETY: the load reads the 8 bytes of `eight`.
+    unsafe { _mm256_cvtepi32_ps(_mm256_cvtepi8_epi32(_mm_loadl_epi64(eight.as_ptr().cast()))) }
+}
+
+/// The lane sums of eight vectors, lane `i` the sum of `v[i]`'s lanes.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn sum_lanes8(v: &[std::arch::x86_64::__m256; BLOCK]) -> std::arch::x86_64::__m256 {
+    use std::arch::x86_64::*;
+    // Within each 128-bit half: pairs, then fours; the two halves of four
+    // vectors' sums each end up in one half of `u`.
+    let t = [0, 2, 4, 6].map(|i| _mm256_hadd_ps(v[i], v[i + 1]));
+    let u0 = _mm256_hadd_ps(t[0], t[1]);
+    let u1 = _mm256_hadd_ps(t[2], t[3]);
+    _mm256_add_ps(
+        _mm256_permute2f128_ps(u0, u1, 0x20),
+        _mm256_permute2f128_ps(u0, u1, 0x31),
+    )
+}
+
 /// Whether the CPU has AVX2 and FMA.
 fn avx2_fma() -> bool {
     #[cfg(target_arch = "x86_64")]
@@ -991,6 +1125,69 @@ mod tests {
         }
     }
 
+    /// The AVX2 scan, which scores codes eight at a time and the rest one
+    /// by one, against the portable loop for every count of codes across
+    /// three blocks; among them codes with no direction (and so none on
+    /// both sides), whose score is infinite, and some without one the
+    /// query has.
+    #[test]
+    fn the_blocked_scan_is_the_portable_scan_for_every_count() {
+        let mut rng = crate::variants::Rng::new(21);
+        let w = base_weights();
+        let codes: Vec<u8> = (0..27)
+            .flat_map(|i| {
+                let mut d = pose(&mut rng);
+                if i % 7 == 3 {
+                    d = [Vec3::ZERO; DIRECTIONS];
+                } else if i % 4 == 1 {
+                    d[5] = Vec3::ZERO;
+                }
+                encode_code(&d)
+            })
+            .collect();
+        let mut qd = pose(&mut rng);
+        qd[9] = Vec3::ZERO;
+        let q = ChordQuery::new(&qd, &w);
+        for n in 0..=27 {
+            let run = &codes[..n * CODE_BYTES];
+            let (mut fast, mut plain) = (Vec::new(), Vec::new());
+            q.score_run(run, &mut fast);
+            q.score_run_portable(run, &mut plain);
+            assert_eq!(fast.len(), n);
+            for (i, (a, b)) in fast.iter().zip(&plain).enumerate() {
+                if i % 7 == 3 {
+                    assert_eq!((*a, *b), (f32::INFINITY, f32::INFINITY), "code {i} of {n}");
+                } else {
+                    assert!(
+                        b.is_finite() && (a - b).abs() < 1e-5,
+                        "code {i} of {n}: {a} vs {b}"
+                    );
+                }
+            }
+        }
+    }
+
+    /// Lane `i` of the reduction is the sum of vector `i`'s lanes.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn sum_lanes8_adds_up_each_vector() {
+        if !avx2_fma() {
+            return;
+        }
+        use std::arch::x86_64::*;
+        let rows: [[f32; 8]; BLOCK] =
+            std::array::from_fn(|i| std::array::from_fn(|j| (i * 8 + j) as f32 + 0.25 * j as f32));
+        // SAFETY: the CPU has AVX2 and FMA; each load reads one row of 8.
+        let got = unsafe {
+            let v = rows.map(|r| _mm256_loadu_ps(r.as_ptr()));
+            let mut out = [0.0f32; BLOCK];
+            _mm256_storeu_ps(out.as_mut_ptr(), sum_lanes8(&v));
+            out
+        };
+        let want: [f32; BLOCK] = rows.map(|r| r.iter().sum());
+        assert_eq!(got, want);
+    }
+
     /// The cell scan with every cell scanned is the exhaustive ranking by
     /// the same score; every item lands in exactly one cell.
     #[test]
@@ -1030,6 +1227,15 @@ mod tests {
             // A partial scan scores at least the share asked for.
             let part = nearest_by_chords(&q, &cells, &codes, n / 10, 50);
             assert_eq!(part.len(), 50);
+            // The cells put in order only as far as the scan takes give
+            // what the whole order gives.
+            for scan in [0, 1, n / 100, n / 10, n / 3, n] {
+                assert_eq!(
+                    nearest_by_chords(&q, &cells, &codes, scan, 50),
+                    nearest_in_order(&q, &cells, &codes, &q.cell_order(&cells), scan, 50),
+                    "scan {scan}"
+                );
+            }
             assert!(part.iter().zip(&want).all(|(p, w)| p.0 >= w.0 - 1e-6));
             // The cells' order is by the centres' scores; the probe is the
             // lowest score over the first cells' items, plainly.
@@ -1050,6 +1256,47 @@ mod tests {
                     assert_eq!(got, within, "first {first}, lowest {lowest}");
                 }
             }
+        }
+    }
+
+    /// The cells put in order only as far as asked are, for any sequence
+    /// of asks, the first cells of the plain order: centre scores sorted,
+    /// ties by cell (some centres repeated, so that ties occur).
+    #[test]
+    fn cells_put_in_order_as_far_as_asked_are_the_sorted_prefix() {
+        let mut rng = crate::variants::Rng::new(17);
+        let w = base_weights();
+        let k = 300;
+        let mut centres: Vec<f32> = Vec::new();
+        for c in 0..k {
+            if c % 10 == 9 {
+                let again = centres[(c - 5) * CENTRE..][..CENTRE].to_vec();
+                centres.extend(again);
+            } else {
+                let d = pose(&mut rng);
+                centres.extend((0..3).flat_map(|j| d.map(|v| v.to_array()[j])));
+            }
+        }
+        let cells = Cells {
+            centres,
+            offsets: (0..=k as u32).collect(),
+        };
+        for asks in [
+            vec![0, 1, 4, 2, 50, 49, 299, 300, 400],
+            vec![300],
+            vec![7, 7, 150],
+        ] {
+            let q = ChordQuery::new(&pose(&mut rng), &w);
+            let mut plain: Vec<(f32, u32)> = (0..k as u32)
+                .map(|c| (q.score_centre(cells.centre(c as usize)), c))
+                .collect();
+            plain.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            let plain: Vec<u32> = plain.into_iter().map(|x| x.1).collect();
+            let mut order = CellOrder::new(&q, &cells);
+            for m in asks {
+                assert_eq!(order.first(m), &plain[..m.min(k)], "first {m}");
+            }
+            assert_eq!(q.cell_order(&cells), plain);
         }
     }
 
