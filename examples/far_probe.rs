@@ -12,7 +12,7 @@ use posedb::advanced::Internals;
 use posedb::align::direction_weights;
 use posedb::db::PoseDb;
 use posedb::eval::quantile;
-use posedb::index::cells::{CODE_BYTES, ChordQuery, any_within_first};
+use posedb::index::cells::{CODE_BYTES, ChordQuery, any_within};
 use posedb::query::{FAR_MATCH, FAR_PROBE_CELLS, QueryPose};
 use std::path::Path;
 use std::time::Instant;
@@ -61,7 +61,13 @@ fn main() {
             let order = q.cell_order(cells);
             t_order.push(t.elapsed().as_secs_f64() * 1e3);
             let t = Instant::now();
-            let near = any_within_first(&q, cells, codes, &order, FAR_PROBE_CELLS, FAR_MATCH);
+            let near = any_within(
+                &q,
+                cells,
+                codes,
+                &order[..FAR_PROBE_CELLS.min(order.len())],
+                FAR_MATCH,
+            );
             t_probe.push(t.elapsed().as_secs_f64() * 1e3);
             std::hint::black_box(near);
             let mut best = f32::INFINITY;

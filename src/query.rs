@@ -40,7 +40,7 @@ use crate::align::{Weights, direction_weights, distance, similarity};
 use crate::descriptor::packing::quantise;
 use crate::descriptor::{DIRECTIONS, Directions};
 use crate::index::KeyIndex;
-use crate::index::cells::{CellOrder, ChordQuery, any_within_first, nearest_in};
+use crate::index::cells::{CellOrder, ChordQuery, any_within, nearest_in};
 use crate::store::{Snapshot, StoreError};
 use rayon::prelude::*;
 use std::collections::{HashMap, HashSet};
@@ -539,12 +539,11 @@ impl Rerank<'_> {
     fn probe_is_far(&mut self) -> bool {
         let index = self.index;
         let (cq, order) = self.chords();
-        !any_within_first(
+        !any_within(
             cq,
             index.cells(),
             index.codes(),
             order.first(FAR_PROBE_CELLS),
-            FAR_PROBE_CELLS,
             FAR_MATCH,
         )
     }

@@ -115,6 +115,10 @@ impl Cells {
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
+    /// Items in all the cells.
+    pub fn item_count(&self) -> usize {
+        self.offsets.last().copied().unwrap_or(0) as usize
+    }
     pub fn items(&self, cell: usize) -> std::ops::Range<usize> {
         self.offsets[cell] as usize..self.offsets[cell + 1] as usize
     }
@@ -466,11 +470,10 @@ pub fn nearest_in(
     scan: usize,
     n: usize,
 ) -> Vec<(f32, u32)> {
-    let total = cells.offsets.last().copied().unwrap_or(0) as usize;
-    let want = scan.max(n).min(total);
+    let want = scan_wants(cells, scan, n);
     // Twice the cells of a mean size that would hold `want`, then twice as
     // many until they hold it.
-    let mean = total.div_ceil(cells.len().max(1)).max(1);
+    let mean = cells.item_count().div_ceil(cells.len().max(1)).max(1);
     let mut m = 2 * want.div_ceil(mean) + 8;
     loop {
         let first = order.first(m);
@@ -480,6 +483,12 @@ pub fn nearest_in(
         }
         m *= 2;
     }
+}
+
+/// Items a scan of `scan` items for the best `n` scores: at least both, at
+/// most every item.
+fn scan_wants(cells: &Cells, scan: usize, n: usize) -> usize {
+    scan.max(n).min(cells.item_count())
 }
 
 /// [`nearest_by_chords`] with the cells' order ([`ChordQuery::cell_order`])
@@ -492,8 +501,7 @@ pub fn nearest_in_order(
     scan: usize,
     n: usize,
 ) -> Vec<(f32, u32)> {
-    let total = cells.offsets.last().copied().unwrap_or(0) as usize;
-    let want = scan.max(n).min(total);
+    let want = scan_wants(cells, scan, n);
     let mut runs: Vec<std::ops::Range<usize>> = Vec::new();
     let mut taken = 0usize;
     for &c in order {
@@ -507,21 +515,14 @@ pub fn nearest_in_order(
     lowest_of_runs(q, codes, runs, n)
 }
 
-/// Whether any item of the first `first` cells of `order` is within `bar`
-/// of the query by the mean chord. Scans in order and stops at the first
-/// such item (a query with a close match finds one early).
-pub fn any_within_first(
-    q: &ChordQuery,
-    cells: &Cells,
-    codes: &[u8],
-    order: &[u32],
-    first: usize,
-    bar: f32,
-) -> bool {
+/// Whether any item of the cells `among` is within `bar` of the query by
+/// the mean chord. Scans them in order and stops at the first such item (a
+/// query with a close match finds one early).
+pub fn any_within(q: &ChordQuery, cells: &Cells, codes: &[u8], among: &[u32], bar: f32) -> bool {
     /// Codes scored between checks.
     const RUN: usize = 256;
     let mut s = Vec::with_capacity(RUN);
-    for &c in order.iter().take(first) {
+    for &c in among {
         let r = cells.items(c as usize);
         for run in codes[r.start * CODE_BYTES..r.end * CODE_BYTES].chunks(RUN * CODE_BYTES) {
             s.clear();
@@ -1227,6 +1228,7 @@ mod tests {
             // A partial scan scores at least the share asked for.
             let part = nearest_by_chords(&q, &cells, &codes, n / 10, 50);
             assert_eq!(part.len(), 50);
+            assert!(part.iter().zip(&want).all(|(p, w)| p.0 >= w.0 - 1e-6));
             // The cells put in order only as far as the scan takes give
             // what the whole order gives.
             for scan in [0, 1, n / 100, n / 10, n / 3, n] {
@@ -1236,7 +1238,6 @@ mod tests {
                     "scan {scan}"
                 );
             }
-            assert!(part.iter().zip(&want).all(|(p, w)| p.0 >= w.0 - 1e-6));
             // The cells' order is by the centres' scores; the probe is the
             // lowest score over the first cells' items, plainly.
             let order = q.cell_order(&cells);
@@ -1252,7 +1253,7 @@ mod tests {
                     .map(|it| all[it])
                     .fold(f32::INFINITY, f32::min);
                 for (bar, within) in [(lowest - 1e-4, false), (lowest + 1e-4, true)] {
-                    let got = any_within_first(&q, &cells, &codes, &order, first, bar);
+                    let got = any_within(&q, &cells, &codes, &order[..first], bar);
                     assert_eq!(got, within, "first {first}, lowest {lowest}");
                 }
             }
