@@ -1145,78 +1145,50 @@ impl MotionHeader {
 ///
 /// This is the hot loop (the frame data is > 99% of a file), so it works on
 /// bytes: no UTF-8 check (a non-number byte is an error anyway), no
-/// allocation per line.
+/// allocation per line. Each line is first tried the fast way
+/// ([`scan_line_fast`]); a line it declines is read again by
+/// [`scan_line`], which judges every token and words every error, so the
+/// values and errors are [`scan_line`]'s alone.
 fn scan_frames(
     bytes: &[u8],
     line_before: usize,
     stride: usize,
     values: &mut Vec<f32>,
 ) -> Result<usize, (usize, ParseErrorKind)> {
+    scan_frames_with(bytes, line_before, stride, values, true)
+}
+
+/// [`scan_frames`], with the fast path off when `fast` is false (the
+/// oracle its tests compare it with).
+fn scan_frames_with(
+    bytes: &[u8],
+    line_before: usize,
+    stride: usize,
+    values: &mut Vec<f32>,
+    fast: bool,
+) -> Result<usize, (usize, ParseErrorKind)> {
     let mut line = line_before;
     let mut frames = 0usize;
     let mut i = 0usize;
     let n = bytes.len();
+    let mut tokens = Tokens::default();
     while i < n {
-        // Start of a line.
         line += 1;
-        let mut count = 0usize;
-        loop {
-            // Skip spaces and tabs.
-            while i < n && (bytes[i] == b' ' || bytes[i] == b'\t') {
-                i += 1;
+        let end = memchr::memchr2(b'\n', b'\r', &bytes[i..]).map_or(n, |p| i + p);
+        let text = &bytes[i..end];
+        let mark = values.len();
+        let count = match fast
+            .then(|| scan_line_fast(text, stride, values, &mut tokens))
+            .flatten()
+        {
+            Some(count) => count,
+            None => {
+                values.truncate(mark);
+                scan_line(text, stride, values).map_err(|kind| (line, kind))?
             }
-            if i >= n || bytes[i] == b'\n' || bytes[i] == b'\r' {
-                break;
-            }
-            let start = i;
-            while i < n && !is_space(bytes[i]) {
-                i += 1;
-            }
-            let tok = &bytes[start..i];
-            let v = match parse_f64(tok) {
-                Some(v) => v as f32,
-                None => {
-                    let t = String::from_utf8_lossy(tok).into_owned();
-                    let lower = t.to_ascii_lowercase();
-                    let kind = if lower.contains("nan") || lower.contains("inf") {
-                        ParseErrorKind::NonFinite { token: t }
-                    } else {
-                        ParseErrorKind::BadNumber {
-                            token: describe(&t).trim_matches('`').to_string(),
-                        }
-                    };
-                    return Err((line, kind));
-                }
-            };
-            if !v.is_finite() {
-                return Err((
-                    line,
-                    ParseErrorKind::NonFinite {
-                        token: String::from_utf8_lossy(tok).into_owned(),
-                    },
-                ));
-            }
-            if count == stride {
-                // Count the rest of the line for the message.
-                let mut found = count + 1;
-                while i < n && bytes[i] != b'\n' && bytes[i] != b'\r' {
-                    if !is_space(bytes[i]) && (i == 0 || is_space(bytes[i - 1])) {
-                        found += 1;
-                    }
-                    i += 1;
-                }
-                return Err((
-                    line,
-                    ParseErrorKind::ValueCount {
-                        expected: stride,
-                        found,
-                    },
-                ));
-            }
-            values.push(v);
-            count += 1;
-        }
-        // End of line: consume the terminator.
+        };
+        // Consume the terminator ("\r\n" is one).
+        i = end;
         if i < n {
             if bytes[i] == b'\r' && i + 1 < n && bytes[i + 1] == b'\n' {
                 i += 2;
@@ -1240,6 +1212,166 @@ fn scan_frames(
         frames += 1;
     }
     Ok(frames)
+}
+
+/// One frame line (`text`, without its terminator) read a token at a time:
+/// each token parsed by [`parse_f64`], every error worded. Returns the
+/// number of values pushed; a line of more than `stride` values is an
+/// error here, one of fewer is left to the caller.
+fn scan_line(text: &[u8], stride: usize, values: &mut Vec<f32>) -> Result<usize, ParseErrorKind> {
+    let mut count = 0usize;
+    let mut i = 0usize;
+    let n = text.len();
+    loop {
+        // Skip spaces and tabs.
+        while i < n && (text[i] == b' ' || text[i] == b'\t') {
+            i += 1;
+        }
+        if i >= n {
+            return Ok(count);
+        }
+        let start = i;
+        while i < n && !is_space(text[i]) {
+            i += 1;
+        }
+        let tok = &text[start..i];
+        let v = match parse_f64(tok) {
+            Some(v) => v as f32,
+            None => {
+                let t = String::from_utf8_lossy(tok).into_owned();
+                let lower = t.to_ascii_lowercase();
+                return Err(if lower.contains("nan") || lower.contains("inf") {
+                    ParseErrorKind::NonFinite { token: t }
+                } else {
+                    ParseErrorKind::BadNumber {
+                        token: describe(&t).trim_matches('`').to_string(),
+                    }
+                });
+            }
+        };
+        if !v.is_finite() {
+            return Err(ParseErrorKind::NonFinite {
+                token: String::from_utf8_lossy(tok).into_owned(),
+            });
+        }
+        if count == stride {
+            // Count the rest of the line for the message.
+            let mut found = count + 1;
+            while i < n {
+                if !is_space(text[i]) && is_space(text[i - 1]) {
+                    found += 1;
+                }
+                i += 1;
+            }
+            return Err(ParseErrorKind::ValueCount {
+                expected: stride,
+                found,
+            });
+        }
+        values.push(v);
+        count += 1;
+    }
+}
+
+/// Where a line's tokens start and end, reused from line to line.
+#[derive(Default)]
+struct Tokens {
+    starts: Vec<u32>,
+    ends: Vec<u32>,
+}
+
+/// One frame line the fast way, or `None` where [`scan_line`] must judge
+/// it: a token [`number::parse_prefix`] declines or does not read to its
+/// end (an exponent, a stray byte, a vertical tab...), or a count that is
+/// neither 0 nor `stride` (an error, worded there). When `Some`, the
+/// values pushed are [`scan_line`]'s: the same tokens (runs of bytes other
+/// than space and tab) and, for each, `parse_f64`'s value.
+///
+/// The tokens are found first, for the whole line, from a mask of its
+/// blanks; then each is parsed from its own start. So one number's parse
+/// does not wait for the last one to find where it ended, and the two
+/// cores' out-of-order windows hold several numbers at once.
+fn scan_line_fast(
+    text: &[u8],
+    stride: usize,
+    values: &mut Vec<f32>,
+    tokens: &mut Tokens,
+) -> Option<usize> {
+    if text.len() > u32::MAX as usize {
+        return None;
+    }
+    tokens.starts.clear();
+    tokens.ends.clear();
+    // Whether the byte before the current block is a token's.
+    let mut inside = 0u64;
+    for (b, block) in text.chunks(64).enumerate() {
+        let word = !blanks64(block);
+        let before = (word << 1) | inside;
+        let (mut starts, mut ends) = (word & !before, !word & before);
+        let base = (b * 64) as u32;
+        while starts != 0 {
+            tokens.starts.push(base + starts.trailing_zeros());
+            starts &= starts - 1;
+        }
+        while ends != 0 {
+            tokens.ends.push(base + ends.trailing_zeros());
+            ends &= ends - 1;
+        }
+        inside = word >> 63;
+    }
+    if inside != 0 {
+        tokens.ends.push(text.len() as u32);
+    }
+    let count = tokens.starts.len();
+    if count != stride && count != 0 {
+        return None;
+    }
+    for (&s, &e) in tokens.starts.iter().zip(&tokens.ends) {
+        match number::parse_prefix(&text[s as usize..]) {
+            Some((v, len)) if len == (e - s) as usize => values.push(v as f32),
+            _ => return None,
+        }
+    }
+    Some(count)
+}
+
+/// Bit j set when byte j of `block` (at most 64 bytes) is a space or a tab,
+/// and for every j past its end.
+fn blanks64(block: &[u8]) -> u64 {
+    let mut padded = [b' '; 64];
+    let block = if block.len() == 64 {
+        block
+    } else {
+        padded[..block.len()].copy_from_slice(block);
+        &padded[..]
+    };
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::*;
+        let mut mask = 0u64;
+        for k in 0..4 {
+            // SAFETY: SSE2 is part of x86_64; the 16 bytes read are
+            // block[16k..16k + 16], within its 64.
+            let m = unsafe {
+                let v = _mm_loadu_si128(block.as_ptr().add(16 * k) as *const __m128i);
+                let blank = _mm_or_si128(
+                    _mm_cmpeq_epi8(v, _mm_set1_epi8(b' ' as i8)),
+                    _mm_cmpeq_epi8(v, _mm_set1_epi8(b'\t' as i8)),
+                );
+                _mm_movemask_epi8(blank) as u32 as u64
+            };
+            mask |= m << (16 * k);
+        }
+        mask
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        block
+            .iter()
+            .enumerate()
+            .filter(|(_, &c)| c == b' ' || c == b'\t')
+            .fold(0u64, |m, (j, _)| m | 1 << j)
+    }
 }
 
 pub mod stream;

@@ -315,3 +315,118 @@ fn writer_round_trips_value_for_value() {
         );
     }
 }
+
+mod frame_scan {
+    use super::super::{Tokens, blanks64, scan_frames_with, scan_line_fast};
+    use proptest::prelude::*;
+
+    /// Tokens real files hold, and ones only the careful path may read:
+    /// exponents, signs, stray bytes, vertical tabs, non-finite words,
+    /// numbers too long for the fast path.
+    fn token() -> impl Strategy<Value = String> {
+        prop_oneof![
+            6 => any::<f32>().prop_filter("finite", |x| x.is_finite()).prop_map(|x| format!("{x}")),
+            4 => (-400.0f64..400.0).prop_map(|x| format!("{x:.6}")),
+            2 => (-400.0f32..400.0).prop_map(|x| format!("{x:.4}")),
+            1 => any::<f64>().prop_filter("finite", |x| x.is_finite()).prop_map(|x| format!("{x:e}")),
+            1 => "-?[0-9]{0,3}\\.?[0-9]{0,25}",
+            2 => prop::sample::select(vec![
+                "+3", "nan", "-inf", "1e400", "1.5\u{b}2", "-3.25\u{c}", "7\u{b}", "\u{c}", "abc",
+                "1,5", "-", ".", "5.", ".5", "-0", "0x10", "\u{e9}",
+            ])
+            .prop_map(str::to_string),
+        ]
+    }
+
+    /// Frame lines of about `stride` tokens (sometimes one more or fewer,
+    /// sometimes blank), joined by spaces and tabs, ended by \n, \r\n or
+    /// \r, the last sometimes unterminated.
+    fn frames_text(stride: usize) -> impl Strategy<Value = String> {
+        let line = (
+            prop::collection::vec((token(), "[ \t]{1,3}"), 0..=stride + 1),
+            "[ \t]{0,2}",
+            prop::sample::select(vec!["\n", "\r\n", "\r", "\n\n"]),
+            0u8..8,
+        )
+            .prop_map(move |(toks, lead, end, odd)| {
+                // Most lines have the right count, so the scan gets past them.
+                let keep = if odd == 0 {
+                    toks.len()
+                } else {
+                    toks.len().min(stride)
+                };
+                let mut s = lead;
+                for (t, sep) in toks.iter().take(keep) {
+                    s.push_str(t);
+                    s.push_str(sep);
+                }
+                s + end
+            });
+        (prop::collection::vec(line, 1..6), any::<bool>()).prop_map(|(lines, cut)| {
+            let mut s = lines.concat();
+            if cut {
+                s.pop();
+            }
+            s
+        })
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(2000))]
+        #[test]
+        fn the_fast_scan_is_the_token_by_token_scan(
+            (stride, text) in (1usize..40).prop_flat_map(|k| (Just(k), frames_text(k))),
+            before in 0usize..50,
+        ) {
+            let (mut fast, mut slow) = (Vec::new(), Vec::new());
+            let a = scan_frames_with(text.as_bytes(), before, stride, &mut fast, true);
+            let b = scan_frames_with(text.as_bytes(), before, stride, &mut slow, false);
+            prop_assert_eq!(&a, &b, "{:?}", text);
+            if a.is_ok() {
+                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                prop_assert_eq!(bits(&fast), bits(&slow), "{:?}", text);
+            }
+        }
+
+        #[test]
+        fn blanks64_marks_spaces_tabs_and_the_padding(bytes in prop::collection::vec(
+            prop::sample::select(vec![b' ', b'\t', b'1', b'.', 0x0b, 0xe9]), 0..=64,
+        )) {
+            let want = (0..64).fold(0u64, |m, j| match bytes.get(j) {
+                Some(b' ' | b'\t') | None => m | 1 << j,
+                _ => m,
+            });
+            prop_assert_eq!(blanks64(&bytes), want);
+        }
+    }
+
+    #[test]
+    fn real_lines_take_the_fast_path() {
+        // Declining every line would pass the test above; the lines real
+        // files hold must not be declined.
+        let mut tokens = Tokens::default();
+        let mut values = Vec::new();
+        let line = b"-298.01697 15.11808 -78.61767 1.0946751\t-2.054656 0.000000 0 -0 5. .5 123456789.1234";
+        assert_eq!(scan_line_fast(line, 11, &mut values, &mut tokens), Some(11));
+        assert_eq!(values[0], -298.01697);
+        assert_eq!(values[10], 123456789.1234);
+        let long = "12.345678 ".repeat(30);
+        values.clear();
+        assert_eq!(
+            scan_line_fast(long.as_bytes(), 30, &mut values, &mut tokens),
+            Some(30)
+        );
+        assert!(values.iter().all(|&v| v == 12.345678));
+        // An exponent goes the careful way, and so does a token the number
+        // parser stops inside of (a vertical tab is not a blank here).
+        assert_eq!(scan_line_fast(b"1 2e-3", 2, &mut values, &mut tokens), None);
+        assert_eq!(
+            scan_line_fast(b"1 1.5\x0b2", 2, &mut values, &mut tokens),
+            None
+        );
+        assert_eq!(
+            scan_line_fast(b"1 1.5\x0b", 2, &mut values, &mut tokens),
+            None
+        );
+    }
+}
