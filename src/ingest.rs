@@ -231,6 +231,8 @@ fn describe_into(
     stride: usize,
     out: &mut [u8],
 ) {
+    // Only the nodes the directions read are placed.
+    let kin = kin.subset(&describer.direction_nodes());
     out.par_chunks_mut(FRAME_BYTES)
         .zip(values.par_chunks(stride))
         .with_min_len(256)

@@ -359,6 +359,19 @@ impl Describer {
     }
 
     /// The directions of a frame (global positions of every node).
+    /// The nodes [`Describer::directions`] reads.
+    pub fn direction_nodes(&self) -> Vec<usize> {
+        let mut nodes: Vec<usize> = self
+            .ends
+            .iter()
+            .flat_map(|(a, b)| a.iter().chain(b))
+            .copied()
+            .collect();
+        nodes.sort_unstable();
+        nodes.dedup();
+        nodes
+    }
+
     pub fn directions(&self, pos: &[Vec3]) -> Directions {
         std::array::from_fn(|k| {
             let (a, b) = &self.ends[k];

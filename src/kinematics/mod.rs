@@ -206,6 +206,36 @@ impl Kinematics {
         }
     }
 
+    /// Forward kinematics of the nodes in `wanted` alone: their positions
+    /// are what [`Kinematics::positions`] gives, bit for bit (the same
+    /// products in the same order), and the nodes that lead to none of
+    /// them are skipped. Ingest describes a frame by a few landmark nodes,
+    /// while rigs carry fingers, toes, twist bones and props.
+    pub fn subset(&self, wanted: &[usize]) -> Subset<'_> {
+        let n = self.plan.len();
+        // A node is placed when it is wanted or an ancestor of one, and
+        // rotated when a placed node hangs below it.
+        let mut placed = vec![false; n];
+        let mut rotated = vec![false; n];
+        for &w in wanted.iter().filter(|&&w| w < n) {
+            placed[w] = true;
+            let mut at = self.plan[w].parent;
+            // A rotated node's ancestors are all placed and rotated.
+            while let Some(i) = at.filter(|&i| !rotated[i]) {
+                placed[i] = true;
+                rotated[i] = true;
+                at = self.plan[i].parent;
+            }
+        }
+        Subset {
+            steps: (0..n)
+                .filter(|&i| placed[i])
+                .map(|i| (i, rotated[i]))
+                .collect(),
+            kin: self,
+        }
+    }
+
     /// Positions with every rotation at identity and every joint at its
     /// OFFSET: the skeleton as the hierarchy draws it (the "base pose").
     pub fn rest_positions(&self) -> Vec<Vec3> {
@@ -220,6 +250,47 @@ impl Kinematics {
             }
         }
         out
+    }
+}
+
+/// Forward kinematics of some nodes (see [`Kinematics::subset`]).
+#[derive(Clone, Debug)]
+pub struct Subset<'a> {
+    /// The nodes placed, in hierarchy order, and whether each one's global
+    /// rotation is needed (a placed node hangs below it).
+    steps: Vec<(usize, bool)>,
+    kin: &'a Kinematics,
+}
+
+impl Subset<'_> {
+    /// Global positions for one frame line in `out`, indexed by node (sized
+    /// to the node count); nodes outside the subset hold zero or an earlier
+    /// frame's value. `rots` is scratch.
+    pub fn positions_with(&self, frame: &[f32], out: &mut Vec<Vec3>, rots: &mut Vec<Quat>) {
+        let n = self.kin.plan.len();
+        out.resize(n, Vec3::ZERO);
+        rots.resize(n, Quat::IDENTITY);
+        for &(i, rotated) in &self.steps {
+            let p = &self.kin.plan[i];
+            let mut t = p.offset;
+            for (axis, idx) in p.positions.iter().enumerate() {
+                if let Some(c) = idx {
+                    t[axis] = frame[*c];
+                }
+            }
+            let (at, parent_rot) = match p.parent {
+                None => (t, None),
+                Some(par) => (out[par] + rots[par] * t, Some(rots[par])),
+            };
+            out[i] = at;
+            if rotated {
+                let local = euler_rotation(p.rotations.iter().map(|&(c, a)| (a, frame[c])));
+                rots[i] = match parent_rot {
+                    None => local,
+                    Some(pr) => pr * local,
+                };
+            }
+        }
     }
 }
 
@@ -326,5 +397,62 @@ mod tests {
         }
         let rest = k.rest_positions();
         assert_eq!(rest[3], Vec3::new(5.0, 7.0, 5.0));
+    }
+
+    /// A subset's positions are the full pass's at the nodes asked for, bit
+    /// for bit, on every shipped BVH fixture, for the landmark nodes ingest
+    /// asks for and for random sets (leaves, inner joints, the root, none).
+    #[test]
+    fn a_subset_places_its_nodes_as_the_full_pass_does() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+        let mut rng = crate::variants::Rng::new(3);
+        let mut files = 0;
+        for entry in std::fs::read_dir(dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.extension().is_none_or(|e| e != "bvh") {
+                continue;
+            }
+            let Ok(bvh) = crate::format::bvh::read_file(&path) else {
+                continue;
+            };
+            files += 1;
+            let k = Kinematics::for_motion(&bvh.hierarchy, &bvh.motion);
+            let n = bvh.hierarchy.nodes.len();
+            let mut sets: Vec<Vec<usize>> = vec![vec![], vec![0], (0..n).collect(), vec![n - 1]];
+            if let Ok(clip) = crate::clip::Clip::open(&path) {
+                sets.push(clip.describer.direction_nodes());
+            }
+            for _ in 0..6 {
+                sets.push((0..n).filter(|_| rng.range(0.0, 1.0) < 0.2).collect());
+            }
+            let (mut full, mut part, mut rots) = (Vec::new(), Vec::new(), Vec::new());
+            for wanted in &sets {
+                let sub = k.subset(wanted);
+                for f in spaced(bvh.motion.frame_count, 12) {
+                    let frame = bvh.motion.frame(f);
+                    k.positions(frame, &mut full);
+                    sub.positions_with(frame, &mut part, &mut rots);
+                    assert_eq!(part.len(), n);
+                    for &w in wanted {
+                        assert_eq!(
+                            part[w].to_array().map(f32::to_bits),
+                            full[w].to_array().map(f32::to_bits),
+                            "{} node {w} frame {f}",
+                            path.display()
+                        );
+                    }
+                }
+            }
+            // Fewer nodes placed than the rig has, where the landmarks
+            // leave some out (what makes the subset worth having).
+            if n > 40 {
+                let landmarks = crate::clip::Clip::open(&path)
+                    .unwrap()
+                    .describer
+                    .direction_nodes();
+                assert!(k.subset(&landmarks).steps.len() < n, "{}", path.display());
+            }
+        }
+        assert!(files >= 5, "{files} fixtures read");
     }
 }
