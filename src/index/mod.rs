@@ -655,36 +655,27 @@ pub fn write(path: &Path, index: &OwnedIndex, generation: u64) -> Result<(), Ind
     let n = index.gids.len();
     let cells = index.cells.len();
     let at = Layout::of(n, cells);
-    let mut buf = Vec::with_capacity(at.tree + tree_bytes.len());
-    buf.extend_from_slice(MAGIC);
-    buf.extend_from_slice(&FORMAT.to_le_bytes());
-    buf.extend_from_slice(&(KEY_DIMS as u32).to_le_bytes());
-    buf.extend_from_slice(&generation.to_le_bytes());
-    buf.extend_from_slice(&index.next_gid.to_le_bytes());
-    buf.extend_from_slice(&(n as u64).to_le_bytes());
-    buf.extend_from_slice(&(tree_bytes.len() as u64).to_le_bytes());
+    // The header and the float sections are small and assembled here; the
+    // per-frame sections (tens of MB a million frames) and the tree are
+    // written from where they are, not copied into one buffer first.
+    let mut head = Vec::with_capacity(at.gids);
+    head.extend_from_slice(MAGIC);
+    head.extend_from_slice(&FORMAT.to_le_bytes());
+    head.extend_from_slice(&(KEY_DIMS as u32).to_le_bytes());
+    head.extend_from_slice(&generation.to_le_bytes());
+    head.extend_from_slice(&index.next_gid.to_le_bytes());
+    head.extend_from_slice(&(n as u64).to_le_bytes());
+    head.extend_from_slice(&(tree_bytes.len() as u64).to_le_bytes());
     let mut kid = [0u8; 16];
     kid[..KIDDO.len()].copy_from_slice(KIDDO.as_bytes());
-    buf.extend_from_slice(&kid);
-    buf.extend_from_slice(&(cells as u32).to_le_bytes());
-    buf.resize(HEADER, 0);
+    head.extend_from_slice(&kid);
+    head.extend_from_slice(&(cells as u32).to_le_bytes());
+    head.resize(HEADER, 0);
     let p = &index.projection;
     for v in p.mean.iter().chain(&p.basis).chain(&index.cells.centres) {
-        buf.extend_from_slice(&v.to_le_bytes());
+        head.extend_from_slice(&v.to_le_bytes());
     }
-    for v in index
-        .cells
-        .offsets
-        .iter()
-        .chain(&index.gids)
-        .chain(&index.by_gid)
-    {
-        buf.extend_from_slice(&v.to_le_bytes());
-    }
-    debug_assert_eq!(buf.len(), at.codes);
-    buf.extend_from_slice(&index.codes);
-    buf.resize(at.tree, 0);
-    buf.extend_from_slice(&tree_bytes);
+    debug_assert_eq!(head.len() + 4 * index.cells.offsets.len(), at.gids);
     let tmp = {
         let mut s = path.as_os_str().to_owned();
         s.push(format!(".tmp{}", std::process::id()));
@@ -692,12 +683,37 @@ pub fn write(path: &Path, index: &OwnedIndex, generation: u64) -> Result<(), Ind
     };
     {
         use std::io::Write;
-        let mut f = std::fs::File::create(&tmp).map_err(io)?;
-        f.write_all(&buf).map_err(io)?;
+        let mut f =
+            std::io::BufWriter::with_capacity(1 << 20, std::fs::File::create(&tmp).map_err(io)?);
+        let mut scratch = Vec::new();
+        f.write_all(&head).map_err(io)?;
+        f.write_all(le_bytes(&index.cells.offsets, &mut scratch))
+            .map_err(io)?;
+        f.write_all(le_bytes(&index.gids, &mut scratch))
+            .map_err(io)?;
+        f.write_all(le_bytes(&index.by_gid, &mut scratch))
+            .map_err(io)?;
+        f.write_all(&index.codes).map_err(io)?;
+        let padding = at.tree - (at.codes + index.codes.len());
+        f.write_all(&vec![0u8; padding]).map_err(io)?;
+        f.write_all(&tree_bytes).map_err(io)?;
+        let f = f.into_inner().map_err(|e| io(e.into_error()))?;
         f.sync_all().map_err(io)?;
     }
     std::fs::rename(&tmp, path).map_err(io)?;
     Ok(())
+}
+
+/// `values` as little-endian bytes: the values' own memory on a
+/// little-endian machine, else converted into `scratch`.
+fn le_bytes<'a>(values: &'a [u32], scratch: &'a mut Vec<u8>) -> &'a [u8] {
+    if cfg!(target_endian = "little") {
+        bytemuck::cast_slice(values)
+    } else {
+        scratch.clear();
+        scratch.extend(values.iter().flat_map(|v| v.to_le_bytes()));
+        scratch
+    }
 }
 
 /// Loads the index file: `Ok(None)` if there is none.
