@@ -1289,8 +1289,8 @@ struct Tokens {
 ///
 /// The tokens are found first, for the whole line, from a mask of its
 /// blanks; then each is parsed from its own start. So one number's parse
-/// does not wait for the last one to find where it ended, and the two
-/// cores' out-of-order windows hold several numbers at once.
+/// does not wait for the last one to find where it ended, and the core's
+/// out-of-order window holds several numbers at once.
 fn scan_line_fast(
     text: &[u8],
     stride: usize,
@@ -1318,6 +1318,12 @@ fn scan_line_fast(
             ends &= ends - 1;
         }
         inside = word >> 63;
+        // More tokens than a frame holds: an error, worded by the careful
+        // scan after `stride + 1` tokens, and a line of any length (a file
+        // without line ends) must not fill these lists first.
+        if tokens.starts.len() > stride {
+            return None;
+        }
     }
     if inside != 0 {
         tokens.ends.push(text.len() as u32);
