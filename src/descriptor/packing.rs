@@ -42,8 +42,19 @@ pub fn encode_direction(v: Vec3, bits: u32) -> [u32; 2] {
         ((1.0 - n.y.abs()) * sign(n.x), (1.0 - n.x.abs()) * sign(n.y))
     };
     let q = ((1u32 << bits) - 2) as f32;
-    let enc = |x: f32| ((x.clamp(-1.0, 1.0) + 1.0) * 0.5 * q).round() as u32 + 1;
+    let enc = |x: f32| round_to_u32((x.clamp(-1.0, 1.0) + 1.0) * 0.5 * q) + 1;
     [enc(a), enc(b)]
+}
+
+/// `x.round() as u32` for `x` in `[0, 2^23)` (and NaN, which gives 0 as
+/// `as` does), without the library call a baseline x86-64 build makes for
+/// `round`: the truncation, plus one when what is left is at least a half.
+/// `x - t` is exact below 2^23, so the halves are judged as `round` judges
+/// them (away from zero).
+#[inline]
+fn round_to_u32(x: f32) -> u32 {
+    let t = x as u32;
+    t + ((x - t as f32) >= 0.5) as u32
 }
 
 pub fn decode_direction(c: [u32; 2], bits: u32) -> Vec3 {
@@ -200,6 +211,30 @@ pub fn quantise(dirs: &Directions) -> Directions {
 mod tests {
     use super::*;
     use proptest::prelude::*;
+
+    #[test]
+    fn round_to_u32_is_round_on_the_codes_range() {
+        // Every float within 64 ulps of each integer and each half-integer
+        // of the widest code range (the cases where truncation and a half
+        // decide), then a sweep of the whole range.
+        let top = ((1u32 << STORE_BITS) - 2) as f32;
+        let mut xs = vec![0.0f32, f32::MIN_POSITIVE, 1e-30, top, f32::NAN];
+        for k in 0..=(1u32 << STORE_BITS) {
+            for centre in [k as f32, k as f32 + 0.5] {
+                let b = centre.to_bits();
+                xs.extend((b.saturating_sub(64)..=b + 64).map(f32::from_bits));
+            }
+        }
+        xs.extend((0..2_000_000).map(|i| i as f32 * top / 2e6));
+        for x in xs {
+            assert_eq!(
+                round_to_u32(x),
+                x.round() as u32,
+                "{x:e} ({:#x})",
+                x.to_bits()
+            );
+        }
+    }
 
     #[test]
     fn chord_error_is_bounded_per_width() {

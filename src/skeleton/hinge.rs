@@ -154,15 +154,24 @@ fn inside_a_bone(path: &[usize], samples: &[Vec<Vec3>], k: usize) -> bool {
 /// `dirs` gives in each sample (a zero direction counts as at right
 /// angles).
 pub fn angle_range(samples: &[Vec<Vec3>], dirs: impl Fn(&[Vec3]) -> (Vec3, Vec3)) -> (f32, f32) {
-    samples.iter().fold((f32::INFINITY, 0.0f32), |(lo, hi), s| {
-        let (a, b) = dirs(s);
-        let x = a
-            .normalize_or_zero()
-            .dot(b.normalize_or_zero())
-            .clamp(-1.0, 1.0)
-            .acos();
-        (lo.min(x), hi.max(x))
-    })
+    // `acos` does not increase (every f32 in [-1, 1] checked on glibc's),
+    // so the least angle is that of the greatest cosine and the greatest
+    // that of the least: two `acos` in all, not one a sample.
+    let (lo, hi) = samples
+        .iter()
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), s| {
+            let (a, b) = dirs(s);
+            let c = a
+                .normalize_or_zero()
+                .dot(b.normalize_or_zero())
+                .clamp(-1.0, 1.0);
+            (lo.min(c), hi.max(c))
+        });
+    if hi < lo {
+        // No samples.
+        return (f32::INFINITY, 0.0);
+    }
+    (hi.acos(), lo.acos())
 }
 
 /// The median distance, over the samples, between path positions `a` and
@@ -476,4 +485,43 @@ fn merged_segment(
         return Some([root, inside[m], inside[w]]);
     }
     None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// The range as the angles themselves give it, one `acos` a sample.
+    fn angle_range_by_angles(samples: &[Vec<Vec3>]) -> (f32, f32) {
+        samples.iter().fold((f32::INFINITY, 0.0f32), |(lo, hi), s| {
+            let x = s[0]
+                .normalize_or_zero()
+                .dot(s[1].normalize_or_zero())
+                .clamp(-1.0, 1.0)
+                .acos();
+            (lo.min(x), hi.max(x))
+        })
+    }
+
+    fn vec3() -> impl Strategy<Value = Vec3> {
+        // Zero vectors and exact opposites included.
+        prop_oneof![
+            Just(Vec3::ZERO),
+            Just(Vec3::X),
+            Just(-Vec3::X),
+            (-10.0f32..10.0, -10.0f32..10.0, -10.0f32..10.0)
+                .prop_map(|(x, y, z)| Vec3::new(x, y, z)),
+        ]
+    }
+
+    proptest! {
+        #[test]
+        fn angle_range_is_the_least_and_greatest_angle(
+            samples in proptest::collection::vec((vec3(), vec3()).prop_map(|(a, b)| vec![a, b]), 0..40)
+        ) {
+            let got = angle_range(&samples, |s| (s[0], s[1]));
+            prop_assert_eq!(got, angle_range_by_angles(&samples));
+        }
+    }
 }
