@@ -1281,9 +1281,10 @@ struct Tokens {
 }
 
 /// One frame line the fast way, or `None` where [`scan_line`] must judge
-/// it: a token [`number::parse_prefix`] declines or does not read to its
-/// end (an exponent, a stray byte, a vertical tab...), or a count that is
-/// neither 0 nor `stride` (an error, worded there). When `Some`, the
+/// it: a token neither [`number::parse_prefix`] nor `parse_f64` reads
+/// whole (a stray byte, a vertical tab, a value that is not finite as
+/// `f32`...), or a count that is neither 0 nor `stride` (an error, worded
+/// there). When `Some`, the
 /// values pushed are [`scan_line`]'s: the same tokens (runs of bytes other
 /// than space and tab) and, for each, `parse_f64`'s value.
 ///
@@ -1333,10 +1334,19 @@ fn scan_line_fast(
         return None;
     }
     for (&s, &e) in tokens.starts.iter().zip(&tokens.ends) {
-        match number::parse_prefix(&text[s as usize..]) {
-            Some((v, len)) if len == (e - s) as usize => values.push(v as f32),
-            _ => return None,
-        }
+        let v = match number::parse_prefix(&text[s as usize..]) {
+            Some((v, len)) if len == (e - s) as usize => v as f32,
+            // Off the fast path (more than 22 digits after the point, an
+            // exponent): the token alone through `parse_f64`, as the
+            // token-by-token scan reads it, so the rest of the line stays
+            // on this path. A token it refuses, or one holding another
+            // separator, goes back to that scan, which words the error.
+            _ => match number::parse_f64(&text[s as usize..e as usize]) {
+                Some(v) if (v as f32).is_finite() => v as f32,
+                _ => return None,
+            },
+        };
+        values.push(v);
     }
     Some(count)
 }

@@ -417,9 +417,24 @@ mod frame_scan {
             Some(30)
         );
         assert!(values.iter().all(|&v| v == 12.345678));
-        // An exponent goes the careful way, and so does a token the number
-        // parser stops inside of (a vertical tab is not a blank here).
-        assert_eq!(scan_line_fast(b"1 2e-3", 2, &mut values, &mut tokens), None);
+        // A token off the fast path (an exponent, more than 22 digits after
+        // the point, as real files write tiny values) is read alone by
+        // parse_f64, the rest of its line staying on the fast path.
+        values.clear();
+        assert_eq!(
+            scan_line_fast(
+                b"1 2e-3 -0.00000000000000030251663",
+                3,
+                &mut values,
+                &mut tokens
+            ),
+            Some(3)
+        );
+        assert_eq!(values, [1.0, 2e-3, -0.00000000000000030251663]);
+        // Not finite as f32, and a token the number parser stops inside of
+        // (a vertical tab is not a blank here): the careful way, which
+        // words the error.
+        assert_eq!(scan_line_fast(b"1 1e39", 2, &mut values, &mut tokens), None);
         assert_eq!(
             scan_line_fast(b"1 1.5\x0b2", 2, &mut values, &mut tokens),
             None
