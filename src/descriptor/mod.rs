@@ -358,7 +358,6 @@ impl Describer {
         }
     }
 
-    /// The directions of a frame (global positions of every node).
     /// The nodes [`Describer::directions`] reads.
     pub fn direction_nodes(&self) -> Vec<usize> {
         let mut nodes: Vec<usize> = self
@@ -372,6 +371,7 @@ impl Describer {
         nodes
     }
 
+    /// The directions of a frame (global positions of every node).
     pub fn directions(&self, pos: &[Vec3]) -> Directions {
         std::array::from_fn(|k| {
             let (a, b) = &self.ends[k];

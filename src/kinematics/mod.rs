@@ -419,9 +419,10 @@ mod tests {
             let k = Kinematics::for_motion(&bvh.hierarchy, &bvh.motion);
             let n = bvh.hierarchy.nodes.len();
             let mut sets: Vec<Vec<usize>> = vec![vec![], vec![0], (0..n).collect(), vec![n - 1]];
-            if let Ok(clip) = crate::clip::Clip::open(&path) {
-                sets.push(clip.describer.direction_nodes());
-            }
+            let landmarks = crate::clip::Clip::open(&path)
+                .ok()
+                .map(|clip| clip.describer.direction_nodes());
+            sets.extend(landmarks.clone());
             for _ in 0..6 {
                 sets.push((0..n).filter(|_| rng.range(0.0, 1.0) < 0.2).collect());
             }
@@ -446,10 +447,7 @@ mod tests {
             // Fewer nodes placed than the rig has, where the landmarks
             // leave some out (what makes the subset worth having).
             if n > 40 {
-                let landmarks = crate::clip::Clip::open(&path)
-                    .unwrap()
-                    .describer
-                    .direction_nodes();
+                let landmarks = landmarks.expect("a rig of over 40 nodes analyses");
                 assert!(k.subset(&landmarks).steps.len() < n, "{}", path.display());
             }
         }

@@ -1284,9 +1284,9 @@ struct Tokens {
 /// it: a token neither [`number::parse_prefix`] nor `parse_f64` reads
 /// whole (a stray byte, a vertical tab, a value that is not finite as
 /// `f32`...), or a count that is neither 0 nor `stride` (an error, worded
-/// there). When `Some`, the
-/// values pushed are [`scan_line`]'s: the same tokens (runs of bytes other
-/// than space and tab) and, for each, `parse_f64`'s value.
+/// there). When `Some`, the values pushed are [`scan_line`]'s: the same
+/// tokens (runs of bytes other than space and tab) and, for each,
+/// `parse_f64`'s value.
 ///
 /// The tokens are found first, for the whole line, from a mask of its
 /// blanks; then each is parsed from its own start. So one number's parse

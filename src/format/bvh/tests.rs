@@ -320,9 +320,10 @@ mod frame_scan {
     use super::super::{Tokens, blanks64, scan_frames_with, scan_line_fast};
     use proptest::prelude::*;
 
-    /// Tokens real files hold, and ones only the careful path may read:
-    /// exponents, signs, stray bytes, vertical tabs, non-finite words,
-    /// numbers too long for the fast path.
+    /// Tokens real files hold, ones the number parser's fast path leaves to
+    /// `parse_f64` (exponents, a plus sign, long fractions), and ones only
+    /// the careful scan may read: stray bytes, vertical tabs, non-finite
+    /// words.
     fn token() -> impl Strategy<Value = String> {
         prop_oneof![
             6 => any::<f32>().prop_filter("finite", |x| x.is_finite()).prop_map(|x| format!("{x}")),
