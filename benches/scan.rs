@@ -1,7 +1,7 @@
 //! The far queries' cell scan (`posedb::index::cells`): the mean chord of
-//! a query to every frame's code, lowest over the query's turns, per code;
-//! and a far query's whole cell scan on every core, which keeps the best
-//! `n` of its scores. The codes are the shipped fixtures' frames, repeated
+//! a query to every frame's code, lowest over the query's turns, per code,
+//! and at the hip turn alone (the scan's first pass); and a far query's
+//! whole cell scan on every core, which keeps the best `n` of its scores. The codes are the shipped fixtures' frames, repeated
 //! (each repeat jittered) to 150,000 (a far query's scan at 1M frames:
 //! `query::FAR_SCAN_CELLS` cells of about 1,000 frames).
 //!
@@ -67,6 +67,14 @@ fn scan(c: &mut Criterion) {
         b.iter(|| {
             out.clear();
             q.score_run(black_box(&codes), &mut out);
+            out.len()
+        })
+    });
+    g.bench_function("mean chord, hip turn alone, one core", |b| {
+        let mut out = Vec::with_capacity(SCANNED);
+        b.iter(|| {
+            out.clear();
+            q.score_run_at_hip(black_box(&codes), &mut out);
             out.len()
         })
     });

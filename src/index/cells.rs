@@ -137,6 +137,10 @@ impl Cells {
 pub const TURNS_DEGREES: [f32; TURNS] = [-15.0, 0.0, 15.0];
 /// How many turns a query is scored at.
 pub const TURNS: usize = 3;
+
+/// The index of the hip turn itself (no further turn) in
+/// [`TURNS_DEGREES`].
+pub const HIP: usize = 1;
 // The AVX2 scan reduces the three turns' sums and the weights' in one go.
 const _: () = assert!(TURNS == 3);
 
@@ -183,6 +187,20 @@ impl ChordQuery {
     /// both sides.
     #[inline(always)]
     pub fn score(&self, c: &[u8]) -> f32 {
+        self.score_at(c, 0..TURNS)
+    }
+
+    /// [`ChordQuery::score`] at the hip turn alone (no further turn): the
+    /// far scan's first pass ([`HIP_PASS_FACTOR`]).
+    #[inline(always)]
+    pub fn score_at_hip(&self, c: &[u8]) -> f32 {
+        self.score_at(c, HIP..HIP + 1)
+    }
+
+    /// [`ChordQuery::score`] over the turns `turns` (indices into
+    /// [`TURNS_DEGREES`]).
+    #[inline(always)]
+    fn score_at(&self, c: &[u8], turns: std::ops::Range<usize>) -> f32 {
         let c: &[u8; CODE_BYTES] = c.try_into().expect("a code");
         let mut num = [0.0f32; TURNS];
         let mut den = 0.0f32;
@@ -195,14 +213,15 @@ impl ChordQuery {
             } else {
                 0.0
             };
-            for (n, q) in num.iter_mut().zip(&self.q) {
+            for t in turns.clone() {
+                let q = &self.q[t];
                 let (dx, dy, dz) = (q[0][k] - x, q[1][k] - y, q[2][k] - z);
-                *n += w * (dx * dx + dy * dy + dz * dz).sqrt();
+                num[t] += w * (dx * dx + dy * dy + dz * dz).sqrt();
             }
             den += w;
         }
         if den > 0.0 {
-            num.into_iter().fold(f32::INFINITY, f32::min) / (den * SCALE)
+            num[turns].iter().copied().fold(f32::INFINITY, f32::min) / (den * SCALE)
         } else {
             f32::INFINITY
         }
@@ -236,14 +255,30 @@ impl ChordQuery {
         #[cfg(target_arch = "x86_64")]
         if avx2_fma() {
             // SAFETY: the CPU has the features the function is built for.
-            unsafe { self.score_run_avx2(codes, out) };
+            unsafe { self.score_run_avx2::<false>(codes, out) };
             return;
         }
         self.score_run_portable(codes, out);
     }
 
+    /// [`ChordQuery::score_at_hip`] of consecutive codes, appended to
+    /// `out`.
+    pub fn score_run_at_hip(&self, codes: &[u8], out: &mut Vec<f32>) {
+        #[cfg(target_arch = "x86_64")]
+        if avx2_fma() {
+            // SAFETY: the CPU has the features the function is built for.
+            unsafe { self.score_run_avx2::<true>(codes, out) };
+            return;
+        }
+        self.score_run_at_hip_portable(codes, out);
+    }
+
     fn score_run_portable(&self, codes: &[u8], out: &mut Vec<f32>) {
         out.extend(codes.chunks_exact(CODE_BYTES).map(|c| self.score(c)));
+    }
+
+    fn score_run_at_hip_portable(&self, codes: &[u8], out: &mut Vec<f32>) {
+        out.extend(codes.chunks_exact(CODE_BYTES).map(|c| self.score_at_hip(c)));
     }
 
     /// [`ChordQuery::score_centre`] of consecutive centres, appended to
@@ -262,10 +297,10 @@ impl ChordQuery {
     /// 8-lane vectors per coordinate. Codes go [`BLOCK`] at a time: each
     /// code's sums stay in vectors until the block's are reduced together
     /// ([`sum_lanes8`]), one lane a code, and its scores are finished in
-    /// one go.
+    /// one go. With `AT_HIP`, [`ChordQuery::score_at_hip`] instead.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
-    unsafe fn score_run_avx2(&self, codes: &[u8], out: &mut Vec<f32>) {
+    unsafe fn score_run_avx2<const AT_HIP: bool>(&self, codes: &[u8], out: &mut Vec<f32>) {
         use std::arch::x86_64::*;
         out.reserve(codes.len() / CODE_BYTES);
         let lanes = self.lanes();
@@ -282,14 +317,19 @@ impl ChordQuery {
                 let c: &[u8; CODE_BYTES] = block[i * CODE_BYTES..][..CODE_BYTES]
                     .try_into()
                     .expect("a code");
-                let [n0, n1, n2, den] = self.sums_avx2(&lanes, |o| code_lane(c, o), true);
+                let [n0, n1, n2, den] = self.sums_avx2::<AT_HIP>(&lanes, |o| code_lane(c, o), true);
                 sums[0][i] = n0;
                 sums[1][i] = n1;
                 sums[2][i] = n2;
                 sums[3][i] = den;
             }
-            let [n0, n1, n2, den] = sums.map(|s| sum_lanes8(&s));
-            let best = _mm256_min_ps(n0, _mm256_min_ps(n1, n2));
+            let best = if AT_HIP {
+                sum_lanes8(&sums[HIP])
+            } else {
+                let [n0, n1, n2] = [0, 1, 2].map(|t| sum_lanes8(&sums[t]));
+                _mm256_min_ps(n0, _mm256_min_ps(n1, n2))
+            };
+            let den = sum_lanes8(&sums[TURNS]);
             let score = _mm256_div_ps(best, _mm256_mul_ps(den, scale));
             let score = _mm256_blendv_ps(none, score, _mm256_cmp_ps(den, zero, _CMP_GT_OQ));
             let mut got = [0.0f32; BLOCK];
@@ -299,7 +339,7 @@ impl ChordQuery {
         }
         for c in rest.chunks_exact(CODE_BYTES) {
             let c: &[u8; CODE_BYTES] = c.try_into().expect("a code");
-            out.push(self.chord_avx2(&lanes, |o| code_lane(c, o), true));
+            out.push(self.chord_avx2::<AT_HIP>(&lanes, |o| code_lane(c, o), true));
         }
     }
 
@@ -317,7 +357,7 @@ impl ChordQuery {
             let p = c.as_ptr();
             // SAFETY: every load reads 8 floats within one centre.
             let lane = |o: usize| unsafe { _mm256_mul_ps(scale, _mm256_loadu_ps(p.add(o))) };
-            out.push(self.chord_avx2(&lanes, lane, false));
+            out.push(self.chord_avx2::<false>(&lanes, lane, false));
         }
     }
 
@@ -343,18 +383,19 @@ impl ChordQuery {
     /// whose coordinate `j` of directions `8h..8h + 8` is `lane(16 j + 8
     /// h)` in code units. With `masked`, directions that are zero on the
     /// pose's side are left out ([`ChordQuery::score`]); without, every
-    /// direction counts ([`ChordQuery::score_centre`]).
+    /// direction counts ([`ChordQuery::score_centre`]). With `AT_HIP`, at
+    /// the hip turn alone.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
     #[inline]
-    fn chord_avx2(
+    fn chord_avx2<const AT_HIP: bool>(
         &self,
         l: &QueryLanes,
         lane: impl Fn(usize) -> std::arch::x86_64::__m256,
         masked: bool,
     ) -> f32 {
-        let [n0, n1, n2, den] = hsum4(self.sums_avx2(l, lane, masked));
-        let best = n0.min(n1).min(n2);
+        let [n0, n1, n2, den] = hsum4(self.sums_avx2::<AT_HIP>(l, lane, masked));
+        let best = if AT_HIP { n1 } else { n0.min(n1).min(n2) };
         if den > 0.0 {
             best / (den * SCALE)
         } else {
@@ -363,11 +404,12 @@ impl ChordQuery {
     }
 
     /// [`ChordQuery::chord_avx2`]'s sums by lanes, not yet added up: each
-    /// turn's weighted chords, then the weights counted.
+    /// turn's weighted chords, then the weights counted. With `AT_HIP`,
+    /// only the hip turn's chords (the others' sums stay zero).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
     #[inline]
-    fn sums_avx2(
+    fn sums_avx2<const AT_HIP: bool>(
         &self,
         l: &QueryLanes,
         lane: impl Fn(usize) -> std::arch::x86_64::__m256,
@@ -388,7 +430,8 @@ impl ChordQuery {
                 l.w[h]
             };
             den = _mm256_add_ps(den, wm);
-            for (n, qt) in num.iter_mut().zip(&l.q) {
+            let turns = if AT_HIP { HIP..HIP + 1 } else { 0..TURNS };
+            for (n, qt) in num[turns.clone()].iter_mut().zip(&l.q[turns]) {
                 let dx = _mm256_sub_ps(qt[0][h], x);
                 let dy = _mm256_sub_ps(qt[1][h], y);
                 let dz = _mm256_sub_ps(qt[2][h], z);
@@ -535,13 +578,119 @@ pub fn any_within(q: &ChordQuery, cells: &Cells, codes: &[u8], among: &[u32], ba
     false
 }
 
+/// A far scan of more than this many times the items it is asked for
+/// scores every item at the hip turn alone first ([`ChordQuery::score_at_hip`]:
+/// a third of the chords, half the time per code), and at every turn only
+/// the best this many times the items asked for by that. Measured on the
+/// evaluation's grown stores with queries of skeletons not in the store
+/// and query seeds other than the evaluation's (`cargo run --release
+/// --example hip_pass -- STORE QUERIES SEED`): of the exhaustive scan's
+/// top 10 that the every-turn scan's first 6,400 held, the first 6,400,
+/// 12,800 and 25,600 at the hip turn held 600, 600 and 600 of 600 at 1M
+/// frames (60 queries, seed 7) and 393, 395 and 399 of 400 at 10M (40
+/// queries, seed 8), where each pose has ten times the near-copies; of the
+/// every-turn scan's first 400, 23,654, 23,992 and 24,000 of 24,000 at
+/// 1M, 15,271, 15,399 and 15,530 of 16,000 at 10M.
+pub const HIP_PASS_FACTOR: usize = 4;
+
 /// The `n` items of `runs` of lowest mean chord to the query, ascending
 /// (ties by item), scored in parallel: each worker keeps only what can
-/// still be among the `n` ([`Lowest`]), not every score.
+/// still be among the `n` ([`Lowest`]), not every score. When the runs
+/// hold more than [`HIP_PASS_FACTOR`] times `n` items, those `n` are the
+/// best among the [`HIP_PASS_FACTOR`] times `n` best at the hip turn
+/// alone.
 fn lowest_of_runs(
     q: &ChordQuery,
     codes: &[u8],
     runs: Vec<std::ops::Range<usize>>,
+    n: usize,
+) -> Vec<(f32, u32)> {
+    let held: usize = runs.iter().map(|r| r.len()).sum();
+    let first = HIP_PASS_FACTOR.saturating_mul(n);
+    if held <= first {
+        return lowest_by(q, codes, &runs, n);
+    }
+    // Every item's key at the hip turn, in a few long pieces, then the
+    // lowest `first` of them.
+    let pieces = 2 * rayon::current_num_threads();
+    let keyed: Vec<Vec<u64>> = runs
+        .par_chunks(runs.len().div_ceil(pieces).max(1))
+        .map(|piece| {
+            let mut keys = Vec::with_capacity(piece.iter().map(|r| r.len()).sum());
+            let mut s = Vec::new();
+            for r in piece {
+                s.clear();
+                q.score_run_at_hip(&codes[r.start * CODE_BYTES..r.end * CODE_BYTES], &mut s);
+                keys.extend(
+                    s.iter()
+                        .zip(r.start as u32..)
+                        .map(|(&d, it)| order_key(d, it)),
+                );
+            }
+            keys
+        })
+        .collect();
+    let keys = keep_lowest(&keyed, first);
+    // Those scored again at every turn, in pieces gathered into one buffer
+    // each.
+    let scored: Vec<Vec<u64>> = keys
+        .par_chunks(1024)
+        .map(|piece| {
+            let mut buf = Vec::with_capacity(piece.len() * CODE_BYTES);
+            for &k in piece {
+                buf.extend_from_slice(&codes[(k as u32) as usize * CODE_BYTES..][..CODE_BYTES]);
+            }
+            let mut s = Vec::with_capacity(piece.len());
+            q.score_run(&buf, &mut s);
+            s.iter()
+                .zip(piece)
+                .map(|(&d, &k)| order_key(d, k as u32))
+                .collect()
+        })
+        .collect();
+    let mut lowest = keep_lowest(&scored, n);
+    lowest.sort_unstable();
+    lowest.into_iter().map(from_order_key).collect()
+}
+
+/// The `m` lowest of the keys of `pieces` (all distinct), in no order.
+/// The bar is first taken from every 16th key, a little past the `m`-th's
+/// expected place, so that the full selection runs on about `m` keys
+/// rather than all; when fewer than `m` keys are within it, on all.
+fn keep_lowest(pieces: &[Vec<u64>], m: usize) -> Vec<u64> {
+    const STEP: usize = 16;
+    let all = || pieces.iter().flatten().copied();
+    if m == 0 {
+        return Vec::new();
+    }
+    let mut sample: Vec<u64> = all().step_by(STEP).collect();
+    let rank = (m + m / 4).div_ceil(STEP);
+    let mut keys: Vec<u64> = if rank < sample.len() {
+        let bar = *sample.select_nth_unstable(rank).1;
+        let within: Vec<Vec<u64>> = pieces
+            .par_iter()
+            .map(|p| p.iter().copied().filter(|&k| k <= bar).collect())
+            .collect();
+        within.concat()
+    } else {
+        Vec::new()
+    };
+    if keys.len() < m {
+        keys = all().collect();
+    }
+    if keys.len() > m {
+        keys.select_nth_unstable(m - 1);
+        keys.truncate(m);
+    }
+    keys
+}
+
+/// The `n` items of `runs` of lowest [`ChordQuery::score`], ascending
+/// (ties by item).
+fn lowest_by(
+    q: &ChordQuery,
+    codes: &[u8],
+    runs: &[std::ops::Range<usize>],
     n: usize,
 ) -> Vec<(f32, u32)> {
     // A few long pieces, each scored in turn into one buffer: the bar only
@@ -590,6 +739,19 @@ fn total_order_bits(d: f32) -> u32 {
     if b >> 31 == 1 { !b } else { b | 1 << 31 }
 }
 
+/// An item scored `d` as one integer: the score's [`total_order_bits`]
+/// above the item, so that keys compare as [`best`] orders.
+#[inline(always)]
+fn order_key(d: f32, it: u32) -> u64 {
+    (total_order_bits(d) as u64) << 32 | it as u64
+}
+
+/// The item and score of an [`order_key`].
+#[inline(always)]
+fn from_order_key(k: u64) -> (f32, u32) {
+    (from_total_order_bits((k >> 32) as u32), k as u32)
+}
+
 /// The inverse of [`total_order_bits`].
 #[inline(always)]
 fn from_total_order_bits(k: u32) -> f32 {
@@ -607,7 +769,7 @@ impl Lowest {
 
     #[inline]
     fn push(&mut self, d: f32, it: u32) {
-        self.push_key((total_order_bits(d) as u64) << 32 | it as u64);
+        self.push_key(order_key(d, it));
     }
 
     /// [`Lowest::push`] of an item already as its key.
@@ -633,10 +795,7 @@ impl Lowest {
         self.kept.select_nth_unstable(m - 1);
         self.kept.truncate(m);
         self.kept.sort_unstable();
-        self.kept
-            .into_iter()
-            .map(|k| (from_total_order_bits((k >> 32) as u32), k as u32))
-            .collect()
+        self.kept.into_iter().map(from_order_key).collect()
     }
 }
 
@@ -649,7 +808,8 @@ pub fn best(mut v: Vec<(f32, u32)>, n: usize) -> Vec<(f32, u32)> {
     let cmp = |a: &(f32, u32), b: &(f32, u32)| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
     v.select_nth_unstable_by(m - 1, cmp);
     v.truncate(m);
-    v.sort_by(cmp);
+    // Elements the order ties are identical: unstable sorts as stable.
+    v.sort_unstable_by(cmp);
     v
 }
 
@@ -1099,6 +1259,9 @@ mod tests {
             q.score_run(&codes, &mut fast);
             let mut plain = Vec::new();
             q.score_run_portable(&codes, &mut plain);
+            let (mut fast_hip, mut plain_hip) = (Vec::new(), Vec::new());
+            q.score_run_at_hip(&codes, &mut fast_hip);
+            q.score_run_at_hip_portable(&codes, &mut plain_hip);
             for (i, c) in codes.chunks_exact(CODE_BYTES).enumerate() {
                 let p: Directions = std::array::from_fn(|k| {
                     Vec3::new(
@@ -1107,7 +1270,7 @@ mod tests {
                         c[2 * DIRECTIONS + k] as i8 as f32,
                     ) / SCALE
                 });
-                let want = turned
+                let at_turn: Vec<f32> = turned
                     .iter()
                     .map(|qt| {
                         let (mut num, mut den) = (0.0, 0.0);
@@ -1119,16 +1282,27 @@ mod tests {
                         }
                         num / den
                     })
-                    .fold(f32::INFINITY, f32::min);
+                    .collect();
+                let want = at_turn.iter().copied().fold(f32::INFINITY, f32::min);
                 assert!((fast[i] - want).abs() < 1e-4, "{} vs {want}", fast[i]);
                 assert!((fast[i] - plain[i]).abs() < 1e-5);
+                // The hip turn alone: no further turn.
+                assert_eq!(TURNS_DEGREES[HIP], 0.0);
+                let want = at_turn[HIP];
+                assert!(
+                    (fast_hip[i] - want).abs() < 1e-4,
+                    "{} vs {want}",
+                    fast_hip[i]
+                );
+                assert!((fast_hip[i] - plain_hip[i]).abs() < 1e-5);
+                assert!(fast_hip[i] >= fast[i] - 1e-6);
             }
         }
     }
 
     /// The AVX2 scan, which scores codes eight at a time and the rest one
     /// by one, against the portable loop for every count of codes across
-    /// three blocks; among them codes with no direction (and so none on
+    /// three blocks, at every turn and at the hip turn alone; among them codes with no direction (and so none on
     /// both sides), whose score is infinite, and some without one the
     /// query has.
     #[test]
@@ -1149,11 +1323,16 @@ mod tests {
         let mut qd = pose(&mut rng);
         qd[9] = Vec3::ZERO;
         let q = ChordQuery::new(&qd, &w);
-        for n in 0..=27 {
+        for (n, at_hip) in (0..=27).flat_map(|n| [(n, false), (n, true)]) {
             let run = &codes[..n * CODE_BYTES];
             let (mut fast, mut plain) = (Vec::new(), Vec::new());
-            q.score_run(run, &mut fast);
-            q.score_run_portable(run, &mut plain);
+            if at_hip {
+                q.score_run_at_hip(run, &mut fast);
+                q.score_run_at_hip_portable(run, &mut plain);
+            } else {
+                q.score_run(run, &mut fast);
+                q.score_run_portable(run, &mut plain);
+            }
             assert_eq!(fast.len(), n);
             for (i, (a, b)) in fast.iter().zip(&plain).enumerate() {
                 if i % 7 == 3 {
@@ -1189,8 +1368,24 @@ mod tests {
         assert_eq!(got, want);
     }
 
+    /// The far scan of `items`, plainly: the best [`HIP_PASS_FACTOR`]
+    /// times `n` at the hip turn alone (all of them, if no more), and of
+    /// those the best `n` at every turn.
+    fn two_passes(q: &ChordQuery, codes: &[u8], items: &[u32], n: usize) -> Vec<(f32, u32)> {
+        let code = |it: u32| &codes[it as usize * CODE_BYTES..][..CODE_BYTES];
+        let mut first = items.to_vec();
+        if items.len() > HIP_PASS_FACTOR * n {
+            let at_hip = items.iter().map(|&it| (q.score_at_hip(code(it)), it));
+            first = best(at_hip.collect(), HIP_PASS_FACTOR * n)
+                .into_iter()
+                .map(|(_, it)| it)
+                .collect();
+        }
+        best(first.iter().map(|&it| (q.score(code(it)), it)).collect(), n)
+    }
+
     /// The cell scan with every cell scanned is the exhaustive ranking by
-    /// the same score; every item lands in exactly one cell.
+    /// the same two passes; every item lands in exactly one cell.
     #[test]
     fn scanning_every_cell_is_the_exhaustive_ranking() {
         let mut rng = crate::variants::Rng::new(9);
@@ -1220,15 +1415,33 @@ mod tests {
             let got = nearest_by_chords(&q, &cells, &codes, n, 50);
             let mut all = Vec::new();
             q.score_run_portable(&codes, &mut all);
-            let want = best(all.iter().copied().zip(0u32..).collect(), 50);
+            let every: Vec<u32> = (0..n as u32).collect();
+            let want = two_passes(&q, &codes, &every, 50);
             assert_eq!(got.len(), 50);
             for (g, w) in got.iter().zip(&want) {
                 assert!((g.0 - w.0).abs() < 1e-5, "{g:?} {w:?}");
             }
-            // A partial scan scores at least the share asked for.
+            // The first pass can only lose items: each of the best 50 is no
+            // better than the 50 best at every turn of all the items.
+            let full = best(all.iter().copied().zip(0u32..).collect(), 50);
+            assert!(got.iter().zip(&full).all(|(g, f)| g.0 >= f.0 - 1e-6));
+            // A partial scan scores at least the share asked for: the
+            // cells in order until they hold it.
             let part = nearest_by_chords(&q, &cells, &codes, n / 10, 50);
+            let mut taken: Vec<u32> = Vec::new();
+            for c in q.cell_order(&cells) {
+                if taken.len() >= n / 10 {
+                    break;
+                }
+                taken.extend(cells.items(c as usize).map(|it| it as u32));
+            }
+            assert!(taken.len() < n);
+            let want = two_passes(&q, &codes, &taken, 50);
             assert_eq!(part.len(), 50);
-            assert!(part.iter().zip(&want).all(|(p, w)| p.0 >= w.0 - 1e-6));
+            for (p, w) in part.iter().zip(&want) {
+                assert!((p.0 - w.0).abs() < 1e-5, "{p:?} {w:?}");
+            }
+            assert!(part.iter().zip(&full).all(|(p, f)| p.0 >= f.0 - 1e-6));
             // The cells put in order only as far as the scan takes give
             // what the whole order gives.
             for scan in [0, 1, n / 100, n / 10, n / 3, n] {
@@ -1364,6 +1577,40 @@ mod tests {
                 for (g, w) in got.iter().zip(&want) {
                     assert!(g.0.total_cmp(&w.0).is_eq() && g.1 == w.1, "{g:?} {w:?}");
                 }
+            }
+        }
+    }
+
+    /// The lowest `m` keys of pieces, against a sort of them all: random
+    /// keys, and keys laid out so that the every-16th sample misses the
+    /// lowest (its bar then holds too few, and the selection runs on all).
+    #[test]
+    fn keep_lowest_is_the_sorted_prefix() {
+        let mut rng = crate::variants::Rng::new(12);
+        for round in 0..12 {
+            let len: usize = [0, 1, 17, 3000][round % 4];
+            let mut keys: Vec<u64> = (0..len as u64)
+                .map(|i| (rng.next_u64() >> 40) << 32 | i)
+                .collect();
+            if round >= 8 {
+                // The lowest keys all where the sample looks: its bar is
+                // then below the m-th key.
+                keys.sort_unstable();
+                let (low, high) = keys.split_at(len.div_ceil(16));
+                let (mut l, mut h) = (low.iter(), high.iter());
+                keys = (0..len)
+                    .filter_map(|i| if i % 16 == 0 { l.next() } else { h.next() })
+                    .copied()
+                    .collect();
+                assert_eq!(keys.len(), len);
+            }
+            let pieces: Vec<Vec<u64>> = keys.chunks(700).map(|c| c.to_vec()).collect();
+            let mut sorted = keys.clone();
+            sorted.sort_unstable();
+            for m in [0, 1, 5, 100, 2999, 3000, 4000] {
+                let mut got = keep_lowest(&pieces, m);
+                got.sort_unstable();
+                assert_eq!(got, sorted[..m.min(len)], "len {len}, m {m}, round {round}");
             }
         }
     }

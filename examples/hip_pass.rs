@@ -1,0 +1,84 @@
+//! The far scan's first pass (`index::cells::HIP_PASS_FACTOR`) on one
+//! store: for queries of skeletons not in the store, over the frames the
+//! search's cell scan covers, how many of (a) the exhaustive scan's top 10
+//! that the best 6,400 by the mean chord at every turn hold, and (b) those
+//! 6,400's first 400, are among the first `M` by the mean chord at the hip
+//! turn alone, for `M` of 1, 2 and 4 times 6,400.
+//!
+//! cargo run --release --example hip_pass -- STORE.redb [QUERIES [SEED]]
+//!
+//! (seed 1 gives the evaluation's speed queries).
+use posedb::advanced::Internals;
+use posedb::align::direction_weights;
+use posedb::db::PoseDb;
+use posedb::index::cells::{CODE_BYTES, ChordQuery, best};
+use posedb::query::{FAR_CANDIDATES, FAR_MAX_FACTOR, FAR_MIN_SCAN, FAR_SCAN_CELLS};
+use posedb::query::{QueryPose, SearchOptions};
+use std::collections::HashSet;
+use std::path::Path;
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let store = args.get(1).expect("STORE.redb");
+    let n: usize = args.get(2).map_or(40, |s| s.parse().expect("QUERIES"));
+    let seed: u64 = args.get(3).map_or(7, |s| s.parse().expect("SEED"));
+    let db = PoseDb::open_read_only(Path::new(store)).expect("store");
+    let snap = db.snapshot().expect("snapshot");
+    let index = db.index_for(&snap).expect("index");
+    let w = direction_weights(&Default::default());
+    let exact = SearchOptions {
+        exact: true,
+        ..Default::default()
+    };
+    let (srcs, _) = posedb::eval::sources(Path::new("../shared/data/bvh"));
+    let queries = posedb::eval::speed_queries(&srcs, 2 * n, seed ^ posedb::eval::SPEED_SEED);
+    let cell_size = index.len() / index.cells().len().max(1);
+    let scan = (FAR_SCAN_CELLS * cell_size).max(FAR_MIN_SCAN);
+    let asked = FAR_MAX_FACTOR * FAR_CANDIDATES;
+    let takes = [asked, 2 * asked, 4 * asked];
+    let (mut truths, mut tops) = (0usize, 0usize);
+    let (mut truth_kept, mut top_kept) = ([0usize; 3], [0usize; 3]);
+    let codes = index.codes();
+    for sq in queries.iter().filter(|q| q.held_out).take(n) {
+        let pose = QueryPose::of_frame(sq.clip, sq.frame);
+        let d = pose.directions();
+        // Every frame the search's scan covers, by the mean chord at every
+        // turn (a scan asked for all it covers takes no first pass).
+        let all = index.nearest_by_chords(d, &w, scan, scan);
+        let first: HashSet<u32> = all.iter().take(asked).map(|x| x.1).collect();
+        let top400: Vec<u32> = all.iter().take(FAR_CANDIDATES).map(|x| x.1).collect();
+        let truth: Vec<u32> = posedb::query::search(&snap, None, &pose, &exact)
+            .expect("scan")
+            .matches
+            .iter()
+            .filter_map(|m| index.item_of(m.gid))
+            .filter(|it| first.contains(it))
+            .collect();
+        let q = ChordQuery::new(d, &w);
+        let at_hip: Vec<(f32, u32)> = all
+            .iter()
+            .map(|&(_, it)| {
+                let c = &codes[it as usize * CODE_BYTES..][..CODE_BYTES];
+                (q.score_at_hip(c), it)
+            })
+            .collect();
+        let ranked = best(at_hip, *takes.last().expect("takes"));
+        for (j, &m) in takes.iter().enumerate() {
+            let kept: HashSet<u32> = ranked.iter().take(m).map(|x| x.1).collect();
+            truth_kept[j] += truth.iter().filter(|it| kept.contains(it)).count();
+            top_kept[j] += top400.iter().filter(|it| kept.contains(it)).count();
+        }
+        truths += truth.len();
+        tops += top400.len();
+    }
+    println!(
+        "{} frames, {n} queries of skeletons not in the store (seed {seed}), {scan} frames scanned each",
+        index.len()
+    );
+    for (j, m) in takes.iter().enumerate() {
+        println!(
+            "first {m} at the hip turn: {}/{truths} of the exact top 10 held by the first {asked}, {}/{tops} of the first {}",
+            truth_kept[j], top_kept[j], FAR_CANDIDATES
+        );
+    }
+}
