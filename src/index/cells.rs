@@ -137,12 +137,12 @@ impl Cells {
 pub const TURNS_DEGREES: [f32; TURNS] = [-15.0, 0.0, 15.0];
 /// How many turns a query is scored at.
 pub const TURNS: usize = 3;
+// The AVX2 scan reduces the three turns' sums and the weights' in one go.
+const _: () = assert!(TURNS == 3);
 
 /// The index of the hip turn itself (no further turn) in
 /// [`TURNS_DEGREES`].
 pub const HIP: usize = 1;
-// The AVX2 scan reduces the three turns' sums and the weights' in one go.
-const _: () = assert!(TURNS == 3);
 
 /// A [`ChordQuery`] as 8-lane vectors: `q[turn][coordinate][half]` and
 /// `w[half]`, each half 8 of the 16 directions.
@@ -252,25 +252,29 @@ impl ChordQuery {
 
     /// [`ChordQuery::score`] of consecutive codes, appended to `out`.
     pub fn score_run(&self, codes: &[u8], out: &mut Vec<f32>) {
-        #[cfg(target_arch = "x86_64")]
-        if avx2_fma() {
-            // SAFETY: the CPU has the features the function is built for.
-            unsafe { self.score_run_avx2::<false>(codes, out) };
-            return;
-        }
-        self.score_run_portable(codes, out);
+        self.score_run_with::<false>(codes, out);
     }
 
     /// [`ChordQuery::score_at_hip`] of consecutive codes, appended to
     /// `out`.
     pub fn score_run_at_hip(&self, codes: &[u8], out: &mut Vec<f32>) {
+        self.score_run_with::<true>(codes, out);
+    }
+
+    /// [`ChordQuery::score_run`], or with `AT_HIP`
+    /// [`ChordQuery::score_run_at_hip`]: in AVX2 where the CPU has it.
+    fn score_run_with<const AT_HIP: bool>(&self, codes: &[u8], out: &mut Vec<f32>) {
         #[cfg(target_arch = "x86_64")]
         if avx2_fma() {
             // SAFETY: the CPU has the features the function is built for.
-            unsafe { self.score_run_avx2::<true>(codes, out) };
+            unsafe { self.score_run_avx2::<AT_HIP>(codes, out) };
             return;
         }
-        self.score_run_at_hip_portable(codes, out);
+        if AT_HIP {
+            self.score_run_at_hip_portable(codes, out);
+        } else {
+            self.score_run_portable(codes, out);
+        }
     }
 
     fn score_run_portable(&self, codes: &[u8], out: &mut Vec<f32>) {
@@ -395,7 +399,11 @@ impl ChordQuery {
         masked: bool,
     ) -> f32 {
         let [n0, n1, n2, den] = hsum4(self.sums_avx2::<AT_HIP>(l, lane, masked));
-        let best = if AT_HIP { n1 } else { n0.min(n1).min(n2) };
+        let best = if AT_HIP {
+            [n0, n1, n2][HIP]
+        } else {
+            n0.min(n1).min(n2)
+        };
         if den > 0.0 {
             best / (den * SCALE)
         } else {
