@@ -1,9 +1,11 @@
 //! The far queries' cell scan (`posedb::index::cells`): the mean chord of
 //! a query to every frame's code, lowest over the query's turns, per code,
 //! and at the hip turn alone (the scan's first pass); and a far query's
-//! whole cell scan on every core, which keeps the best `n` of its scores. The codes are the shipped fixtures' frames, repeated
-//! (each repeat jittered) to 150,000 (a far query's scan at 1M frames:
-//! `query::FAR_SCAN_CELLS` cells of about 1,000 frames).
+//! whole cell scan on every core, which keeps the best `n` of its scores
+//! (in two passes: `cells::HIP_PASS_FACTOR`). The codes are the shipped
+//! fixtures' frames, repeated (each repeat jittered) to 150,000 (a far
+//! query's scan at 1M frames: `query::FAR_SCAN_CELLS` cells of about
+//! 1,000 frames).
 //!
 //! cargo bench --bench scan
 

@@ -12,13 +12,13 @@
 //! before the tree is asked: no frame of the [`FAR_PROBE_CELLS`] cells
 //! nearest it is within [`FAR_MATCH`] by the mean chord; failing that, by
 //! a k-th match farther than [`FAR_MATCH`] after the tree's first round.
-//! Its candidates are the frames of lowest mean chord at the hip turn
-//! among the nearest [`FAR_SCAN_CELLS`] cells' frames
-//! (`crate::index::cells`; a large scan ranks them at the hip turn alone
-//! first, `cells::HIP_PASS_FACTOR`), best first, [`FAR_CANDIDATES`] and then rounds
-//! of twice as many until two rounds in a row leave the top k unchanged;
-//! if they leave its k-th match within [`FAR_MATCH`] after all, the tree's
-//! rounds follow.
+//! Its candidates are the frames of lowest mean chord at the hip turn (and
+//! 15 degrees either side) among the nearest [`FAR_SCAN_CELLS`] cells'
+//! frames (`crate::index::cells`; a large scan ranks them at the hip turn
+//! alone first, `cells::HIP_PASS_FACTOR`), best first, [`FAR_CANDIDATES`]
+//! and then rounds of twice as many until two rounds in a row leave the
+//! top k unchanged; if they leave its k-th match within [`FAR_MATCH`]
+//! after all, the tree's rounds follow.
 //! Then it reranks every frame within a moment of the best 2k moments the
 //! same way, scores the frames around the best 3k moments exactly from the
 //! store, and also every frame whose compact distance is within

@@ -602,11 +602,11 @@ pub fn any_within(q: &ChordQuery, cells: &Cells, codes: &[u8], among: &[u32], ba
 pub const HIP_PASS_FACTOR: usize = 4;
 
 /// The `n` items of `runs` of lowest mean chord to the query, ascending
-/// (ties by item), scored in parallel: each worker keeps only what can
-/// still be among the `n` ([`Lowest`]), not every score. When the runs
-/// hold more than [`HIP_PASS_FACTOR`] times `n` items, those `n` are the
-/// best among the [`HIP_PASS_FACTOR`] times `n` best at the hip turn
-/// alone.
+/// (ties by item), scored in parallel. Runs of at most
+/// [`HIP_PASS_FACTOR`] times `n` items are scored at every turn
+/// ([`lowest_by`]); larger ones in two passes: every item at the hip turn
+/// alone, then the best [`HIP_PASS_FACTOR`] times `n` of those at every
+/// turn, whose best `n` are returned.
 fn lowest_of_runs(
     q: &ChordQuery,
     codes: &[u8],
@@ -694,7 +694,8 @@ fn keep_lowest(pieces: &[Vec<u64>], m: usize) -> Vec<u64> {
 }
 
 /// The `n` items of `runs` of lowest [`ChordQuery::score`], ascending
-/// (ties by item).
+/// (ties by item), scored in parallel: each worker keeps only what can
+/// still be among the `n` ([`Lowest`]), not every score.
 fn lowest_by(
     q: &ChordQuery,
     codes: &[u8],
