@@ -33,6 +33,9 @@ fn poses() -> Vec<Directions> {
         .collect()
 }
 
+/// A code scan: scores of consecutive codes, appended.
+type Kernel = fn(&ChordQuery, &[u8], &mut Vec<f32>);
+
 fn scan(c: &mut Criterion) {
     let poses = poses();
     // Each repeat jittered (every direction moved by up to about 0.05), so
@@ -64,22 +67,23 @@ fn scan(c: &mut Criterion) {
     let q = ChordQuery::new(&poses[poses.len() / 2], &w);
     let mut g = c.benchmark_group("scan");
     g.throughput(Throughput::Elements(SCANNED as u64));
-    g.bench_function("mean chord, 3 turns, one core", |b| {
-        let mut out = Vec::with_capacity(SCANNED);
-        b.iter(|| {
-            out.clear();
-            q.score_run(black_box(&codes), &mut out);
-            out.len()
-        })
-    });
-    g.bench_function("mean chord, hip turn alone, one core", |b| {
-        let mut out = Vec::with_capacity(SCANNED);
-        b.iter(|| {
-            out.clear();
-            q.score_run_at_hip(black_box(&codes), &mut out);
-            out.len()
-        })
-    });
+    let kernels: [(&str, Kernel); 2] = [
+        ("mean chord, 3 turns, one core", ChordQuery::score_run),
+        (
+            "mean chord, hip turn alone, one core",
+            ChordQuery::score_run_at_hip,
+        ),
+    ];
+    for (name, kernel) in kernels {
+        g.bench_function(name, |b| {
+            let mut out = Vec::with_capacity(SCANNED);
+            b.iter(|| {
+                out.clear();
+                kernel(&q, black_box(&codes), &mut out);
+                out.len()
+            })
+        });
+    }
     // The same codes as 150 cells of 1,000, in a shuffled order, scanned
     // on every core for the best 6,400 (`query::FAR_MAX_FACTOR` times
     // `query::FAR_CANDIDATES`).

@@ -618,11 +618,8 @@ fn lowest_of_runs(
     if held <= first {
         return lowest_by(q, codes, &runs, n);
     }
-    // Every item's key at the hip turn, in a few long pieces, then the
-    // lowest `first` of them.
-    let pieces = 2 * rayon::current_num_threads();
-    let keyed: Vec<Vec<u64>> = runs
-        .par_chunks(runs.len().div_ceil(pieces).max(1))
+    // Every item's key at the hip turn, then the lowest `first` of them.
+    let keyed: Vec<Vec<u64>> = in_pieces(&runs)
         .map(|piece| {
             let mut keys = Vec::with_capacity(piece.iter().map(|r| r.len()).sum());
             let mut s = Vec::new();
@@ -693,6 +690,14 @@ fn keep_lowest(pieces: &[Vec<u64>], m: usize) -> Vec<u64> {
     keys
 }
 
+/// `runs` in a few long pieces, two a thread, for the scans to score in
+/// parallel, each piece in turn into one buffer (in [`lowest_by`] the
+/// bar only drops once a buffer has seen many items).
+fn in_pieces(runs: &[std::ops::Range<usize>]) -> rayon::slice::Chunks<'_, std::ops::Range<usize>> {
+    let pieces = 2 * rayon::current_num_threads();
+    runs.par_chunks(runs.len().div_ceil(pieces).max(1))
+}
+
 /// The `n` items of `runs` of lowest [`ChordQuery::score`], ascending
 /// (ties by item), scored in parallel: each worker keeps only what can
 /// still be among the `n` ([`Lowest`]), not every score.
@@ -702,10 +707,7 @@ fn lowest_by(
     runs: &[std::ops::Range<usize>],
     n: usize,
 ) -> Vec<(f32, u32)> {
-    // A few long pieces, each scored in turn into one buffer: the bar only
-    // drops once a buffer has seen many items.
-    let pieces = 2 * rayon::current_num_threads();
-    runs.par_chunks(runs.len().div_ceil(pieces).max(1))
+    in_pieces(runs)
         .map(|piece| {
             let (mut low, mut s) = (Lowest::new(n), Vec::new());
             for r in piece {
