@@ -456,6 +456,9 @@ pub fn ingest(
                         break;
                     }
                     released.wait_below(i);
+                    if let Some(ahead) = found.get(i + READ_AHEAD) {
+                        will_need(&ahead.path);
+                    }
                     let prepare = || match &conflict[i] {
                         Some(reason) => Prepared::Bad(reason.clone(), 0),
                         None => {
@@ -572,6 +575,27 @@ fn stored_hash<'a>(existing: &'a Known, f: &Found, opts: &AnalysisOptions) -> Op
         })
         .filter(|(_, _, ignore)| *ignore == opts.ignore_joints)
         .map(|(h, _, _)| h)
+}
+
+/// Files ahead of the one a worker takes whose reading it asks the system
+/// to start ([`will_need`]), so that the next files are being read from
+/// disk while this one is parsed.
+const READ_AHEAD: usize = 16;
+
+/// Asks the system to start reading `path` into its page cache, without
+/// waiting (`posix_fadvise(WILLNEED)`); a hint, so errors are ignored and
+/// other systems do nothing. When a library is not in the page cache, the
+/// workers otherwise wait on each read in turn.
+fn will_need(path: &Path) {
+    #[cfg(target_os = "linux")]
+    if let Ok(f) = std::fs::File::open(path) {
+        use std::os::fd::AsRawFd;
+        // SAFETY: the descriptor is open (owned by `f`) for the call; the
+        // call reads no memory of ours.
+        unsafe { libc::posix_fadvise(f.as_raw_fd(), 0, 0, libc::POSIX_FADV_WILLNEED) };
+    }
+    #[cfg(not(target_os = "linux"))]
+    let _ = path;
 }
 
 /// Prepared files waiting for the committing thread, at most; the workers

@@ -849,7 +849,7 @@ fn unit(c: &[u8]) -> [f32; CENTRE] {
 const LANES: usize = 8;
 
 /// The weighted squared distance of two centres' coordinates, plainly: the
-/// oracle of [`Prepared`].
+/// oracle of [`Blocks`].
 #[cfg(test)]
 fn weighted_d2(a: &[f32], b: &[f32], w: &[f32; DIRECTIONS]) -> f32 {
     let a: &[f32; CENTRE] = a.try_into().expect("a centre");
@@ -920,114 +920,181 @@ fn kmeans(points: &[[f32; CENTRE]], k: usize, w: &[f32; DIRECTIONS]) -> Vec<f32>
 /// centre.
 const PLAIN_CENTRES: usize = 64;
 
-/// Centres made ready for ranking by the weighted squared distance:
-/// `|x - c|^2_w = |x|^2_w - 2 x.(w c) + |c|^2_w`, and `|x|^2_w` is the same
-/// for every centre, so `|c|^2_w - 2 x.(w c)` ranks them as
-/// [`weighted_d2`] does (up to rounding) with one multiply-add a
-/// coordinate instead of three subtractions and four products a direction.
-struct Prepared {
-    /// Each centre's coordinates times its direction's weight.
-    wc: Vec<f32>,
-    /// Each centre's `|c|^2_w`.
+/// Centres made ready for ranking by the weighted squared distance, eight
+/// at a time: `|x - c|^2_w = |x|^2_w - 2 x.(w c) + |c|^2_w`, and `|x|^2_w`
+/// is the same for every centre, so `|c|^2_w - 2 x.(w c)` ranks them as
+/// [`weighted_d2`] does (up to rounding), with one multiply-add a
+/// coordinate. The centres of a list are stored in blocks of
+/// [`BLOCK_LANES`], coordinate by coordinate (a block's first coordinate
+/// for its eight centres, then its second...), so that one point's
+/// coordinate, broadcast, meets eight centres in one multiply-add and no
+/// horizontal sums are needed. The AVX2 form and the portable one compute
+/// every lane in the same order of fused multiply-adds: the same scores,
+/// bit for bit.
+struct Blocks {
+    /// Per block, [`CENTRE`] rows of [`BLOCK_LANES`]: `-2 w c` of each
+    /// lane's centre (0 for a padding lane).
+    m: Vec<f32>,
+    /// Per block, each lane's `|c|^2_w` (infinite for a padding lane, so
+    /// that it is never the nearest).
     norm: Vec<f32>,
-    /// Whether [`Prepared::scores`] may use its AVX2 form.
+    /// Per block, each lane's centre (`u32::MAX` for a padding lane).
+    id: Vec<u32>,
+    /// Whether the AVX2 form may be used.
     #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
     avx2: bool,
 }
 
-impl Prepared {
-    fn new(centres: &[f32], w: &[f32; DIRECTIONS]) -> Prepared {
-        let k = centres.len() / CENTRE;
-        let mut wc = vec![0.0f32; centres.len()];
-        let mut norm = vec![0.0f32; k];
-        for c in 0..k {
-            for i in 0..CENTRE {
-                let x = centres[c * CENTRE + i];
-                wc[c * CENTRE + i] = w[i % DIRECTIONS] * x;
-                norm[c] += w[i % DIRECTIONS] * x * x;
-            }
-        }
-        Prepared {
-            wc,
-            norm,
+/// Centres a block of [`Blocks`] holds.
+const BLOCK_LANES: usize = 8;
+/// Blocks the AVX2 form scores per pass over a point's coordinates.
+#[cfg(target_arch = "x86_64")]
+const PASS_BLOCKS: usize = 4;
+
+impl Blocks {
+    /// The centres of each list of `lists` (indices into `centres`), each
+    /// list starting a new block; returns the blocks and each list's
+    /// range of blocks.
+    fn new(
+        centres: &[f32],
+        lists: &[Vec<u32>],
+        w: &[f32; DIRECTIONS],
+    ) -> (Blocks, Vec<std::ops::Range<usize>>) {
+        let total: usize = lists.iter().map(|l| l.len().div_ceil(BLOCK_LANES)).sum();
+        let mut b = Blocks {
+            m: vec![0.0; total * CENTRE * BLOCK_LANES],
+            norm: vec![f32::INFINITY; total * BLOCK_LANES],
+            id: vec![u32::MAX; total * BLOCK_LANES],
             avx2: avx2_fma(),
+        };
+        let mut ranges = Vec::with_capacity(lists.len());
+        let mut at = 0;
+        for list in lists {
+            let first = at;
+            for chunk in list.chunks(BLOCK_LANES) {
+                for (l, &c) in chunk.iter().enumerate() {
+                    let x = &centres[c as usize * CENTRE..][..CENTRE];
+                    let mut norm = 0.0f32;
+                    for (i, &v) in x.iter().enumerate() {
+                        let wv = w[i % DIRECTIONS] * v;
+                        b.m[(at * CENTRE + i) * BLOCK_LANES + l] = -2.0 * wv;
+                        norm += wv * v;
+                    }
+                    b.norm[at * BLOCK_LANES + l] = norm;
+                    b.id[at * BLOCK_LANES + l] = c;
+                }
+                at += 1;
+            }
+            ranges.push(first..at);
         }
+        (b, ranges)
     }
 
-    /// `|c|^2_w - 2 x.(w c)`: the weighted squared distance less `|x|^2_w`.
-    #[inline(always)]
-    fn score(&self, x: &[f32; CENTRE], c: usize) -> f32 {
-        let wc: &[f32; CENTRE] = self.wc[c * CENTRE..][..CENTRE]
-            .try_into()
-            .expect("a centre");
-        self.norm[c] - 2.0 * super::dot(x, wc)
-    }
-
-    /// [`Prepared::score`] of each centre of `among`, into `out` (cleared
-    /// first): in AVX2 and FMA where the CPU has them.
-    fn scores(&self, x: &[f32; CENTRE], among: &[u32], out: &mut Vec<f32>) {
+    /// The scores of every lane of `blocks`, into `out` (cleared first;
+    /// [`BLOCK_LANES`] a block, padding lanes infinite).
+    fn scores(&self, x: &[f32; CENTRE], blocks: std::ops::Range<usize>, out: &mut Vec<f32>) {
         out.clear();
+        out.resize(blocks.len() * BLOCK_LANES, 0.0);
         #[cfg(target_arch = "x86_64")]
         if self.avx2 {
             // SAFETY: `avx2` is set only where the CPU has AVX2 and FMA.
-            unsafe { self.scores_avx2(x, among, out) };
+            unsafe { self.scores_avx2(x, blocks, out) };
             return;
         }
-        out.extend(among.iter().map(|&c| self.score(x, c as usize)));
+        self.scores_portable(x, blocks, out);
     }
 
-    /// [`Prepared::score`] in AVX2: a centre's 48 coordinates are six
-    /// 8-lane vectors, the point's are loaded once.
+    /// [`Blocks::scores`], one lane at a time.
+    fn scores_portable(&self, x: &[f32; CENTRE], blocks: std::ops::Range<usize>, out: &mut [f32]) {
+        for (k, b) in blocks.enumerate() {
+            let m = &self.m[b * CENTRE * BLOCK_LANES..][..CENTRE * BLOCK_LANES];
+            for l in 0..BLOCK_LANES {
+                let mut s = self.norm[b * BLOCK_LANES + l];
+                for (i, &xi) in x.iter().enumerate() {
+                    s = xi.mul_add(m[i * BLOCK_LANES + l], s);
+                }
+                out[k * BLOCK_LANES + l] = s;
+            }
+        }
+    }
+
+    /// [`Blocks::scores`] in AVX2: [`PASS_BLOCKS`] blocks per pass over the
+    /// point's coordinates, each coordinate broadcast once a pass.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
-    unsafe fn scores_avx2(&self, x: &[f32; CENTRE], among: &[u32], out: &mut Vec<f32>) {
+    unsafe fn scores_avx2(
+        &self,
+        x: &[f32; CENTRE],
+        blocks: std::ops::Range<usize>,
+        out: &mut [f32],
+    ) {
         use std::arch::x86_64::*;
-        const V: usize = CENTRE / 8;
-        out.reserve(among.len());
+        const ROW: usize = CENTRE * BLOCK_LANES;
+        assert!(blocks.end * BLOCK_LANES <= self.norm.len());
+        assert_eq!(out.len(), blocks.len() * BLOCK_LANES);
+        let first = blocks.start;
+        let mut b = blocks.start;
         // SAFETY (every intrinsic below): the features are enabled for this
-        // function; every load reads 8 floats within the point or within
-        // one centre of `wc` (a centre's index is checked against `norm`,
-        // which has one entry per centre of `wc`).
+        // function; block `b < blocks.end` has ROW floats of `m` from
+        // `b * ROW` and BLOCK_LANES of `norm` from `b * BLOCK_LANES` (as
+        // asserted, `m` holding ROW per block of `norm`), and each store
+        // writes the BLOCK_LANES floats of `out` for block `b`.
         unsafe {
-            let xs: [__m256; V] = std::array::from_fn(|h| _mm256_loadu_ps(x.as_ptr().add(8 * h)));
-            for &c in among {
-                let c = c as usize;
-                let norm = self.norm[c];
-                let p = self.wc.as_ptr().add(c * CENTRE);
-                let mut a0 = _mm256_mul_ps(xs[0], _mm256_loadu_ps(p));
-                let mut a1 = _mm256_mul_ps(xs[1], _mm256_loadu_ps(p.add(8)));
-                for h in (2..V).step_by(2) {
-                    a0 = _mm256_fmadd_ps(xs[h], _mm256_loadu_ps(p.add(8 * h)), a0);
-                    a1 = _mm256_fmadd_ps(xs[h + 1], _mm256_loadu_ps(p.add(8 * h + 8)), a1);
+            while b + PASS_BLOCKS <= blocks.end {
+                let mut acc: [__m256; PASS_BLOCKS] = std::array::from_fn(|j| {
+                    _mm256_loadu_ps(self.norm.as_ptr().add((b + j) * BLOCK_LANES))
+                });
+                let m = self.m.as_ptr().add(b * ROW);
+                for (i, &xi) in x.iter().enumerate() {
+                    let xb = _mm256_set1_ps(xi);
+                    for (j, a) in acc.iter_mut().enumerate() {
+                        *a = _mm256_fmadd_ps(
+                            xb,
+                            _mm256_loadu_ps(m.add(j * ROW + i * BLOCK_LANES)),
+                            *a,
+                        );
+                    }
                 }
-                out.push(norm - 2.0 * hsum(_mm256_add_ps(a0, a1)));
+                for (j, a) in acc.iter().enumerate() {
+                    _mm256_storeu_ps(out.as_mut_ptr().add((b + j - first) * BLOCK_LANES), *a);
+                }
+                b += PASS_BLOCKS;
+            }
+            while b < blocks.end {
+                let mut a = _mm256_loadu_ps(self.norm.as_ptr().add(b * BLOCK_LANES));
+                let m = self.m.as_ptr().add(b * ROW);
+                for (i, &xi) in x.iter().enumerate() {
+                    a = _mm256_fmadd_ps(
+                        _mm256_set1_ps(xi),
+                        _mm256_loadu_ps(m.add(i * BLOCK_LANES)),
+                        a,
+                    );
+                }
+                _mm256_storeu_ps(out.as_mut_ptr().add((b - first) * BLOCK_LANES), a);
+                b += 1;
             }
         }
     }
 
-    /// The centre of `among` with the lowest score (the first of equals).
+    /// Offers every centre of `blocks` to `best` (score, centre), in block
+    /// and lane order, replacing it only by a lower score (so the first of
+    /// equals stays); `buf` is scratch.
     #[inline(always)]
-    fn nearest(&self, x: &[f32; CENTRE], among: &[u32], buf: &mut Vec<f32>) -> u32 {
-        self.scores(x, among, buf);
-        let mut best = (f32::INFINITY, 0u32);
-        for (&d, &c) in buf.iter().zip(among) {
+    fn nearest(
+        &self,
+        x: &[f32; CENTRE],
+        blocks: std::ops::Range<usize>,
+        buf: &mut Vec<f32>,
+        best: &mut (f32, u32),
+    ) {
+        let ids = &self.id[blocks.start * BLOCK_LANES..blocks.end * BLOCK_LANES];
+        self.scores(x, blocks, buf);
+        for (&d, &c) in buf.iter().zip(ids) {
             if d < best.0 {
-                best = (d, c);
+                *best = (d, c);
             }
         }
-        best.1
     }
-}
-
-/// The sum of a vector's 8 lanes.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-fn hsum(v: std::arch::x86_64::__m256) -> f32 {
-    use std::arch::x86_64::*;
-    let s = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps(v, 1));
-    let s = _mm_add_ps(s, _mm_movehl_ps(s, s));
-    let s = _mm_add_ss(s, _mm_shuffle_ps(s, s, 1));
-    _mm_cvtss_f32(s)
 }
 
 /// The sums of four vectors' 8 lanes each, in one reduction.
@@ -1095,7 +1162,7 @@ fn avx2_fma() -> bool {
 /// [`PLAIN_CENTRES`] centres, else the nearest among those of the
 /// [`PROBE_GROUPS`] nearest of about sqrt(k) coarse groups of the centres
 /// (so about 4 sqrt(k) comparisons a point instead of k). Distances are
-/// ranked in [`Prepared`]'s form.
+/// ranked in [`Blocks`]' form.
 fn assign(
     n: usize,
     point: impl Fn(usize) -> [f32; CENTRE] + Sync,
@@ -1103,14 +1170,16 @@ fn assign(
     w: &[f32; DIRECTIONS],
 ) -> Vec<u32> {
     let k = centres.len() / CENTRE;
-    let prepared = Prepared::new(centres, w);
     if k <= PLAIN_CENTRES {
-        let all: Vec<u32> = (0..k as u32).collect();
+        let (all, ranges) = Blocks::new(centres, &[(0..k as u32).collect()], w);
+        let blocks = ranges[0].clone();
         return (0..n)
             .into_par_iter()
             .with_min_len(1024)
             .map_init(Vec::new, |buf: &mut Vec<f32>, i| {
-                prepared.nearest(&point(i), &all, buf)
+                let mut best = (f32::INFINITY, 0u32);
+                all.nearest(&point(i), blocks.clone(), buf, &mut best);
+                best.1
             })
             .collect();
     }
@@ -1123,46 +1192,52 @@ fn assign(
         .collect();
     let groups = kmeans(&centre_points, (k as f64).sqrt().ceil() as usize, w);
     let g = groups.len() / CENTRE;
-    let grouped = Prepared::new(&groups, w);
-    let all_groups: Vec<u32> = (0..g as u32).collect();
+    let (grouped, all_groups) = Blocks::new(&groups, &[(0..g as u32).collect()], w);
+    let all_groups = all_groups[0].clone();
     let mut members: Vec<Vec<u32>> = vec![Vec::new(); g];
     let mut buf = Vec::new();
     for (c, p) in centre_points.iter().enumerate() {
-        members[grouped.nearest(p, &all_groups, &mut buf) as usize].push(c as u32);
+        let mut best = (f32::INFINITY, 0u32);
+        grouped.nearest(p, all_groups.clone(), &mut buf, &mut best);
+        members[best.1 as usize].push(c as u32);
     }
+    let (centres, members) = Blocks::new(centres, &members, w);
     let two_level = TwoLevel {
         groups: &grouped,
-        all_groups: &all_groups,
+        all_groups,
+        centres: &centres,
         members: &members,
-        centres: &prepared,
     };
     (0..n)
         .into_par_iter()
         .with_min_len(1024)
-        .map_init(Default::default, |bufs: &mut (Vec<u32>, Vec<f32>), i| {
-            two_level.nearest(&point(i), bufs)
+        .map_init(Vec::new, |buf: &mut Vec<f32>, i| {
+            two_level.nearest(&point(i), buf)
         })
         .collect()
 }
 
 /// Centres grouped for [`assign`]'s two-level search.
 struct TwoLevel<'a> {
-    groups: &'a Prepared,
-    all_groups: &'a [u32],
-    /// Each group's centres.
-    members: &'a [Vec<u32>],
-    centres: &'a Prepared,
+    /// The groups' centres, in one list.
+    groups: &'a Blocks,
+    /// The blocks of `groups`.
+    all_groups: std::ops::Range<usize>,
+    /// The centres, group by group.
+    centres: &'a Blocks,
+    /// Each group's blocks of `centres`.
+    members: &'a [std::ops::Range<usize>],
 }
 
 impl TwoLevel<'_> {
     /// The nearest centre by way of the nearest groups (see [`assign`]);
-    /// `bufs` are scratch.
-    fn nearest(&self, x: &[f32; CENTRE], bufs: &mut (Vec<u32>, Vec<f32>)) -> u32 {
-        let (among, scores) = bufs;
-        self.groups.scores(x, self.all_groups, scores);
-        // The PROBE_GROUPS nearest groups, kept sorted by insertion.
+    /// `buf` is scratch.
+    fn nearest(&self, x: &[f32; CENTRE], buf: &mut Vec<f32>) -> u32 {
+        self.groups.scores(x, self.all_groups.clone(), buf);
+        // The PROBE_GROUPS nearest groups, kept sorted by insertion (a
+        // padding lane's infinite score is never inserted).
         let mut near = [(f32::INFINITY, usize::MAX); PROBE_GROUPS];
-        for (j, &d) in scores.iter().enumerate() {
+        for (j, &d) in buf.iter().enumerate() {
             if d < near[PROBE_GROUPS - 1].0 {
                 let mut i = PROBE_GROUPS - 1;
                 while i > 0 && near[i - 1].0 > d {
@@ -1172,11 +1247,13 @@ impl TwoLevel<'_> {
                 near[i] = (d, j);
             }
         }
-        among.clear();
+        // The nearest groups' centres in turn, nearest group first.
+        let mut best = (f32::INFINITY, 0u32);
         for &(_, j) in near.iter().filter(|n| n.1 != usize::MAX) {
-            among.extend_from_slice(&self.members[j]);
+            self.centres
+                .nearest(x, self.members[j].clone(), buf, &mut best);
         }
-        self.centres.nearest(x, among, scores)
+        best.1
     }
 }
 
@@ -1706,39 +1783,63 @@ mod tests {
         }
     }
 
-    /// The dot-product form, portable and in AVX2 (where the CPU has it),
-    /// against the plain weighted squared distance.
+    /// The blocked dot-product form against the plain weighted squared
+    /// distance, for lists that do not fill their last block and block
+    /// runs of every length around the AVX2 pass; the AVX2 form (where the
+    /// CPU has it) equal to the portable one bit for bit.
     #[test]
-    fn prepared_scores_are_the_weighted_squared_distance_less_the_point_norm() {
+    fn blocked_scores_are_the_weighted_squared_distance_less_the_point_norm() {
         let mut rng = crate::variants::Rng::new(17);
         let w = base_weights();
         let points: Vec<[f32; CENTRE]> = (0..300)
             .map(|_| unit(&encode_code(&pose(&mut rng))))
             .collect();
         let centres: Vec<f32> = points[..100].iter().flatten().copied().collect();
-        let prepared = Prepared::new(&centres, &w);
-        let mut portable = Prepared::new(&centres, &w);
+        // Every centre in an order that is not the stored one, then a
+        // shorter list repeating some of them.
+        let lists: Vec<Vec<u32>> = vec![
+            (0..100).map(|c| (c * 37) % 100).collect(),
+            (0..37).map(|c| (c * 11) % 100).collect(),
+        ];
+        let (blocks, ranges) = Blocks::new(&centres, &lists, &w);
+        assert_eq!(ranges, vec![0..13, 13..18]);
+        let mut portable = Blocks::new(&centres, &lists, &w).0;
         portable.avx2 = false;
-        // Every centre, in an order that is not the stored one.
-        let all: Vec<u32> = (0..100).map(|c| (c * 37) % 100).collect();
         let (mut fast, mut plain) = (Vec::new(), Vec::new());
         for x in &points[100..] {
             let norm: f32 = (0..CENTRE).map(|i| w[i % DIRECTIONS] * x[i] * x[i]).sum();
-            prepared.scores(x, &all, &mut fast);
-            portable.scores(x, &all, &mut plain);
-            for (i, &c) in all.iter().enumerate() {
-                let d2 = weighted_d2(x, &centres[c as usize * CENTRE..][..CENTRE], &w);
-                for got in [prepared.score(x, c as usize), fast[i], plain[i]] {
-                    assert!((got + norm - d2).abs() < 1e-4, "{} {d2}", got + norm);
+            for (list, range) in lists.iter().zip(&ranges) {
+                blocks.scores(x, range.clone(), &mut fast);
+                portable.scores(x, range.clone(), &mut plain);
+                assert_eq!(fast.len(), range.len() * BLOCK_LANES);
+                assert_eq!(fast, plain);
+                for (i, &c) in list.iter().enumerate() {
+                    let d2 = weighted_d2(x, &centres[c as usize * CENTRE..][..CENTRE], &w);
+                    assert!(
+                        (fast[i] + norm - d2).abs() < 1e-4,
+                        "{} {d2}",
+                        fast[i] + norm
+                    );
+                }
+                assert!(fast[list.len()..].iter().all(|d| *d == f32::INFINITY));
+                let mut best = (f32::INFINITY, 0u32);
+                blocks.nearest(x, range.clone(), &mut plain, &mut best);
+                let want = nearest_of(x, &centres, list, &w);
+                let d = |c: u32| weighted_d2(x, &centres[c as usize * CENTRE..][..CENTRE], &w);
+                assert!(list.contains(&best.1));
+                assert!(d(best.1) <= d(want) + 1e-4);
+            }
+            // Runs starting and ending inside the first list.
+            for start in 0..6 {
+                for end in start..start + 7 {
+                    blocks.scores(x, start..end, &mut fast);
+                    portable.scores(x, start..end, &mut plain);
+                    assert_eq!(fast, plain);
+                    let mut whole = Vec::new();
+                    blocks.scores(x, 0..13, &mut whole);
+                    assert_eq!(fast[..], whole[start * BLOCK_LANES..end * BLOCK_LANES]);
                 }
             }
-            let mut buf = Vec::new();
-            let (g, want) = (
-                prepared.nearest(x, &all, &mut buf),
-                nearest_of(x, &centres, &all, &w),
-            );
-            let d = |c: u32| weighted_d2(x, &centres[c as usize * CENTRE..][..CENTRE], &w);
-            assert!(d(g) <= d(want) + 1e-4);
         }
     }
 

@@ -563,6 +563,9 @@ pub fn build(snap: &Snapshot) -> Result<OwnedIndex, IndexError> {
     build_from(collected, snap.next_gid, projection)
 }
 
+/// Items whose codes one parallel step of [`build_from`] gathers.
+const GATHER_BLOCK: usize = 4096;
+
 /// Builds an index from collected frames (gids ascending): fits the cells,
 /// stores the items cell by cell, builds the tree over their keys.
 pub fn build_from(
@@ -588,16 +591,23 @@ pub fn build_from(
         by_gid[r] = next[c as usize];
         next[c as usize] += 1;
     }
-    let mut new_gids = vec![0u32; n];
-    let mut new_keys = vec![[0.0f32; KEY_DIMS]; n];
-    let mut new_codes = vec![0u8; n * CODE_BYTES];
-    for r in 0..n {
-        let it = by_gid[r] as usize;
-        new_gids[it] = gids[r];
-        new_keys[it] = keys[r];
-        new_codes[it * CODE_BYTES..(it + 1) * CODE_BYTES]
-            .copy_from_slice(&codes[r * CODE_BYTES..(r + 1) * CODE_BYTES]);
+    // Each item's row in gid order, then the items gathered in parallel.
+    let mut row_of = vec![0u32; n];
+    for (r, &it) in by_gid.iter().enumerate() {
+        row_of[it as usize] = r as u32;
     }
+    let new_gids: Vec<u32> = row_of.par_iter().map(|&r| gids[r as usize]).collect();
+    let new_keys: Vec<Key> = row_of.par_iter().map(|&r| keys[r as usize]).collect();
+    let mut new_codes = vec![0u8; n * CODE_BYTES];
+    new_codes
+        .par_chunks_mut(GATHER_BLOCK * CODE_BYTES)
+        .zip(row_of.par_chunks(GATHER_BLOCK))
+        .for_each(|(out, rows)| {
+            for (o, &r) in out.chunks_exact_mut(CODE_BYTES).zip(rows) {
+                o.copy_from_slice(&codes[r as usize * CODE_BYTES..][..CODE_BYTES]);
+            }
+        });
+    drop(row_of);
     drop((keys, codes));
     let src: &[Key] = if new_keys.is_empty() {
         &[[0.0; KEY_DIMS]]
@@ -648,10 +658,6 @@ pub fn write(path: &Path, index: &OwnedIndex, generation: u64) -> Result<(), Ind
         path: path.to_path_buf(),
         error,
     };
-    let tree_bytes =
-        rkyv::to_bytes::<rkyv::rancor::Error>(&index.tree).map_err(|e| IndexError::Tree {
-            detail: format!("serialising: {e}"),
-        })?;
     let n = index.gids.len();
     let cells = index.cells.len();
     let at = Layout::of(n, cells);
@@ -665,7 +671,9 @@ pub fn write(path: &Path, index: &OwnedIndex, generation: u64) -> Result<(), Ind
     head.extend_from_slice(&generation.to_le_bytes());
     head.extend_from_slice(&index.next_gid.to_le_bytes());
     head.extend_from_slice(&(n as u64).to_le_bytes());
-    head.extend_from_slice(&(tree_bytes.len() as u64).to_le_bytes());
+    // The tree's length, known once it is serialised (written last).
+    let tree_len_at = head.len();
+    head.extend_from_slice(&0u64.to_le_bytes());
     let mut kid = [0u8; 16];
     kid[..KIDDO.len()].copy_from_slice(KIDDO.as_bytes());
     head.extend_from_slice(&kid);
@@ -681,25 +689,42 @@ pub fn write(path: &Path, index: &OwnedIndex, generation: u64) -> Result<(), Ind
         s.push(format!(".tmp{}", std::process::id()));
         PathBuf::from(s)
     };
-    {
-        use std::io::Write;
-        let mut f =
-            std::io::BufWriter::with_capacity(1 << 20, std::fs::File::create(&tmp).map_err(io)?);
-        let mut scratch = Vec::new();
-        f.write_all(&head).map_err(io)?;
-        f.write_all(le_bytes(&index.cells.offsets, &mut scratch))
-            .map_err(io)?;
-        f.write_all(le_bytes(&index.gids, &mut scratch))
-            .map_err(io)?;
-        f.write_all(le_bytes(&index.by_gid, &mut scratch))
-            .map_err(io)?;
-        f.write_all(&index.codes).map_err(io)?;
-        let padding = at.tree - (at.codes + index.codes.len());
-        f.write_all(&vec![0u8; padding]).map_err(io)?;
-        f.write_all(&tree_bytes).map_err(io)?;
-        let f = f.into_inner().map_err(|e| io(e.into_error()))?;
-        f.sync_all().map_err(io)?;
-    }
+    use std::io::{Seek, Write};
+    // The tree is serialised while the other sections are written.
+    let (tree_bytes, sections) = rayon::join(
+        || {
+            rkyv::to_bytes::<rkyv::rancor::Error>(&index.tree).map_err(|e| IndexError::Tree {
+                detail: format!("serialising: {e}"),
+            })
+        },
+        || -> Result<_, IndexError> {
+            let mut f = std::io::BufWriter::with_capacity(
+                1 << 20,
+                std::fs::File::create(&tmp).map_err(io)?,
+            );
+            let mut scratch = Vec::new();
+            f.write_all(&head).map_err(io)?;
+            f.write_all(le_bytes(&index.cells.offsets, &mut scratch))
+                .map_err(io)?;
+            f.write_all(le_bytes(&index.gids, &mut scratch))
+                .map_err(io)?;
+            f.write_all(le_bytes(&index.by_gid, &mut scratch))
+                .map_err(io)?;
+            f.write_all(&index.codes).map_err(io)?;
+            let padding = at.tree - (at.codes + index.codes.len());
+            f.write_all(&vec![0u8; padding]).map_err(io)?;
+            Ok(f)
+        },
+    );
+    let (tree_bytes, mut f) = (tree_bytes?, sections?);
+    f.write_all(&tree_bytes).map_err(io)?;
+    let mut f = f.into_inner().map_err(|e| io(e.into_error()))?;
+    f.seek(std::io::SeekFrom::Start(tree_len_at as u64))
+        .map_err(io)?;
+    f.write_all(&(tree_bytes.len() as u64).to_le_bytes())
+        .map_err(io)?;
+    f.sync_all().map_err(io)?;
+    drop(f);
     std::fs::rename(&tmp, path).map_err(io)?;
     Ok(())
 }
@@ -1030,8 +1055,12 @@ mod tests {
             // A frame is its own best match by the mean chord.
             assert_eq!(a[0].1, it);
         }
-        // A damaged cell table is refused, not read.
+        // The tree is the file's last section, as rkyv writes it alone
+        // (its length is written after the other sections).
         let mut bytes = std::fs::read(&path).unwrap();
+        let tree = rkyv::to_bytes::<rkyv::rancor::Error>(&index.tree).unwrap();
+        assert_eq!(&bytes[bytes.len() - tree.len()..], &tree[..]);
+        // A damaged cell table is refused, not read.
         let at = HEADER + 4 * PROJ_FLOATS + 4 * CENTRE * index.cells().len() + 4;
         bytes[at..at + 4].copy_from_slice(&u32::MAX.to_le_bytes());
         std::fs::write(&path, &bytes).unwrap();
