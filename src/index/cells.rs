@@ -1097,6 +1097,187 @@ impl Blocks {
     }
 }
 
+/// Dimensions of [`Bounds`]' projection.
+const BOUND_DIMS: usize = 8;
+
+/// Lower bounds of [`Blocks`]' scores, eight centres at a time, from a
+/// projection onto the [`BOUND_DIMS`] principal axes of the weighted
+/// centres: a projection onto orthonormal axes shortens every distance,
+/// so `|P x - P c|^2 - |x|^2_w` is at most `|x - c|^2_w - |x|^2_w`, the
+/// score. A block whose lowest bound is above the best score so far
+/// cannot hold a lower one, and [`TwoLevel`] skips it: the same centre
+/// wins as without the bounds, at a fraction of the multiply-adds.
+struct Bounds {
+    /// [`BOUND_DIMS`] axes of [`CENTRE`] coordinates, each coordinate
+    /// times the square root of its direction's weight.
+    axes: Vec<f32>,
+    /// Per block, [`BOUND_DIMS`] rows of [`BLOCK_LANES`]: `-2 P c` of
+    /// each lane's centre (0 for a padding lane).
+    m: Vec<f32>,
+    /// Per block, each lane's `|P c|^2` (infinite for a padding lane).
+    norm: Vec<f32>,
+}
+
+impl Bounds {
+    /// The bounds of `blocks` (built from `centres` by [`Blocks::new`]
+    /// with the same `lists`).
+    fn new(centres: &[f32], lists: &[Vec<u32>], w: &[f32; DIRECTIONS]) -> Bounds {
+        let k = centres.len() / CENTRE;
+        let root: [f32; CENTRE] = std::array::from_fn(|i| w[i % DIRECTIONS].sqrt());
+        // Principal axes of the weighted centres (about their mean: the
+        // axes of a difference do not depend on it).
+        let mut mean = [0.0f64; CENTRE];
+        for c in 0..k {
+            for i in 0..CENTRE {
+                mean[i] += (root[i] * centres[c * CENTRE + i]) as f64 / k as f64;
+            }
+        }
+        let mut cov = vec![0.0f64; CENTRE * CENTRE];
+        for c in 0..k {
+            let d: [f64; CENTRE] =
+                std::array::from_fn(|i| (root[i] * centres[c * CENTRE + i]) as f64 - mean[i]);
+            for i in 0..CENTRE {
+                for j in i..CENTRE {
+                    cov[i * CENTRE + j] += d[i] * d[j];
+                }
+            }
+        }
+        for i in 0..CENTRE {
+            for j in 0..i {
+                cov[i * CENTRE + j] = cov[j * CENTRE + i];
+            }
+        }
+        let (values, vectors) = super::jacobi_eigen(cov, CENTRE);
+        let mut order: Vec<usize> = (0..CENTRE).collect();
+        order.sort_by(|&a, &b| values[b].total_cmp(&values[a]));
+        let mut axes = Vec::with_capacity(BOUND_DIMS * CENTRE);
+        for &e in order.iter().take(BOUND_DIMS) {
+            for i in 0..CENTRE {
+                axes.push(vectors[i * CENTRE + e] as f32 * root[i]);
+            }
+        }
+        let total: usize = lists.iter().map(|l| l.len().div_ceil(BLOCK_LANES)).sum();
+        let mut b = Bounds {
+            axes,
+            m: vec![0.0; total * BOUND_DIMS * BLOCK_LANES],
+            norm: vec![f32::INFINITY; total * BLOCK_LANES],
+        };
+        let mut at = 0;
+        for list in lists {
+            for chunk in list.chunks(BLOCK_LANES) {
+                for (l, &c) in chunk.iter().enumerate() {
+                    let p = b.project(
+                        centres[c as usize * CENTRE..][..CENTRE]
+                            .try_into()
+                            .expect("a centre"),
+                    );
+                    for (d, &v) in p.iter().enumerate() {
+                        b.m[(at * BOUND_DIMS + d) * BLOCK_LANES + l] = -2.0 * v;
+                    }
+                    b.norm[at * BLOCK_LANES + l] = p.iter().map(|v| v * v).sum();
+                }
+                at += 1;
+            }
+        }
+        b
+    }
+
+    /// `P x`.
+    fn project(&self, x: &[f32; CENTRE]) -> [f32; BOUND_DIMS] {
+        std::array::from_fn(|d| {
+            let axis: &[f32; CENTRE] = self.axes[d * CENTRE..][..CENTRE]
+                .try_into()
+                .expect("an axis");
+            super::dot(axis, x)
+        })
+    }
+
+    /// The lowest bound among block `b`'s lanes, for a point whose
+    /// projection is `p` and for which `base` is `|P x|^2 - |x|^2_w`.
+    #[inline(always)]
+    fn lowest(&self, p: &[f32; BOUND_DIMS], base: f32, b: usize) -> f32 {
+        let m = &self.m[b * BOUND_DIMS * BLOCK_LANES..][..BOUND_DIMS * BLOCK_LANES];
+        let mut acc: [f32; BLOCK_LANES] = self.norm[b * BLOCK_LANES..][..BLOCK_LANES]
+            .try_into()
+            .expect("a block");
+        for (d, &pd) in p.iter().enumerate() {
+            for (l, a) in acc.iter_mut().enumerate() {
+                *a += pd * m[d * BLOCK_LANES + l];
+            }
+        }
+        acc.iter().fold(f32::INFINITY, |lo, &a| lo.min(a)) + base
+    }
+}
+
+/// [`Blocks::nearest`] over `blocks`, each block skipped when every lane's
+/// bound (`point`: the point's projection, `|P x|^2 - |x|^2_w` and the
+/// slack) is above the best score so far plus the slack: as
+/// [`TwoLevel::nearest`]'s portable loop, in AVX2, with the bounds and
+/// the scores a block in registers. The scores are [`Blocks::scores`]'
+/// lane for lane (the same multiply-adds in the same order).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn bounded_nearest_avx2(
+    centres: &Blocks,
+    bounds: &Bounds,
+    x: &[f32; CENTRE],
+    point: (&[f32; BOUND_DIMS], f32, f32),
+    blocks: std::ops::Range<usize>,
+    best: &mut (f32, u32),
+) {
+    use std::arch::x86_64::*;
+    const ROW: usize = CENTRE * BLOCK_LANES;
+    const BOUND_ROW: usize = BOUND_DIMS * BLOCK_LANES;
+    let (p, base, slack) = point;
+    assert!(blocks.end * BLOCK_LANES <= centres.norm.len());
+    assert!(blocks.end * BLOCK_LANES <= bounds.norm.len());
+    assert_eq!(centres.m.len(), centres.norm.len() * CENTRE);
+    assert_eq!(bounds.m.len(), bounds.norm.len() * BOUND_DIMS);
+    // SAFETY (every intrinsic below): the features are enabled for this
+    // function; block `b < blocks.end` has ROW floats of `centres.m` and
+    // BOUND_ROW of `bounds.m` from `b` times those, and BLOCK_LANES of
+    // each `norm` and of `centres.id` from `b * BLOCK_LANES` (asserted).
+    unsafe {
+        let ps: [__m256; BOUND_DIMS] = std::array::from_fn(|d| _mm256_set1_ps(p[d]));
+        for b in blocks {
+            let bm = bounds.m.as_ptr().add(b * BOUND_ROW);
+            let mut lo = _mm256_loadu_ps(bounds.norm.as_ptr().add(b * BLOCK_LANES));
+            for (d, pd) in ps.iter().enumerate() {
+                lo = _mm256_fmadd_ps(*pd, _mm256_loadu_ps(bm.add(d * BLOCK_LANES)), lo);
+            }
+            // Lanes whose bound is not above the best so far (NaN-free:
+            // codes and centres are finite).
+            let bar = _mm256_set1_ps(best.0 + slack - base);
+            if _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(lo, bar)) == 0 {
+                continue;
+            }
+            let m = centres.m.as_ptr().add(b * ROW);
+            let mut a = _mm256_loadu_ps(centres.norm.as_ptr().add(b * BLOCK_LANES));
+            for (i, &xi) in x.iter().enumerate() {
+                a = _mm256_fmadd_ps(
+                    _mm256_set1_ps(xi),
+                    _mm256_loadu_ps(m.add(i * BLOCK_LANES)),
+                    a,
+                );
+            }
+            let mut lanes = [0.0f32; BLOCK_LANES];
+            _mm256_storeu_ps(lanes.as_mut_ptr(), a);
+            let ids = &centres.id[b * BLOCK_LANES..][..BLOCK_LANES];
+            for (&d, &c) in lanes.iter().zip(ids) {
+                if d < best.0 {
+                    *best = (d, c);
+                }
+            }
+        }
+    }
+}
+
+/// How far below the best score a bound must be for [`TwoLevel`] to skip
+/// nothing, relative to `1 + |x|^2_w`: the bounds and scores are sums of
+/// 8 and 48 products of numbers below 1 in `f32`, so each is within about
+/// 1e-5 of its exact value; 1e-3 leaves room.
+const BOUND_SLACK: f32 = 1e-3;
+
 /// The sums of four vectors' 8 lanes each, in one reduction.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
@@ -1169,9 +1350,24 @@ fn assign(
     centres: &[f32],
     w: &[f32; DIRECTIONS],
 ) -> Vec<u32> {
+    assign_with(n, point, centres, w, true, true)
+}
+
+/// [`assign`], skipping blocks of centres by their [`Bounds`] when
+/// `bounded`, and in AVX2 where the CPU has it when `avx2` (the same
+/// answers every way: the tests' oracles are `false`).
+fn assign_with(
+    n: usize,
+    point: impl Fn(usize) -> [f32; CENTRE] + Sync,
+    centres: &[f32],
+    w: &[f32; DIRECTIONS],
+    bounded: bool,
+    avx2: bool,
+) -> Vec<u32> {
     let k = centres.len() / CENTRE;
     if k <= PLAIN_CENTRES {
-        let (all, ranges) = Blocks::new(centres, &[(0..k as u32).collect()], w);
+        let (mut all, ranges) = Blocks::new(centres, &[(0..k as u32).collect()], w);
+        all.avx2 &= avx2;
         let blocks = ranges[0].clone();
         return (0..n)
             .into_par_iter()
@@ -1192,7 +1388,8 @@ fn assign(
         .collect();
     let groups = kmeans(&centre_points, (k as f64).sqrt().ceil() as usize, w);
     let g = groups.len() / CENTRE;
-    let (grouped, all_groups) = Blocks::new(&groups, &[(0..g as u32).collect()], w);
+    let (mut grouped, all_groups) = Blocks::new(&groups, &[(0..g as u32).collect()], w);
+    grouped.avx2 &= avx2;
     let all_groups = all_groups[0].clone();
     let mut members: Vec<Vec<u32>> = vec![Vec::new(); g];
     let mut buf = Vec::new();
@@ -1201,12 +1398,16 @@ fn assign(
         grouped.nearest(p, all_groups.clone(), &mut buf, &mut best);
         members[best.1 as usize].push(c as u32);
     }
-    let (centres, members) = Blocks::new(centres, &members, w);
+    let bounds = Bounds::new(centres, &members, w);
+    let (mut centres, members) = Blocks::new(centres, &members, w);
+    centres.avx2 &= avx2;
     let two_level = TwoLevel {
         groups: &grouped,
         all_groups,
         centres: &centres,
         members: &members,
+        bounds: bounded.then_some(&bounds),
+        w,
     };
     (0..n)
         .into_par_iter()
@@ -1227,6 +1428,10 @@ struct TwoLevel<'a> {
     centres: &'a Blocks,
     /// Each group's blocks of `centres`.
     members: &'a [std::ops::Range<usize>],
+    /// Lower bounds of `centres`' scores, to skip blocks by (`None`: score
+    /// every block, the tests' oracle).
+    bounds: Option<&'a Bounds>,
+    w: &'a [f32; DIRECTIONS],
 }
 
 impl TwoLevel<'_> {
@@ -1249,9 +1454,42 @@ impl TwoLevel<'_> {
         }
         // The nearest groups' centres in turn, nearest group first.
         let mut best = (f32::INFINITY, 0u32);
+        let Some(bounds) = self.bounds else {
+            for &(_, j) in near.iter().filter(|n| n.1 != usize::MAX) {
+                self.centres
+                    .nearest(x, self.members[j].clone(), buf, &mut best);
+            }
+            return best.1;
+        };
+        let p = bounds.project(x);
+        let norm: f32 = (0..CENTRE)
+            .map(|i| self.w[i % DIRECTIONS] * x[i] * x[i])
+            .sum();
+        let base = p.iter().map(|v| v * v).sum::<f32>() - norm;
+        let slack = BOUND_SLACK * (1.0 + norm);
         for &(_, j) in near.iter().filter(|n| n.1 != usize::MAX) {
-            self.centres
-                .nearest(x, self.members[j].clone(), buf, &mut best);
+            #[cfg(target_arch = "x86_64")]
+            if self.centres.avx2 {
+                // SAFETY: `avx2` is set only where the CPU has AVX2 and FMA.
+                unsafe {
+                    bounded_nearest_avx2(
+                        self.centres,
+                        bounds,
+                        x,
+                        (&p, base, slack),
+                        self.members[j].clone(),
+                        &mut best,
+                    )
+                };
+                continue;
+            }
+            for b in self.members[j].clone() {
+                // Nothing in the block can score below the best so far.
+                if bounds.lowest(&p, base, b) > best.0 + slack {
+                    continue;
+                }
+                self.centres.nearest(x, b..b + 1, buf, &mut best);
+            }
         }
         best.1
     }
@@ -1885,5 +2123,49 @@ mod tests {
         let share = same as f64 / points.len() as f64;
         assert!(share > 0.95, "{share}");
         eprintln!("two-level assignment: nearest centre for {share:.3} of points");
+        // Skipping blocks by their bounds changes no answer, in AVX2 or
+        // not.
+        for (bounded, avx2) in [(false, true), (true, false), (false, false)] {
+            let other = assign_with(points.len(), |i| points[i], &centres, &w, bounded, avx2);
+            assert_eq!(got, other, "bounded {bounded}, avx2 {avx2}");
+        }
+    }
+
+    /// The bounds are at most the scores: of every centre, for points near
+    /// the centres and far from them; and on uniformly random poses (no
+    /// families, so bounds prune little) the bounded assignment is the
+    /// plain one.
+    #[test]
+    fn bounds_are_below_the_scores_and_change_no_assignment() {
+        let mut rng = crate::variants::Rng::new(29);
+        let w = base_weights();
+        let points: Vec<[f32; CENTRE]> = (0..3000)
+            .map(|_| unit(&encode_code(&pose(&mut rng))))
+            .collect();
+        let centres = kmeans(&points[..1500], 300, &w);
+        let k = centres.len() / CENTRE;
+        let lists = vec![(0..k as u32).collect::<Vec<_>>()];
+        let bounds = Bounds::new(&centres, &lists, &w);
+        let (blocks, ranges) = Blocks::new(&centres, &lists, &w);
+        let mut scores = Vec::new();
+        for x in points.iter().step_by(7) {
+            let p = bounds.project(x);
+            let norm: f32 = (0..CENTRE).map(|i| w[i % DIRECTIONS] * x[i] * x[i]).sum();
+            let base = p.iter().map(|v| v * v).sum::<f32>() - norm;
+            blocks.scores(x, ranges[0].clone(), &mut scores);
+            for b in ranges[0].clone() {
+                let lowest = scores[b * BLOCK_LANES..(b + 1) * BLOCK_LANES]
+                    .iter()
+                    .fold(f32::INFINITY, |lo, &v| lo.min(v));
+                let bound = bounds.lowest(&p, base, b);
+                assert!(bound <= lowest + 1e-4, "{bound} {lowest}");
+            }
+        }
+        assert!(k > PLAIN_CENTRES);
+        let got = assign_with(points.len(), |i| points[i], &centres, &w, true, true);
+        for (bounded, avx2) in [(false, true), (true, false), (false, false)] {
+            let other = assign_with(points.len(), |i| points[i], &centres, &w, bounded, avx2);
+            assert_eq!(got, other, "bounded {bounded}, avx2 {avx2}");
+        }
     }
 }
