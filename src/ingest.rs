@@ -585,10 +585,18 @@ const READ_AHEAD: usize = 16;
 /// Asks the system to start reading `path` into its page cache, without
 /// waiting (`posix_fadvise(WILLNEED)`); a hint, so errors are ignored and
 /// other systems do nothing. When a library is not in the page cache, the
-/// workers otherwise wait on each read in turn.
+/// workers otherwise wait on each read in turn. Opened without blocking,
+/// so that a named pipe with a motion file's name does not hold the
+/// worker here.
 fn will_need(path: &Path) {
     #[cfg(target_os = "linux")]
-    if let Ok(f) = std::fs::File::open(path) {
+    if let Ok(f) = {
+        use std::os::unix::fs::OpenOptionsExt;
+        std::fs::OpenOptions::new()
+            .read(true)
+            .custom_flags(libc::O_NONBLOCK)
+            .open(path)
+    } {
         use std::os::fd::AsRawFd;
         // SAFETY: the descriptor is open (owned by `f`) for the call; the
         // call reads no memory of ours.

@@ -1031,6 +1031,7 @@ impl Blocks {
         use std::arch::x86_64::*;
         const ROW: usize = CENTRE * BLOCK_LANES;
         assert!(blocks.end * BLOCK_LANES <= self.norm.len());
+        assert_eq!(self.m.len(), self.norm.len() * CENTRE);
         assert_eq!(out.len(), blocks.len() * BLOCK_LANES);
         let first = blocks.start;
         let mut b = blocks.start;
