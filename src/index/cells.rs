@@ -1125,38 +1125,16 @@ impl Bounds {
     fn new(centres: &[f32], lists: &[Vec<u32>], w: &[f32; DIRECTIONS]) -> Bounds {
         let k = centres.len() / CENTRE;
         let root: [f32; CENTRE] = std::array::from_fn(|i| w[i % DIRECTIONS].sqrt());
-        // Principal axes of the weighted centres (about their mean: the
-        // axes of a difference do not depend on it).
-        let mut mean = [0.0f64; CENTRE];
-        for c in 0..k {
-            for i in 0..CENTRE {
-                mean[i] += (root[i] * centres[c * CENTRE + i]) as f64 / k as f64;
-            }
-        }
-        let mut cov = vec![0.0f64; CENTRE * CENTRE];
-        for c in 0..k {
-            let d: [f64; CENTRE] =
-                std::array::from_fn(|i| (root[i] * centres[c * CENTRE + i]) as f64 - mean[i]);
-            for i in 0..CENTRE {
-                for j in i..CENTRE {
-                    cov[i * CENTRE + j] += d[i] * d[j];
-                }
-            }
-        }
-        for i in 0..CENTRE {
-            for j in 0..i {
-                cov[i * CENTRE + j] = cov[j * CENTRE + i];
-            }
-        }
-        let (values, vectors) = super::jacobi_eigen(cov, CENTRE);
-        let mut order: Vec<usize> = (0..CENTRE).collect();
-        order.sort_by(|&a, &b| values[b].total_cmp(&values[a]));
-        let mut axes = Vec::with_capacity(BOUND_DIMS * CENTRE);
-        for &e in order.iter().take(BOUND_DIMS) {
-            for i in 0..CENTRE {
-                axes.push(vectors[i * CENTRE + e] as f32 * root[i]);
-            }
-        }
+        // Principal axes of the weighted centres, as the key's are fitted.
+        let weighted: Vec<[f32; CENTRE]> = (0..k)
+            .map(|c| std::array::from_fn(|i| root[i] * centres[c * CENTRE + i]))
+            .collect();
+        let fitted = super::Projection::fit_rows(&weighted, BOUND_DIMS);
+        let axes: Vec<f32> = fitted
+            .basis
+            .chunks_exact(CENTRE)
+            .flat_map(|axis| axis.iter().zip(&root).map(|(v, r)| v * r))
+            .collect();
         let total: usize = lists.iter().map(|l| l.len().div_ceil(BLOCK_LANES)).sum();
         let mut b = Bounds {
             axes,
