@@ -1503,6 +1503,11 @@ mod tests {
     use super::*;
     use crate::descriptor::base_weights;
 
+    /// `n` random poses' codes as unit coordinates (points to assign).
+    fn unit_poses(rng: &mut crate::variants::Rng, n: usize) -> Vec<[f32; CENTRE]> {
+        (0..n).map(|_| unit(&encode_code(&pose(rng)))).collect()
+    }
+
     fn pose(rng: &mut crate::variants::Rng) -> Directions {
         std::array::from_fn(|_| {
             Vec3::new(
@@ -2008,9 +2013,7 @@ mod tests {
     fn blocked_scores_are_the_weighted_squared_distance_less_the_point_norm() {
         let mut rng = crate::variants::Rng::new(17);
         let w = base_weights();
-        let points: Vec<[f32; CENTRE]> = (0..300)
-            .map(|_| unit(&encode_code(&pose(&mut rng))))
-            .collect();
+        let points = unit_poses(&mut rng, 300);
         let centres: Vec<f32> = points[..100].iter().flatten().copied().collect();
         // Every centre in an order that is not the stored one, then a
         // shorter list repeating some of them.
@@ -2118,9 +2121,7 @@ mod tests {
     fn bounds_are_below_the_scores_and_change_no_assignment() {
         let mut rng = crate::variants::Rng::new(29);
         let w = base_weights();
-        let points: Vec<[f32; CENTRE]> = (0..3000)
-            .map(|_| unit(&encode_code(&pose(&mut rng))))
-            .collect();
+        let points = unit_poses(&mut rng, 3000);
         let centres = kmeans(&points[..1500], 300, &w);
         let k = centres.len() / CENTRE;
         let lists = vec![(0..k as u32).collect::<Vec<_>>()];
