@@ -85,8 +85,7 @@ fn scan(c: &mut Criterion) {
         });
     }
     // The same codes as 150 cells of 1,000, in a shuffled order, scanned
-    // on every core for the best 6,400 (`query::FAR_MAX_FACTOR` times
-    // `query::FAR_CANDIDATES`).
+    // on every core for the best 6,400 (`query::FAR_MAX_CANDIDATES`).
     let cells = Cells {
         centres: vec![0.0; 150 * CENTRE],
         offsets: (0..=150u32).map(|c| c * 1_000).collect(),

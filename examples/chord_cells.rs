@@ -1,7 +1,7 @@
 //! The far-query candidate source on one store (`KeyIndex::nearest_by_chords`):
 //! for speed queries of each half, the share of the exhaustive scan's top
 //! 10 among the cell scan's first `TAKE` (a comma-separated list; default
-//! `FAR_CANDIDATES`), and the scan's median time, by the share of the index
+//! 400), and the scan's median time, by the share of the index
 //! scanned (percentages, comma-separated; default 1.5, 3 and 4.7) and at
 //! the search's own `FAR_SCAN_CELLS` cells.
 //!
@@ -11,7 +11,7 @@
 use posedb::advanced::Internals;
 use posedb::align::direction_weights;
 use posedb::db::PoseDb;
-use posedb::query::{FAR_CANDIDATES, FAR_MIN_SCAN, FAR_SCAN_CELLS, QueryPose, SearchOptions};
+use posedb::query::{FAR_MIN_SCAN, FAR_SCAN_CELLS, QueryPose, SearchOptions};
 use std::path::Path;
 use std::time::Instant;
 
@@ -19,7 +19,7 @@ fn main() {
     let args: Vec<String> = std::env::args().collect();
     let store = args.get(1).expect("STORE.redb");
     let per_half: usize = args.get(2).map_or(20, |s| s.parse().expect("N"));
-    let takes: Vec<usize> = args.get(3).map_or(vec![FAR_CANDIDATES], |s| {
+    let takes: Vec<usize> = args.get(3).map_or(vec![400], |s| {
         s.split(',').map(|t| t.parse().expect("TAKE")).collect()
     });
     let seed: u64 = args.get(4).map_or(1, |s| s.parse().expect("SEED"));
@@ -48,7 +48,7 @@ fn main() {
             .collect()
     });
     shares.push(searched.min(1.0));
-    let most = takes.iter().copied().max().unwrap_or(FAR_CANDIDATES);
+    let most = takes.iter().copied().max().unwrap_or(400);
     for held in [false, true] {
         let mut found = vec![vec![0usize; takes.len()]; shares.len()];
         let mut times: Vec<Vec<f64>> = vec![Vec::new(); shares.len()];

@@ -12,10 +12,13 @@ use posedb::advanced::Internals;
 use posedb::align::direction_weights;
 use posedb::db::PoseDb;
 use posedb::index::cells::{CODE_BYTES, ChordQuery, best};
-use posedb::query::{FAR_CANDIDATES, FAR_MAX_FACTOR, FAR_MIN_SCAN, FAR_SCAN_CELLS};
+use posedb::query::{FAR_MAX_CANDIDATES, FAR_MIN_SCAN, FAR_SCAN_CELLS};
 use posedb::query::{QueryPose, SearchOptions};
 use std::collections::HashSet;
 use std::path::Path;
+
+/// The first frames of the every-turn ranking counted in (b).
+const FIRST: usize = 400;
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -34,7 +37,7 @@ fn main() {
     let queries = posedb::eval::speed_queries(&srcs, 2 * n, seed ^ posedb::eval::SPEED_SEED);
     let cell_size = index.len() / index.cells().len().max(1);
     let scan = (FAR_SCAN_CELLS * cell_size).max(FAR_MIN_SCAN);
-    let asked = FAR_MAX_FACTOR * FAR_CANDIDATES;
+    let asked = FAR_MAX_CANDIDATES;
     let takes = [asked, 2 * asked, 4 * asked];
     let (mut truths, mut tops) = (0usize, 0usize);
     let (mut truth_kept, mut top_kept) = ([0usize; 3], [0usize; 3]);
@@ -46,7 +49,7 @@ fn main() {
         // turn (a scan asked for all it covers takes no first pass).
         let all = index.nearest_by_chords(d, &w, scan, scan);
         let first: HashSet<u32> = all.iter().take(asked).map(|x| x.1).collect();
-        let top400: Vec<u32> = all.iter().take(FAR_CANDIDATES).map(|x| x.1).collect();
+        let top400: Vec<u32> = all.iter().take(FIRST).map(|x| x.1).collect();
         let truth: Vec<u32> = posedb::query::search(&snap, None, &pose, &exact)
             .expect("scan")
             .matches
@@ -78,7 +81,7 @@ fn main() {
     for (j, m) in takes.iter().enumerate() {
         println!(
             "first {m} at the hip turn: {}/{truths} of the exact top 10 held by the first {asked}, {}/{tops} of the first {}",
-            truth_kept[j], top_kept[j], FAR_CANDIDATES
+            truth_kept[j], top_kept[j], FIRST
         );
     }
 }

@@ -1,11 +1,12 @@
 //! The evaluation's speed measurement on one existing store, by half:
 //! queries of skeletons in the store and of skeletons not in it (the
-//! evaluation's speed queries, its seed), each searched by the exact scan
+//! evaluation's speed queries, its seed unless SEED is given), each
+//! searched by the exact scan
 //! and through the index. Prints, per half, the median and 95th percentile
 //! of both, recall@10 and frames scored. For stores the evaluation grew
 //! (`target/posedb-eval-work/store-N.redb`) without its other phases:
 //!
-//! cargo run --release --example speed_halves -- STORE.redb [QUERIES [BUDGET [RERIGGED]]]
+//! cargo run --release --example speed_halves -- STORE.redb [QUERIES [BUDGET [RERIGGED [SEED]]]]
 //!
 //! With RERIGGED > 0, a third group: that many of the stored half's query
 //! frames on their clip re-rigged, each by the next transform of the
@@ -33,9 +34,11 @@ fn main() {
     let snap = db.snapshot().expect("snapshot");
     let index = db.index_for(&snap).expect("index");
     let (srcs, _) = posedb::eval::sources(Path::new("../shared/data/bvh"));
-    let queries = posedb::eval::speed_queries(&srcs, n, 1 ^ posedb::eval::SPEED_SEED);
+    // Seed 1 gives the evaluation's own speed queries.
+    let seed: u64 = args.get(5).map_or(1, |s| s.parse().expect("SEED"));
+    let queries = posedb::eval::speed_queries(&srcs, n, seed ^ posedb::eval::SPEED_SEED);
     let rerigged_n: usize = args.get(4).map_or(0, |s| s.parse().expect("RERIGGED"));
-    let rerigged = posedb::eval::crossrig::rerigged_queries(&queries, rerigged_n, 1);
+    let rerigged = posedb::eval::crossrig::rerigged_queries(&queries, rerigged_n, seed);
     let mut groups: Vec<(&str, Vec<Asked>)> = [false, true]
         .into_iter()
         .map(|held| {

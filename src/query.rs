@@ -15,9 +15,9 @@
 //! Its candidates are the frames of lowest mean chord at the hip turn (and
 //! 15 degrees either side) among the nearest [`FAR_SCAN_CELLS`] cells'
 //! frames (`crate::index::cells`; a large scan ranks them at the hip turn
-//! alone first, `cells::HIP_PASS_FACTOR`), best first, [`FAR_CANDIDATES`]
-//! and then rounds of twice as many until two rounds in a row leave the
-//! top k unchanged; if they leave its k-th match within [`FAR_MATCH`]
+//! alone first, `cells::HIP_PASS_FACTOR`), best first, the candidate
+//! budget and then rounds of twice as many until two rounds in a row leave
+//! the top k unchanged (at most [`FAR_MAX_CANDIDATES`]); if they leave its k-th match within [`FAR_MATCH`]
 //! after all, the tree's rounds follow.
 //! Then it reranks every frame within a moment of the best 2k moments the
 //! same way, scores the frames around the best 3k moments exactly from the
@@ -56,7 +56,7 @@ pub const STABLE_ROUNDS: usize = 2;
 /// matches, and so does no frame within it among the first cells'
 /// ([`FAR_PROBE_CELLS`]). Its exact top 10 lies deep in key order, among
 /// many near-ties, but shallow by the mean chord at the hip turn: its
-/// candidates come from the index's cells ([`FAR_CANDIDATES`]). At 1M
+/// candidates come from the index's cells ([`FAR_MAX_CANDIDATES`]). At 1M
 /// frames (100 queries, `examples/miss_list.rs`) the 10th match of every
 /// query of a stored skeleton was within 0.016 and of every query of a
 /// skeleton not in the store beyond 0.125: this is between the two (a
@@ -95,22 +95,26 @@ pub const FAR_SCAN_CELLS: usize = 150;
 /// index): 20,000 codes cost about 0.7 ms on the evaluation machine.
 pub const FAR_MIN_SCAN: usize = 20_000;
 
-/// Frames a far query takes first from its cell scan, best mean chord
-/// first, for the rerank; then rounds of twice as many until two rounds in
-/// a row leave the top k unchanged (at most [`FAR_MAX_FACTOR`] times as
-/// many). 400 held the far half's exact top 10 of an exhaustive scan by
-/// the same score at 1M (`examples/hip_scan.rs`: 0.980 at 200), but not at
-/// 10M, where each pose has ten times the near-copies: there the first
-/// 400, 800, 2,000 and 4,000 held 0.988, 0.992, 0.997 and 1.000 of it (60
+/// Frames a far query's cell scan ranks by the mean chord, best first,
+/// for its rounds (`Rerank::cell_rounds`): they start at the query's
+/// candidate budget ([`SearchOptions::candidates`], as the kd-tree's
+/// rounds do) and double until two rounds in a row leave the top k
+/// unchanged, at most this many. The answers of a far query lie deeper in
+/// this ranking as the store grows: at 10M frames, where each pose has ten
+/// times the near-copies of 1M, the first 400, 800, 2,000 and 4,000 held
+/// 0.988, 0.992, 0.997 and 1.000 of the far half's exact top 10 (60
 /// queries of skeletons not in the store, `cargo run --release --example
-/// chord_cells -- STORE 60 400,800,1200,2000,4000 1`). With the rounds, the
-/// far half's recall@10 at 10M rose from 0.993 to 1.000 at an unchanged
-/// median (19.2 and 18.5 ms; 100 queries, `examples/speed_halves.rs`).
-pub const FAR_CANDIDATES: usize = 400;
-
-/// A far query takes at most this many times [`FAR_CANDIDATES`] from its
-/// cell scan (`Rerank::cell_rounds`).
-pub const FAR_MAX_FACTOR: usize = 16;
+/// chord_cells -- STORE 60 400,800,1200,2000,4000 1`); the rounds go as
+/// deep as the top k keeps changing.
+///
+/// The first round was 400 frames until the rounds were seen to find the
+/// answers from the budget's 100 as well: at 1M frames, for 100 queries of
+/// skeletons not in the store under each of three query seeds (1, the
+/// evaluation's, and 2 and 3), recall@10 1.000 from 400, 200 and 100 alike,
+/// the median 3.85-4.16 ms from 400, 3.13-3.50 from 200 and 2.95-2.99 from
+/// 100 (1,924-1,933, 1,147-1,155 and 754-769 frames scored;
+/// `examples/speed_halves.rs`, with the first round set by hand).
+pub const FAR_MAX_CANDIDATES: usize = 6_400;
 
 /// A bound on how far a distance from the index file's compact copy of a
 /// frame (its code: 8 bits per Cartesian coordinate, chord error up to
@@ -632,10 +636,10 @@ impl Rerank<'_> {
     }
 
     /// A far query's candidates from the index's cells: the cell scan
-    /// ranks up to [`FAR_MAX_FACTOR`] times [`FAR_CANDIDATES`] frames by
-    /// mean chord, and they are taken best first, [`FAR_CANDIDATES`] and
-    /// then rounds of twice as many, until [`STABLE_ROUNDS`] rounds in a
-    /// row leave the top k unchanged (the tree's rule).
+    /// ranks up to [`FAR_MAX_CANDIDATES`] frames by mean chord, and they
+    /// are taken best first, the candidate budget and then rounds of twice
+    /// as many, until [`STABLE_ROUNDS`] rounds in a row leave the top k
+    /// unchanged (the tree's rule).
     fn cell_rounds(&mut self) {
         let (k, index) = (self.opts.k.max(1), self.index);
         let cell_size = index.len() / index.cells().len().max(1);
@@ -647,12 +651,13 @@ impl Rerank<'_> {
             index.codes(),
             order,
             scan,
-            FAR_MAX_FACTOR * FAR_CANDIDATES,
+            FAR_MAX_CANDIDATES,
         )
         .into_iter()
         .map(|(_, it)| it)
         .collect();
-        let (mut taken, mut m) = (0, FAR_CANDIDATES.min(ranked.len()));
+        let first = self.opts.candidates.max(k);
+        let (mut taken, mut m) = (0, first.min(ranked.len()));
         let (mut last, mut stable) = (Vec::new(), 0);
         loop {
             self.add_items(ranked[taken..m].to_vec());

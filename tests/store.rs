@@ -69,6 +69,71 @@ fn same(a: &posedb::query::SearchResult, b: &posedb::query::SearchResult) -> Res
     Ok(())
 }
 
+/// Fixtures whose skeletons [`store_without_two`] leaves out of its store.
+const LEFT_OUT: [&str; 2] = ["asf_dance.bvh", "pybvh_test1_zup.bvh"];
+
+/// A store in `dir` of four grown copies of the fixtures, less the two
+/// [`LEFT_OUT`]: queries of those are of skeletons not in the store.
+fn store_without_two(dir: &Path) -> PoseDb {
+    let lib = dir.join("lib");
+    grown_folder(&lib, 4);
+    for c in 0..4 {
+        for name in LEFT_OUT {
+            std::fs::remove_file(lib.join(format!("copy{c}")).join(name)).unwrap();
+        }
+    }
+    let mut db = PoseDb::open(dir.join("s.redb")).unwrap();
+    let report = db.ingest(&[lib]).unwrap();
+    assert_eq!(report.added, 20);
+    assert!(report.skipped.is_empty(), "{:?}", report.skipped);
+    db
+}
+
+#[test]
+fn a_far_querys_rounds_start_at_the_candidate_budget() {
+    // Queries of skeletons not in the store take their candidates from the
+    // cells, in rounds that start at the budget: a smaller budget scores
+    // fewer frames, and both give the exact scan's answers (every distance
+    // exact, none better than the scan's at its rank).
+    let dir = tempfile::tempdir().unwrap();
+    let db = store_without_two(dir.path());
+    let (mut few, mut many, mut hits, mut total) = (0usize, 0usize, 0usize, 0usize);
+    for name in LEFT_OUT {
+        let clip = Clip::open(&data(name)).unwrap();
+        for f in (0..clip.frame_count()).step_by(23) {
+            let pose = QueryPose::of_frame(&clip, f);
+            let exact = SearchOptions {
+                exact: true,
+                ..SearchOptions::default()
+            };
+            let slow = db.query(&pose, &exact).unwrap();
+            for (budget, scored) in [(100, &mut few), (400, &mut many)] {
+                let opts = SearchOptions {
+                    candidates: budget,
+                    ..SearchOptions::default()
+                };
+                let fast = db.query(&pose, &opts).unwrap();
+                assert!(fast.indexed);
+                *scored += fast.candidates;
+                for (x, y) in fast.matches.iter().zip(&slow.matches) {
+                    assert!(x.distance >= y.distance - 1e-6, "{name} {f}: {x:?} {y:?}");
+                }
+                let key = |m: &posedb::query::Match| (m.clip_id, m.frame);
+                hits += fast
+                    .matches
+                    .iter()
+                    .filter(|m| slow.matches.iter().any(|t| key(t) == key(m)))
+                    .count();
+                total += slow.matches.len();
+            }
+        }
+    }
+    eprintln!("frames scored: {few} from 100, {many} from 400; recall {hits} of {total}");
+    assert!(total >= 200, "{total}");
+    assert!(few * 10 < many * 9, "{few} against {many}");
+    assert!(hits as f64 >= 0.99 * total as f64, "{hits} of {total}");
+}
+
 #[test]
 fn indexed_search_agrees_with_the_exact_scan() {
     // The oracle: the exhaustive exact scan. The indexed search reranks a
@@ -76,18 +141,7 @@ fn indexed_search_agrees_with_the_exact_scan() {
     // but never invent one: every distance it reports is an exact distance,
     // and at each rank it is at least the scan's.
     let dir = tempfile::tempdir().unwrap();
-    let lib = dir.path().join("lib");
-    grown_folder(&lib, 4);
-    // Two fixtures stay out of the store: their skeletons are not in it.
-    for c in 0..4 {
-        for name in ["asf_dance.bvh", "pybvh_test1_zup.bvh"] {
-            std::fs::remove_file(lib.join(format!("copy{c}")).join(name)).unwrap();
-        }
-    }
-    let mut db = PoseDb::open(dir.path().join("s.redb")).unwrap();
-    let report = db.ingest(&[lib]).unwrap();
-    assert_eq!(report.added, 20);
-    assert!(report.skipped.is_empty(), "{:?}", report.skipped);
+    let db = store_without_two(dir.path());
     let (mut hits, mut total, mut checked) = (0usize, 0usize, 0usize);
     let (mut candidates, mut frames_total) = (0usize, 0usize);
     for name in HUMANOIDS {
