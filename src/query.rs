@@ -17,8 +17,8 @@
 //! frames (`crate::index::cells`; a large scan ranks them at the hip turn
 //! alone first, `cells::HIP_PASS_FACTOR`), best first, the candidate
 //! budget and then rounds of twice as many until two rounds in a row leave
-//! the top k unchanged (at most [`FAR_MAX_CANDIDATES`]); if they leave its k-th match within [`FAR_MATCH`]
-//! after all, the tree's rounds follow.
+//! the top k unchanged (at most [`FAR_MAX_CANDIDATES`]); if they leave its
+//! k-th match within [`FAR_MATCH`] after all, the tree's rounds follow.
 //! Then it reranks every frame within a moment of the best 2k moments the
 //! same way, scores the frames around the best 3k moments exactly from the
 //! store, and also every frame whose compact distance is within
@@ -111,9 +111,14 @@ pub const FAR_MIN_SCAN: usize = 20_000;
 /// answers from the budget's 100 as well: at 1M frames, for 100 queries of
 /// skeletons not in the store under each of three query seeds (1, the
 /// evaluation's, and 2 and 3), recall@10 1.000 from 400, 200 and 100 alike,
-/// the median 3.85-4.16 ms from 400, 3.13-3.50 from 200 and 2.95-2.99 from
-/// 100 (1,924-1,933, 1,147-1,155 and 754-769 frames scored;
-/// `examples/speed_halves.rs`, with the first round set by hand).
+/// the median 3.85-4.16 ms from 400, 3.13-3.50 from 200 and, for seeds 2
+/// and 3, 2.95-2.99 from 100 (1,924-1,933, 1,147-1,155 and 754-769 frames
+/// scored; `examples/speed_halves.rs`, with the first round set by hand;
+/// seed 1 from 100 is the evaluation's own run). At 10M the rounds from 100
+/// stop shallower and lose a few far answers: recall@10 of that half 0.995
+/// in the evaluation (1.000 from 400) and 0.994 for 50 queries of seed 2;
+/// a larger budget buys them back (0.999 from 200, 1.000 from 400, in the
+/// evaluation's budget sweep; BENCHMARKS.md).
 pub const FAR_MAX_CANDIDATES: usize = 6_400;
 
 /// A bound on how far a distance from the index file's compact copy of a

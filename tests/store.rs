@@ -93,8 +93,8 @@ fn store_without_two(dir: &Path) -> PoseDb {
 fn a_far_querys_rounds_start_at_the_candidate_budget() {
     // Queries of skeletons not in the store take their candidates from the
     // cells, in rounds that start at the budget: a smaller budget scores
-    // fewer frames, and both give the exact scan's answers (every distance
-    // exact, none better than the scan's at its rank).
+    // fewer frames, and both give the exact scan's answers (none better
+    // than the scan's at its rank, recall at least 0.99).
     let dir = tempfile::tempdir().unwrap();
     let db = store_without_two(dir.path());
     let (mut few, mut many, mut hits, mut total) = (0usize, 0usize, 0usize, 0usize);
