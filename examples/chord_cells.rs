@@ -15,11 +15,14 @@ use posedb::query::{FAR_MIN_SCAN, FAR_SCAN_CELLS, QueryPose, SearchOptions};
 use std::path::Path;
 use std::time::Instant;
 
+/// The first frames of the scan's ranking counted when no TAKE is given.
+const TAKE: usize = 400;
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let store = args.get(1).expect("STORE.redb");
     let per_half: usize = args.get(2).map_or(20, |s| s.parse().expect("N"));
-    let takes: Vec<usize> = args.get(3).map_or(vec![400], |s| {
+    let takes: Vec<usize> = args.get(3).map_or(vec![TAKE], |s| {
         s.split(',').map(|t| t.parse().expect("TAKE")).collect()
     });
     let seed: u64 = args.get(4).map_or(1, |s| s.parse().expect("SEED"));
@@ -48,7 +51,7 @@ fn main() {
             .collect()
     });
     shares.push(searched.min(1.0));
-    let most = takes.iter().copied().max().unwrap_or(400);
+    let most = takes.iter().copied().max().unwrap_or(TAKE);
     for held in [false, true] {
         let mut found = vec![vec![0usize; takes.len()]; shares.len()];
         let mut times: Vec<Vec<f64>> = vec![Vec::new(); shares.len()];

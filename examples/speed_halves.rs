@@ -2,8 +2,9 @@
 //! queries of skeletons in the store and of skeletons not in it (the
 //! evaluation's speed queries, its seed unless SEED is given), each
 //! searched by the exact scan and through the index. Prints, per half, the
-//! median and 95th percentile of both, recall@10 and frames scored. For stores the evaluation grew
-//! (`target/posedb-eval-work/store-N.redb`) without its other phases:
+//! median and 95th percentile of both, recall@10 and frames scored. For
+//! stores the evaluation grew (`target/posedb-eval-work/store-N.redb`)
+//! without its other phases:
 //!
 //! cargo run --release --example speed_halves -- STORE.redb [QUERIES [BUDGET [RERIGGED [SEED]]]]
 //!

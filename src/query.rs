@@ -528,6 +528,12 @@ impl Rerank<'_> {
         Ok(late.len())
     }
 
+    /// The first round's candidates, of the tree's rounds and of a far
+    /// query's cell rounds alike: the query's budget, at least k.
+    fn budget(&self) -> usize {
+        self.opts.candidates.max(self.opts.k.max(1))
+    }
+
     /// The best `n` of `pool`, collapsed to moments when asked.
     fn top(&self, pool: &HashMap<u64, f32>, n: usize) -> Vec<(f32, u64)> {
         let mut v: Vec<(f32, u64)> = pool.iter().map(|(&g, &d)| (d, g)).collect();
@@ -590,7 +596,7 @@ impl Rerank<'_> {
     fn tree_rounds(&mut self, mut cells_taken: bool) {
         let (k, index) = (self.opts.k.max(1), self.index);
         let qkey = index.key_of(self.q);
-        let budget = self.opts.candidates.max(k);
+        let budget = self.budget();
         let mut n = budget.min(index.len().max(1));
         let mut last: Vec<u64> = Vec::new();
         let mut stable = 0;
@@ -661,8 +667,7 @@ impl Rerank<'_> {
         .into_iter()
         .map(|(_, it)| it)
         .collect();
-        let first = self.opts.candidates.max(k);
-        let (mut taken, mut m) = (0, first.min(ranked.len()));
+        let (mut taken, mut m) = (0, self.budget().min(ranked.len()));
         let (mut last, mut stable) = (Vec::new(), 0);
         loop {
             self.add_items(ranked[taken..m].to_vec());

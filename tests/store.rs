@@ -69,6 +69,28 @@ fn same(a: &posedb::query::SearchResult, b: &posedb::query::SearchResult) -> Res
     Ok(())
 }
 
+/// How many of the exact scan's matches (`slow`) the indexed search
+/// (`fast`) also lists, asserting that no match of `fast` is nearer than
+/// the scan's at its rank (every reported distance is exact, so the index
+/// can miss a match but never invent one).
+fn hits_never_beating_the_scan(
+    fast: &posedb::query::SearchResult,
+    slow: &posedb::query::SearchResult,
+    what: &str,
+) -> usize {
+    for (x, y) in fast.matches.iter().zip(&slow.matches) {
+        assert!(
+            x.distance >= y.distance - 1e-6,
+            "{what}: {x:?} beats the scan's {y:?}"
+        );
+    }
+    let key = |m: &posedb::query::Match| (m.clip_id, m.frame);
+    fast.matches
+        .iter()
+        .filter(|m| slow.matches.iter().any(|t| key(t) == key(m)))
+        .count()
+}
+
 /// Fixtures whose skeletons [`store_without_two`] leaves out of its store.
 const LEFT_OUT: [&str; 2] = ["asf_dance.bvh", "pybvh_test1_zup.bvh"];
 
@@ -115,15 +137,7 @@ fn a_far_querys_rounds_start_at_the_candidate_budget() {
                 let fast = db.query(&pose, &opts).unwrap();
                 assert!(fast.indexed);
                 *scored += fast.candidates;
-                for (x, y) in fast.matches.iter().zip(&slow.matches) {
-                    assert!(x.distance >= y.distance - 1e-6, "{name} {f}: {x:?} {y:?}");
-                }
-                let key = |m: &posedb::query::Match| (m.clip_id, m.frame);
-                hits += fast
-                    .matches
-                    .iter()
-                    .filter(|m| slow.matches.iter().any(|t| key(t) == key(m)))
-                    .count();
+                hits += hits_never_beating_the_scan(&fast, &slow, &format!("{name} {f}"));
                 total += slow.matches.len();
             }
         }
@@ -171,20 +185,8 @@ fn indexed_search_agrees_with_the_exact_scan() {
                     .unwrap();
                 assert!(fast.indexed && !slow.indexed);
                 assert_eq!(fast.matches.len(), k);
-                for (x, y) in fast.matches.iter().zip(&slow.matches) {
-                    assert!(
-                        x.distance >= y.distance - 1e-6,
-                        "{name} {f}: {x:?} beats the scan's {y:?}"
-                    );
-                }
-                let truth: Vec<(u64, u32)> =
-                    slow.matches.iter().map(|m| (m.clip_id, m.frame)).collect();
-                hits += fast
-                    .matches
-                    .iter()
-                    .filter(|m| truth.contains(&(m.clip_id, m.frame)))
-                    .count();
-                total += truth.len();
+                hits += hits_never_beating_the_scan(&fast, &slow, &format!("{name} {f}"));
+                total += slow.matches.len();
                 checked += 1;
                 candidates += fast.candidates;
                 frames_total += slow.candidates;
