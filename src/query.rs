@@ -89,15 +89,6 @@ pub const FAR_PROBE_CELLS: usize = 4;
 /// ms at 15%; at 10M (40 queries, seed 1) 0.985 alike at 1.5%, 3%, 4.7%
 /// and 15% (the 400 candidates, not the cells, bound it there), the scan's
 /// median 10.0 ms at 4.7% and 29.8 ms at 15%.
-///
-/// Within those cells the scan scores only their nearest sub-cells
-/// (index format 8, `cells::SUB_CELLS` a cell), until they hold half of the
-/// cells' items (`cells::SUB_SCAN_DIVISOR`). The same 60 queries of each
-/// seed at 1M frames held the same share of the exact top 10 among the
-/// first 200, 400 and 800 as the scan of every item of the cells (0.993 /
-/// 0.998 / 0.998 and 0.993 / 0.997 / 0.997), and 100 queries of each of
-/// seeds 2 and 3 (`examples/speed_halves.rs`) gave recall@10 1.000 with the
-/// same frames scored.
 pub const FAR_SCAN_CELLS: usize = 150;
 
 /// Frames a far query's cell scan scores at least (all of a smaller

@@ -99,40 +99,16 @@ pub fn decode_code(c: &[u8]) -> Directions {
 }
 
 /// Cells of similar codes: the index's items are stored cell by cell, cell
-/// `c` holding items `offsets[c]..offsets[c + 1]`, and each cell's items
-/// sub-cell by sub-cell ([`SUB_CELLS`] a cell), when the index has them.
+/// `c` holding items `offsets[c]..offsets[c + 1]`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Cells {
     /// [`CENTRE`] floats per cell.
     pub centres: Vec<f32>,
     /// Cells + 1 ascending item offsets, the last the item count.
     pub offsets: Vec<u32>,
-    /// [`CENTRE`] floats per sub-cell, cell `c`'s sub-cell `j` at `c *
-    /// SUB_CELLS + j`; empty when the cells are not split.
-    pub sub_centres: Vec<f32>,
-    /// Sub-cells + 1 ascending item offsets, cell `c`'s first at `c *
-    /// SUB_CELLS` (its `offsets[c]`); empty when the cells are not split.
-    pub sub_offsets: Vec<u32>,
 }
 
 impl Cells {
-    /// Cells not split into sub-cells.
-    pub fn whole(centres: Vec<f32>, offsets: Vec<u32>) -> Cells {
-        Cells {
-            centres,
-            offsets,
-            sub_centres: Vec::new(),
-            sub_offsets: Vec::new(),
-        }
-    }
-    /// Whether the cells are split into sub-cells.
-    pub fn has_sub_cells(&self) -> bool {
-        !self.sub_offsets.is_empty()
-    }
-    /// The items of sub-cell `s` (`c * SUB_CELLS + j`).
-    pub fn sub_items(&self, s: usize) -> std::ops::Range<usize> {
-        self.sub_offsets[s] as usize..self.sub_offsets[s + 1] as usize
-    }
     pub fn len(&self) -> usize {
         self.offsets.len().saturating_sub(1)
     }
@@ -554,146 +530,10 @@ pub fn nearest_in(
         let first = order.first(m);
         let held: usize = first.iter().map(|&c| cells.items(c as usize).len()).sum();
         if held >= want || first.len() == cells.len() {
-            if cells.has_sub_cells() && want < cells.item_count() {
-                return nearest_in_sub_cells(q, cells, codes, first, want, n);
-            }
             return nearest_in_order(q, cells, codes, first, scan, n);
         }
         m *= 2;
     }
-}
-
-/// Sub-cells a cell is split into (`Cells::sub_offsets`): a far scan
-/// scores the best sub-cells of the cells nearest the query
-/// ([`SUB_SCAN_DIVISOR`]).
-pub const SUB_CELLS: usize = 4;
-
-/// A far scan within the nearest cells holding `scan` items (fewer than
-/// all) scores, of their sub-cells, the nearest by their centre's mean
-/// chord until they hold this share (one in this many) of those items,
-/// and at least the `n` asked for ([`nearest_in_sub_cells`]).
-pub const SUB_SCAN_DIVISOR: usize = 2;
-
-/// The cells of `order` until they hold `want` items (as
-/// [`nearest_in_order`] takes them), and of their sub-cells the nearest
-/// to the query by their centre's mean chord (ties by sub-cell) until
-/// they hold `want / SUB_SCAN_DIVISOR` items and at least `n`: the `n`
-/// items of those of lowest mean chord, best first ([`lowest_of_runs`]).
-fn nearest_in_sub_cells(
-    q: &ChordQuery,
-    cells: &Cells,
-    codes: &[u8],
-    order: &[u32],
-    want: usize,
-    n: usize,
-) -> Vec<(f32, u32)> {
-    let (mut subs, mut taken) = (Vec::new(), 0usize);
-    for &c in order {
-        if taken >= want {
-            break;
-        }
-        taken += cells.items(c as usize).len();
-        subs.extend((0..SUB_CELLS as u32).map(|j| c * SUB_CELLS as u32 + j));
-    }
-    let mut centres = Vec::with_capacity(subs.len() * CENTRE);
-    for &s in &subs {
-        centres.extend_from_slice(&cells.sub_centres[s as usize * CENTRE..][..CENTRE]);
-    }
-    let mut scores = Vec::with_capacity(subs.len());
-    q.score_centres(&centres, &mut scores);
-    let mut keys: Vec<u64> = scores
-        .into_iter()
-        .zip(&subs)
-        .map(|(d, &s)| (total_order_bits(d) as u64) << 32 | s as u64)
-        .collect();
-    keys.sort_unstable();
-    let wanted = (taken / SUB_SCAN_DIVISOR).max(n);
-    let (mut runs, mut held) = (Vec::new(), 0usize);
-    for k in keys {
-        if held >= wanted {
-            break;
-        }
-        let r = cells.sub_items(k as u32 as usize);
-        held += r.len();
-        if !r.is_empty() {
-            runs.push(r);
-        }
-    }
-    lowest_of_runs(q, codes, runs, n)
-}
-
-/// Splits each cell into [`SUB_CELLS`] sub-cells: k-means (as the cells',
-/// on an even sample of [`SAMPLE_PER_CELL`] codes a sub-cell) of the
-/// cell's codes, each item to its nearest sub-centre. `rows` holds the
-/// rows of `codes` cell by cell, as `offsets` cuts it; each cell's rows
-/// are reordered in place sub-cell by sub-cell, in their order within
-/// each. Returns the sub-centres (a cell with fewer items than
-/// [`SUB_CELLS`] repeats its last) and the sub-offsets (see [`Cells`]).
-pub fn split_cells(
-    codes: &[u8],
-    offsets: &[u32],
-    rows: &mut [u32],
-    w: &[f32; DIRECTIONS],
-) -> (Vec<f32>, Vec<u32>) {
-    let mut parts: Vec<&mut [u32]> = Vec::with_capacity(offsets.len().saturating_sub(1));
-    let mut rest = rows;
-    for c in offsets.windows(2) {
-        let (part, tail) = std::mem::take(&mut rest).split_at_mut((c[1] - c[0]) as usize);
-        parts.push(part);
-        rest = tail;
-    }
-    let split: Vec<(Vec<f32>, [u32; SUB_CELLS])> = parts
-        .par_iter_mut()
-        .map(|part| split_cell(codes, part, w))
-        .collect();
-    let mut centres = Vec::with_capacity(split.len() * SUB_CELLS * CENTRE);
-    let mut sub_offsets = Vec::with_capacity(split.len() * SUB_CELLS + 1);
-    let mut at = 0u32;
-    for (c, sizes) in split {
-        centres.extend(c);
-        for size in sizes {
-            sub_offsets.push(at);
-            at += size;
-        }
-    }
-    sub_offsets.push(at);
-    (centres, sub_offsets)
-}
-
-/// [`split_cells`] of one cell's rows: its sub-centres and their sizes.
-fn split_cell(
-    codes: &[u8],
-    rows: &mut [u32],
-    w: &[f32; DIRECTIONS],
-) -> (Vec<f32>, [u32; SUB_CELLS]) {
-    let point = |r: u32| unit(&codes[r as usize * CODE_BYTES..][..CODE_BYTES]);
-    let step = (rows.len() / (SUB_CELLS * SAMPLE_PER_CELL)).max(1);
-    let sample: Vec<[f32; CENTRE]> = rows.iter().step_by(step).map(|&r| point(r)).collect();
-    let mut centres = if sample.is_empty() {
-        vec![0.0; CENTRE]
-    } else {
-        kmeans(&sample, SUB_CELLS, w)
-    };
-    let of = assign(rows.len(), |i| point(rows[i]), &centres, w);
-    while centres.len() < SUB_CELLS * CENTRE {
-        let last = centres[centres.len() - CENTRE..].to_vec();
-        centres.extend(last);
-    }
-    let mut sizes = [0u32; SUB_CELLS];
-    for &j in &of {
-        sizes[j as usize] += 1;
-    }
-    let mut next = [0usize; SUB_CELLS];
-    for j in 1..SUB_CELLS {
-        next[j] = next[j - 1] + sizes[j - 1] as usize;
-    }
-    let mut sorted = vec![0u32; rows.len()];
-    for (&r, &j) in rows.iter().zip(&of) {
-        sorted[next[j as usize]] = r;
-        next[j as usize] += 1;
-    }
-    rows.copy_from_slice(&sorted);
-    (centres, sizes)
 }
 
 /// Items a scan of `scan` items for the best `n` scores: at least both, at
@@ -1879,7 +1719,7 @@ mod tests {
         for c in 0..k {
             offsets[c + 1] += offsets[c];
         }
-        let cells = Cells::whole(centres, offsets);
+        let cells = Cells { centres, offsets };
         for _ in 0..10 {
             let q = ChordQuery::new(&pose(&mut rng), &w);
             let got = nearest_by_chords(&q, &cells, &codes, n, 50);
@@ -1943,137 +1783,6 @@ mod tests {
         }
     }
 
-    /// Random codes stored cell by cell and, within each cell, sub-cell by
-    /// sub-cell, as the index stores them: the codes and their cells.
-    fn split_codes(n: usize, seed: u64) -> (Vec<u8>, Cells) {
-        let mut rng = crate::variants::Rng::new(seed);
-        let w = base_weights();
-        let raw: Vec<u8> = (0..n).flat_map(|_| encode_code(&pose(&mut rng))).collect();
-        let (centres, of) = fit_and_assign(&raw, &w);
-        let k = centres.len() / CENTRE;
-        let mut rows: Vec<u32> = (0..n as u32).collect();
-        rows.sort_by_key(|&r| of[r as usize]);
-        let mut offsets = vec![0u32; k + 1];
-        for &c in &of {
-            offsets[c as usize + 1] += 1;
-        }
-        for c in 0..k {
-            offsets[c + 1] += offsets[c];
-        }
-        let (sub_centres, sub_offsets) = split_cells(&raw, &offsets, &mut rows, &w);
-        let codes = rows
-            .iter()
-            .flat_map(|&r| raw[r as usize * CODE_BYTES..][..CODE_BYTES].to_vec())
-            .collect();
-        let cells = Cells {
-            centres,
-            offsets,
-            sub_centres,
-            sub_offsets,
-        };
-        (codes, cells)
-    }
-
-    /// Each cell's sub-cells cut its items, and each item is in the
-    /// sub-cell of its cell whose centre is nearest by the weighted squared
-    /// distance (up to rounding), plainly; cells with fewer items than
-    /// sub-cells, and empty ones, are split too.
-    #[test]
-    fn items_are_in_the_nearest_sub_cell_of_their_cell() {
-        let w = base_weights();
-        let (codes, cells) = split_codes(3000, 31);
-        let k = cells.len();
-        assert_eq!(cells.sub_offsets.len(), k * SUB_CELLS + 1);
-        assert_eq!(cells.sub_centres.len(), k * SUB_CELLS * CENTRE);
-        for c in 0..k {
-            assert_eq!(cells.sub_offsets[c * SUB_CELLS], cells.offsets[c]);
-            let subs: Vec<u32> = (0..SUB_CELLS as u32)
-                .map(|j| c as u32 * SUB_CELLS as u32 + j)
-                .collect();
-            for &s in &subs {
-                for it in cells.sub_items(s as usize) {
-                    let x = unit(&codes[it * CODE_BYTES..][..CODE_BYTES]);
-                    let d2 = |s: u32| {
-                        weighted_d2(&x, &cells.sub_centres[s as usize * CENTRE..][..CENTRE], &w)
-                    };
-                    let near = nearest_of(&x, &cells.sub_centres, &subs, &w);
-                    assert!(
-                        d2(s) <= d2(near) + 1e-4,
-                        "item {it}: sub-cell {s}, nearest {near}"
-                    );
-                }
-            }
-        }
-        assert_eq!(*cells.sub_offsets.last().unwrap(), 3000);
-        // Tiny cells: 0, 1, 2 and 5 items.
-        let mut rng = crate::variants::Rng::new(5);
-        let raw: Vec<u8> = (0..8).flat_map(|_| encode_code(&pose(&mut rng))).collect();
-        let offsets = vec![0u32, 0, 1, 3, 8];
-        let mut rows: Vec<u32> = (0..8).collect();
-        let (centres, subs) = split_cells(&raw, &offsets, &mut rows, &w);
-        assert_eq!(centres.len(), 4 * SUB_CELLS * CENTRE);
-        assert!(centres.iter().all(|v| v.is_finite()));
-        assert_eq!(subs.len(), 4 * SUB_CELLS + 1);
-        for c in 0..4 {
-            assert_eq!(subs[c * SUB_CELLS], offsets[c]);
-            let mut mine = rows[offsets[c] as usize..offsets[c + 1] as usize].to_vec();
-            mine.sort_unstable();
-            assert_eq!(mine, (offsets[c]..offsets[c + 1]).collect::<Vec<u32>>());
-        }
-        assert_eq!(subs[4 * SUB_CELLS], 8);
-    }
-
-    /// A scan within fewer than all items scores the nearest sub-cells of
-    /// the nearest cells, as plainly chosen: the cells in order until they
-    /// hold the scan, then their sub-cells by their centre's score until
-    /// they hold half of it, and the best of those by the two passes. A
-    /// scan of every item is the exhaustive ranking, sub-cells or not.
-    #[test]
-    fn a_scan_scores_the_nearest_sub_cells_of_the_nearest_cells() {
-        let w = base_weights();
-        let n = 3000;
-        let (codes, cells) = split_codes(n, 9);
-        let mut rng = crate::variants::Rng::new(10);
-        let every: Vec<u32> = (0..n as u32).collect();
-        for _ in 0..10 {
-            let q = ChordQuery::new(&pose(&mut rng), &w);
-            for scan in [0, n / 10, n / 3, n - 1] {
-                let got = nearest_by_chords(&q, &cells, &codes, scan, 50);
-                let want = scan.max(50);
-                let (mut region, mut subs) = (0usize, Vec::new());
-                for c in q.cell_order(&cells) {
-                    if region >= want {
-                        break;
-                    }
-                    region += cells.items(c as usize).len();
-                    subs.extend((0..SUB_CELLS).map(|j| c as usize * SUB_CELLS + j));
-                }
-                let score = |s: usize| q.score_centre(&cells.sub_centres[s * CENTRE..][..CENTRE]);
-                subs.sort_by(|&a, &b| score(a).total_cmp(&score(b)).then(a.cmp(&b)));
-                let mut taken: Vec<u32> = Vec::new();
-                for s in subs {
-                    if taken.len() >= (region / SUB_SCAN_DIVISOR).max(50) {
-                        break;
-                    }
-                    taken.extend(cells.sub_items(s).map(|it| it as u32));
-                }
-                if region / SUB_SCAN_DIVISOR >= 50 {
-                    assert!(taken.len() < region, "scan {scan}");
-                }
-                let plain = two_passes(&q, &codes, &taken, 50);
-                assert_eq!(got.len(), plain.len(), "scan {scan}");
-                for (g, p) in got.iter().zip(&plain) {
-                    assert!((g.0 - p.0).abs() < 1e-5, "scan {scan}: {g:?} {p:?}");
-                }
-            }
-            let all = nearest_by_chords(&q, &cells, &codes, n, 50);
-            let plain = two_passes(&q, &codes, &every, 50);
-            for (a, p) in all.iter().zip(&plain) {
-                assert!((a.0 - p.0).abs() < 1e-5, "{a:?} {p:?}");
-            }
-        }
-    }
-
     /// The cells put in order only as far as asked are, for any sequence
     /// of asks, the first cells of the plain order: centre scores sorted,
     /// ties by cell (some centres repeated, so that ties occur).
@@ -2092,7 +1801,10 @@ mod tests {
                 centres.extend((0..3).flat_map(|j| d.map(|v| v.to_array()[j])));
             }
         }
-        let cells = Cells::whole(centres, (0..=k as u32).collect());
+        let cells = Cells {
+            centres,
+            offsets: (0..=k as u32).collect(),
+        };
         for asks in [
             vec![0, 1, 4, 2, 50, 49, 299, 300, 400],
             vec![300],

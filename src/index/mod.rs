@@ -256,7 +256,7 @@ pub enum IndexError {
 }
 
 const MAGIC: &[u8; 8] = b"POSEDBKD";
-const FORMAT: u32 = 8;
+const FORMAT: u32 = 7;
 const KIDDO: &str = "kiddo-6.3";
 const HEADER: usize = 96;
 /// Projection floats after the header: mean, then the basis rows.
@@ -585,22 +585,17 @@ pub fn build_from(
     for c in 0..k {
         offsets[c + 1] += offsets[c];
     }
-    // Each item's row in gid order, cell by cell, then sub-cell by
-    // sub-cell within each cell (in gid order within a sub-cell).
     let mut next = offsets.clone();
-    let mut row_of = vec![0u32; n];
+    let mut by_gid = vec![0u32; n];
     for (r, &c) in of.iter().enumerate() {
-        row_of[next[c as usize] as usize] = r as u32;
+        by_gid[r] = next[c as usize];
         next[c as usize] += 1;
     }
-    drop(of);
-    let (sub_centres, sub_offsets) =
-        cells::split_cells(&codes, &offsets, &mut row_of, &base_weights());
-    let mut by_gid = vec![0u32; n];
-    for (it, &r) in row_of.iter().enumerate() {
-        by_gid[r as usize] = it as u32;
+    // Each item's row in gid order, then the items gathered in parallel.
+    let mut row_of = vec![0u32; n];
+    for (r, &it) in by_gid.iter().enumerate() {
+        row_of[it as usize] = r as u32;
     }
-    // The items gathered in parallel.
     let new_gids: Vec<u32> = row_of.par_iter().map(|&r| gids[r as usize]).collect();
     let new_keys: Vec<Key> = row_of.par_iter().map(|&r| keys[r as usize]).collect();
     let mut new_codes = vec![0u8; n * CODE_BYTES];
@@ -627,12 +622,7 @@ pub fn build_from(
         gids: new_gids,
         by_gid,
         codes: new_codes,
-        cells: Cells {
-            centres,
-            offsets,
-            sub_centres,
-            sub_offsets,
-        },
+        cells: Cells { centres, offsets },
         next_gid,
         projection,
     })
@@ -647,14 +637,8 @@ struct Layout {
 }
 
 impl Layout {
-    /// With `subs` sub-cells (0 when the cells are not split).
-    fn of(n: usize, cells: usize, subs: usize) -> Layout {
-        let sub_sections = if subs > 0 {
-            4 * CENTRE * subs + 4 * (subs + 1)
-        } else {
-            0
-        };
-        let gids = HEADER + 4 * PROJ_FLOATS + 4 * CENTRE * cells + 4 * (cells + 1) + sub_sections;
+    fn of(n: usize, cells: usize) -> Layout {
+        let gids = HEADER + 4 * PROJ_FLOATS + 4 * CENTRE * cells + 4 * (cells + 1);
         let by_gid = gids + 4 * n;
         let codes = by_gid + 4 * n;
         let tree = (codes + CODE_BYTES * n).div_ceil(TREE_ALIGN) * TREE_ALIGN;
@@ -676,17 +660,7 @@ pub fn write(path: &Path, index: &OwnedIndex, generation: u64) -> Result<(), Ind
     };
     let n = index.gids.len();
     let cells = index.cells.len();
-    let split = index.cells.has_sub_cells();
-    let subs = if split { cells * cells::SUB_CELLS } else { 0 };
-    // Built by `build_from` (or by hand in tests), never read from input.
-    assert!(
-        !split
-            || (index.cells.sub_offsets.len() == subs + 1
-                && index.cells.sub_centres.len() == subs * CENTRE),
-        "{cells} cells, but not {} sub-cells each",
-        cells::SUB_CELLS
-    );
-    let at = Layout::of(n, cells, subs);
+    let at = Layout::of(n, cells);
     // The header and the float sections are small and assembled here; the
     // per-frame sections (tens of MB a million frames) and the tree are
     // written from where they are, not copied into one buffer first.
@@ -704,23 +678,12 @@ pub fn write(path: &Path, index: &OwnedIndex, generation: u64) -> Result<(), Ind
     kid[..KIDDO.len()].copy_from_slice(KIDDO.as_bytes());
     head.extend_from_slice(&kid);
     head.extend_from_slice(&(cells as u32).to_le_bytes());
-    head.extend_from_slice(&(if split { cells::SUB_CELLS as u32 } else { 0 }).to_le_bytes());
     head.resize(HEADER, 0);
     let p = &index.projection;
     for v in p.mean.iter().chain(&p.basis).chain(&index.cells.centres) {
         head.extend_from_slice(&v.to_le_bytes());
     }
-    let mut tail = Vec::new();
-    for v in &index.cells.sub_centres {
-        tail.extend_from_slice(&v.to_le_bytes());
-    }
-    for v in &index.cells.sub_offsets {
-        tail.extend_from_slice(&v.to_le_bytes());
-    }
-    debug_assert_eq!(
-        head.len() + 4 * index.cells.offsets.len() + tail.len(),
-        at.gids
-    );
+    debug_assert_eq!(head.len() + 4 * index.cells.offsets.len(), at.gids);
     let tmp = {
         let mut s = path.as_os_str().to_owned();
         s.push(format!(".tmp{}", std::process::id()));
@@ -743,7 +706,6 @@ pub fn write(path: &Path, index: &OwnedIndex, generation: u64) -> Result<(), Ind
             f.write_all(&head).map_err(io)?;
             f.write_all(le_bytes(&index.cells.offsets, &mut scratch))
                 .map_err(io)?;
-            f.write_all(&tail).map_err(io)?;
             f.write_all(le_bytes(&index.gids, &mut scratch))
                 .map_err(io)?;
             f.write_all(le_bytes(&index.by_gid, &mut scratch))
@@ -824,12 +786,7 @@ pub fn load(path: &Path) -> Result<Option<MappedIndex>, IndexError> {
     if n > u32::MAX as usize || cell_count == 0 || cell_count > cells::MAX_CELLS {
         return Err(invalid(format!("{n} items in {cell_count} cells")));
     }
-    let sub_count = match u32_at(68) as usize {
-        0 => 0,
-        s if s == cells::SUB_CELLS => cell_count * s,
-        s => return Err(invalid(format!("{s} sub-cells a cell"))),
-    };
-    let at = Layout::of(n, cell_count, sub_count);
+    let at = Layout::of(n, cell_count);
     if at.tree.checked_add(tree_len) != Some(map.len()) {
         return Err(invalid(format!(
             "length {} does not match its header ({} items, {tree_len} tree bytes)",
@@ -845,42 +802,16 @@ pub fn load(path: &Path) -> Result<Option<MappedIndex>, IndexError> {
     if floats.iter().any(|f| !f.is_finite()) {
         return Err(invalid("non-finite projection or cell centres".into()));
     }
-    let u32s = |r: std::ops::Range<usize>| -> Vec<u32> {
-        map[r]
-            .chunks_exact(4)
-            .map(|b| u32::from_le_bytes(b.try_into().expect("4")))
-            .collect()
-    };
-    let offsets_end = floats_end + 4 * (cell_count + 1);
-    let offsets = u32s(floats_end..offsets_end);
-    let ascending_to_n = |o: &[u32]| {
-        o.first() == Some(&0)
-            && o.last().map(|&o| o as usize) == Some(n)
-            && o.windows(2).all(|w| w[0] <= w[1])
-    };
-    if !ascending_to_n(&offsets) {
+    let offsets: Vec<u32> = map[floats_end..at.gids]
+        .chunks_exact(4)
+        .map(|b| u32::from_le_bytes(b.try_into().expect("4")))
+        .collect();
+    if offsets.first() != Some(&0)
+        || offsets.last().map(|&o| o as usize) != Some(n)
+        || offsets.windows(2).any(|w| w[0] > w[1])
+    {
         return Err(invalid("cell offsets out of order".into()));
     }
-    let (sub_centres, sub_offsets) = if sub_count > 0 {
-        let centres_end = offsets_end + 4 * CENTRE * sub_count;
-        let sub_centres: Vec<f32> = map[offsets_end..centres_end]
-            .chunks_exact(4)
-            .map(|b| f32::from_le_bytes(b.try_into().expect("4")))
-            .collect();
-        let sub_offsets = u32s(centres_end..at.gids);
-        if sub_centres.iter().any(|f| !f.is_finite()) {
-            return Err(invalid("non-finite sub-cell centres".into()));
-        }
-        // Each cell's first sub-cell starts where the cell does.
-        if !ascending_to_n(&sub_offsets)
-            || (0..cell_count).any(|c| sub_offsets[c * cells::SUB_CELLS] != offsets[c])
-        {
-            return Err(invalid("sub-cell offsets out of order".into()));
-        }
-        (sub_centres, sub_offsets)
-    } else {
-        (Vec::new(), Vec::new())
-    };
     let projection = Projection {
         mean: floats[..FLAT].to_vec(),
         basis: floats[FLAT..PROJ_FLOATS].to_vec(),
@@ -888,8 +819,6 @@ pub fn load(path: &Path) -> Result<Option<MappedIndex>, IndexError> {
     let cells = Cells {
         centres: floats[PROJ_FLOATS..].to_vec(),
         offsets,
-        sub_centres,
-        sub_offsets,
     };
     rkyv::access::<ArchivedTree, rkyv::rancor::Error>(&map[at.tree..at.tree + tree_len])
         .map_err(|e| invalid(format!("kd-tree bytes: {e}")))?;
@@ -1006,7 +935,10 @@ mod tests {
             gids: (0..5000).collect(),
             by_gid: (0..5000).collect(),
             codes: vec![0; 5000 * CODE_BYTES],
-            cells: Cells::whole(vec![0.0; CENTRE], vec![0, 5000]),
+            cells: Cells {
+                centres: vec![0.0; CENTRE],
+                offsets: vec![0, 5000],
+            },
             next_gid: 5000,
             projection,
         };
@@ -1060,24 +992,16 @@ mod tests {
         let index = random_index(n, 21);
         let cells = index.cells();
         assert_eq!(cells.len(), cells::cell_count(n));
-        assert!(cells.has_sub_cells());
         let mut seen = vec![false; n];
         for c in 0..cells.len() {
-            // A cell's sub-cells cut its items, each in gid order.
             let r = cells.items(c);
-            let subs = c * cells::SUB_CELLS..(c + 1) * cells::SUB_CELLS;
-            assert_eq!(cells.sub_items(subs.start).start, r.start);
-            assert_eq!(cells.sub_items(subs.end - 1).end, r.end);
-            for s in subs {
-                let r = cells.sub_items(s);
-                assert!(
-                    r.clone()
-                        .zip(r.clone().skip(1))
-                        .all(|(a, b)| index.gid(a as u32) < index.gid(b as u32))
-                );
-            }
+            // gid order within a cell
+            assert!(
+                r.clone()
+                    .zip(r.clone().skip(1))
+                    .all(|(a, b)| index.gid(a as u32) < index.gid(b as u32))
+            );
             for it in r {
-                assert!(!seen[it]);
                 seen[it] = true;
             }
         }
@@ -1133,30 +1057,13 @@ mod tests {
         }
         // The tree is the file's last section, as rkyv writes it alone
         // (its length is written after the other sections).
-        let bytes = std::fs::read(&path).unwrap();
+        let mut bytes = std::fs::read(&path).unwrap();
         let tree = rkyv::to_bytes::<rkyv::rancor::Error>(&index.tree).unwrap();
         assert_eq!(&bytes[bytes.len() - tree.len()..], &tree[..]);
-        // A damaged cell table is refused, not read; so is a damaged
-        // sub-cell table: a cell's first sub-cell starting elsewhere than
-        // the cell, and sub-cells out of order.
-        let k = index.cells().len();
-        let cell_table = HEADER + 4 * PROJ_FLOATS + 4 * CENTRE * k;
-        let sub_table = cell_table + 4 * (k + 1) + 4 * CENTRE * k * cells::SUB_CELLS;
-        for (at, value) in [
-            (cell_table + 4, u32::MAX),
-            (sub_table + 4 * cells::SUB_CELLS, 0),
-            (sub_table + 4, n as u32 + 1),
-        ] {
-            let mut damaged = bytes.clone();
-            damaged[at..at + 4].copy_from_slice(&value.to_le_bytes());
-            std::fs::write(&path, &damaged).unwrap();
-            assert!(
-                matches!(load(&path), Err(IndexError::Invalid { .. })),
-                "{at}"
-            );
-        }
-        // Undamaged, it reads.
+        // A damaged cell table is refused, not read.
+        let at = HEADER + 4 * PROJ_FLOATS + 4 * CENTRE * index.cells().len() + 4;
+        bytes[at..at + 4].copy_from_slice(&u32::MAX.to_le_bytes());
         std::fs::write(&path, &bytes).unwrap();
-        assert!(load(&path).unwrap().is_some());
+        assert!(matches!(load(&path), Err(IndexError::Invalid { .. })));
     }
 }
