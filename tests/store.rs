@@ -409,6 +409,48 @@ fn a_stale_index_still_gives_exact_answers() {
 }
 
 #[test]
+fn an_index_file_of_another_format_is_refused_and_rebuilt() {
+    // Builds of c7121c6 wrote index format 8 (sub-cells, reverted before
+    // it landed); format 6 is the one before 7. A file whose format number
+    // is not this build's is not read: the store reports its index stale,
+    // a query answers from an index built from the store (and writes the
+    // file again), and so does an ingest that changes nothing.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("s.redb");
+    let files = [data("cmu_12_01_walk.bvh"), data("fair_dab_zup.bvh")];
+    let mut db = PoseDb::open(&path).unwrap();
+    db.ingest(&files).unwrap();
+    let file = db.index_path();
+    let written = std::fs::read(&file).unwrap();
+    assert!(db.info().unwrap().index_current);
+    let pose = pose_of_file(&data("cmu_01_01_cgspeed.bvh"), 150).unwrap();
+    let exact = SearchOptions {
+        exact: true,
+        ..Default::default()
+    };
+    let slow = db.query(&pose, &exact).unwrap();
+    let other_format = |n: u32| {
+        let mut bytes = written.clone();
+        bytes[8..12].copy_from_slice(&n.to_le_bytes());
+        std::fs::write(&file, &bytes).unwrap();
+    };
+    for n in [6u32, 8] {
+        other_format(n);
+        let e = posedb::index::load(&file).err().expect("refused");
+        assert!(e.to_string().contains(&format!("format {n} ")), "{e}");
+        assert!(!db.info().unwrap().index_current, "format {n}");
+        db.ingest(&files).unwrap();
+        assert!(db.info().unwrap().index_current, "format {n}");
+        assert_eq!(std::fs::read(&file).unwrap(), written, "format {n}");
+        other_format(n);
+        let fast = db.query(&pose, &SearchOptions::default()).unwrap();
+        same(&fast, &slow).unwrap();
+        assert_eq!(fast.unindexed, 0, "format {n}");
+        assert_eq!(std::fs::read(&file).unwrap(), written, "format {n}");
+    }
+}
+
+#[test]
 fn bad_stores_are_clear_errors() {
     let dir = tempfile::tempdir().unwrap();
     // Missing.
