@@ -79,23 +79,17 @@ pub const FAR_PROBE_CELLS: usize = 4;
 /// Cells a far query's cell scan scores (`KeyIndex::nearest_by_chords`),
 /// nearest first, counted as this many times the index's mean cell size.
 /// With about sqrt(n) cells, a fixed count scans a share of the frames
-/// that falls as the store grows (7.5% at 1M frames, 2.4% at 10M), as an
-/// inverted file's probe count is kept. It was 150 (15% at 1M); 75 was
-/// measured on the evaluation's 1M store with 100 queries of skeletons
-/// not in the store for each of five query seeds, 1 (the evaluation's), 2,
-/// 3, 7 and 8, the two counts alternating in one hour (a scratch build
-/// reading the count from the environment; `cargo run --release --example
-/// speed_halves -- STORE 200 100 0 SEED`): recall@10 1.000, 1.000, 0.999,
-/// 1.000 and 1.000 with 75 cells (1.000 for each with 150), the far half's
-/// median 6.1-7.7 ms against 7.9-9.7 ms with 150, the stored half's 2.3-2.8
-/// ms, in a slow hour. The exact top 10 among
-/// the scan's first 400 (`cargo run --release --example chord_cells --
-/// STORE 60 400 SEED PERCENTS`): at 1M, 0.998 / 1.000 / 0.998 at 7.5% of
-/// the frames (seeds 1-3) against 0.998 / 1.000 / 1.000 at 15%, 0.967 /
-/// 0.963 at 5% for seeds 7 and 8; at 10M (40 queries, seed 1) 0.985 alike
-/// at 1.5%, 3%, 4.7% and 15% (the 400 candidates, not the cells, bound it
-/// there), the scan's median 10.0 ms at 4.7% and 29.8 ms at 15%.
-pub const FAR_SCAN_CELLS: usize = 75;
+/// that falls as the store grows (15% at 1M frames, 4.7% at 10M), as an
+/// inverted file's probe count is kept. Measured with 60 queries of
+/// skeletons not in the store for each of two query seeds other than the
+/// evaluation's (`cargo run --release --example chord_cells -- STORE 60
+/// 400 SEED`, seeds 7 and 8): at 1M the exact top 10 among the first 400
+/// scanned 0.967 / 0.963 at 5% of the frames, 0.997 / 0.982 at 10%, 0.997
+/// / 0.998 at 15% and 20% and over every frame, the scan's median 2.0-2.1
+/// ms at 15%; at 10M (40 queries, seed 1) 0.985 alike at 1.5%, 3%, 4.7%
+/// and 15% (the 400 candidates, not the cells, bound it there), the scan's
+/// median 10.0 ms at 4.7% and 29.8 ms at 15%.
+pub const FAR_SCAN_CELLS: usize = 150;
 
 /// Frames a far query's cell scan scores at least (all of a smaller
 /// index): 20,000 codes cost about 0.7 ms on the evaluation machine.
