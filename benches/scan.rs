@@ -1,8 +1,8 @@
 //! The far queries' cell scan (`posedb::index::cells`): the mean chord of
 //! a query to every frame's code, lowest over the query's turns, per code,
-//! and the scan's first pass (`ChordQuery::score_squared`); and a far
-//! query's whole cell scan on every core, which keeps the best `n` of its
-//! scores (in two passes: `cells::FIRST_PASS_FACTOR`). The codes are the shipped
+//! and at the hip turn alone (the scan's first pass); and a far query's
+//! whole cell scan on every core, which keeps the best `n` of its scores
+//! (in two passes: `cells::HIP_PASS_FACTOR`). The codes are the shipped
 //! fixtures' frames, repeated (each repeat jittered) to 150,000 (a far
 //! query's scan at 1M frames: `query::FAR_SCAN_CELLS` cells of about
 //! 1,000 frames).
@@ -70,8 +70,8 @@ fn scan(c: &mut Criterion) {
     let kernels: [(&str, Kernel); 2] = [
         ("mean chord, 3 turns, one core", ChordQuery::score_run),
         (
-            "mean squared chord at the best turn (first pass), one core",
-            ChordQuery::score_run_squared,
+            "mean chord, hip turn alone, one core",
+            ChordQuery::score_run_at_hip,
         ),
     ];
     for (name, kernel) in kernels {

@@ -1,11 +1,9 @@
-//! The far scan's first pass (`index::cells::FIRST_PASS_FACTOR`) on one
+//! The far scan's first pass (`index::cells::HIP_PASS_FACTOR`) on one
 //! store: for queries of skeletons not in the store, over the frames the
 //! search's cell scan covers, how many of (a) the exhaustive scan's top 10
 //! that the best 6,400 by the mean chord at every turn hold, and (b) those
-//! 6,400's first 400, are among the first `M` by the first pass (the mean
-//! squared chord at the best turn, `ChordQuery::score_squared`) and, for
-//! comparison, by the mean chord at the hip turn alone (the first pass
-//! until 2026-12-24), for `M` of 1, 2 and 4 times 6,400.
+//! 6,400's first 400, are among the first `M` by the mean chord at the hip
+//! turn alone, for `M` of 1, 2 and 4 times 6,400.
 //!
 //! cargo run --release --example hip_pass -- STORE.redb [QUERIES [SEED]]
 //!
@@ -13,8 +11,7 @@
 use posedb::advanced::Internals;
 use posedb::align::direction_weights;
 use posedb::db::PoseDb;
-use posedb::descriptor::{DIRECTIONS, Directions};
-use posedb::index::cells::{CODE_BYTES, ChordQuery, best, decode_code, hip_turned};
+use posedb::index::cells::{CODE_BYTES, ChordQuery, best};
 use posedb::query::{FAR_MAX_CANDIDATES, FAR_MIN_SCAN, FAR_SCAN_CELLS};
 use posedb::query::{QueryPose, SearchOptions};
 use std::collections::HashSet;
@@ -44,7 +41,6 @@ fn main() {
     let takes = [asked, 2 * asked, 4 * asked];
     let (mut truths, mut tops) = (0usize, 0usize);
     let (mut truth_kept, mut top_kept) = ([0usize; 3], [0usize; 3]);
-    let (mut ytruth_kept, mut ytop_kept) = ([0usize; 3], [0usize; 3]);
     let codes = index.codes();
     for sq in queries.iter().filter(|q| q.held_out).take(n) {
         let pose = QueryPose::of_frame(sq.clip, sq.frame);
@@ -66,7 +62,7 @@ fn main() {
             .iter()
             .map(|&(_, it)| {
                 let c = &codes[it as usize * CODE_BYTES..][..CODE_BYTES];
-                (chord_at_hip(d, c, &w), it)
+                (q.score_at_hip(c), it)
             })
             .collect();
         let ranked = best(at_hip, *takes.last().expect("takes"));
@@ -74,19 +70,6 @@ fn main() {
             let kept: HashSet<u32> = ranked.iter().take(m).map(|x| x.1).collect();
             truth_kept[j] += truth.iter().filter(|it| kept.contains(it)).count();
             top_kept[j] += top400.iter().filter(|it| kept.contains(it)).count();
-        }
-        let by_yaw: Vec<(f32, u32)> = all
-            .iter()
-            .map(|&(_, it)| {
-                let c = &codes[it as usize * CODE_BYTES..][..CODE_BYTES];
-                (q.score_squared(c), it)
-            })
-            .collect();
-        let ranked = best(by_yaw, *takes.last().expect("takes"));
-        for (j, &m) in takes.iter().enumerate() {
-            let kept: HashSet<u32> = ranked.iter().take(m).map(|x| x.1).collect();
-            ytruth_kept[j] += truth.iter().filter(|it| kept.contains(it)).count();
-            ytop_kept[j] += top400.iter().filter(|it| kept.contains(it)).count();
         }
         truths += truth.len();
         tops += top400.len();
@@ -100,23 +83,5 @@ fn main() {
             "first {m} at the hip turn: {}/{truths} of the exact top 10 held by the first {asked}, {}/{tops} of the first {}",
             truth_kept[j], top_kept[j], FIRST
         );
-        println!(
-            "first {m} by the first pass: {}/{truths} of the exact top 10 held by the first {asked}, {}/{tops} of the first {}",
-            ytruth_kept[j], ytop_kept[j], FIRST
-        );
     }
-}
-
-/// The weighted mean chord between the query turned to its hip line and a
-/// code's decoded directions, both sides' missing directions left out.
-fn chord_at_hip(d: &Directions, c: &[u8], w: &[f32; DIRECTIONS]) -> f32 {
-    let (q, p) = (hip_turned(d), decode_code(c));
-    let (mut num, mut den) = (0.0f32, 0.0f32);
-    for k in 0..DIRECTIONS {
-        if q[k] != glam::Vec3::ZERO && p[k] != glam::Vec3::ZERO {
-            num += w[k] * q[k].distance(p[k]);
-            den += w[k];
-        }
-    }
-    if den > 0.0 { num / den } else { f32::INFINITY }
 }

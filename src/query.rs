@@ -14,9 +14,8 @@
 //! a k-th match farther than [`FAR_MATCH`] after the tree's first round.
 //! Its candidates are the frames of lowest mean chord at the hip turn (and
 //! 15 degrees either side) among the nearest [`FAR_SCAN_CELLS`] cells'
-//! frames (`crate::index::cells`; a large scan ranks them by the mean
-//! squared chord at the best turn first, `cells::FIRST_PASS_FACTOR`),
-//! best first, the candidate
+//! frames (`crate::index::cells`; a large scan ranks them at the hip turn
+//! alone first, `cells::HIP_PASS_FACTOR`), best first, the candidate
 //! budget and then rounds of twice as many until two rounds in a row leave
 //! the top k unchanged (at most [`FAR_MAX_CANDIDATES`]); if they leave its
 //! k-th match within [`FAR_MATCH`] after all, the tree's rounds follow.

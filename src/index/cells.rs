@@ -159,19 +159,6 @@ pub struct ChordQuery {
     /// `[turn][coordinate][direction]`.
     q: [[[f32; DIRECTIONS]; 3]; TURNS],
     w: [f32; DIRECTIONS],
-    /// The first pass's query ([`ChordQuery::score_squared`]): rows of
-    /// the weighted directions (code units, times `dot_scale`, rounded)
-    /// that the code's rows are multiplied with, `[row][direction]`: `x`
-    /// and `z` for the floor dot product `A` (with the code's `x` and
-    /// `z`), `z` and `-x` for the cross term `B`, `y` for `Y`.
-    dot: [[i16; DIRECTIONS]; 5],
-    /// `dot_scale * SCALE * SCALE`: a dot product over the weights counted
-    /// times this is a mean cosine.
-    dot_norm: f32,
-    /// The weights counted for a code: `present[h][b]` sums the weights of
-    /// directions `8h + j` for the bits `j` set in `b` (the directions the
-    /// code has).
-    present: Box<[[f32; 256]; 2]>,
 }
 
 impl ChordQuery {
@@ -191,168 +178,7 @@ impl ChordQuery {
                 w[k] = 0.0;
             }
         }
-        // The largest weighted coordinate is i16::MAX: a code's 16
-        // directions times 127 times two rows of those stay well within
-        // an i32.
-        let top = w.iter().copied().fold(0.0f32, f32::max) * SCALE;
-        let dot_scale = if top > 0.0 {
-            i16::MAX as f32 / top
-        } else {
-            1.0
-        };
-        let h = &q[HIP];
-        let int = |v: f32| {
-            (v * dot_scale)
-                .round()
-                .clamp(-(i16::MAX as f32), i16::MAX as f32) as i16
-        };
-        let row = |j: usize, sign: f32| std::array::from_fn(|k| int(sign * h[j][k] * w[k]));
-        let dot = [
-            row(0, 1.0),
-            row(2, 1.0),
-            row(2, 1.0),
-            row(0, -1.0),
-            row(1, 1.0),
-        ];
-        let mut present = Box::new([[0.0f32; 256]; 2]);
-        for (h, t) in present.iter_mut().enumerate() {
-            for b in 1..256usize {
-                // The lower bits' sum plus the highest bit's weight.
-                let top = 7 - (b as u8).leading_zeros() as usize;
-                t[b] = t[b & !(1 << top)] + w[8 * h + top];
-            }
-        }
-        ChordQuery {
-            q,
-            w,
-            dot,
-            dot_norm: dot_scale * SCALE * SCALE,
-            present,
-        }
-    }
-
-    /// The far scan's first pass: the weighted mean squared chord to one
-    /// code at the turn about +Y that minimises it (Kovar's closed form),
-    /// with the code's squared lengths taken as 1 (they are, up to its
-    /// rounding): `2 - 2 (Y + sqrt(A^2 + B^2)) / D`, where `Y` is the weighted dot product of the up coordinates,
-    /// `A` of the floor ones, `B` their cross term and `D` the weights
-    /// counted. Three integer dot products of the code's bytes, no root a
-    /// direction: a fraction of [`ChordQuery::score`]'s work. Directions
-    /// missing on either side are left out, as there; f32::INFINITY when
-    /// none is on both sides.
-    #[inline(always)]
-    pub fn score_squared(&self, c: &[u8]) -> f32 {
-        let c: &[u8; CODE_BYTES] = c.try_into().expect("a code");
-        let (mut a, mut b, mut y) = (0i32, 0i32, 0i32);
-        for k in 0..DIRECTIONS {
-            let at = |j: usize| c[j * DIRECTIONS + k] as i8 as i32;
-            let (cx, cy, cz) = (at(0), at(1), at(2));
-            let d = |r: usize| self.dot[r][k] as i32;
-            a += cx * d(0) + cz * d(1);
-            b += cx * d(2) + cz * d(3);
-            y += cy * d(4);
-        }
-        self.squared_score(a, b, y, self.weights_present(code_missing(c)))
-    }
-
-    /// The weights of the directions not in the mask `missing` (bit `k`
-    /// for direction `k`).
-    #[inline(always)]
-    fn weights_present(&self, missing: u32) -> f32 {
-        let has = !missing;
-        self.present[0][(has & 0xff) as usize] + self.present[1][(has >> 8 & 0xff) as usize]
-    }
-
-    /// [`ChordQuery::score_squared`] from its dot products and the weights
-    /// counted, in the operations the AVX2 run does them in (so that the
-    /// two agree to the bit).
-    #[inline(always)]
-    fn squared_score(&self, a: i32, b: i32, y: i32, den: f32) -> f32 {
-        if den > 0.0 {
-            let (a, b) = (a as f32, b as f32);
-            let cos = (y as f32 + (a * a + b * b).sqrt()) / (den * self.dot_norm);
-            2.0 - 2.0 * cos
-        } else {
-            f32::INFINITY
-        }
-    }
-
-    /// [`ChordQuery::score_squared`] of consecutive codes, appended to
-    /// `out`: in AVX2 where the CPU has it.
-    pub fn score_run_squared(&self, codes: &[u8], out: &mut Vec<f32>) {
-        #[cfg(target_arch = "x86_64")]
-        if avx2_fma() {
-            // SAFETY: the CPU has the features the function is built for.
-            unsafe { self.score_run_squared_avx2(codes, out) };
-            return;
-        }
-        self.score_run_squared_portable(codes, out);
-    }
-
-    fn score_run_squared_portable(&self, codes: &[u8], out: &mut Vec<f32>) {
-        out.extend(
-            codes
-                .chunks_exact(CODE_BYTES)
-                .map(|c| self.score_squared(c)),
-        );
-    }
-
-    /// [`ChordQuery::score_squared`] in AVX2: each of a code's three rows
-    /// of 16 bytes widened to 16-bit lanes, the dot products by
-    /// `vpmaddwd`; [`BLOCK`] codes' lane sums reduced together
-    /// ([`sum_lanes8_i32`]) and finished in one go. A run's last codes
-    /// (fewer than eight) go one by one. The integer sums are exact, so
-    /// the scores are the portable ones to the bit.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
-    unsafe fn score_run_squared_avx2(&self, codes: &[u8], out: &mut Vec<f32>) {
-        use std::arch::x86_64::*;
-        out.reserve(codes.len() / CODE_BYTES);
-        // SAFETY: each load reads one row of 16 of the query's.
-        let rows: [__m256i; 5] =
-            std::array::from_fn(|r| unsafe { _mm256_loadu_si256(self.dot[r].as_ptr().cast()) });
-        let blocks = codes.chunks_exact(BLOCK * CODE_BYTES);
-        let rest = blocks.remainder();
-        let zero = _mm_setzero_si128();
-        let (zero_ps, two) = (_mm256_setzero_ps(), _mm256_set1_ps(2.0));
-        let (norm, none) = (_mm256_set1_ps(self.dot_norm), _mm256_set1_ps(f32::INFINITY));
-        let full = self.weights_present(0);
-        for block in blocks {
-            let mut missing = [0u32; BLOCK];
-            let per: [[__m256i; 3]; BLOCK] = std::array::from_fn(|i| {
-                let p = block[i * CODE_BYTES..][..CODE_BYTES].as_ptr();
-                // SAFETY: the three loads read the code's 48 bytes.
-                let [x, y, z] =
-                    [0, 1, 2].map(|j| unsafe { _mm_loadu_si128(p.add(j * DIRECTIONS).cast()) });
-                let gone = _mm_cmpeq_epi8(_mm_or_si128(_mm_or_si128(x, y), z), zero);
-                missing[i] = _mm_movemask_epi8(gone) as u32;
-                let [x, y, z] = [x, y, z].map(|v| _mm256_cvtepi8_epi16(v));
-                let a =
-                    _mm256_add_epi32(_mm256_madd_epi16(x, rows[0]), _mm256_madd_epi16(z, rows[1]));
-                let b =
-                    _mm256_add_epi32(_mm256_madd_epi16(x, rows[2]), _mm256_madd_epi16(z, rows[3]));
-                [a, b, _mm256_madd_epi16(y, rows[4])]
-            });
-            let [a, b, y] = [0, 1, 2]
-                .map(|s| _mm256_cvtepi32_ps(sum_lanes8_i32(&std::array::from_fn(|i| per[i][s]))));
-            let den = if missing.iter().all(|&m| m == 0) {
-                _mm256_set1_ps(full)
-            } else {
-                let dens: [f32; BLOCK] = missing.map(|m| self.weights_present(m));
-                // SAFETY: `dens` holds eight floats.
-                unsafe { _mm256_loadu_ps(dens.as_ptr()) }
-            };
-            // squared_score's operations in its order, none fused.
-            let root = _mm256_sqrt_ps(_mm256_add_ps(_mm256_mul_ps(a, a), _mm256_mul_ps(b, b)));
-            let cos = _mm256_div_ps(_mm256_add_ps(y, root), _mm256_mul_ps(den, norm));
-            let score = _mm256_sub_ps(two, _mm256_mul_ps(two, cos));
-            let score = _mm256_blendv_ps(none, score, _mm256_cmp_ps(den, zero_ps, _CMP_GT_OQ));
-            let mut got = [0.0f32; BLOCK];
-            // SAFETY: `got` holds eight floats.
-            unsafe { _mm256_storeu_ps(got.as_mut_ptr(), score) };
-            out.extend_from_slice(&got);
-        }
-        self.score_run_squared_portable(rest, out);
+        ChordQuery { q, w }
     }
 
     /// The lowest over the turns of the weighted mean chord (in unit
@@ -361,6 +187,20 @@ impl ChordQuery {
     /// both sides.
     #[inline(always)]
     pub fn score(&self, c: &[u8]) -> f32 {
+        self.score_at(c, 0..TURNS)
+    }
+
+    /// [`ChordQuery::score`] at the hip turn alone (no further turn): the
+    /// far scan's first pass ([`HIP_PASS_FACTOR`]).
+    #[inline(always)]
+    pub fn score_at_hip(&self, c: &[u8]) -> f32 {
+        self.score_at(c, HIP..HIP + 1)
+    }
+
+    /// [`ChordQuery::score`] over the turns `turns` (indices into
+    /// [`TURNS_DEGREES`]).
+    #[inline(always)]
+    fn score_at(&self, c: &[u8], turns: std::ops::Range<usize>) -> f32 {
         let c: &[u8; CODE_BYTES] = c.try_into().expect("a code");
         let mut num = [0.0f32; TURNS];
         let mut den = 0.0f32;
@@ -373,14 +213,15 @@ impl ChordQuery {
             } else {
                 0.0
             };
-            for (n, q) in num.iter_mut().zip(&self.q) {
+            for t in turns.clone() {
+                let q = &self.q[t];
                 let (dx, dy, dz) = (q[0][k] - x, q[1][k] - y, q[2][k] - z);
-                *n += w * (dx * dx + dy * dy + dz * dz).sqrt();
+                num[t] += w * (dx * dx + dy * dy + dz * dz).sqrt();
             }
             den += w;
         }
         if den > 0.0 {
-            num.iter().copied().fold(f32::INFINITY, f32::min) / (den * SCALE)
+            num[turns].iter().copied().fold(f32::INFINITY, f32::min) / (den * SCALE)
         } else {
             f32::INFINITY
         }
@@ -409,20 +250,39 @@ impl ChordQuery {
         best
     }
 
-    /// [`ChordQuery::score`] of consecutive codes, appended to `out`: in
-    /// AVX2 where the CPU has it.
+    /// [`ChordQuery::score`] of consecutive codes, appended to `out`.
     pub fn score_run(&self, codes: &[u8], out: &mut Vec<f32>) {
+        self.score_run_with::<false>(codes, out);
+    }
+
+    /// [`ChordQuery::score_at_hip`] of consecutive codes, appended to
+    /// `out`.
+    pub fn score_run_at_hip(&self, codes: &[u8], out: &mut Vec<f32>) {
+        self.score_run_with::<true>(codes, out);
+    }
+
+    /// [`ChordQuery::score_run`], or with `AT_HIP`
+    /// [`ChordQuery::score_run_at_hip`]: in AVX2 where the CPU has it.
+    fn score_run_with<const AT_HIP: bool>(&self, codes: &[u8], out: &mut Vec<f32>) {
         #[cfg(target_arch = "x86_64")]
         if avx2_fma() {
             // SAFETY: the CPU has the features the function is built for.
-            unsafe { self.score_run_avx2(codes, out) };
+            unsafe { self.score_run_avx2::<AT_HIP>(codes, out) };
             return;
         }
-        self.score_run_portable(codes, out);
+        if AT_HIP {
+            self.score_run_at_hip_portable(codes, out);
+        } else {
+            self.score_run_portable(codes, out);
+        }
     }
 
     fn score_run_portable(&self, codes: &[u8], out: &mut Vec<f32>) {
         out.extend(codes.chunks_exact(CODE_BYTES).map(|c| self.score(c)));
+    }
+
+    fn score_run_at_hip_portable(&self, codes: &[u8], out: &mut Vec<f32>) {
+        out.extend(codes.chunks_exact(CODE_BYTES).map(|c| self.score_at_hip(c)));
     }
 
     /// [`ChordQuery::score_centre`] of consecutive centres, appended to
@@ -441,10 +301,10 @@ impl ChordQuery {
     /// 8-lane vectors per coordinate. Codes go [`BLOCK`] at a time: each
     /// code's sums stay in vectors until the block's are reduced together
     /// ([`sum_lanes8`]), one lane a code, and its scores are finished in
-    /// one go.
+    /// one go. With `AT_HIP`, [`ChordQuery::score_at_hip`] instead.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
-    unsafe fn score_run_avx2(&self, codes: &[u8], out: &mut Vec<f32>) {
+    unsafe fn score_run_avx2<const AT_HIP: bool>(&self, codes: &[u8], out: &mut Vec<f32>) {
         use std::arch::x86_64::*;
         out.reserve(codes.len() / CODE_BYTES);
         let lanes = self.lanes();
@@ -454,19 +314,26 @@ impl ChordQuery {
         let scale = _mm256_set1_ps(SCALE);
         let none = _mm256_set1_ps(f32::INFINITY);
         for block in blocks {
-            // per[i][s]: sum `s` (the three turns' numerators, then the
-            // weights) of code `i`, by lanes. Built whole, not zeroed and
-            // then written: the zeroing was a call of memset a block.
-            let per: [[__m256; TURNS + 1]; BLOCK] = std::array::from_fn(|i| {
+            // sums[s][i]: sum `s` (the three turns' numerators, then the
+            // weights) of code `i`, by lanes.
+            let mut sums = [[zero; BLOCK]; TURNS + 1];
+            for i in 0..BLOCK {
                 let c: &[u8; CODE_BYTES] = block[i * CODE_BYTES..][..CODE_BYTES]
                     .try_into()
                     .expect("a code");
-                self.sums_avx2(&lanes, |o| code_lane(c, o), true)
-            });
-            let sums = |s: usize| sum_lanes8(&std::array::from_fn(|i| per[i][s]));
-            let [n0, n1, n2] = [0, 1, 2].map(sums);
-            let best = _mm256_min_ps(n0, _mm256_min_ps(n1, n2));
-            let den = sums(TURNS);
+                let [n0, n1, n2, den] = self.sums_avx2::<AT_HIP>(&lanes, |o| code_lane(c, o), true);
+                sums[0][i] = n0;
+                sums[1][i] = n1;
+                sums[2][i] = n2;
+                sums[3][i] = den;
+            }
+            let best = if AT_HIP {
+                sum_lanes8(&sums[HIP])
+            } else {
+                let [n0, n1, n2] = [0, 1, 2].map(|t| sum_lanes8(&sums[t]));
+                _mm256_min_ps(n0, _mm256_min_ps(n1, n2))
+            };
+            let den = sum_lanes8(&sums[TURNS]);
             let score = _mm256_div_ps(best, _mm256_mul_ps(den, scale));
             let score = _mm256_blendv_ps(none, score, _mm256_cmp_ps(den, zero, _CMP_GT_OQ));
             let mut got = [0.0f32; BLOCK];
@@ -476,7 +343,7 @@ impl ChordQuery {
         }
         for c in rest.chunks_exact(CODE_BYTES) {
             let c: &[u8; CODE_BYTES] = c.try_into().expect("a code");
-            out.push(self.chord_avx2(&lanes, |o| code_lane(c, o), true));
+            out.push(self.chord_avx2::<AT_HIP>(&lanes, |o| code_lane(c, o), true));
         }
     }
 
@@ -494,7 +361,7 @@ impl ChordQuery {
             let p = c.as_ptr();
             // SAFETY: every load reads 8 floats within one centre.
             let lane = |o: usize| unsafe { _mm256_mul_ps(scale, _mm256_loadu_ps(p.add(o))) };
-            out.push(self.chord_avx2(&lanes, lane, false));
+            out.push(self.chord_avx2::<false>(&lanes, lane, false));
         }
     }
 
@@ -520,18 +387,23 @@ impl ChordQuery {
     /// whose coordinate `j` of directions `8h..8h + 8` is `lane(16 j + 8
     /// h)` in code units. With `masked`, directions that are zero on the
     /// pose's side are left out ([`ChordQuery::score`]); without, every
-    /// direction counts ([`ChordQuery::score_centre`]).
+    /// direction counts ([`ChordQuery::score_centre`]). With `AT_HIP`, at
+    /// the hip turn alone.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
     #[inline]
-    fn chord_avx2(
+    fn chord_avx2<const AT_HIP: bool>(
         &self,
         l: &QueryLanes,
         lane: impl Fn(usize) -> std::arch::x86_64::__m256,
         masked: bool,
     ) -> f32 {
-        let [n0, n1, n2, den] = hsum4(self.sums_avx2(l, lane, masked));
-        let best = n0.min(n1).min(n2);
+        let [n0, n1, n2, den] = hsum4(self.sums_avx2::<AT_HIP>(l, lane, masked));
+        let best = if AT_HIP {
+            [n0, n1, n2][HIP]
+        } else {
+            n0.min(n1).min(n2)
+        };
         if den > 0.0 {
             best / (den * SCALE)
         } else {
@@ -540,11 +412,12 @@ impl ChordQuery {
     }
 
     /// [`ChordQuery::chord_avx2`]'s sums by lanes, not yet added up: each
-    /// turn's weighted chords, then the weights counted.
+    /// turn's weighted chords, then the weights counted. With `AT_HIP`,
+    /// only the hip turn's chords (the others' sums stay zero).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
     #[inline]
-    fn sums_avx2(
+    fn sums_avx2<const AT_HIP: bool>(
         &self,
         l: &QueryLanes,
         lane: impl Fn(usize) -> std::arch::x86_64::__m256,
@@ -565,7 +438,8 @@ impl ChordQuery {
                 l.w[h]
             };
             den = _mm256_add_ps(den, wm);
-            for (n, qt) in num.iter_mut().zip(&l.q) {
+            let turns = if AT_HIP { HIP..HIP + 1 } else { 0..TURNS };
+            for (n, qt) in num[turns.clone()].iter_mut().zip(&l.q[turns]) {
                 let dx = _mm256_sub_ps(qt[0][h], x);
                 let dy = _mm256_sub_ps(qt[1][h], y);
                 let dz = _mm256_sub_ps(qt[2][h], z);
@@ -713,29 +587,25 @@ pub fn any_within(q: &ChordQuery, cells: &Cells, codes: &[u8], among: &[u32], ba
 }
 
 /// A far scan of more than this many times the items it is asked for
-/// scores every item by its first pass first ([`ChordQuery::score_squared`]:
-/// the mean squared chord at the best turn, integer dot products and no
-/// root a direction), and by the mean chord at every turn only the best
-/// this many times the items asked for by that. Measured on the
+/// scores every item at the hip turn alone first ([`ChordQuery::score_at_hip`]:
+/// a third of the chords, half the time per code), and at every turn only
+/// the best this many times the items asked for by that. Measured on the
 /// evaluation's grown stores with queries of skeletons not in the store
 /// and query seeds other than the evaluation's (`cargo run --release
 /// --example hip_pass -- STORE QUERIES SEED`): of the exhaustive scan's
 /// top 10 that the every-turn scan's first 6,400 held, the first 6,400,
-/// 12,800 and 25,600 by the first pass held 596, 600 and 600 of 600 at 1M
-/// frames (60 queries, seed 7) and 365, 378 and 390 of 390 at 10M (40
+/// 12,800 and 25,600 at the hip turn held 600, 600 and 600 of 600 at 1M
+/// frames (60 queries, seed 7) and 393, 395 and 399 of 400 at 10M (40
 /// queries, seed 8), where each pose has ten times the near-copies; of the
-/// every-turn scan's first 400, 23,364, 23,865 and 23,986 of 24,000 at
-/// 1M, 13,917, 15,397 and 15,835 of 16,000 at 10M. The mean chord at the
-/// hip turn alone, the first pass before, held 600 / 600 / 600 and 383 /
-/// 385 / 389 of the same top 10 (24,000 and 15,530 of the first 400s at
-/// 25,600), at about twice the time a code.
-pub const FIRST_PASS_FACTOR: usize = 4;
+/// every-turn scan's first 400, 23,654, 23,992 and 24,000 of 24,000 at
+/// 1M, 15,271, 15,399 and 15,530 of 16,000 at 10M.
+pub const HIP_PASS_FACTOR: usize = 4;
 
 /// The `n` items of `runs` of lowest mean chord to the query, ascending
 /// (ties by item), scored in parallel. Runs of at most
-/// [`FIRST_PASS_FACTOR`] times `n` items are scored at every turn
+/// [`HIP_PASS_FACTOR`] times `n` items are scored at every turn
 /// ([`lowest_by`]); larger ones in two passes: every item at the hip turn
-/// alone, then the best [`FIRST_PASS_FACTOR`] times `n` of those at every
+/// alone, then the best [`HIP_PASS_FACTOR`] times `n` of those at every
 /// turn, whose best `n` are returned.
 fn lowest_of_runs(
     q: &ChordQuery,
@@ -744,18 +614,18 @@ fn lowest_of_runs(
     n: usize,
 ) -> Vec<(f32, u32)> {
     let held: usize = runs.iter().map(|r| r.len()).sum();
-    let first = FIRST_PASS_FACTOR.saturating_mul(n);
+    let first = HIP_PASS_FACTOR.saturating_mul(n);
     if held <= first {
         return lowest_by(q, codes, &runs, n);
     }
-    // Every item's key by the first pass, then the lowest `first` of them.
+    // Every item's key at the hip turn, then the lowest `first` of them.
     let keyed: Vec<Vec<u64>> = in_pieces(&runs)
         .map(|piece| {
             let mut keys = Vec::with_capacity(piece.iter().map(|r| r.len()).sum());
             let mut s = Vec::new();
             for r in piece {
                 s.clear();
-                q.score_run_squared(&codes[r.start * CODE_BYTES..r.end * CODE_BYTES], &mut s);
+                q.score_run_at_hip(&codes[r.start * CODE_BYTES..r.end * CODE_BYTES], &mut s);
                 keys.extend(
                     s.iter()
                         .zip(r.start as u32..)
@@ -1436,29 +1306,6 @@ fn sum_lanes8(v: &[std::arch::x86_64::__m256; BLOCK]) -> std::arch::x86_64::__m2
     )
 }
 
-/// [`sum_lanes8`] of integer vectors: lane `i` the sum of `v[i]`'s lanes
-/// (wrapping, as integer sums are exact within range).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-fn sum_lanes8_i32(v: &[std::arch::x86_64::__m256i; BLOCK]) -> std::arch::x86_64::__m256i {
-    use std::arch::x86_64::*;
-    let t = [0, 2, 4, 6].map(|i| _mm256_hadd_epi32(v[i], v[i + 1]));
-    let u0 = _mm256_hadd_epi32(t[0], t[1]);
-    let u1 = _mm256_hadd_epi32(t[2], t[3]);
-    _mm256_add_epi32(
-        _mm256_permute2x128_si256(u0, u1, 0x20),
-        _mm256_permute2x128_si256(u0, u1, 0x31),
-    )
-}
-
-/// The directions a code lacks (all three coordinates zero), bit `k` for
-/// direction `k`.
-fn code_missing(c: &[u8]) -> u32 {
-    (0..DIRECTIONS)
-        .filter(|&k| c[k] == 0 && c[DIRECTIONS + k] == 0 && c[2 * DIRECTIONS + k] == 0)
-        .fold(0, |m, k| m | 1 << k)
-}
-
 /// Whether the CPU has AVX2 and FMA.
 fn avx2_fma() -> bool {
     #[cfg(target_arch = "x86_64")]
@@ -1722,6 +1569,9 @@ mod tests {
             q.score_run(&codes, &mut fast);
             let mut plain = Vec::new();
             q.score_run_portable(&codes, &mut plain);
+            let (mut fast_hip, mut plain_hip) = (Vec::new(), Vec::new());
+            q.score_run_at_hip(&codes, &mut fast_hip);
+            q.score_run_at_hip_portable(&codes, &mut plain_hip);
             for (i, c) in codes.chunks_exact(CODE_BYTES).enumerate() {
                 let p: Directions = std::array::from_fn(|k| {
                     Vec3::new(
@@ -1746,62 +1596,23 @@ mod tests {
                 let want = at_turn.iter().copied().fold(f32::INFINITY, f32::min);
                 assert!((fast[i] - want).abs() < 1e-4, "{} vs {want}", fast[i]);
                 assert!((fast[i] - plain[i]).abs() < 1e-5);
+                // The hip turn alone: no further turn.
+                assert_eq!(TURNS_DEGREES[HIP], 0.0);
+                let want = at_turn[HIP];
+                assert!(
+                    (fast_hip[i] - want).abs() < 1e-4,
+                    "{} vs {want}",
+                    fast_hip[i]
+                );
+                assert!((fast_hip[i] - plain_hip[i]).abs() < 1e-5);
+                assert!(fast_hip[i] >= fast[i] - 1e-6);
             }
-        }
-    }
-
-    /// The first pass's closed form against a dense search over the turn:
-    /// the lowest over 7,200 turns about +Y of the weighted mean of
-    /// `|q|^2 + 1 - 2 q.c` (the squared chord with the code's squared
-    /// length taken as 1), both sides' missing directions left out.
-    #[test]
-    fn score_squared_is_the_lowest_mean_squared_chord_over_turns() {
-        let mut rng = crate::variants::Rng::new(6);
-        let w = base_weights();
-        for i in 0..40 {
-            let mut qd = pose(&mut rng);
-            qd[2] = Vec3::ZERO;
-            let mut d = pose(&mut rng);
-            if i % 3 == 0 {
-                d[7] = Vec3::ZERO;
-            }
-            if i % 4 == 0 {
-                // A near copy, turned: the lowest is near zero.
-                let r = glam::Mat3::from_rotation_y(rng.range(-3.0, 3.0) as f32);
-                d = qd.map(|v| r * v);
-            }
-            let c = encode_code(&d);
-            // The code's vectors as they are (not made unit).
-            let p: Directions = std::array::from_fn(|k| {
-                Vec3::new(
-                    c[k] as i8 as f32,
-                    c[DIRECTIONS + k] as i8 as f32,
-                    c[2 * DIRECTIONS + k] as i8 as f32,
-                ) / SCALE
-            });
-            let q = ChordQuery::new(&qd, &w);
-            let mut lowest = f32::INFINITY;
-            for t in 0..7200 {
-                let r = glam::Mat3::from_rotation_y((t as f32 / 20.0).to_radians());
-                let (mut num, mut den) = (0.0f32, 0.0f32);
-                for k in 0..DIRECTIONS {
-                    if qd[k] != Vec3::ZERO && p[k] != Vec3::ZERO {
-                        num += w[k] * (2.0 - 2.0 * qd[k].dot(r * p[k]));
-                        den += w[k];
-                    }
-                }
-                lowest = lowest.min(num / den);
-            }
-            let got = q.score_squared(&c);
-            // The turn's steps (1/20 degree) and the query's 16-bit
-            // rounding.
-            assert!((got - lowest).abs() < 2e-4, "{got} vs {lowest}");
         }
     }
 
     /// The AVX2 scan, which scores codes eight at a time and the rest one
     /// by one, against the portable loop for every count of codes across
-    /// three blocks, at every turn and by the first pass; among them codes with no direction (and so none on
+    /// three blocks, at every turn and at the hip turn alone; among them codes with no direction (and so none on
     /// both sides), whose score is infinite, and some without one the
     /// query has.
     #[test]
@@ -1822,12 +1633,12 @@ mod tests {
         let mut qd = pose(&mut rng);
         qd[9] = Vec3::ZERO;
         let q = ChordQuery::new(&qd, &w);
-        for (n, squared) in (0..=27).flat_map(|n| [(n, false), (n, true)]) {
+        for (n, at_hip) in (0..=27).flat_map(|n| [(n, false), (n, true)]) {
             let run = &codes[..n * CODE_BYTES];
             let (mut fast, mut plain) = (Vec::new(), Vec::new());
-            if squared {
-                q.score_run_squared(run, &mut fast);
-                q.score_run_squared_portable(run, &mut plain);
+            if at_hip {
+                q.score_run_at_hip(run, &mut fast);
+                q.score_run_at_hip_portable(run, &mut plain);
             } else {
                 q.score_run(run, &mut fast);
                 q.score_run_portable(run, &mut plain);
@@ -1836,9 +1647,6 @@ mod tests {
             for (i, (a, b)) in fast.iter().zip(&plain).enumerate() {
                 if i % 7 == 3 {
                     assert_eq!((*a, *b), (f32::INFINITY, f32::INFINITY), "code {i} of {n}");
-                } else if squared {
-                    // Integer sums: the same to the bit.
-                    assert!(b.is_finite() && a == b, "code {i} of {n}: {a} vs {b}");
                 } else {
                     assert!(
                         b.is_finite() && (a - b).abs() < 1e-5,
@@ -1870,15 +1678,15 @@ mod tests {
         assert_eq!(got, want);
     }
 
-    /// The far scan of `items`, plainly: the best [`FIRST_PASS_FACTOR`]
-    /// times `n` by the first pass (all of them, if no more), and of
+    /// The far scan of `items`, plainly: the best [`HIP_PASS_FACTOR`]
+    /// times `n` at the hip turn alone (all of them, if no more), and of
     /// those the best `n` at every turn.
     fn two_passes(q: &ChordQuery, codes: &[u8], items: &[u32], n: usize) -> Vec<(f32, u32)> {
         let code = |it: u32| &codes[it as usize * CODE_BYTES..][..CODE_BYTES];
         let mut first = items.to_vec();
-        if items.len() > FIRST_PASS_FACTOR * n {
-            let by_first = items.iter().map(|&it| (q.score_squared(code(it)), it));
-            first = best(by_first.collect(), FIRST_PASS_FACTOR * n)
+        if items.len() > HIP_PASS_FACTOR * n {
+            let at_hip = items.iter().map(|&it| (q.score_at_hip(code(it)), it));
+            first = best(at_hip.collect(), HIP_PASS_FACTOR * n)
                 .into_iter()
                 .map(|(_, it)| it)
                 .collect();
