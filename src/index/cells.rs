@@ -314,26 +314,23 @@ impl ChordQuery {
         let scale = _mm256_set1_ps(SCALE);
         let none = _mm256_set1_ps(f32::INFINITY);
         for block in blocks {
-            // sums[s][i]: sum `s` (the three turns' numerators, then the
-            // weights) of code `i`, by lanes.
-            let mut sums = [[zero; BLOCK]; TURNS + 1];
-            for i in 0..BLOCK {
+            // per[i][s]: sum `s` (the three turns' numerators, then the
+            // weights) of code `i`, by lanes. Built whole: an array zeroed
+            // first and then written was a call of memset a block.
+            let per: [[__m256; TURNS + 1]; BLOCK] = std::array::from_fn(|i| {
                 let c: &[u8; CODE_BYTES] = block[i * CODE_BYTES..][..CODE_BYTES]
                     .try_into()
                     .expect("a code");
-                let [n0, n1, n2, den] = self.sums_avx2::<AT_HIP>(&lanes, |o| code_lane(c, o), true);
-                sums[0][i] = n0;
-                sums[1][i] = n1;
-                sums[2][i] = n2;
-                sums[3][i] = den;
-            }
+                self.sums_avx2::<AT_HIP>(&lanes, |o| code_lane(c, o), true)
+            });
+            let sums = |s: usize| sum_lanes8(&std::array::from_fn(|i| per[i][s]));
             let best = if AT_HIP {
-                sum_lanes8(&sums[HIP])
+                sums(HIP)
             } else {
-                let [n0, n1, n2] = [0, 1, 2].map(|t| sum_lanes8(&sums[t]));
+                let [n0, n1, n2] = [0, 1, 2].map(sums);
                 _mm256_min_ps(n0, _mm256_min_ps(n1, n2))
             };
-            let den = sum_lanes8(&sums[TURNS]);
+            let den = sums(TURNS);
             let score = _mm256_div_ps(best, _mm256_mul_ps(den, scale));
             let score = _mm256_blendv_ps(none, score, _mm256_cmp_ps(den, zero, _CMP_GT_OQ));
             let mut got = [0.0f32; BLOCK];
