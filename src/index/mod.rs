@@ -354,15 +354,24 @@ fn nonzero(n: usize) -> NonZero<usize> {
 }
 
 /// The item of `gid` by binary search over the items sorted by gid
-/// (`None` also for an out-of-range entry of a damaged file).
+/// (`None` also for an out-of-range entry of a damaged file), among the
+/// places it can have: the `n` gids are distinct and below `next_gid`,
+/// so the one at place `r` is at least `r` and at most `r` plus the
+/// `next_gid - n` gids no item holds (removed clips). A store without
+/// removed clips has its item at place `gid`: two reads, not two a step
+/// of a search over all (at 1M frames, 20 steps of reads far apart).
 fn find_item(
     n: usize,
+    next_gid: u64,
     gid: u64,
     by_gid: impl Fn(usize) -> u32,
     gid_of: impl Fn(u32) -> Option<u32>,
 ) -> Option<u32> {
     let g = u32::try_from(gid).ok()?;
-    let (mut lo, mut hi) = (0usize, n);
+    let gaps = next_gid.saturating_sub(n as u64);
+    let hi = usize::try_from(gid).map_or(n, |i| i.saturating_add(1).min(n));
+    let lo = usize::try_from(gid.saturating_sub(gaps)).map_or(hi, |i| i.min(hi));
+    let (mut lo, mut hi) = (lo, hi);
     while lo < hi {
         let mid = (lo + hi) / 2;
         let item = by_gid(mid);
@@ -397,6 +406,7 @@ impl KeyIndex for OwnedIndex {
     fn item_of(&self, gid: u64) -> Option<u32> {
         find_item(
             self.gids.len(),
+            self.next_gid,
             gid,
             |i| self.by_gid[i],
             |it| self.gids.get(it as usize).copied(),
@@ -463,6 +473,7 @@ impl KeyIndex for MappedIndex {
     fn item_of(&self, gid: u64) -> Option<u32> {
         find_item(
             self.n,
+            self.next_gid,
             gid,
             |i| self.u32_at(self.by_gid_off + 4 * i),
             |it| ((it as usize) < self.n).then(|| self.u32_at(self.gids_off + 4 * it as usize)),
@@ -964,6 +975,14 @@ mod tests {
 
     /// An index over random poses with gaps in its gids (removed clips).
     fn random_index(n: usize, seed: u64) -> OwnedIndex {
+        let gids = (0..n as u32).map(|i| 3 * i + i % 2).collect();
+        index_of_gids(seed, gids, 3 * n as u64)
+    }
+
+    /// An index over random poses, one for each of `gids` (ascending,
+    /// below `next_gid`).
+    fn index_of_gids(seed: u64, gids: Vec<u32>, next_gid: u64) -> OwnedIndex {
+        let n = gids.len();
         let mut rng = crate::variants::Rng::new(seed);
         let poses: Vec<Directions> = (0..n)
             .map(|_| {
@@ -980,10 +999,43 @@ mod tests {
         let projection = Projection::fit_poses(&poses);
         let collected = Collected {
             keys: poses.iter().map(|d| projection.key_of(d)).collect(),
-            gids: (0..n as u32).map(|i| 3 * i + i % 2).collect(),
+            gids,
             codes: poses.iter().flat_map(encode_code).collect(),
         };
-        build_from(collected, 3 * n as u64, projection).unwrap()
+        build_from(collected, next_gid, projection).unwrap()
+    }
+
+    /// `item_of` narrows its search to the places a gid can have: against
+    /// a scan of every item, for every gid up to past the last, with no
+    /// gaps, a few, many, and gaps at the start and the end.
+    #[test]
+    fn item_of_is_a_scan_of_the_items() {
+        let mut rng = crate::variants::Rng::new(8);
+        let cases: Vec<(Vec<u32>, u64)> = vec![
+            ((0..700).collect(), 700),
+            ((0..700).filter(|g| !(100..140).contains(g)).collect(), 700),
+            ((0..700).filter(|_| rng.next_u64() % 3 != 0).collect(), 700),
+            ((50..650).collect(), 700),
+            ((0..600).collect(), 700),
+            (vec![], 9),
+        ];
+        let dir = tempfile::tempdir().unwrap();
+        for (case, (gids, next_gid)) in cases.into_iter().enumerate() {
+            let index = index_of_gids(3, gids.clone(), next_gid);
+            let path = dir.path().join(format!("{case}.kdtree"));
+            write(&path, &index, 1).unwrap();
+            let mapped = load(&path).unwrap().unwrap();
+            for g in (0..next_gid + 5).chain([u32::MAX as u64, u64::MAX]) {
+                let want = (0..index.len() as u32).find(|&it| index.gid(it) == g);
+                assert_eq!(index.item_of(g), want, "gid {g}, {} items", gids.len());
+                assert_eq!(
+                    mapped.item_of(g),
+                    want,
+                    "mapped: gid {g}, {} items",
+                    gids.len()
+                );
+            }
+        }
     }
 
     #[test]
