@@ -1014,7 +1014,12 @@ mod tests {
         let cases: Vec<(Vec<u32>, u64)> = vec![
             ((0..700).collect(), 700),
             ((0..700).filter(|g| !(100..140).contains(g)).collect(), 700),
-            ((0..700).filter(|_| rng.next_u64() % 3 != 0).collect(), 700),
+            (
+                (0..700)
+                    .filter(|_| !rng.next_u64().is_multiple_of(3))
+                    .collect(),
+                700,
+            ),
             ((50..650).collect(), 700),
             ((0..600).collect(), 700),
             (vec![], 9),
