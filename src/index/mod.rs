@@ -369,9 +369,8 @@ fn find_item(
 ) -> Option<u32> {
     let g = u32::try_from(gid).ok()?;
     let gaps = next_gid.saturating_sub(n as u64);
-    let hi = usize::try_from(gid).map_or(n, |i| i.saturating_add(1).min(n));
-    let lo = usize::try_from(gid.saturating_sub(gaps)).map_or(hi, |i| i.min(hi));
-    let (mut lo, mut hi) = (lo, hi);
+    let mut hi = usize::try_from(gid).map_or(n, |i| i.saturating_add(1).min(n));
+    let mut lo = usize::try_from(gid.saturating_sub(gaps)).map_or(hi, |i| i.min(hi));
     while lo < hi {
         let mid = (lo + hi) / 2;
         let item = by_gid(mid);
