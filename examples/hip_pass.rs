@@ -12,10 +12,14 @@ use posedb::advanced::Internals;
 use posedb::align::direction_weights;
 use posedb::db::PoseDb;
 use posedb::index::cells::{CODE_BYTES, ChordQuery, best};
-use posedb::query::{FAR_MAX_CANDIDATES, FAR_MIN_SCAN, FAR_SCAN_CELLS};
-use posedb::query::{QueryPose, SearchOptions};
+use posedb::query::FAR_MAX_CANDIDATES;
+use posedb::query::QueryPose;
 use std::collections::HashSet;
 use std::path::Path;
+
+#[path = "common/far_truth.rs"]
+mod far_truth;
+use far_truth::{FarTruth, far_scan, far_truth};
 
 /// The first frames of the every-turn ranking counted in (b).
 const FIRST: usize = 400;
@@ -29,14 +33,9 @@ fn main() {
     let snap = db.snapshot().expect("snapshot");
     let index = db.index_for(&snap).expect("index");
     let w = direction_weights(&Default::default());
-    let exact = SearchOptions {
-        exact: true,
-        ..Default::default()
-    };
     let (srcs, _) = posedb::eval::sources(Path::new("../shared/data/bvh"));
     let queries = posedb::eval::speed_queries(&srcs, 2 * n, seed ^ posedb::eval::SPEED_SEED);
-    let cell_size = index.len() / index.cells().len().max(1);
-    let scan = (FAR_SCAN_CELLS * cell_size).max(FAR_MIN_SCAN);
+    let scan = far_scan(index.as_ref());
     let asked = FAR_MAX_CANDIDATES;
     let takes = [asked, 2 * asked, 4 * asked];
     let (mut truths, mut tops) = (0usize, 0usize);
@@ -45,18 +44,11 @@ fn main() {
     for sq in queries.iter().filter(|q| q.held_out).take(n) {
         let pose = QueryPose::of_frame(sq.clip, sq.frame);
         let d = pose.directions();
-        // Every frame the search's scan covers, by the mean chord at every
-        // turn (a scan asked for all it covers takes no first pass).
-        let all = index.nearest_by_chords(d, &w, scan, scan);
-        let first: HashSet<u32> = all.iter().take(asked).map(|x| x.1).collect();
-        let top400: Vec<u32> = all.iter().take(FIRST).map(|x| x.1).collect();
-        let truth: Vec<u32> = posedb::query::search(&snap, None, &pose, &exact)
-            .expect("scan")
-            .matches
-            .iter()
-            .filter_map(|m| index.item_of(m.gid))
-            .filter(|it| first.contains(it))
-            .collect();
+        let FarTruth {
+            all,
+            truth,
+            top: top400,
+        } = far_truth(&snap, index.as_ref(), &pose, scan, asked, FIRST);
         let q = ChordQuery::new(d, &w);
         let at_hip: Vec<(f32, u32)> = all
             .iter()

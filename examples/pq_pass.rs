@@ -31,10 +31,14 @@ use posedb::align::direction_weights;
 use posedb::db::PoseDb;
 use posedb::descriptor::DIRECTIONS;
 use posedb::index::cells::{CODE_BYTES, ChordQuery, best, decode_code, hip_turned};
-use posedb::query::{FAR_MAX_CANDIDATES, FAR_MIN_SCAN, FAR_SCAN_CELLS};
-use posedb::query::{QueryPose, SearchOptions};
+use posedb::query::FAR_MAX_CANDIDATES;
+use posedb::query::QueryPose;
 use std::collections::HashSet;
 use std::path::Path;
+
+#[path = "common/far_truth.rs"]
+mod far_truth;
+use far_truth::{FarTruth, far_scan, far_truth};
 
 /// The octahedral grid cell of a unit vector, `b` bits a coordinate.
 fn grid_cell(v: Vec3, b: u32) -> (u32, u32) {
@@ -285,7 +289,8 @@ fn kernels(
 ) {
     let m = 150_000.min(codes.len() / CODE_BYTES);
     let long = &codes[..m * CODE_BYTES];
-    let short: Vec<u8> = long
+    // Every code of the store as 16 bytes, 255 for a missing direction.
+    let all_short: Vec<u8> = codes
         .chunks_exact(CODE_BYTES)
         .flat_map(|c| {
             trained
@@ -293,6 +298,7 @@ fn kernels(
                 .map(|x| if x == u32::MAX { 255 } else { x.min(254) as u8 })
         })
         .collect();
+    let short = &all_short[..m * DIRECTIONS];
     let t = trained.tables(q, w);
     let mut num = [[0.0f32; 256]; DIRECTIONS];
     let mut den = [[0.0f32; 256]; DIRECTIONS];
@@ -326,7 +332,7 @@ fn kernels(
     });
     let look = median(&mut || {
         out.clear();
-        lookup_scan(&num, &den, &short, &mut out);
+        lookup_scan(&num, &den, short, &mut out);
         out[m / 2]
     });
     println!(
@@ -335,20 +341,14 @@ fn kernels(
     // Both threads, each half of 150,000 codes from a place that moves by
     // 150,000 from run to run over the whole store (48 bytes a code: more
     // than the L3 from 700,000 codes on), as queries read cells all over.
-    let all_short: Vec<u8> = codes
-        .chunks_exact(CODE_BYTES)
-        .flat_map(|c| {
-            trained
-                .code(c)
-                .map(|x| if x == u32::MAX { 255 } else { x.min(254) as u8 })
-        })
-        .collect();
     let total = codes.len() / CODE_BYTES;
     let windows = (total / m).max(1);
-    let spread = |f: &(dyn Fn(usize, usize) -> f32 + Sync)| {
+    // Median of 15 runs on two threads, each scoring half of `m` codes
+    // from `at(run)` on.
+    let two_threads = |at: &dyn Fn(usize) -> usize, f: &(dyn Fn(usize, usize) -> f32 + Sync)| {
         let mut times: Vec<f64> = (0..15)
             .map(|r| {
-                let at = (r % windows) * m;
+                let at = at(r);
                 let t = std::time::Instant::now();
                 let (a, b) = rayon::join(|| f(at, m / 2), || f(at + m / 2, m - m / 2));
                 std::hint::black_box(a + b);
@@ -358,12 +358,13 @@ fn kernels(
         times.sort_by(f64::total_cmp);
         times[7]
     };
-    let hip2 = spread(&|at, len| {
+    let moving = |r: usize| (r % windows) * m;
+    let hip2 = two_threads(&moving, &|at, len| {
         let mut o = Vec::with_capacity(len);
         cq.score_run_at_hip(&codes[at * CODE_BYTES..(at + len) * CODE_BYTES], &mut o);
         o[len / 2]
     });
-    let look2 = spread(&|at, len| {
+    let look2 = two_threads(&moving, &|at, len| {
         let mut o = Vec::with_capacity(len);
         lookup_scan(
             &num,
@@ -376,19 +377,7 @@ fn kernels(
     println!(
         "{m} codes, two threads, each run {m} codes further into the store's {total}, median of 15: the hip turn's scan {hip2:.3} ms, the lookup scan {look2:.3} ms"
     );
-    let cached = |f: &(dyn Fn(usize, usize) -> f32 + Sync)| {
-        let mut times: Vec<f64> = (0..15)
-            .map(|_| {
-                let t = std::time::Instant::now();
-                let (a, b) = rayon::join(|| f(0, m / 2), || f(m / 2, m - m / 2));
-                std::hint::black_box(a + b);
-                t.elapsed().as_secs_f64() * 1e3
-            })
-            .collect();
-        times.sort_by(f64::total_cmp);
-        times[7]
-    };
-    let hip3 = cached(&|at, len| {
+    let hip3 = two_threads(&|_| 0, &|at, len| {
         let mut o = Vec::with_capacity(len);
         for _ in 0..10 {
             o.clear();
@@ -448,14 +437,9 @@ fn main() {
     let snap = db.snapshot().expect("snapshot");
     let index = db.index_for(&snap).expect("index");
     let w = direction_weights(&Default::default());
-    let exact = SearchOptions {
-        exact: true,
-        ..Default::default()
-    };
     let (srcs, _) = posedb::eval::sources(Path::new("../shared/data/bvh"));
     let queries = posedb::eval::speed_queries(&srcs, 2 * n, seed ^ posedb::eval::SPEED_SEED);
-    let cell_size = index.len() / index.cells().len().max(1);
-    let scan = (FAR_SCAN_CELLS * cell_size).max(FAR_MIN_SCAN);
+    let scan = far_scan(index.as_ref());
     let asked = FAR_MAX_CANDIDATES;
     let takes = [asked, 2 * asked, 4 * asked, 8 * asked];
     let (mut truths, mut tops) = (0usize, 0usize);
@@ -478,18 +462,11 @@ fn main() {
     for sq in queries.iter().filter(|q| q.held_out).take(n) {
         let pose = QueryPose::of_frame(sq.clip, sq.frame);
         let d = pose.directions();
-        // Every frame the search's scan covers, by the mean chord at every
-        // turn (a scan asked for all it covers takes no first pass).
-        let all = index.nearest_by_chords(d, &w, scan, scan);
-        let first: HashSet<u32> = all.iter().take(asked).map(|x| x.1).collect();
-        let top400: Vec<u32> = all.iter().take(FIRST).map(|x| x.1).collect();
-        let truth: Vec<u32> = posedb::query::search(&snap, None, &pose, &exact)
-            .expect("scan")
-            .matches
-            .iter()
-            .filter_map(|m| index.item_of(m.gid))
-            .filter(|it| first.contains(it))
-            .collect();
+        let FarTruth {
+            all,
+            truth,
+            top: top400,
+        } = far_truth(&snap, index.as_ref(), &pose, scan, asked, FIRST);
         let q = ChordQuery::new(d, &w);
         let code = |it: u32| &codes[it as usize * CODE_BYTES..][..CODE_BYTES];
         let mut passes: Vec<Vec<(f32, u32)>> = vec![
