@@ -45,6 +45,7 @@ use crate::index::cells::{CellOrder, ChordQuery, any_within, nearest_in};
 use crate::store::{Snapshot, StoreError};
 use rayon::prelude::*;
 use std::collections::{HashMap, HashSet};
+use std::hash::{BuildHasherDefault, Hasher};
 
 /// The candidate rounds stop when this many rounds in a row left the top k
 /// unchanged. Measured at 1M frames with 250 candidates: 2 rounds 4.9 ms
@@ -453,8 +454,8 @@ pub fn search(
         w: direction_weights(&opts.weights),
         opts,
         active,
-        approx: HashMap::new(),
-        exact: HashMap::new(),
+        approx: GidMap::default(),
+        exact: GidMap::default(),
         chords: None,
     };
     let unindexed = r.score_unindexed()?;
@@ -469,6 +470,36 @@ pub fn search(
     })
 }
 
+/// Hashes the search's gids (u64) with one multiply (Fibonacci hashing,
+/// as FxHash does for one word). The standard library's SipHash guards
+/// maps against keys an adversary picks, which gids are not, and its
+/// rounds were 2-3% of a query's profile (`perf record` of
+/// `profile_query`). Whatever the hash, the answers are the same: every
+/// use of these maps' order is sorted by (distance, gid) first.
+#[derive(Clone, Copy, Default)]
+struct GidHasher(u64);
+
+/// Odd, the golden ratio's bits: a multiply by it spreads consecutive
+/// gids over the high bits hashbrown's tags take.
+const GID_HASH: u64 = 0x9E37_79B9_7F4A_7C15;
+
+impl Hasher for GidHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u64(b as u64);
+        }
+    }
+    fn write_u64(&mut self, x: u64) {
+        self.0 = (self.0.rotate_left(5) ^ x).wrapping_mul(GID_HASH);
+    }
+}
+
+/// A map keyed by gid.
+type GidMap<V> = HashMap<u64, V, BuildHasherDefault<GidHasher>>;
+
 /// The two-stage search of one query: rounds that rank the index's
 /// compact copies (`approx`), then the exact scores from the store
 /// (`exact`) of the frames that could be in the answer.
@@ -481,9 +512,9 @@ struct Rerank<'a> {
     active: Active,
     /// Approximate distances from the index file's compact copies (no
     /// store reads): the rounds rank by these.
-    approx: HashMap<u64, f32>,
+    approx: GidMap<f32>,
     /// Exact distances, from the store.
-    exact: HashMap<u64, f32>,
+    exact: GidMap<f32>,
     /// The query's mean chord scorer and the cells in the order of their
     /// centre's mean chord to it, once needed.
     chords: Option<(ChordQuery, CellOrder)>,
@@ -535,7 +566,7 @@ impl Rerank<'_> {
     }
 
     /// The best `n` of `pool`, collapsed to moments when asked.
-    fn top(&self, pool: &HashMap<u64, f32>, n: usize) -> Vec<(f32, u64)> {
+    fn top(&self, pool: &GidMap<f32>, n: usize) -> Vec<(f32, u64)> {
         let mut v: Vec<(f32, u64)> = pool.iter().map(|(&g, &d)| (d, g)).collect();
         collapse(self.snap, &mut v, n, self.opts.collapse, &self.active)
     }
