@@ -83,17 +83,31 @@ fn grid_code(c: &[u8], b: u32) -> [u32; DIRECTIONS] {
 }
 
 /// The query's tables: `[direction][cell]` the weighted chord from its
-/// hip-turned direction to the cell's centre.
-fn tables(q: &posedb::descriptor::Directions, w: &[f32; DIRECTIONS], b: u32) -> Vec<Vec<f32>> {
+/// hip-turned direction to each of `centres[direction]`.
+fn chord_tables(
+    q: &posedb::descriptor::Directions,
+    w: &[f32; DIRECTIONS],
+    centres: &[&[Vec3]],
+) -> Vec<Vec<f32>> {
     let t = hip_turned(q);
-    let side = 1u32 << b;
     (0..DIRECTIONS)
         .map(|k| {
-            (0..side * side)
-                .map(|c| w[k] * (t[k] - grid_centre(c >> b, c & (side - 1), b)).length())
+            centres[k]
+                .iter()
+                .map(|c| w[k] * (t[k] - *c).length())
                 .collect()
         })
         .collect()
+}
+
+/// [`chord_tables`] for the grid of `b` bits a coordinate, the same for
+/// every direction.
+fn tables(q: &posedb::descriptor::Directions, w: &[f32; DIRECTIONS], b: u32) -> Vec<Vec<f32>> {
+    let side = 1u32 << b;
+    let grid: Vec<Vec3> = (0..side * side)
+        .map(|c| grid_centre(c >> b, c & (side - 1), b))
+        .collect();
+    chord_tables(q, w, &[&grid[..]; DIRECTIONS])
 }
 
 /// Per direction, 256 centres trained by spherical k-means on the
@@ -147,28 +161,19 @@ impl Trained {
         Trained { centres, lut }
     }
 
+    /// Each direction's centre (`u32::MAX` where missing): its fine grid
+    /// cell looked up.
     fn code(&self, c: &[u8]) -> [u32; DIRECTIONS] {
-        let d = decode_code(c);
-        std::array::from_fn(|k| {
-            if d[k] == Vec3::ZERO {
-                u32::MAX
-            } else {
-                let (i, j) = grid_cell(d[k], FINE);
-                self.lut[k][(i << FINE | j) as usize] as u32
-            }
+        let fine = grid_code(c, FINE);
+        std::array::from_fn(|k| match fine[k] {
+            u32::MAX => u32::MAX,
+            f => self.lut[k][f as usize] as u32,
         })
     }
 
     fn tables(&self, q: &posedb::descriptor::Directions, w: &[f32; DIRECTIONS]) -> Vec<Vec<f32>> {
-        let t = hip_turned(q);
-        (0..DIRECTIONS)
-            .map(|k| {
-                self.centres[k]
-                    .iter()
-                    .map(|c| w[k] * (t[k] - *c).length())
-                    .collect()
-            })
-            .collect()
+        let centres: Vec<&[Vec3]> = self.centres.iter().map(|c| &c[..]).collect();
+        chord_tables(q, w, &centres)
     }
 }
 

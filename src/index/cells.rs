@@ -1609,9 +1609,9 @@ mod tests {
 
     /// The AVX2 scan, which scores codes eight at a time and the rest one
     /// by one, against the portable loop for every count of codes across
-    /// three blocks, at every turn and at the hip turn alone; among them codes with no direction (and so none on
-    /// both sides), whose score is infinite, and some without one the
-    /// query has.
+    /// three blocks, at every turn and at the hip turn alone; among them
+    /// codes with no direction (and so none on both sides), whose score is
+    /// infinite, and some without one the query has.
     #[test]
     fn the_blocked_scan_is_the_portable_scan_for_every_count() {
         let mut rng = crate::variants::Rng::new(21);
