@@ -144,6 +144,25 @@ const _: () = assert!(TURNS == 3);
 /// [`TURNS_DEGREES`].
 pub const HIP: usize = 1;
 
+/// Which turns a score takes the lowest over: every one
+/// ([`ChordQuery::score`]), the hip turn alone
+/// ([`ChordQuery::score_at_hip`]), or every one but the hip turn (the far
+/// scan's second pass, which has the hip turn's score from its first).
+/// Plain integers: const generic parameters cannot be enums.
+const EVERY_TURN: u8 = 0;
+const HIP_TURN: u8 = 1;
+const OFF_HIP: u8 = 2;
+
+/// Whether the turn set `SET` takes turn `t`.
+#[inline(always)]
+const fn takes_turn(set: u8, t: usize) -> bool {
+    match set {
+        HIP_TURN => t == HIP,
+        OFF_HIP => t != HIP,
+        _ => true,
+    }
+}
+
 /// A [`ChordQuery`] as 8-lane vectors: `q[turn][coordinate][half]` and
 /// `w[half]`, each half 8 of the 16 directions.
 #[cfg(target_arch = "x86_64")]
@@ -187,20 +206,19 @@ impl ChordQuery {
     /// both sides.
     #[inline(always)]
     pub fn score(&self, c: &[u8]) -> f32 {
-        self.score_at(c, 0..TURNS)
+        self.score_at::<EVERY_TURN>(c)
     }
 
     /// [`ChordQuery::score`] at the hip turn alone (no further turn): the
     /// far scan's first pass ([`HIP_PASS_FACTOR`]).
     #[inline(always)]
     pub fn score_at_hip(&self, c: &[u8]) -> f32 {
-        self.score_at(c, HIP..HIP + 1)
+        self.score_at::<HIP_TURN>(c)
     }
 
-    /// [`ChordQuery::score`] over the turns `turns` (indices into
-    /// [`TURNS_DEGREES`]).
+    /// [`ChordQuery::score`] over the turns of `SET` ([`takes_turn`]).
     #[inline(always)]
-    fn score_at(&self, c: &[u8], turns: std::ops::Range<usize>) -> f32 {
+    fn score_at<const SET: u8>(&self, c: &[u8]) -> f32 {
         let c: &[u8; CODE_BYTES] = c.try_into().expect("a code");
         let mut num = [0.0f32; TURNS];
         let mut den = 0.0f32;
@@ -213,15 +231,20 @@ impl ChordQuery {
             } else {
                 0.0
             };
-            for t in turns.clone() {
-                let q = &self.q[t];
-                let (dx, dy, dz) = (q[0][k] - x, q[1][k] - y, q[2][k] - z);
-                num[t] += w * (dx * dx + dy * dy + dz * dz).sqrt();
+            for (t, q) in self.q.iter().enumerate() {
+                if takes_turn(SET, t) {
+                    let (dx, dy, dz) = (q[0][k] - x, q[1][k] - y, q[2][k] - z);
+                    num[t] += w * (dx * dx + dy * dy + dz * dz).sqrt();
+                }
             }
             den += w;
         }
         if den > 0.0 {
-            num[turns].iter().copied().fold(f32::INFINITY, f32::min) / (den * SCALE)
+            let lowest = (0..TURNS)
+                .filter(|&t| takes_turn(SET, t))
+                .map(|t| num[t])
+                .fold(f32::INFINITY, f32::min);
+            lowest / (den * SCALE)
         } else {
             f32::INFINITY
         }
@@ -252,37 +275,76 @@ impl ChordQuery {
 
     /// [`ChordQuery::score`] of consecutive codes, appended to `out`.
     pub fn score_run(&self, codes: &[u8], out: &mut Vec<f32>) {
-        self.score_run_with::<false>(codes, out);
+        self.score_codes::<EVERY_TURN>(codes.len() / CODE_BYTES, |i| code_at(codes, i), out);
     }
 
     /// [`ChordQuery::score_at_hip`] of consecutive codes, appended to
     /// `out`.
     pub fn score_run_at_hip(&self, codes: &[u8], out: &mut Vec<f32>) {
-        self.score_run_with::<true>(codes, out);
+        self.score_codes::<HIP_TURN>(codes.len() / CODE_BYTES, |i| code_at(codes, i), out);
     }
 
-    /// [`ChordQuery::score_run`], or with `AT_HIP`
-    /// [`ChordQuery::score_run_at_hip`]: in AVX2 where the CPU has it.
-    fn score_run_with<const AT_HIP: bool>(&self, codes: &[u8], out: &mut Vec<f32>) {
+    /// The lowest over the turns other than the hip turn of the weighted
+    /// mean chord to the codes of the items of `keys` ([`order_key`]s), in
+    /// order, appended to `out`. The lower of this and
+    /// [`ChordQuery::score_at_hip`] is [`ChordQuery::score`]: every turn
+    /// has the same denominator, so the lowest quotient is the lowest
+    /// sum's. The codes lie anywhere: each is prefetched a few codes ahead
+    /// of its read.
+    fn score_items_off_hip(&self, codes: &[u8], keys: &[u64], out: &mut Vec<f32>) {
+        const AHEAD: usize = 16;
+        let item = |i: usize| keys[i] as u32 as usize;
+        self.score_codes::<OFF_HIP>(
+            keys.len(),
+            |i| {
+                if i + AHEAD < keys.len() {
+                    prefetch(&codes[item(i + AHEAD) * CODE_BYTES..][..CODE_BYTES]);
+                }
+                code_at(codes, item(i))
+            },
+            out,
+        );
+    }
+
+    /// The scores at the turns of `SET` of codes `code(0..count)`,
+    /// appended to `out`: in AVX2 where the CPU has it.
+    #[inline(always)]
+    fn score_codes<'c, const SET: u8>(
+        &self,
+        count: usize,
+        code: impl Fn(usize) -> &'c [u8; CODE_BYTES],
+        out: &mut Vec<f32>,
+    ) {
         #[cfg(target_arch = "x86_64")]
         if avx2_fma() {
             // SAFETY: the CPU has the features the function is built for.
-            unsafe { self.score_run_avx2::<AT_HIP>(codes, out) };
+            unsafe { self.score_codes_avx2::<SET>(count, code, out) };
             return;
         }
-        if AT_HIP {
-            self.score_run_at_hip_portable(codes, out);
-        } else {
-            self.score_run_portable(codes, out);
-        }
+        self.score_codes_portable::<SET>(count, code, out);
     }
 
+    fn score_codes_portable<'c, const SET: u8>(
+        &self,
+        count: usize,
+        code: impl Fn(usize) -> &'c [u8; CODE_BYTES],
+        out: &mut Vec<f32>,
+    ) {
+        out.extend((0..count).map(|i| self.score_at::<SET>(code(i))));
+    }
+
+    #[cfg(test)]
     fn score_run_portable(&self, codes: &[u8], out: &mut Vec<f32>) {
-        out.extend(codes.chunks_exact(CODE_BYTES).map(|c| self.score(c)));
+        self.score_codes_portable::<EVERY_TURN>(
+            codes.len() / CODE_BYTES,
+            |i| code_at(codes, i),
+            out,
+        );
     }
 
+    #[cfg(test)]
     fn score_run_at_hip_portable(&self, codes: &[u8], out: &mut Vec<f32>) {
-        out.extend(codes.chunks_exact(CODE_BYTES).map(|c| self.score_at_hip(c)));
+        self.score_codes_portable::<HIP_TURN>(codes.len() / CODE_BYTES, |i| code_at(codes, i), out);
     }
 
     /// [`ChordQuery::score_centre`] of consecutive centres, appended to
@@ -297,39 +359,41 @@ impl ChordQuery {
         out.extend(centres.chunks_exact(CENTRE).map(|c| self.score_centre(c)));
     }
 
-    /// [`ChordQuery::score`] in AVX2: a code's 16 directions are two
-    /// 8-lane vectors per coordinate. Codes go [`BLOCK`] at a time: each
+    /// [`ChordQuery::score_codes`] in AVX2: a code's 16 directions are two
+    /// vectors of 8 lanes a coordinate. Codes are scored eight at a time: a
     /// code's sums stay in vectors until the block's are reduced together
     /// ([`sum_lanes8`]), one lane a code, and its scores are finished in
-    /// one go. With `AT_HIP`, [`ChordQuery::score_at_hip`] instead.
+    /// one go.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
-    unsafe fn score_run_avx2<const AT_HIP: bool>(&self, codes: &[u8], out: &mut Vec<f32>) {
+    unsafe fn score_codes_avx2<'c, const SET: u8>(
+        &self,
+        count: usize,
+        code: impl Fn(usize) -> &'c [u8; CODE_BYTES],
+        out: &mut Vec<f32>,
+    ) {
         use std::arch::x86_64::*;
-        out.reserve(codes.len() / CODE_BYTES);
+        out.reserve(count);
         let lanes = self.lanes();
-        let blocks = codes.chunks_exact(BLOCK * CODE_BYTES);
-        let rest = blocks.remainder();
         let zero = _mm256_setzero_ps();
         let scale = _mm256_set1_ps(SCALE);
         let none = _mm256_set1_ps(f32::INFINITY);
-        for block in blocks {
+        let whole = count - count % BLOCK;
+        for at in (0..whole).step_by(BLOCK) {
             // per[i][s]: sum `s` (the three turns' numerators, then the
-            // weights) of code `i`, by lanes. Built whole: an array zeroed
-            // first and then written was a call of memset a block.
+            // weights) of code `at + i`, by lanes. Built whole: an array
+            // zeroed first and then written was a call of memset a block.
             let per: [[__m256; TURNS + 1]; BLOCK] = std::array::from_fn(|i| {
-                let c: &[u8; CODE_BYTES] = block[i * CODE_BYTES..][..CODE_BYTES]
-                    .try_into()
-                    .expect("a code");
-                self.sums_avx2::<AT_HIP>(&lanes, |o| code_lane(c, o), true)
+                let c = code(at + i);
+                self.sums_avx2::<SET>(&lanes, |o| code_lane(c, o), true)
             });
             let sums = |s: usize| sum_lanes8(&std::array::from_fn(|i| per[i][s]));
-            let best = if AT_HIP {
-                sums(HIP)
-            } else {
-                let [n0, n1, n2] = [0, 1, 2].map(sums);
-                _mm256_min_ps(n0, _mm256_min_ps(n1, n2))
-            };
+            let mut best = none;
+            for t in 0..TURNS {
+                if takes_turn(SET, t) {
+                    best = _mm256_min_ps(best, sums(t));
+                }
+            }
             let den = sums(TURNS);
             let score = _mm256_div_ps(best, _mm256_mul_ps(den, scale));
             let score = _mm256_blendv_ps(none, score, _mm256_cmp_ps(den, zero, _CMP_GT_OQ));
@@ -338,9 +402,9 @@ impl ChordQuery {
             unsafe { _mm256_storeu_ps(got.as_mut_ptr(), score) };
             out.extend_from_slice(&got);
         }
-        for c in rest.chunks_exact(CODE_BYTES) {
-            let c: &[u8; CODE_BYTES] = c.try_into().expect("a code");
-            out.push(self.chord_avx2::<AT_HIP>(&lanes, |o| code_lane(c, o), true));
+        for i in whole..count {
+            let c = code(i);
+            out.push(self.chord_avx2::<SET>(&lanes, |o| code_lane(c, o), true));
         }
     }
 
@@ -358,7 +422,7 @@ impl ChordQuery {
             let p = c.as_ptr();
             // SAFETY: every load reads 8 floats within one centre.
             let lane = |o: usize| unsafe { _mm256_mul_ps(scale, _mm256_loadu_ps(p.add(o))) };
-            out.push(self.chord_avx2::<false>(&lanes, lane, false));
+            out.push(self.chord_avx2::<EVERY_TURN>(&lanes, lane, false));
         }
     }
 
@@ -384,23 +448,23 @@ impl ChordQuery {
     /// whose coordinate `j` of directions `8h..8h + 8` is `lane(16 j + 8
     /// h)` in code units. With `masked`, directions that are zero on the
     /// pose's side are left out ([`ChordQuery::score`]); without, every
-    /// direction counts ([`ChordQuery::score_centre`]). With `AT_HIP`, at
-    /// the hip turn alone.
+    /// direction counts ([`ChordQuery::score_centre`]). At the turns of
+    /// `SET` ([`takes_turn`]).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
     #[inline]
-    fn chord_avx2<const AT_HIP: bool>(
+    fn chord_avx2<const SET: u8>(
         &self,
         l: &QueryLanes,
         lane: impl Fn(usize) -> std::arch::x86_64::__m256,
         masked: bool,
     ) -> f32 {
-        let [n0, n1, n2, den] = hsum4(self.sums_avx2::<AT_HIP>(l, lane, masked));
-        let best = if AT_HIP {
-            [n0, n1, n2][HIP]
-        } else {
-            n0.min(n1).min(n2)
-        };
+        let [n0, n1, n2, den] = hsum4(self.sums_avx2::<SET>(l, lane, masked));
+        let best = [n0, n1, n2]
+            .into_iter()
+            .enumerate()
+            .filter(|&(t, _)| takes_turn(SET, t))
+            .fold(f32::INFINITY, |b, (_, n)| b.min(n));
         if den > 0.0 {
             best / (den * SCALE)
         } else {
@@ -409,12 +473,12 @@ impl ChordQuery {
     }
 
     /// [`ChordQuery::chord_avx2`]'s sums by lanes, not yet added up: each
-    /// turn's weighted chords, then the weights counted. With `AT_HIP`,
-    /// only the hip turn's chords (the others' sums stay zero).
+    /// turn's weighted chords, then the weights counted. Only the chords
+    /// of the turns of `SET` (the others' sums stay zero).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
     #[inline]
-    fn sums_avx2<const AT_HIP: bool>(
+    fn sums_avx2<const SET: u8>(
         &self,
         l: &QueryLanes,
         lane: impl Fn(usize) -> std::arch::x86_64::__m256,
@@ -435,8 +499,10 @@ impl ChordQuery {
                 l.w[h]
             };
             den = _mm256_add_ps(den, wm);
-            let turns = if AT_HIP { HIP..HIP + 1 } else { 0..TURNS };
-            for (n, qt) in num[turns.clone()].iter_mut().zip(&l.q[turns]) {
+            for (t, (n, qt)) in num.iter_mut().zip(&l.q).enumerate() {
+                if !takes_turn(SET, t) {
+                    continue;
+                }
                 let dx = _mm256_sub_ps(qt[0][h], x);
                 let dy = _mm256_sub_ps(qt[1][h], y);
                 let dz = _mm256_sub_ps(qt[2][h], z);
@@ -505,11 +571,11 @@ pub fn nearest_by_chords(
     scan: usize,
     n: usize,
 ) -> Vec<(f32, u32)> {
-    nearest_in(q, cells, codes, &mut CellOrder::new(q, cells), scan, n)
+    nearest_in(q, cells, codes, &mut CellOrder::new(q, cells), scan, n).into_sorted()
 }
 
 /// [`nearest_by_chords`] in `order`, putting only as many cells in order
-/// as the scan takes.
+/// as the scan takes, and the items only as far as asked ([`Ranked`]).
 pub fn nearest_in(
     q: &ChordQuery,
     cells: &Cells,
@@ -517,7 +583,7 @@ pub fn nearest_in(
     order: &mut CellOrder,
     scan: usize,
     n: usize,
-) -> Vec<(f32, u32)> {
+) -> Ranked {
     let want = scan_wants(cells, scan, n);
     // Twice the cells of a mean size that would hold `want`, then twice as
     // many until they hold it.
@@ -527,7 +593,7 @@ pub fn nearest_in(
         let first = order.first(m);
         let held: usize = first.iter().map(|&c| cells.items(c as usize).len()).sum();
         if held >= want || first.len() == cells.len() {
-            return nearest_in_order(q, cells, codes, first, scan, n);
+            return ranked_in_order(q, cells, codes, first, scan, n);
         }
         m *= 2;
     }
@@ -549,6 +615,18 @@ pub fn nearest_in_order(
     scan: usize,
     n: usize,
 ) -> Vec<(f32, u32)> {
+    ranked_in_order(q, cells, codes, order, scan, n).into_sorted()
+}
+
+/// [`nearest_in_order`], ranked only as far as asked.
+fn ranked_in_order(
+    q: &ChordQuery,
+    cells: &Cells,
+    codes: &[u8],
+    order: &[u32],
+    scan: usize,
+    n: usize,
+) -> Ranked {
     let want = scan_wants(cells, scan, n);
     let mut runs: Vec<std::ops::Range<usize>> = Vec::new();
     let mut taken = 0usize;
@@ -585,31 +663,31 @@ pub fn any_within(q: &ChordQuery, cells: &Cells, codes: &[u8], among: &[u32], ba
 
 /// A far scan of more than this many times the items it is asked for
 /// scores every item at the hip turn alone first ([`ChordQuery::score_at_hip`]:
-/// a third of the chords, half the time per code), and at every turn only
-/// the best this many times the items asked for by that. Measured on the
-/// evaluation's grown stores with queries of skeletons not in the store
-/// and query seeds other than the evaluation's (`cargo run --release
-/// --example hip_pass -- STORE QUERIES SEED`): of the exhaustive scan's
-/// top 10 that the every-turn scan's first 6,400 held, the first 6,400,
-/// 12,800 and 25,600 at the hip turn held 600, 600 and 600 of 600 at 1M
-/// frames (60 queries, seed 7) and 393, 395 and 399 of 400 at 10M (40
-/// queries, seed 8), where each pose has ten times the near-copies; of the
-/// every-turn scan's first 400, 23,654, 23,992 and 24,000 of 24,000 at
+/// a third of the chords, half the time per code), and at the other turns
+/// only the best this many times the items asked for by that. Measured on
+/// the evaluation's grown stores with queries of skeletons not in the
+/// store and query seeds other than the evaluation's (`cargo run
+/// --release --example hip_pass -- STORE QUERIES SEED`): of the exhaustive
+/// scan's top 10 that the every-turn scan's first 6,400 held, the first
+/// 6,400, 12,800 and 25,600 at the hip turn held 600, 600 and 600 of 600
+/// at 1M frames (60 queries, seed 7) and 393, 395 and 399 of 400 at 10M
+/// (40 queries, seed 8), where each pose has ten times the near-copies; of
+/// the every-turn scan's first 400, 23,654, 23,992 and 24,000 of 24,000 at
 /// 1M, 15,271, 15,399 and 15,530 of 16,000 at 10M.
 pub const HIP_PASS_FACTOR: usize = 4;
 
-/// The `n` items of `runs` of lowest mean chord to the query, ascending
+/// The `n` items of `runs` of lowest mean chord to the query, ranked
 /// (ties by item), scored in parallel. Runs of at most
 /// [`HIP_PASS_FACTOR`] times `n` items are scored at every turn
 /// ([`lowest_by`]); larger ones in two passes: every item at the hip turn
-/// alone, then the best [`HIP_PASS_FACTOR`] times `n` of those at every
-/// turn, whose best `n` are returned.
+/// alone, then the best [`HIP_PASS_FACTOR`] times `n` of those at the
+/// other turns too, whose best `n` by every turn are returned.
 fn lowest_of_runs(
     q: &ChordQuery,
     codes: &[u8],
     runs: Vec<std::ops::Range<usize>>,
     n: usize,
-) -> Vec<(f32, u32)> {
+) -> Ranked {
     let held: usize = runs.iter().map(|r| r.len()).sum();
     let first = HIP_PASS_FACTOR.saturating_mul(n);
     if held <= first {
@@ -633,26 +711,26 @@ fn lowest_of_runs(
         })
         .collect();
     let keys = keep_lowest(&keyed, first);
-    // Those scored again at every turn, in pieces gathered into one buffer
-    // each.
+    // Those scored at the other turns, in place: the lower of that and the
+    // hip turn's score is the score at every turn.
     let scored: Vec<Vec<u64>> = keys
         .par_chunks(1024)
         .map(|piece| {
-            let mut buf = Vec::with_capacity(piece.len() * CODE_BYTES);
-            for &k in piece {
-                buf.extend_from_slice(&codes[(k as u32) as usize * CODE_BYTES..][..CODE_BYTES]);
-            }
-            let mut s = Vec::with_capacity(piece.len());
-            q.score_run(&buf, &mut s);
-            s.iter()
+            let mut off = Vec::with_capacity(piece.len());
+            q.score_items_off_hip(codes, piece, &mut off);
+            off.iter()
                 .zip(piece)
-                .map(|(&d, &k)| order_key(d, k as u32))
+                .map(|(&o, &k)| {
+                    let (d, it) = from_order_key(k);
+                    order_key(d.min(o), it)
+                })
                 .collect()
         })
         .collect();
-    let mut lowest = keep_lowest(&scored, n);
-    lowest.sort_unstable();
-    lowest.into_iter().map(from_order_key).collect()
+    Ranked {
+        keys: keep_lowest(&scored, n),
+        done: 0,
+    }
 }
 
 /// The `m` lowest of the keys of `pieces` (all distinct), in no order.
@@ -687,6 +765,24 @@ fn keep_lowest(pieces: &[Vec<u64>], m: usize) -> Vec<u64> {
     keys
 }
 
+/// A hint to bring the cache lines of `bytes`' first 64 bytes in (a code
+/// spans at most two).
+#[inline(always)]
+fn prefetch(bytes: &[u8]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+        // SAFETY: a prefetch reads nothing (and cannot fault); the
+        // addresses are within `bytes`.
+        unsafe {
+            _mm_prefetch::<_MM_HINT_T0>(bytes.as_ptr().cast());
+            if bytes.len() > 63 {
+                _mm_prefetch::<_MM_HINT_T0>(bytes.as_ptr().add(63).cast());
+            }
+        }
+    }
+}
+
 /// `runs` in a few long pieces, two a thread, for the scans to score in
 /// parallel, each piece in turn into one buffer (in [`lowest_by`] the
 /// bar only drops once a buffer has seen many items).
@@ -698,12 +794,7 @@ fn in_pieces(runs: &[std::ops::Range<usize>]) -> rayon::slice::Chunks<'_, std::o
 /// The `n` items of `runs` of lowest [`ChordQuery::score`], ascending
 /// (ties by item), scored in parallel: each worker keeps only what can
 /// still be among the `n` ([`Lowest`]), not every score.
-fn lowest_by(
-    q: &ChordQuery,
-    codes: &[u8],
-    runs: &[std::ops::Range<usize>],
-    n: usize,
-) -> Vec<(f32, u32)> {
+fn lowest_by(q: &ChordQuery, codes: &[u8], runs: &[std::ops::Range<usize>], n: usize) -> Ranked {
     in_pieces(runs)
         .map(|piece| {
             let (mut low, mut s) = (Lowest::new(n), Vec::new());
@@ -716,15 +807,7 @@ fn lowest_by(
             }
             low
         })
-        .reduce(
-            || Lowest::new(n),
-            |mut a, b| {
-                for k in b.kept {
-                    a.push_key(k);
-                }
-                a
-            },
-        )
+        .reduce(|| Lowest::new(n), Lowest::merge)
         .finish()
 }
 
@@ -795,15 +878,69 @@ impl Lowest {
         }
     }
 
-    fn finish(mut self) -> Vec<(f32, u32)> {
-        let m = self.n.min(self.kept.len());
-        if m == 0 {
-            return Vec::new();
+    /// `b`'s items pushed to `a`.
+    fn merge(mut a: Lowest, b: Lowest) -> Lowest {
+        for k in b.kept {
+            a.push_key(k);
         }
-        self.kept.select_nth_unstable(m - 1);
+        a
+    }
+
+    /// The lowest `n` (all, if fewer), to be put in order as far as asked.
+    fn finish(mut self) -> Ranked {
+        let m = self.n.min(self.kept.len());
+        if m > 0 {
+            self.kept.select_nth_unstable(m - 1);
+        }
         self.kept.truncate(m);
-        self.kept.sort_unstable();
-        self.kept.into_iter().map(from_order_key).collect()
+        Ranked {
+            keys: self.kept,
+            done: 0,
+        }
+    }
+}
+
+/// Scored items, put in order by (score, item) only as far as asked: a
+/// far query's rounds take the first 100, 200, 400 and so on of the 6,400
+/// its cell scan ranks, and most stop within the first thousand (sorting
+/// all 6,400 took 0.14-0.19 ms of its 2.3 at 1M frames).
+pub struct Ranked {
+    /// [`order_key`]s: the first `done` in order, the rest after them.
+    keys: Vec<u64>,
+    done: usize,
+}
+
+impl Ranked {
+    pub fn len(&self) -> usize {
+        self.keys.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.keys.is_empty()
+    }
+
+    /// The items from place `from` to place `to` (at most the count) in
+    /// order, with their scores, best first. Puts at least an eighth of
+    /// the items in order at a time (each time costs a selection over the
+    /// rest).
+    pub fn range(&mut self, from: usize, to: usize) -> Vec<(f32, u32)> {
+        let to = to.min(self.keys.len());
+        if to > self.done {
+            let upto = to.max(self.done + self.keys.len() / 8).min(self.keys.len());
+            let rest = &mut self.keys[self.done..];
+            rest.select_nth_unstable(upto - self.done - 1);
+            rest[..upto - self.done].sort_unstable();
+            self.done = upto;
+        }
+        self.keys[from.min(to)..to]
+            .iter()
+            .map(|&k| from_order_key(k))
+            .collect()
+    }
+
+    /// Every item in order, with its score, best first.
+    pub fn into_sorted(mut self) -> Vec<(f32, u32)> {
+        self.range(0, self.keys.len())
     }
 }
 
@@ -1272,6 +1409,14 @@ fn hsum4(v: [std::arch::x86_64::__m256; 4]) -> [f32; 4] {
     out
 }
 
+/// Code `i` of consecutive codes.
+#[inline(always)]
+fn code_at(codes: &[u8], i: usize) -> &[u8; CODE_BYTES] {
+    codes[i * CODE_BYTES..][..CODE_BYTES]
+        .try_into()
+        .expect("a code")
+}
+
 /// Codes scored together by the AVX2 scan.
 #[cfg(target_arch = "x86_64")]
 const BLOCK: usize = 8;
@@ -1569,6 +1714,12 @@ mod tests {
             let (mut fast_hip, mut plain_hip) = (Vec::new(), Vec::new());
             q.score_run_at_hip(&codes, &mut fast_hip);
             q.score_run_at_hip_portable(&codes, &mut plain_hip);
+            // By item, in an order of their own (the far scan's second
+            // pass): put back in item order.
+            let keys: Vec<u64> = (0..300u32).rev().map(|it| order_key(1.0, it)).collect();
+            let mut off = Vec::new();
+            q.score_items_off_hip(&codes, &keys, &mut off);
+            let fast_off: Vec<f32> = off.into_iter().rev().collect();
             for (i, c) in codes.chunks_exact(CODE_BYTES).enumerate() {
                 let p: Directions = std::array::from_fn(|k| {
                     Vec3::new(
@@ -1603,15 +1754,26 @@ mod tests {
                 );
                 assert!((fast_hip[i] - plain_hip[i]).abs() < 1e-5);
                 assert!(fast_hip[i] >= fast[i] - 1e-6);
+                // The other turns than the hip turn, and with it every turn.
+                let want = [at_turn[0], at_turn[2]]
+                    .into_iter()
+                    .fold(f32::INFINITY, f32::min);
+                assert!(
+                    (fast_off[i] - want).abs() < 1e-4,
+                    "{} vs {want}",
+                    fast_off[i]
+                );
+                assert!((fast_off[i].min(fast_hip[i]) - fast[i]).abs() < 1e-6);
             }
         }
     }
 
     /// The AVX2 scan, which scores codes eight at a time and the rest one
     /// by one, against the portable loop for every count of codes across
-    /// three blocks, at every turn and at the hip turn alone; among them
-    /// codes with no direction (and so none on both sides), whose score is
-    /// infinite, and some without one the query has.
+    /// three blocks, at every turn, at the hip turn alone, and at the
+    /// others by item (codes read in any order); among them codes with no
+    /// direction (and so none on both sides), whose score is infinite, and
+    /// some without one the query has.
     #[test]
     fn the_blocked_scan_is_the_portable_scan_for_every_count() {
         let mut rng = crate::variants::Rng::new(21);
@@ -1630,18 +1792,38 @@ mod tests {
         let mut qd = pose(&mut rng);
         qd[9] = Vec3::ZERO;
         let q = ChordQuery::new(&qd, &w);
-        for (n, at_hip) in (0..=27).flat_map(|n| [(n, false), (n, true)]) {
+        for (n, set) in (0..=27).flat_map(|n| [(n, EVERY_TURN), (n, HIP_TURN), (n, OFF_HIP)]) {
             let run = &codes[..n * CODE_BYTES];
+            // The codes scored: the first n, in order, or by item in an
+            // order of their own (some twice, when 5 divides n).
+            let items: Vec<u32> = (0..n as u32)
+                .map(|i| {
+                    if set == OFF_HIP {
+                        (i * 5) % n as u32
+                    } else {
+                        i
+                    }
+                })
+                .collect();
             let (mut fast, mut plain) = (Vec::new(), Vec::new());
-            if at_hip {
-                q.score_run_at_hip(run, &mut fast);
-                q.score_run_at_hip_portable(run, &mut plain);
-            } else {
-                q.score_run(run, &mut fast);
-                q.score_run_portable(run, &mut plain);
+            match set {
+                HIP_TURN => {
+                    q.score_run_at_hip(run, &mut fast);
+                    q.score_run_at_hip_portable(run, &mut plain);
+                }
+                OFF_HIP => {
+                    let keys: Vec<u64> = items.iter().map(|&it| order_key(0.0, it)).collect();
+                    q.score_items_off_hip(&codes, &keys, &mut fast);
+                    let code = |i: usize| code_at(&codes, items[i] as usize);
+                    q.score_codes_portable::<OFF_HIP>(n, code, &mut plain);
+                }
+                _ => {
+                    q.score_run(run, &mut fast);
+                    q.score_run_portable(run, &mut plain);
+                }
             }
             assert_eq!(fast.len(), n);
-            for (i, (a, b)) in fast.iter().zip(&plain).enumerate() {
+            for ((a, b), &i) in fast.iter().zip(&plain).zip(&items) {
                 if i % 7 == 3 {
                     assert_eq!((*a, *b), (f32::INFINITY, f32::INFINITY), "code {i} of {n}");
                 } else {
@@ -1856,7 +2038,8 @@ mod tests {
 
     /// The stream's lowest are `best` of everything pushed: with many
     /// equal scores (ties with the bar), NaNs, and every `n` from none to
-    /// more than the items.
+    /// more than the items; put in order whole, or range by range as far
+    /// as asked (from 1 item to past the end), they are `best`'s order.
     #[test]
     fn lowest_of_a_stream_is_the_best_of_all() {
         let mut rng = crate::variants::Rng::new(3);
@@ -1879,11 +2062,28 @@ mod tests {
                 for &(d, it) in &all {
                     low.push(d, it);
                 }
-                let (got, want) = (low.finish(), best(all.clone(), n));
-                assert_eq!(got.len(), want.len(), "len {len}, n {n}");
-                for (g, w) in got.iter().zip(&want) {
-                    assert!(g.0.total_cmp(&w.0).is_eq() && g.1 == w.1, "{g:?} {w:?}");
+                let same = |g: &[(f32, u32)], w: &[(f32, u32)]| {
+                    assert_eq!(g.len(), w.len(), "len {len}, n {n}");
+                    for (g, w) in g.iter().zip(w) {
+                        assert!(g.0.total_cmp(&w.0).is_eq() && g.1 == w.1, "{g:?} {w:?}");
+                    }
+                };
+                let want = best(all.clone(), n);
+                let mut ranked = Lowest::new(n);
+                for &(d, it) in &all {
+                    ranked.push(d, it);
                 }
+                let mut ranked = ranked.finish();
+                let mut asked = Vec::new();
+                let mut from = 0;
+                for to in [1, 3, 3, 100, 101, 250, 6001, 7000] {
+                    asked.extend(ranked.range(from, to));
+                    from = to.max(from);
+                }
+                same(&asked, &want);
+                // Asked again from the start, and out of turn.
+                same(&ranked.range(0, 2), &want[..want.len().min(2)]);
+                same(&low.finish().into_sorted(), &want);
             }
         }
     }
