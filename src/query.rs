@@ -19,11 +19,13 @@
 //! budget and then rounds of twice as many until two rounds in a row leave
 //! the top k unchanged (at most [`FAR_MAX_CANDIDATES`]); if they leave its
 //! k-th match within [`FAR_MATCH`] after all, the tree's rounds follow.
-//! Then it reranks every frame within a moment of the best 2k moments the
-//! same way, scores the frames around the best 3k moments exactly from the
-//! store, and also every frame whose compact distance is within
-//! [`COMPACT_MARGIN`] of the k-th exact one: every distance it reports is
-//! exact. Frames of clips stored after the index was built are all scored
+//! Then it reranks every frame within a moment of the best 2k moments and
+//! around the best 3k the same way, scores the best 3k exactly from the
+//! store, and then every frame whose compact distance is within
+//! [`COMPACT_MARGIN`] of the k-th exact one, after the listed matches'
+//! collapse windows have been reranked too (a frame that would suppress a
+//! listed match is nearer than it, so within the margin): every distance
+//! it reports is exact. Frames of clips stored after the index was built are all scored
 //! exactly. The default candidate count was chosen from `benches/eval`
 //! (recall@10 against the scan).
 //!
@@ -345,15 +347,17 @@ fn collapse(
     f: &Active,
 ) -> Vec<(f32, u64)> {
     let order = |a: &(f32, u64), b: &(f32, u64)| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
-    // Only a prefix can matter: sort the best few thousand first, and the
-    // rest only if they did not yield k moments.
-    let prefix = (k * 512).max(4096);
-    if scored.len() > prefix {
-        scored.select_nth_unstable_by(prefix, order);
-        scored[..prefix].sort_unstable_by(order);
-        let kept = collapse_sorted(snap, &scored[..prefix], k, on, f);
-        if kept.len() == k {
-            return kept;
+    // Only a prefix can matter: sort the best few hundred first, then the
+    // best few thousand, and the rest only if they did not yield k
+    // moments.
+    for prefix in [(k * 64).max(512), (k * 512).max(4096)] {
+        if scored.len() > prefix {
+            scored.select_nth_unstable_by(prefix, order);
+            scored[..prefix].sort_unstable_by(order);
+            let kept = collapse_sorted(snap, &scored[..prefix], k, on, f);
+            if kept.len() == k {
+                return kept;
+            }
         }
     }
     scored.sort_unstable_by(order);
@@ -687,21 +691,24 @@ impl Rerank<'_> {
         let cell_size = index.len() / index.cells().len().max(1);
         let scan = (FAR_SCAN_CELLS * cell_size).max(FAR_MIN_SCAN);
         let (cq, order) = self.chords();
-        let ranked: Vec<u32> = nearest_in(
+        let mut ranked = nearest_in(
             cq,
             index.cells(),
             index.codes(),
             order,
             scan,
             FAR_MAX_CANDIDATES,
-        )
-        .into_iter()
-        .map(|(_, it)| it)
-        .collect();
+        );
         let (mut taken, mut m) = (0, self.budget().min(ranked.len()));
         let (mut last, mut stable) = (Vec::new(), 0);
         loop {
-            self.add_items(ranked[taken..m].to_vec());
+            self.add_items(
+                ranked
+                    .range(taken, m)
+                    .into_iter()
+                    .map(|(_, it)| it)
+                    .collect(),
+            );
             taken = m;
             let now: Vec<u64> = self
                 .top(&self.approx, k)
@@ -756,9 +763,13 @@ impl Rerank<'_> {
         Ok(())
     }
 
-    /// Every frame within a moment of the best 2k moments, then the exact
-    /// score (from the store) of the frames around the best 3k moments: the
-    /// answer and its distances are exact. Returns the top k.
+    /// Every frame within a moment of the best 2k moments by the compact
+    /// copies, and the frames around the best 3k, scored from the compact
+    /// copies; the best 3k exactly (from the store). Then rounds: every
+    /// frame of a listed match's collapse window is scored from its compact
+    /// copy, and every frame whose compact distance could still beat the
+    /// k-th exact one ([`COMPACT_MARGIN`]) exactly, until no frame is
+    /// added. The answer and its distances are exact. Returns the top k.
     fn finish(&mut self) -> Result<Vec<(f32, u64)>, StoreError> {
         let k = self.opts.k.max(1);
         let around: Vec<u32> = self
@@ -768,34 +779,32 @@ impl Rerank<'_> {
             .filter_map(|g| self.index.item_of(g))
             .collect();
         self.add_items(around);
-        let mut finalists: Vec<u64> = Vec::new();
-        for (_, g) in self.top(&self.approx, 3 * k) {
-            // The compact copy can move a moment's best frame by a frame
-            // or two.
-            finalists.extend(self.near(g, 3).filter(|x| !self.exact.contains_key(x)));
-        }
-        self.score_exactly(finalists)?;
+        let best = self.top(&self.approx, 3 * k);
+        // The compact copy can move a moment's best frame by a frame or
+        // two.
+        let near: Vec<u64> = best.iter().flat_map(|&(_, g)| self.near(g, 3)).collect();
+        self.add_compact(near);
+        self.score_exactly(best.into_iter().map(|(_, g)| g).collect())?;
         // The moment collapse must see every frame that could suppress a
-        // listed one: score each listed match's whole window exactly; and
-        // every frame whose compact distance is within COMPACT_MARGIN of
-        // the k-th exact one could still beat it: score those exactly too.
-        // Until no new frame is needed (usually once).
+        // listed one, and every frame that could beat the k-th: the frames
+        // whose compact distance is within COMPACT_MARGIN of the k-th
+        // exact one (a frame that suppresses a listed one is nearer than
+        // it). The listed matches' windows are scored from the compact
+        // copies so that none of those is missed. Until no new frame is
+        // needed (usually once).
         let mut kept = self.top(&self.exact, k);
         for _ in 0..4 {
+            let windows: Vec<u64> = kept.iter().flat_map(|&(_, g)| self.window(g)).collect();
+            self.add_compact(windows);
             let bar = match kept.last() {
                 Some(&(d, _)) if kept.len() == k => d + COMPACT_MARGIN,
                 _ => f32::INFINITY,
             };
-            let need: Vec<u64> = kept
+            let need: Vec<u64> = self
+                .approx
                 .iter()
-                .flat_map(|&(_, g)| self.window(g))
-                .chain(
-                    self.approx
-                        .iter()
-                        .filter(|&(_, &a)| a <= bar)
-                        .map(|(&g, _)| g),
-                )
-                .filter(|g| !self.exact.contains_key(g))
+                .filter(|&(g, &a)| a <= bar && !self.exact.contains_key(g))
+                .map(|(&g, _)| g)
                 .collect();
             if need.is_empty() {
                 break;
@@ -804,6 +813,18 @@ impl Rerank<'_> {
             kept = self.top(&self.exact, k);
         }
         Ok(kept)
+    }
+
+    /// Scores the frames of `gids` not yet scored either way from their
+    /// compact copies; frames the index does not cover (stored after it
+    /// was built) are scored exactly from the start.
+    fn add_compact(&mut self, gids: Vec<u64>) {
+        let items: Vec<u32> = gids
+            .into_iter()
+            .filter(|g| !self.approx.contains_key(g) && !self.exact.contains_key(g))
+            .filter_map(|g| self.index.item_of(g))
+            .collect();
+        self.add_items(items);
     }
 }
 
