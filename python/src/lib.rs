@@ -52,6 +52,20 @@ fn clip_err(e: ClipError) -> PyErr {
     }
 }
 
+/// Runs `f` with the GIL released and the calling thread as worker 0 of
+/// posedb's own pool (`posedb::threads`), as the command line runs its
+/// searches, scans and index builds: the parallel parts start at once on
+/// this thread instead of waiting for a sleeping worker to wake. The
+/// first Python thread to get here joins that pool for good; others use
+/// rayon's global pool, as before.
+fn released<T: Send>(py: Python<'_>, f: impl FnOnce() -> T + Send) -> T {
+    py.allow_threads(|| {
+        // Without the pool the work still runs, on the global one.
+        let _ = posedb_core::threads::work_on_calling_thread();
+        f()
+    })
+}
+
 fn db_err(e: posedb_core::Error) -> PyErr {
     use posedb_core::Error as E;
     let msg = e.to_string();
@@ -416,7 +430,7 @@ impl PyDb {
         paths: Vec<PathBuf>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let db = &mut self.inner;
-        let r = py.allow_threads(|| db.ingest(&paths)).map_err(db_err)?;
+        let r = released(py, || db.ingest(&paths)).map_err(db_err)?;
         let d = PyDict::new(py);
         d.set_item("files", r.files)?;
         d.set_item("added", r.added)?;
@@ -462,7 +476,8 @@ impl PyDb {
             min_similarity,
         )?;
         let db = &self.inner;
-        let r = py.allow_threads(
+        let r = released(
+            py,
             || -> Result<posedb_core::SearchResult, posedb_core::Error> {
                 if exclude_self {
                     opts.filter
@@ -496,7 +511,7 @@ impl PyDb {
             opts.filter.exclude_names.push(clip.clone());
         }
         let db = &self.inner;
-        let r = py.allow_threads(|| db.query_stored(&clip, frame, &opts));
+        let r = released(py, || db.query_stored(&clip, frame, &opts));
         Ok(matches(r.map_err(db_err)?))
     }
 
@@ -528,7 +543,7 @@ impl PyDb {
         let parents: Vec<Option<usize>> =
             parents.iter().map(|&p| usize::try_from(p).ok()).collect();
         let db = &self.inner;
-        let r = py.allow_threads(|| {
+        let r = released(py, || {
             db.query_positions(&pos, &parents, names.as_deref(), rest.as_deref(), &opts)
         });
         Ok(matches(r.map_err(db_err)?))
@@ -569,7 +584,7 @@ impl PyDb {
     /// was removed.
     fn remove(&mut self, py: Python<'_>, name: String) -> PyResult<bool> {
         let db = &mut self.inner;
-        py.allow_threads(|| db.remove(&name)).map_err(db_err)
+        released(py, || db.remove(&name)).map_err(db_err)
     }
 
     /// Writes the frames of a stored clip around `frame` (seconds `before`
