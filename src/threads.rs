@@ -13,7 +13,8 @@
 //! of its own, so that the rayon work it starts (queries, scans, the index
 //! build) begins at once on it, the other workers taking pieces as they
 //! wake. `posedb` calls it for the commands that search, scan or build the
-//! index, and the evaluation first thing.
+//! index, the evaluation first thing, and the Python package before each
+//! search, ingest or removal.
 //! Threads that never call it (ingest's file workers among them) keep
 //! using rayon's global pool, as before.
 

@@ -593,7 +593,7 @@ pub fn nearest_in(
         let first = order.first(m);
         let held: usize = first.iter().map(|&c| cells.items(c as usize).len()).sum();
         if held >= want || first.len() == cells.len() {
-            return ranked_in_order(q, cells, codes, first, scan, n);
+            return nearest_in_order(q, cells, codes, first, scan, n);
         }
         m *= 2;
     }
@@ -606,20 +606,8 @@ fn scan_wants(cells: &Cells, scan: usize, n: usize) -> usize {
 }
 
 /// [`nearest_by_chords`] with the cells' order ([`ChordQuery::cell_order`])
-/// given.
+/// given, the items put in order only as far as asked ([`Ranked`]).
 pub fn nearest_in_order(
-    q: &ChordQuery,
-    cells: &Cells,
-    codes: &[u8],
-    order: &[u32],
-    scan: usize,
-    n: usize,
-) -> Vec<(f32, u32)> {
-    ranked_in_order(q, cells, codes, order, scan, n).into_sorted()
-}
-
-/// [`nearest_in_order`], ranked only as far as asked.
-fn ranked_in_order(
     q: &ChordQuery,
     cells: &Cells,
     codes: &[u8],
@@ -1936,7 +1924,8 @@ mod tests {
             for scan in [0, 1, n / 100, n / 10, n / 3, n] {
                 assert_eq!(
                     nearest_by_chords(&q, &cells, &codes, scan, 50),
-                    nearest_in_order(&q, &cells, &codes, &q.cell_order(&cells), scan, 50),
+                    nearest_in_order(&q, &cells, &codes, &q.cell_order(&cells), scan, 50)
+                        .into_sorted(),
                     "scan {scan}"
                 );
             }
