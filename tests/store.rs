@@ -91,6 +91,50 @@ fn hits_never_beating_the_scan(
         .count()
 }
 
+/// Asserts the moment rule of `r`'s matches (a search with the collapse
+/// on), from exact distances read from the store: every frame of a
+/// match's clip within a moment of it that is nearer than the match lies
+/// within a moment of a listed match at least as near (the greedy collapse
+/// dropped it for that one). Returns how many frames it compared.
+fn moments_are_their_best(
+    db: &PoseDb,
+    pose: &QueryPose,
+    weights: &Weights,
+    r: &posedb::query::SearchResult,
+    what: &str,
+) -> usize {
+    let snap = db.snapshot().unwrap();
+    let w = posedb::align::direction_weights(weights);
+    let mut compared = 0;
+    for m in &r.matches {
+        let (clip, _) = snap.locate(m.gid).unwrap();
+        let radius = posedb::query::moment_frames(clip.record.frame_time) as u64;
+        let gids = clip.gids();
+        let near: Vec<u64> = (m.gid.saturating_sub(radius).max(gids.start)
+            ..(m.gid + radius + 1).min(gids.end))
+            .collect();
+        for (g, d) in snap.frames(&near).unwrap() {
+            let dist = posedb::align::distance(pose.directions(), &d, &w);
+            compared += 1;
+            if g == m.gid || dist >= m.distance {
+                continue;
+            }
+            let covered = r.matches.iter().any(|c| {
+                c.gid != m.gid
+                    && c.clip_id == m.clip_id
+                    && c.distance <= dist
+                    && c.gid.abs_diff(g) <= radius
+            });
+            assert!(
+                covered,
+                "{what}: frame {g} ({dist}) is nearer than the listed {} ({}) within its moment",
+                m.gid, m.distance
+            );
+        }
+    }
+    compared
+}
+
 /// Fixtures whose skeletons [`store_without_two`] leaves out of its store.
 const LEFT_OUT: [&str; 2] = ["asf_dance.bvh", "pybvh_test1_zup.bvh"];
 
@@ -157,7 +201,7 @@ fn indexed_search_agrees_with_the_exact_scan() {
     let dir = tempfile::tempdir().unwrap();
     let db = store_without_two(dir.path());
     let (mut hits, mut total, mut checked) = (0usize, 0usize, 0usize);
-    let (mut candidates, mut frames_total) = (0usize, 0usize);
+    let (mut candidates, mut frames_total, mut in_moments) = (0usize, 0usize, 0usize);
     for name in HUMANOIDS {
         let clip = Clip::open(&data(name)).unwrap();
         for f in (0..clip.frame_count()).step_by(23) {
@@ -185,6 +229,12 @@ fn indexed_search_agrees_with_the_exact_scan() {
                     .unwrap();
                 assert!(fast.indexed && !slow.indexed);
                 assert_eq!(fast.matches.len(), k);
+                if collapse {
+                    for r in [&fast, &slow] {
+                        let what = format!("{name} {f}");
+                        in_moments += moments_are_their_best(&db, &pose, &opts.weights, r, &what);
+                    }
+                }
                 hits += hits_never_beating_the_scan(&fast, &slow, &format!("{name} {f}"));
                 total += slow.matches.len();
                 checked += 1;
@@ -198,6 +248,11 @@ fn indexed_search_agrees_with_the_exact_scan() {
         "{checked} queries: recall {recall:.4}, {candidates} candidates of {frames_total} frames"
     );
     assert!(checked > 150, "{checked}");
+    // Every listed match's moment was read back: a few frames each.
+    assert!(
+        in_moments > checked * 10 * 4,
+        "{in_moments} frames of moments"
+    );
     // The target, with the default budget, on queries of which two
     // skeletons in seven are not in the store (measured 1.000 here; the
     // 1M-frame evaluation reports it at scale, BENCHMARKS.md).

@@ -287,10 +287,11 @@ impl ChordQuery {
     /// The lowest over the turns other than the hip turn of the weighted
     /// mean chord to the codes of the items of `keys` ([`order_key`]s), in
     /// order, appended to `out`. The lower of this and
-    /// [`ChordQuery::score_at_hip`] is [`ChordQuery::score`]: every turn
-    /// has the same denominator, so the lowest quotient is the lowest
-    /// sum's. The codes lie anywhere: each is prefetched a few codes ahead
-    /// of its read.
+    /// [`ChordQuery::score_at_hip`] is [`ChordQuery::score`] (to the
+    /// rounding of the scan's sums, which differs between whole blocks of
+    /// eight and the rest): every turn has the same denominator, so the
+    /// lowest quotient is the lowest sum's. The codes lie anywhere: each is
+    /// prefetched a few codes ahead of its read.
     fn score_items_off_hip(&self, codes: &[u8], keys: &[u64], out: &mut Vec<f32>) {
         const AHEAD: usize = 16;
         let item = |i: usize| keys[i] as u32 as usize;
