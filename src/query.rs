@@ -25,9 +25,9 @@
 //! [`COMPACT_MARGIN`] of the k-th exact one, after the listed matches'
 //! collapse windows have been reranked too (a frame that would suppress a
 //! listed match is nearer than it, so within the margin): every distance
-//! it reports is exact. Frames of clips stored after the index was built are all scored
-//! exactly. The default candidate count was chosen from `benches/eval`
-//! (recall@10 against the scan).
+//! it reports is exact. Frames of clips stored after the index was built
+//! are all scored exactly. The default candidate count was chosen from
+//! `benches/eval` (recall@10 against the scan).
 //!
 //! # Near-duplicates
 //!
@@ -772,13 +772,12 @@ impl Rerank<'_> {
     /// added. The answer and its distances are exact. Returns the top k.
     fn finish(&mut self) -> Result<Vec<(f32, u64)>, StoreError> {
         let k = self.opts.k.max(1);
-        let around: Vec<u32> = self
+        let around: Vec<u64> = self
             .top(&self.approx, 2 * k)
             .into_iter()
             .flat_map(|(_, g)| self.window(g))
-            .filter_map(|g| self.index.item_of(g))
             .collect();
-        self.add_items(around);
+        self.add_compact(around);
         let best = self.top(&self.approx, 3 * k);
         // The compact copy can move a moment's best frame by a frame or
         // two.

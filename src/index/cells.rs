@@ -299,7 +299,7 @@ impl ChordQuery {
             keys.len(),
             |i| {
                 if i + AHEAD < keys.len() {
-                    prefetch(&codes[item(i + AHEAD) * CODE_BYTES..][..CODE_BYTES]);
+                    prefetch(code_at(codes, item(i + AHEAD)));
                 }
                 code_at(codes, item(i))
             },
@@ -754,22 +754,22 @@ fn keep_lowest(pieces: &[Vec<u64>], m: usize) -> Vec<u64> {
     keys
 }
 
-/// A hint to bring the cache lines of `bytes`' first 64 bytes in (a code
-/// spans at most two).
+/// A hint to bring a code's cache lines in: those of its first and last
+/// bytes (48 bytes span at most two).
 #[inline(always)]
-fn prefetch(bytes: &[u8]) {
+fn prefetch(code: &[u8; CODE_BYTES]) {
     #[cfg(target_arch = "x86_64")]
     {
         use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
-        // SAFETY: a prefetch reads nothing (and cannot fault); the
-        // addresses are within `bytes`.
+        // SAFETY: a prefetch reads nothing (and cannot fault); both
+        // addresses are within the code.
         unsafe {
-            _mm_prefetch::<_MM_HINT_T0>(bytes.as_ptr().cast());
-            if bytes.len() > 63 {
-                _mm_prefetch::<_MM_HINT_T0>(bytes.as_ptr().add(63).cast());
-            }
+            _mm_prefetch::<_MM_HINT_T0>(code.as_ptr().cast());
+            _mm_prefetch::<_MM_HINT_T0>(code.as_ptr().add(CODE_BYTES - 1).cast());
         }
     }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = code;
 }
 
 /// `runs` in a few long pieces, two a thread, for the scans to score in
