@@ -551,18 +551,20 @@ pub fn markdown(r: &Report, plots: &[(String, String)], link_dir: &str) -> Strin
     }
     let _ = writeln!(
         s,
-        "\nEach size's phases and each half's tail (the grown library was written or found in {:.0} s), and stored motion on re-rigged skeletons (one in {} speed queries, of the stored half, its clip re-rigged by the next re-rig row of the invariance table: its near-copies are in the store):\n\n| frames | queries | ingest s | index build s | exact scans s | p95 ms, stored skeletons | p95 ms, not stored | re-rigged: queries | median / p95 ms | recall@10 |\n|---|---|---|---|---|---|---|---|---|---|",
+        "\nEach size's phases and each half's tail (the grown library was written or found in {:.0} s), and stored motion on re-rigged skeletons (one in {} speed queries, of the stored half, its clip re-rigged by the next re-rig row of the invariance table: its near-copies are in the store):\n\n| frames | queries | ingest s | index build s | files in the page cache before ingest | exact scans s | p95 ms, stored skeletons | p95 ms, not stored | re-rigged: queries | median / p95 ms | recall@10 |\n|---|---|---|---|---|---|---|---|---|---|---|",
         r.speed.library_seconds,
         crate::speed::RERIGGED_SHARE,
     );
     for x in &r.speed.sizes {
         let _ = writeln!(
             s,
-            "| {} | {} | {} | {} | {} | {:.2} | {} | {} | {} / {} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {:.2} | {} | {} | {} / {} | {} |",
             x.frames,
             x.queries,
             opt1(x.ingest_seconds),
             opt1(x.index_seconds),
+            x.ingest_files_cached
+                .map_or("-".into(), |c| format!("{:.0}%", 100.0 * c)),
             opt1(x.exact_scan_seconds),
             x.indexed_ms_p95_stored_rigs,
             opt2(x.indexed_ms_p95_held_out),

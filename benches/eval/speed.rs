@@ -43,6 +43,10 @@ pub struct Row {
     pub ingest_mb_per_second: Option<f64>,
     pub ingest_seconds: Option<f64>,
     pub index_seconds: Option<f64>,
+    /// The share of the ingested files' bytes in the system's page cache
+    /// just before the ingest (Linux); the rest was read from the disk,
+    /// which costs the ingest CPU time of its own.
+    pub ingest_files_cached: Option<f64>,
     pub bytes_per_frame: Option<f64>,
     pub store_bytes: Option<u64>,
     pub index_bytes: Option<u64>,
@@ -277,6 +281,7 @@ pub fn run(st: &Settings, srcs: &[Source]) -> Speed {
         let _ = std::fs::remove_file(&store);
         let _ = std::fs::remove_file(posedb::index::index_path(&store));
         let mut db = PoseDb::open(&store).expect("store");
+        let files_cached = page_cache_share(&copies[..n]);
         let rep = db.ingest(std::slice::from_ref(&view)).expect("ingest");
         drop(db);
         let db = PoseDb::open_read_only(&store).expect("store");
@@ -397,6 +402,7 @@ pub fn run(st: &Settings, srcs: &[Source]) -> Speed {
                 row.ingest_mb_per_second = Some(rep.bytes_read as f64 / 1e6 / rep.seconds);
                 row.ingest_seconds = Some(rep.seconds);
                 row.index_seconds = Some(rep.index_seconds);
+                row.ingest_files_cached = files_cached;
                 row.bytes_per_frame = Some(info.bytes as f64 / info.frames.max(1) as f64);
                 row.store_bytes = Some(info.store_bytes);
                 row.index_bytes = Some(info.index_bytes);
@@ -565,6 +571,48 @@ fn binary() -> std::path::PathBuf {
 }
 
 /// The peak resident memory of one `posedb query --json` on `store`.
+/// The share of the bytes of the files in `dirs` (one level) that are in
+/// the page cache: each file mapped and asked with `mincore`, which reads
+/// nothing. `None` off Linux, or when a file cannot be asked.
+fn page_cache_share(dirs: &[std::path::PathBuf]) -> Option<f64> {
+    #[cfg(target_os = "linux")]
+    {
+        // SAFETY: sysconf reads no memory of ours.
+        let page = usize::try_from(unsafe { libc::sysconf(libc::_SC_PAGESIZE) }).ok()?;
+        let (mut cached, mut total) = (0u64, 0u64);
+        let mut pages = Vec::new();
+        for d in dirs {
+            for e in std::fs::read_dir(d).ok()? {
+                let f = std::fs::File::open(e.ok()?.path()).ok()?;
+                let len = f.metadata().ok()?.len() as usize;
+                if len == 0 {
+                    continue;
+                }
+                // SAFETY: the map is only passed to mincore, never read; a
+                // file changed meanwhile cannot fault it.
+                let map = unsafe { memmap2::Mmap::map(&f) }.ok()?;
+                pages.clear();
+                pages.resize(len.div_ceil(page), 0u8);
+                // SAFETY: the range is the mapping's; `pages` holds a byte
+                // for each of its pages.
+                let r = unsafe { libc::mincore(map.as_ptr() as *mut _, len, pages.as_mut_ptr()) };
+                if r != 0 {
+                    return None;
+                }
+                let resident = pages.iter().filter(|&&p| p & 1 == 1).count();
+                cached += (resident * page).min(len) as u64;
+                total += len as u64;
+            }
+        }
+        (total > 0).then(|| cached as f64 / total as f64)
+    }
+    #[cfg(not(target_os = "linux"))]
+    {
+        let _ = dirs;
+        None
+    }
+}
+
 fn cli_peak_rss(store: &Path, src: &Source) -> Option<u64> {
     let out = std::process::Command::new(binary())
         .arg("query")
