@@ -265,6 +265,64 @@ fn indexed_search_agrees_with_the_exact_scan() {
     );
 }
 
+/// The index build reads the store in runs of clips at once: the runs
+/// cover the clips in order, and the keys, gids and codes, and the
+/// projection's sample, are those of one plain read of the store in order,
+/// for any number of runs (one, a few, more than the clips).
+#[test]
+fn the_index_builds_runs_read_what_one_plain_read_does() {
+    let dir = tempfile::tempdir().unwrap();
+    let lib = dir.path().join("lib");
+    grown_folder(&lib, 3);
+    let path = dir.path().join("s.redb");
+    PoseDb::open(&path).unwrap().ingest(&[lib]).unwrap();
+    let store = Store::open_read_only(&path).unwrap();
+    let snap = store.snapshot().unwrap();
+    let clips = snap.clips().len();
+    assert!(clips >= 20, "{clips}");
+    let n = snap.frame_count() as usize;
+    // Every frame in store order, read plainly.
+    let mut frames = Vec::new();
+    snap.for_each_chunk(|clip, first, chunk| {
+        for f in 0..chunk.len() {
+            let gid = clip.record.first_gid + first as u64 + f as u64;
+            frames.push((gid as u32, chunk.get(f)));
+        }
+    })
+    .unwrap();
+    assert_eq!(frames.len(), n);
+    for samples in [n, 97] {
+        let step = n.div_ceil(samples);
+        let sample: Vec<_> = frames.iter().step_by(step).map(|f| f.1).collect();
+        let want = posedb::index::Projection::fit_poses(&sample);
+        for parts in [1, 2, 5, clips, 3 * clips] {
+            let got = posedb::index::fit_projection_in(&snap, parts, samples).unwrap();
+            assert_eq!(got, want, "samples {samples}, parts {parts}");
+        }
+    }
+    let proj = posedb::index::fit_projection(&snap).unwrap();
+    for parts in [1, 2, 5, clips, 3 * clips] {
+        let runs = snap.clip_runs(parts);
+        assert!(!runs.is_empty() && runs.len() <= parts, "{parts}: {runs:?}");
+        assert_eq!(runs[0].start, 0);
+        assert_eq!(runs.last().unwrap().end, clips);
+        assert!(runs.windows(2).all(|w| w[0].end == w[1].start));
+        assert!(runs.iter().all(|r| !r.is_empty()));
+        let got = posedb::index::collect_keys_in(&snap, &proj, parts).unwrap();
+        assert_eq!(got.gids.len(), n);
+        for (i, (gid, d)) in frames.iter().enumerate() {
+            assert_eq!(got.gids[i], *gid, "parts {parts}, frame {i}");
+            assert_eq!(got.keys[i], proj.key_of(d), "parts {parts}, frame {i}");
+            assert_eq!(
+                got.codes[i * posedb::index::cells::CODE_BYTES..]
+                    [..posedb::index::cells::CODE_BYTES],
+                posedb::index::cells::encode_code(d),
+                "parts {parts}, frame {i}"
+            );
+        }
+    }
+}
+
 #[test]
 fn clip_names_never_collide() {
     let dir = tempfile::tempdir().unwrap();

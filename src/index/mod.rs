@@ -20,7 +20,6 @@
 
 pub mod cells;
 
-use crate::descriptor::packing::{FRAME_BYTES, decode_frame};
 use crate::descriptor::{DIRECTIONS, Directions, base_weights, filled};
 use crate::store::{Snapshot, StoreError};
 use cells::{CENTRE, CODE_BYTES, Cells, ChordQuery, decode_code, encode_code};
@@ -494,19 +493,59 @@ impl KeyIndex for MappedIndex {
 
 /// Fits the projection on an even sample of the live frames.
 pub fn fit_projection(snap: &Snapshot) -> Result<Projection, StoreError> {
+    fit_projection_in(snap, read_runs(), FIT_SAMPLES)
+}
+
+/// Runs of clips the index build reads at once (see
+/// [`Snapshot::clip_runs`]): a few a thread, so that one slow run does not
+/// leave a core idle.
+fn read_runs() -> usize {
+    4 * rayon::current_num_threads()
+}
+
+/// Each run of `snap.clip_runs(parts)` and the number of frames before it.
+fn runs_at(snap: &Snapshot, parts: usize) -> Vec<(std::ops::Range<usize>, usize)> {
+    let mut at = 0usize;
+    snap.clip_runs(parts)
+        .into_iter()
+        .map(|r| {
+            let before = at;
+            at += snap.clips()[r.clone()]
+                .iter()
+                .map(|c| c.record.frame_count as usize)
+                .sum::<usize>();
+            (r, before)
+        })
+        .collect()
+}
+
+/// [`fit_projection`] on about `samples` frames, with the store read in
+/// `parts` runs at once: whatever the runs, the sample is every `step`-th
+/// frame in store order, so the fit is the same.
+pub fn fit_projection_in(
+    snap: &Snapshot,
+    parts: usize,
+    samples: usize,
+) -> Result<Projection, StoreError> {
     let n = snap.frame_count() as usize;
-    let step = n.div_ceil(FIT_SAMPLES).max(1);
-    let mut poses = Vec::with_capacity(n.min(FIT_SAMPLES) + 1);
-    let mut k = 0usize;
-    snap.for_each_chunk(|_, _, frames| {
-        for f in 0..frames.len() {
-            if k.is_multiple_of(step) {
-                poses.push(frames.get(f));
-            }
-            k += 1;
-        }
-    })?;
-    Ok(Projection::fit_poses(&poses))
+    let step = n.div_ceil(samples.max(1)).max(1);
+    let sampled: Vec<Vec<Directions>> = runs_at(snap, parts)
+        .into_par_iter()
+        .map(|(run, before)| {
+            let mut poses = Vec::new();
+            let mut k = before;
+            snap.for_each_chunk_in(run, |_, _, frames| {
+                // The first of the chunk's frames on the step.
+                let first = k.next_multiple_of(step) - k;
+                for f in (first..frames.len()).step_by(step) {
+                    poses.push(frames.get(f));
+                }
+                k += frames.len();
+            })?;
+            Ok(poses)
+        })
+        .collect::<Result<_, StoreError>>()?;
+    Ok(Projection::fit_poses(&sampled.concat()))
 }
 
 /// Keys, gids (ascending) and codes of every live frame.
@@ -517,51 +556,69 @@ pub struct Collected {
     pub codes: Vec<u8>,
 }
 
-/// Frames decoded per parallel step of [`collect_keys`] (bounds its
-/// working copy of the packed frames to a few MB).
-const COLLECT_BATCH: usize = 1 << 16;
-
-/// Collects the keys of every live frame (see [`Collected`]): the packed
-/// frames are read in store order and decoded, keyed and coded in
-/// parallel, a batch at a time.
+/// Collects the keys of every live frame (see [`Collected`]): the store
+/// is read in runs of clips at once ([`Snapshot::clip_runs`]), each run's
+/// frames decoded, keyed and coded where they land in the lists. Before,
+/// one thread read the whole store while the others waited for each
+/// batch: at 10M frames about 1.5 of the 2 cores were busy.
 pub fn collect_keys(snap: &Snapshot, proj: &Projection) -> Result<Collected, StoreError> {
+    collect_keys_in(snap, proj, read_runs())
+}
+
+/// [`collect_keys`] with the store read in `parts` runs at once, each
+/// keyed and coded into its own part of the lists: the same lists.
+pub fn collect_keys_in(
+    snap: &Snapshot,
+    proj: &Projection,
+    parts: usize,
+) -> Result<Collected, StoreError> {
     let n = snap.frame_count() as usize;
     let mut out = Collected {
-        keys: Vec::with_capacity(n),
-        gids: Vec::with_capacity(n),
-        codes: Vec::with_capacity(n * CODE_BYTES),
+        keys: vec![[0.0; KEY_DIMS]; n],
+        gids: vec![0; n],
+        codes: vec![0; n * CODE_BYTES],
     };
-    let mut packed: Vec<u8> = Vec::with_capacity(COLLECT_BATCH * FRAME_BYTES);
-    // Each batch's keys and codes are written in place.
-    let flush = |packed: &mut Vec<u8>, out: &mut Collected| {
-        let n = packed.len() / FRAME_BYTES;
-        let (k0, f0) = (out.keys.len(), out.codes.len());
-        out.keys.resize(k0 + n, [0.0; KEY_DIMS]);
-        out.codes.resize(f0 + n * CODE_BYTES, 0);
-        out.keys[k0..]
-            .par_iter_mut()
-            .zip(out.codes[f0..].par_chunks_mut(CODE_BYTES))
-            .zip(packed.par_chunks_exact(FRAME_BYTES))
-            .with_min_len(1024)
-            .for_each(|((key, code), b)| {
-                let d = decode_frame(b);
-                *key = proj.key_of(&d);
-                code.copy_from_slice(&encode_code(&d));
-            });
-        packed.clear();
-    };
-    snap.for_each_chunk(|clip, first, chunk| {
-        let base = clip.record.first_gid + first as u64;
-        out.gids
-            .extend((0..chunk.len() as u64).map(|k| (base + k) as u32));
-        packed.extend_from_slice(chunk.bytes());
-        if packed.len() >= COLLECT_BATCH * FRAME_BYTES {
-            flush(&mut packed, &mut out);
-        }
-    })?;
-    flush(&mut packed, &mut out);
-    // Chunks come in (clip id, chunk) order; clip ids and first gids grow
-    // together, so gids ascend.
+    let runs = runs_at(snap, parts);
+    // Each run's own part of the three lists.
+    let mut pieces = Vec::with_capacity(runs.len());
+    let (mut keys, mut gids, mut codes) =
+        (&mut out.keys[..], &mut out.gids[..], &mut out.codes[..]);
+    for (i, (run, before)) in runs.iter().enumerate() {
+        let len = runs.get(i + 1).map_or(n, |r| r.1) - before;
+        let (k, rest_k) = std::mem::take(&mut keys).split_at_mut(len);
+        let (g, rest_g) = std::mem::take(&mut gids).split_at_mut(len);
+        let (c, rest_c) = std::mem::take(&mut codes).split_at_mut(len * CODE_BYTES);
+        (keys, gids, codes) = (rest_k, rest_g, rest_c);
+        pieces.push((run.clone(), k, g, c));
+    }
+    pieces
+        .into_par_iter()
+        .try_for_each(|(run, keys, gids, codes)| {
+            let mut at = 0usize;
+            snap.for_each_chunk_in(run, |clip, first, chunk| {
+                let base = clip.record.first_gid + first as u64;
+                for f in 0..chunk.len() {
+                    // Past its frames only in a store whose chunks and
+                    // records disagree: counted, reported below.
+                    if at < keys.len() {
+                        let d = chunk.get(f);
+                        keys[at] = proj.key_of(&d);
+                        codes[at * CODE_BYTES..][..CODE_BYTES].copy_from_slice(&encode_code(&d));
+                        gids[at] = (base + f as u64) as u32;
+                    }
+                    at += 1;
+                }
+            })?;
+            if at != keys.len() {
+                return Err(snap.damaged(format!(
+                    "the descriptor chunks hold {at} frames where the clips' records count {}",
+                    keys.len()
+                )));
+            }
+            Ok(())
+        })?;
+    // Runs come in clip id order and chunks in (clip id, chunk) order;
+    // clip ids and first gids grow together, so gids ascend.
     debug_assert!(out.gids.windows(2).all(|w| w[0] < w[1]));
     Ok(out)
 }

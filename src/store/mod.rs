@@ -760,6 +760,73 @@ impl Snapshot {
         Ok(())
     }
 
+    /// The clips split into at most `parts` runs of consecutive clips (in
+    /// id order) of about equal frame counts: ranges of [`Snapshot::clips`]
+    /// that cover it in order, none empty.
+    pub fn clip_runs(&self, parts: usize) -> Vec<std::ops::Range<usize>> {
+        let total = self.frame_count();
+        let parts = parts.max(1) as u64;
+        let mut runs = Vec::new();
+        let (mut start, mut seen) = (0usize, 0u64);
+        for (i, c) in self.clips.iter().enumerate() {
+            seen += c.record.frame_count as u64;
+            // Close the run once it holds its share of the frames.
+            if seen * parts >= (runs.len() as u64 + 1) * total && i + 1 > start {
+                runs.push(start..i + 1);
+                start = i + 1;
+            }
+        }
+        if start < self.clips.len() {
+            runs.push(start..self.clips.len());
+        }
+        runs
+    }
+
+    /// As [`Snapshot::for_each_chunk`], for the chunks of the clips
+    /// `self.clips()[run]`: the rows from the run's first clip up to the
+    /// next run's, so that runs covering the clips in order read every row
+    /// once (the first from the table's start, the last to its end), and a
+    /// row of an unknown clip among them is damage as there. Runs may be
+    /// read at once from several threads.
+    pub fn for_each_chunk_in(
+        &self,
+        run: std::ops::Range<usize>,
+        mut f: impl FnMut(&StoredClip, u32, PackedFrames<'_>),
+    ) -> Result<(), StoreError> {
+        use std::ops::Bound;
+        let from = match run.start {
+            0 => Bound::Unbounded,
+            i => Bound::Included((self.clips[i].id, 0u32)),
+        };
+        let to = match self.clips.get(run.end) {
+            None => Bound::Unbounded,
+            Some(c) => Bound::Excluded((c.id, 0u32)),
+        };
+        let rows = self
+            .descriptors
+            .range((from, to))
+            .map_err(|e| damaged(&self.path, e))?;
+        for row in rows {
+            let (k, v) = row.map_err(|e| damaged(&self.path, e))?;
+            let (clip, chunk) = k.value();
+            let Ok(i) = self.clips.binary_search_by_key(&clip, |c| c.id) else {
+                return Err(damaged(
+                    &self.path,
+                    format!("descriptors of unknown clip {clip}"),
+                ));
+            };
+            let c = &self.clips[i];
+            let bytes = self.checked_chunk(c, chunk, v.value())?;
+            f(c, chunk * CHUNK_FRAMES as u32, PackedFrames { bytes });
+        }
+        Ok(())
+    }
+
+    /// A store damaged as `detail` says.
+    pub(crate) fn damaged(&self, detail: impl std::fmt::Display) -> StoreError {
+        damaged(&self.path, detail)
+    }
+
     /// A chunk's bytes, if it has the size its clip's frame count implies.
     fn checked_chunk<'b>(
         &self,
