@@ -323,6 +323,29 @@ fn the_index_builds_runs_read_what_one_plain_read_does() {
     }
 }
 
+/// An ingest that changed the store compacts it, beside the index's build:
+/// nothing is left to compact after it, the index is current, and a
+/// re-ingest of the same folder (nothing changed) leaves the file as it is.
+#[test]
+fn an_ingest_leaves_its_store_compacted_and_indexed() {
+    let dir = tempfile::tempdir().unwrap();
+    let lib = dir.path().join("lib");
+    grown_folder(&lib, 2);
+    let path = dir.path().join("s.redb");
+    let mut db = PoseDb::open(&path).unwrap();
+    let rep = db.ingest(std::slice::from_ref(&lib)).unwrap();
+    assert!(rep.added >= 14, "{}", rep.added);
+    let len = std::fs::metadata(&path).unwrap().len();
+    assert!(!db.compact().unwrap(), "the ingest left pages to compact");
+    let snap = db.snapshot().unwrap();
+    let index = posedb::index::load(&db.index_path()).unwrap().unwrap();
+    assert_eq!(index.generation(), snap.generation());
+    drop(snap);
+    let again = db.ingest(&[lib]).unwrap();
+    assert_eq!(again.unchanged, rep.added);
+    assert_eq!(std::fs::metadata(&path).unwrap().len(), len);
+}
+
 #[test]
 fn clip_names_never_collide() {
     let dir = tempfile::tempdir().unwrap();
