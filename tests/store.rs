@@ -50,6 +50,16 @@ fn grown_folder(dir: &Path, copies: usize) {
     }
 }
 
+/// A store at `dir/s.redb` of [`grown_folder`]'s `copies` (in
+/// `dir/lib`), ingested: the folder and the open store.
+fn grown_store(dir: &Path, copies: usize) -> (std::path::PathBuf, PoseDb) {
+    let lib = dir.join("lib");
+    grown_folder(&lib, copies);
+    let mut db = PoseDb::open(dir.join("s.redb")).unwrap();
+    db.ingest(std::slice::from_ref(&lib)).unwrap();
+    (lib, db)
+}
+
 /// Same matches, same distances.
 fn same(a: &posedb::query::SearchResult, b: &posedb::query::SearchResult) -> Result<(), String> {
     let key = |r: &posedb::query::SearchResult| -> Vec<(String, u32)> {
@@ -271,11 +281,11 @@ fn indexed_search_agrees_with_the_exact_scan() {
 /// for any number of runs (one, a few, more than the clips).
 #[test]
 fn the_index_builds_runs_read_what_one_plain_read_does() {
+    use posedb::index::cells::{CODE_BYTES, encode_code};
     let dir = tempfile::tempdir().unwrap();
-    let lib = dir.path().join("lib");
-    grown_folder(&lib, 3);
-    let path = dir.path().join("s.redb");
-    PoseDb::open(&path).unwrap().ingest(&[lib]).unwrap();
+    let (_, db) = grown_store(dir.path(), 3);
+    let path = db.path().to_path_buf();
+    drop(db);
     let store = Store::open_read_only(&path).unwrap();
     let snap = store.snapshot().unwrap();
     let clips = snap.clips().len();
@@ -314,9 +324,8 @@ fn the_index_builds_runs_read_what_one_plain_read_does() {
             assert_eq!(got.gids[i], *gid, "parts {parts}, frame {i}");
             assert_eq!(got.keys[i], proj.key_of(d), "parts {parts}, frame {i}");
             assert_eq!(
-                got.codes[i * posedb::index::cells::CODE_BYTES..]
-                    [..posedb::index::cells::CODE_BYTES],
-                posedb::index::cells::encode_code(d),
+                got.codes[i * CODE_BYTES..][..CODE_BYTES],
+                encode_code(d),
                 "parts {parts}, frame {i}"
             );
         }
@@ -329,21 +338,16 @@ fn the_index_builds_runs_read_what_one_plain_read_does() {
 #[test]
 fn an_ingest_leaves_its_store_compacted_and_indexed() {
     let dir = tempfile::tempdir().unwrap();
-    let lib = dir.path().join("lib");
-    grown_folder(&lib, 2);
-    let path = dir.path().join("s.redb");
-    let mut db = PoseDb::open(&path).unwrap();
-    let rep = db.ingest(std::slice::from_ref(&lib)).unwrap();
-    assert!(rep.added >= 14, "{}", rep.added);
-    let len = std::fs::metadata(&path).unwrap().len();
+    let (lib, mut db) = grown_store(dir.path(), 2);
+    let len = std::fs::metadata(db.path()).unwrap().len();
     assert!(!db.compact().unwrap(), "the ingest left pages to compact");
     let snap = db.snapshot().unwrap();
     let index = posedb::index::load(&db.index_path()).unwrap().unwrap();
     assert_eq!(index.generation(), snap.generation());
     drop(snap);
     let again = db.ingest(&[lib]).unwrap();
-    assert_eq!(again.unchanged, rep.added);
-    assert_eq!(std::fs::metadata(&path).unwrap().len(), len);
+    assert_eq!(again.unchanged, HUMANOIDS.len() * 2);
+    assert_eq!(std::fs::metadata(db.path()).unwrap().len(), len);
 }
 
 #[test]

@@ -771,7 +771,7 @@ impl Snapshot {
         for (i, c) in self.clips.iter().enumerate() {
             seen += c.record.frame_count as u64;
             // Close the run once it holds its share of the frames.
-            if seen * parts >= (runs.len() as u64 + 1) * total && i + 1 > start {
+            if seen * parts >= (runs.len() as u64 + 1) * total {
                 runs.push(start..i + 1);
                 start = i + 1;
             }
