@@ -1,5 +1,6 @@
 //! A damaged store is an error, never a panic: a store file cut short, or
 //! with bytes flipped at seeded places, makes `info`, `list` and `query`
+//! (exact, and indexed with the index built from the store)
 //! exit 0 (the damage missed what they read) or 1 with a message naming the
 //! store, and never crash (exit 101 or a signal) or hang.
 
@@ -11,10 +12,13 @@ use std::path::Path;
 /// Runs the read commands on `db`; returns a complaint if one crashed.
 fn survey(db: &Path, what: &str) -> Option<String> {
     let q = data("cmu_12_01_walk.bvh");
-    let runs: [Vec<&str>; 3] = [
+    // The indexed query builds the index (there is no index file), which
+    // reads every frame of the store.
+    let runs: [Vec<&str>; 4] = [
         vec!["info", "--json"],
         vec!["list", "--json"],
         vec!["query", q.to_str().unwrap(), "--frame", "50", "--exact"],
+        vec!["query", q.to_str().unwrap(), "--frame", "50"],
     ];
     for args in runs {
         let out = posedb().args(&args).arg("--db").arg(db).output().unwrap();

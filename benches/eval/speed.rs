@@ -570,7 +570,6 @@ fn binary() -> std::path::PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("target/release/posedb")
 }
 
-/// The peak resident memory of one `posedb query --json` on `store`.
 /// The share of the bytes of the files in `dirs` (one level) that are in
 /// the page cache: each file mapped and asked with `mincore`, which reads
 /// nothing. `None` off Linux, or when a file cannot be asked.
@@ -613,6 +612,7 @@ fn page_cache_share(dirs: &[std::path::PathBuf]) -> Option<f64> {
     }
 }
 
+/// The peak resident memory of one `posedb query --json` on `store`.
 fn cli_peak_rss(store: &Path, src: &Source) -> Option<u64> {
     let out = std::process::Command::new(binary())
         .arg("query")

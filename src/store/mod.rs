@@ -787,7 +787,7 @@ impl Snapshot {
     /// next run's, so that runs covering the clips in order read every row
     /// once (the first from the table's start, the last to its end), and a
     /// row of an unknown clip among them is damage as there. Runs may be
-    /// read at once from several threads.
+    /// read at once from several threads. `run` is within the clips.
     pub fn for_each_chunk_in(
         &self,
         run: std::ops::Range<usize>,
