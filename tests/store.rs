@@ -291,9 +291,11 @@ fn the_index_builds_runs_read_what_one_plain_read_does() {
     let clips = snap.clips().len();
     assert!(clips >= 20, "{clips}");
     let n = snap.frame_count() as usize;
-    // Every frame in store order, read plainly.
+    // Every frame in store order, read plainly: clip by clip, each clip's
+    // chunks as one range.
+    let ids: Vec<u64> = snap.clips().iter().map(|c| c.id).collect();
     let mut frames = Vec::new();
-    snap.for_each_chunk(|clip, first, chunk| {
+    snap.for_each_chunk_of(&ids, |clip, first, chunk| {
         for f in 0..chunk.len() {
             let gid = clip.record.first_gid + first as u64 + f as u64;
             frames.push((gid as u32, chunk.get(f)));

@@ -738,26 +738,9 @@ impl Snapshot {
     /// the live clips, in key order.
     pub fn for_each_chunk(
         &self,
-        mut f: impl FnMut(&StoredClip, u32, PackedFrames<'_>),
+        f: impl FnMut(&StoredClip, u32, PackedFrames<'_>),
     ) -> Result<(), StoreError> {
-        let by_id: HashMap<u64, &StoredClip> = self.clips.iter().map(|c| (c.id, c)).collect();
-        for row in self
-            .descriptors
-            .iter()
-            .map_err(|e| damaged(&self.path, e))?
-        {
-            let (k, v) = row.map_err(|e| damaged(&self.path, e))?;
-            let (clip, chunk) = k.value();
-            let Some(c) = by_id.get(&clip) else {
-                return Err(damaged(
-                    &self.path,
-                    format!("descriptors of unknown clip {clip}"),
-                ));
-            };
-            let bytes = self.checked_chunk(c, chunk, v.value())?;
-            f(c, chunk * CHUNK_FRAMES as u32, PackedFrames { bytes });
-        }
-        Ok(())
+        self.for_each_chunk_in(0..self.clips.len(), f)
     }
 
     /// The clips split into at most `parts` runs of consecutive clips (in
