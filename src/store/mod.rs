@@ -973,6 +973,45 @@ mod tests {
         ));
     }
 
+    /// A store whose descriptor chunks disagree with its clips' records (a
+    /// chunk gone) is damage to the index build's read of it, said so,
+    /// rather than an index without those frames.
+    #[test]
+    fn a_missing_chunk_is_damage_to_the_index_builds_read() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("s.redb");
+        let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+        let mut db = crate::db::PoseDb::open(&path).unwrap();
+        db.ingest(&[
+            data.join("cmu_12_01_walk.bvh"),
+            data.join("fair_dab_zup.bvh"),
+        ])
+        .unwrap();
+        drop(db);
+        let rdb = redb::Database::open(&path).unwrap();
+        let tx = rdb.begin_write().unwrap();
+        {
+            let mut t = tx.open_table(DESCRIPTORS).unwrap();
+            let first = t.first().unwrap().unwrap().0.value();
+            t.remove(first).unwrap();
+        }
+        tx.commit().unwrap();
+        drop(rdb);
+        let store = Store::open_read_only(&path).unwrap();
+        let snap = store.snapshot().unwrap();
+        let proj = crate::index::fit_projection(&snap).unwrap();
+        for parts in [1, 2, 8] {
+            let e = crate::index::collect_keys_in(&snap, &proj, parts)
+                .err()
+                .expect("a missing chunk");
+            assert!(
+                matches!(e, StoreError::Damaged { .. })
+                    && e.to_string().contains("where the clips' records count"),
+                "{e}"
+            );
+        }
+    }
+
     /// A write through a read-only handle is that, not damage.
     #[test]
     fn writing_through_a_read_only_handle_is_refused_as_such() {
