@@ -160,15 +160,15 @@ impl PoseDb {
             // compaction, which wants no reader open (at 10M frames it took
             // 1.1 s after the index's 15-17 s; beside it, ingests of 10M
             // frames took 1.8-2.0 s less).
-            let projection = index::fit_projection(&snap)?;
-            let collected = index::collect_keys(&snap, &projection)?;
-            let (generation, next_gid) = (snap.generation, snap.next_gid);
+            let read = index::read_for_build(&snap)?;
+            let generation = snap.generation;
             drop(snap);
             let path = self.index_path();
             let store = &mut self.store;
             let (written, compacted) = std::thread::scope(|s| {
                 let compaction = compact.then(|| s.spawn(|| store.compact()));
-                let written = index::build_from(collected, next_gid, projection)
+                let written = read
+                    .build()
                     .and_then(|built| index::write(&path, &built, generation));
                 report.index_seconds = t.elapsed().as_secs_f64();
                 let compacted = compaction.map(|h| {

@@ -625,9 +625,33 @@ pub fn collect_keys_in(
 
 /// Builds the index of a snapshot in memory.
 pub fn build(snap: &Snapshot) -> Result<OwnedIndex, IndexError> {
+    read_for_build(snap)?.build()
+}
+
+/// What an index build reads of a snapshot: the rest of the build needs
+/// the store no more (ingest compacts it meanwhile).
+pub struct ReadForBuild {
+    projection: Projection,
+    collected: Collected,
+    next_gid: u64,
+}
+
+/// The projection fitted on `snap` and its frames' keys and codes.
+pub fn read_for_build(snap: &Snapshot) -> Result<ReadForBuild, StoreError> {
     let projection = fit_projection(snap)?;
     let collected = collect_keys(snap, &projection)?;
-    build_from(collected, snap.next_gid, projection)
+    Ok(ReadForBuild {
+        projection,
+        collected,
+        next_gid: snap.next_gid,
+    })
+}
+
+impl ReadForBuild {
+    /// The index ([`build_from`]).
+    pub fn build(self) -> Result<OwnedIndex, IndexError> {
+        build_from(self.collected, self.next_gid, self.projection)
+    }
 }
 
 /// Items whose codes one parallel step of [`build_from`] gathers.
