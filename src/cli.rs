@@ -844,7 +844,7 @@ fn print_ingest(
     } else {
         writeln!(
             out,
-            "{} files: {} added, {} replaced, {} unchanged, {} skipped",
+            "{} files: {} clips added, {} replaced, {} files unchanged, {} skipped",
             report.files,
             report.added,
             report.replaced,

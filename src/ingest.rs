@@ -167,12 +167,20 @@ pub enum Progress<'a> {
 /// counts and rates beside it).
 #[derive(Clone, Debug, Default, serde::Serialize)]
 pub struct IngestReport {
+    /// Motion files found.
     pub files: usize,
+    /// Clips stored under a new name (a file with several takes adds one
+    /// clip a take).
     pub added: usize,
+    /// Clips stored over a clip of the same name whose file changed.
     pub replaced: usize,
+    /// Files whose content was already stored under their name.
     pub unchanged: usize,
+    /// Files, or takes of a file, not stored, each with its reason.
     pub skipped: Vec<Skipped>,
+    /// Frames of the clips added or replaced.
     pub frames_added: u64,
+    /// Bytes of the files read.
     pub bytes_read: u64,
     pub seconds: f64,
     /// Time spent rebuilding the index (included in `seconds`).

@@ -133,6 +133,40 @@ fn a_file_ingested_with_other_ignored_joints_is_analysed_again() {
     assert_eq!(ingest(&[])["replaced"], 1);
 }
 
+/// The summary line counts clips added and replaced but files found and
+/// unchanged: it says which (a file of several takes adds several clips).
+#[test]
+fn the_ingest_summary_names_what_it_counts() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("p.redb");
+    let src = dir.path().join("in");
+    std::fs::create_dir(&src).unwrap();
+    for f in ["cmu_12_01_walk.bvh", "fair_dab_zup.bvh"] {
+        std::fs::copy(data(f), src.join(f)).unwrap();
+    }
+    std::fs::write(src.join("broken.bvh"), "HIERARCHY\nROOT Hips\n").unwrap();
+    let summary = || {
+        let out = posedb()
+            .args([
+                "ingest",
+                src.to_str().unwrap(),
+                "--db",
+                db.to_str().unwrap(),
+            ])
+            .output()
+            .unwrap();
+        let text = String::from_utf8(out.stdout).unwrap();
+        text.lines().next().unwrap_or_default().to_owned()
+    };
+    assert_eq!(
+        summary(),
+        "3 files: 2 clips added, 0 replaced, 0 files unchanged, 1 skipped"
+    );
+    assert_eq!(
+        summary(),
+        "3 files: 0 clips added, 0 replaced, 2 files unchanged, 1 skipped"
+    );
+}
 #[test]
 fn compare_one_pair_across_skeletons() {
     // The same capture (CMU 01_01) in two skeletons: cgspeed line k is
