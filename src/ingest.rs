@@ -218,6 +218,11 @@ pub fn fingerprint(h: &bvh::Hierarchy, opts: &AnalysisOptions) -> [u8; 32] {
 
 /// Describes every frame of a clip: `frame_count * FRAME_BYTES` bytes.
 pub fn describe_frames(clip: &Clip) -> Vec<u8> {
+    describe_frames_with(clip, true)
+}
+
+/// [`describe_frames`], in parallel or on this thread.
+fn describe_frames_with(clip: &Clip, parallel: bool) -> Vec<u8> {
     let m = &clip.bvh.motion;
     let mut out = vec![0u8; m.frame_count * FRAME_BYTES];
     describe_into(
@@ -226,33 +231,66 @@ pub fn describe_frames(clip: &Clip) -> Vec<u8> {
         &m.values,
         m.stride,
         &mut out,
+        parallel,
     );
     out
 }
 
 /// Describes the frames in `values` (`stride` each) into `out`
-/// (`FRAME_BYTES` each), in parallel.
+/// (`FRAME_BYTES` each): in parallel on rayon's pool, or on this thread
+/// (an ingest worker while the other workers have files of their own:
+/// [`Parallel::now`]).
 fn describe_into(
     kin: &Kinematics,
     describer: &Describer,
     values: &[f32],
     stride: usize,
     out: &mut [u8],
+    parallel: bool,
 ) {
     // Only the nodes the directions read are placed.
     let kin = kin.subset(&describer.direction_nodes());
-    out.par_chunks_mut(FRAME_BYTES)
-        .zip(values.par_chunks(stride))
-        .with_min_len(256)
-        .for_each_init(
-            || (Vec::new(), Vec::new(), Vec::with_capacity(FRAME_BYTES)),
-            |(pos, rots, bytes), (slot, frame)| {
-                kin.positions_with(frame, pos, rots);
-                bytes.clear();
-                encode_frame(&describer.directions(pos), bytes);
-                slot.copy_from_slice(bytes);
-            },
-        );
+    let scratch = || (Vec::new(), Vec::new(), Vec::with_capacity(FRAME_BYTES));
+    let one = |(pos, rots, bytes): &mut (Vec<_>, Vec<_>, Vec<u8>), slot: &mut [u8], frame| {
+        kin.positions_with(frame, pos, rots);
+        bytes.clear();
+        encode_frame(&describer.directions(pos), bytes);
+        slot.copy_from_slice(bytes);
+    };
+    if parallel {
+        out.par_chunks_mut(FRAME_BYTES)
+            .zip(values.par_chunks(stride))
+            .with_min_len(256)
+            .for_each_init(scratch, |s, (slot, frame)| one(s, slot, frame));
+    } else {
+        let mut s = scratch();
+        for (slot, frame) in out.chunks_mut(FRAME_BYTES).zip(values.chunks(stride)) {
+            one(&mut s, slot, frame);
+        }
+    }
+}
+
+/// Whether an ingest worker describes its file's frames in parallel on
+/// rayon's pool ([`describe_into`]), asked as it starts (and, for a
+/// streamed file, before each block). A worker is not a thread of the
+/// pool: its parallel part waits, asleep, for the pool's threads to run
+/// it, and every file's handing over cost the two cores: at 10M frames the
+/// workers were busy 71% and 72% of the time, the pool's threads 14% and
+/// 16%. So a worker describes on its own thread while the files not yet
+/// taken keep the other workers busy, and in parallel only when they do
+/// not (the last files, or one file alone).
+struct Parallel<'a> {
+    next_file: &'a std::sync::atomic::AtomicUsize,
+    files: usize,
+    workers: usize,
+}
+
+impl Parallel<'_> {
+    /// Whether fewer files are left to take than the other workers.
+    fn now(&self) -> bool {
+        let taken = self.next_file.load(std::sync::atomic::Ordering::Relaxed);
+        self.files.saturating_sub(taken) + 1 < self.workers
+    }
 }
 
 /// The stored form of a clip analysed with `opts`.
@@ -263,6 +301,18 @@ pub fn prepare(
     content_hash: [u8; 32],
     file_bytes: u64,
 ) -> NewClip {
+    prepare_with(clip, opts, name, content_hash, file_bytes, true)
+}
+
+/// [`prepare`], its frames described in parallel or on this thread.
+fn prepare_with(
+    clip: &Clip,
+    opts: &AnalysisOptions,
+    name: &str,
+    content_hash: [u8; 32],
+    file_bytes: u64,
+    parallel: bool,
+) -> NewClip {
     let described = Described {
         hierarchy: &clip.bvh.hierarchy,
         analysis: &clip.analysis,
@@ -270,7 +320,8 @@ pub fn prepare(
         frame_time: clip.bvh.motion.frame_time,
         frame_count: clip.frame_count(),
     };
-    described.into_clip(opts, name, content_hash, file_bytes, describe_frames(clip))
+    let frames = describe_frames_with(clip, parallel);
+    described.into_clip(opts, name, content_hash, file_bytes, frames)
 }
 
 /// What a stored clip is made of besides its frames.
@@ -354,6 +405,19 @@ pub fn prepare_streamed(
     opts: &AnalysisOptions,
 ) -> Result<Option<NewClip>, ClipError> {
     let s = Streamed::open(path)?;
+    prepare_streamed_with(s, path, name, stored_hash, opts, &|| true)
+}
+
+/// [`prepare_streamed`] of the file `s` opened, each block described in
+/// parallel when `parallel()` says so as it starts.
+fn prepare_streamed_with(
+    s: Streamed,
+    path: &Path,
+    name: &str,
+    stored_hash: Option<&[u8; 32]>,
+    opts: &AnalysisOptions,
+    parallel: &dyn Fn() -> bool,
+) -> Result<Option<NewClip>, ClipError> {
     let wanted = crate::skeleton::analysis_frames(s.declared_frames());
     let (sample, hash) = s.sample(&wanted)?;
     if stored_hash == Some(&hash) {
@@ -379,7 +443,8 @@ pub fn prepare_streamed(
     let count = s.scan(None, |_, values| {
         let start = frames.len();
         frames.resize(start + values.len() / stride * FRAME_BYTES, 0);
-        describe_into(&kin, &describer, values, stride, &mut frames[start..]);
+        let here = &mut frames[start..];
+        describe_into(&kin, &describer, values, stride, here, parallel());
     })?;
     let file_bytes = s.file_bytes();
     let described = Described {
@@ -444,19 +509,25 @@ pub fn ingest(
         });
     }
     // Parallel preparation, one committing thread (this one), in the walk's
-    // order. Workers take the files in order and run at most
-    // QUEUED_FILES ahead of the next one to commit, so prepared clips
-    // cannot pile up in memory.
-    let (tx, rx) = std::sync::mpsc::sync_channel::<(usize, Prepared)>(QUEUED_FILES);
+    // order. Workers take the files in order and run ahead of the next one
+    // to commit only as far as `Released::wait_below` lets them, so
+    // prepared clips cannot pile up in memory (the channel holds no more).
+    let (tx, rx) = std::sync::mpsc::channel::<(usize, Prepared)>();
     let released = Released::default();
     let mut first_error: Option<StoreError> = None;
     let conflict = name_conflicts(&found, &existing);
     let next_file = std::sync::atomic::AtomicUsize::new(0);
+    let workers = rayon::current_num_threads().max(1);
+    let parallel = Parallel {
+        next_file: &next_file,
+        files: found.len(),
+        workers,
+    };
     std::thread::scope(|scope| {
-        for _ in 0..rayon::current_num_threads().max(1) {
+        for _ in 0..workers {
             let tx = tx.clone();
             let (found, existing, conflict) = (&found, &existing, &conflict);
-            let (next_file, released) = (&next_file, &released);
+            let (next_file, released, parallel) = (&next_file, &released, &parallel);
             scope.spawn(move || {
                 loop {
                     let i = next_file.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
@@ -472,7 +543,7 @@ pub fn ingest(
                         None => {
                             // Unchanged: the same bytes analysed the same way.
                             let same = stored_hash(existing, &found[i], opts);
-                            prepare_file(&found[i], same, opts)
+                            prepare_file(&found[i], same, opts, &|| parallel.now())
                         }
                     };
                     // A panic (a bug) skips the file: the files after it
@@ -487,6 +558,7 @@ pub fn ingest(
                                 0,
                             )
                         });
+                    released.prepared(group_frames(&p));
                     if tx.send((i, p)).is_err() {
                         break;
                     }
@@ -614,9 +686,19 @@ fn will_need(path: &Path) {
     let _ = path;
 }
 
-/// Prepared files waiting for the committing thread, at most; the workers
-/// run at most this many files ahead of the next one to commit.
+/// Files the workers may always run ahead of the next one to commit.
 const QUEUED_FILES: usize = 8;
+
+/// Further ahead, the workers go on while the files prepared and not yet
+/// taken hold fewer frames than this (a group's: 14 MB of descriptors),
+/// up to [`MOST_QUEUED_FILES`]. So a commit's fsync does not stop them: at
+/// 10M frames the committing thread took 314-329 transactions, 8 s in
+/// all, and eight files of the evaluation's (about 2,900 frames) are 11 ms
+/// of both workers' parsing.
+const QUEUED_FRAMES: u64 = GROUP_FRAMES;
+
+/// Files the workers run ahead of the next one to commit, at most.
+const MOST_QUEUED_FILES: usize = 1024;
 
 /// The committing thread takes every file prepared by the time it is free,
 /// and those prepared within [`GROUP_WINDOW`] of the first, up to this many
@@ -656,26 +738,56 @@ fn next_group(prepared: &mut InOrder<'_>) -> Option<Vec<(usize, Prepared)>> {
     Some(group)
 }
 
-/// How many files (in the walk's order) the committing thread has taken;
-/// workers wait on it to stay at most [`QUEUED_FILES`] ahead.
+/// How many files (in the walk's order) the committing thread has taken,
+/// and the frames of those prepared after them; workers wait on it
+/// ([`Released::wait_below`]).
 #[derive(Default)]
 struct Released {
-    taken: std::sync::Mutex<usize>,
+    ahead: std::sync::Mutex<Ahead>,
     moved: std::sync::Condvar,
 }
 
+#[derive(Default)]
+struct Ahead {
+    /// Files taken by the committing thread.
+    taken: usize,
+    /// Frames of the files prepared and not yet taken.
+    frames: u64,
+}
+
+impl Ahead {
+    /// Whether file `i` must wait before it is prepared: it is at least
+    /// [`QUEUED_FILES`] past the next one to commit, and the files waiting
+    /// hold [`QUEUED_FRAMES`] or it is [`MOST_QUEUED_FILES`] past. The next
+    /// file to commit never waits, so the committing thread always gets
+    /// it.
+    fn holds(&self, i: usize) -> bool {
+        i >= self.taken + QUEUED_FILES
+            && (self.frames >= QUEUED_FRAMES || i >= self.taken + MOST_QUEUED_FILES)
+    }
+}
+
 impl Released {
-    /// Waits until file `i` is fewer than [`QUEUED_FILES`] past the next
-    /// one to commit.
+    /// Waits while file `i` must ([`Ahead::holds`]).
     fn wait_below(&self, i: usize) {
-        let mut taken = self.taken.lock().unwrap_or_else(|e| e.into_inner());
-        while i >= *taken + QUEUED_FILES {
-            taken = self.moved.wait(taken).unwrap_or_else(|e| e.into_inner());
+        let mut ahead = self.ahead.lock().unwrap_or_else(|e| e.into_inner());
+        while ahead.holds(i) {
+            ahead = self.moved.wait(ahead).unwrap_or_else(|e| e.into_inner());
         }
     }
 
-    fn set(&self, taken: usize) {
-        *self.taken.lock().unwrap_or_else(|e| e.into_inner()) = taken;
+    /// A worker prepared a file of `frames` frames.
+    fn prepared(&self, frames: u64) {
+        self.ahead.lock().unwrap_or_else(|e| e.into_inner()).frames += frames;
+    }
+
+    /// The committing thread took the files before `taken`, the last of
+    /// `frames` frames.
+    fn took(&self, taken: usize, frames: u64) {
+        let mut ahead = self.ahead.lock().unwrap_or_else(|e| e.into_inner());
+        ahead.taken = taken;
+        ahead.frames = ahead.frames.saturating_sub(frames);
+        drop(ahead);
         self.moved.notify_all();
     }
 }
@@ -683,7 +795,7 @@ impl Released {
 /// The prepared files as they arrive, handed on in the walk's order.
 struct InOrder<'a> {
     rx: std::sync::mpsc::Receiver<(usize, Prepared)>,
-    /// Arrived before their turn (at most [`QUEUED_FILES`]).
+    /// Arrived before their turn ([`Released::wait_below`] bounds them).
     pending: std::collections::BTreeMap<usize, Prepared>,
     next: usize,
     released: &'a Released,
@@ -698,7 +810,7 @@ impl InOrder<'_> {
             if let Some(p) = self.pending.remove(&self.next) {
                 let i = self.next;
                 self.next += 1;
-                self.released.set(self.next);
+                self.released.took(self.next, group_frames(&p));
                 return Some((i, p));
             }
             let (i, p) = match deadline {
@@ -850,10 +962,18 @@ impl Batch {
     }
 }
 
-fn prepare_file(f: &Found, stored_hash: Option<&[u8; 32]>, opts: &AnalysisOptions) -> Prepared {
+fn prepare_file(
+    f: &Found,
+    stored_hash: Option<&[u8; 32]>,
+    opts: &AnalysisOptions,
+    parallel: &dyn Fn() -> bool,
+) -> Prepared {
     let bytes = std::fs::metadata(&f.path).map_or(0, |m| m.len());
     if bytes > STREAM_BYTES && crate::format::Kind::of(&f.path) == Some(crate::format::Kind::Bvh) {
-        return match prepare_streamed(&f.path, &f.name, stored_hash, opts) {
+        let streamed = Streamed::open(&f.path)
+            .map_err(ClipError::from)
+            .and_then(|s| prepare_streamed_with(s, &f.path, &f.name, stored_hash, opts, parallel));
+        return match streamed {
             Ok(Some(clip)) if clip.record.frame_count == 0 => Prepared::Bad(
                 format!("{}: the file has no frames", f.path.display()),
                 bytes,
@@ -938,7 +1058,7 @@ fn prepare_file(f: &Found, stored_hash: Option<&[u8; 32]>, opts: &AnalysisOption
         } else {
             format!("{}#{}", f.name, take.name)
         };
-        let mut c = prepare(&clip, opts, &name, hash, n);
+        let mut c = prepare_with(&clip, opts, &name, hash, n, parallel());
         if !plain {
             c.record.source = format!("{}#{}", c.record.source, take.name);
         }
@@ -994,6 +1114,70 @@ mod tests {
             }
         }
         assert!(same >= 8 && refused >= 15, "same {same}, refused {refused}");
+    }
+
+    /// A worker's frames described on its own thread are the pool's, byte
+    /// for byte, whole or streamed (each block's way asked afresh).
+    #[test]
+    fn frames_described_on_one_thread_equal_the_parallel_ones() {
+        let opts = AnalysisOptions::default();
+        let mut compared = 0;
+        for path in bvh::fixture_files() {
+            let Ok(clip) = bvh::read_file(&path)
+                .map_err(ClipError::from)
+                .and_then(|b| Clip::from_bvh_with(b, &path, &opts))
+            else {
+                continue;
+            };
+            let parallel = describe_frames_with(&clip, true);
+            assert_eq!(parallel.len(), clip.frame_count() * FRAME_BYTES);
+            assert!(
+                parallel == describe_frames_with(&clip, false),
+                "{}",
+                path.display()
+            );
+            // Streamed in blocks of 4 kB: every block one way, and the
+            // ways alternating.
+            let flip = std::cell::Cell::new(false);
+            let ways: [&dyn Fn() -> bool; 3] = [&|| false, &|| true, &|| flip.replace(!flip.get())];
+            for ask in ways {
+                let s = Streamed::open_with_block(&path, 4096).expect("streamed");
+                let s = prepare_streamed_with(s, &path, "x", None, &opts, ask)
+                    .expect("streamed")
+                    .expect("a clip");
+                assert!(
+                    s.frames == parallel,
+                    "{}: streamed frames differ",
+                    path.display()
+                );
+            }
+            compared += 1;
+        }
+        assert!(compared >= 8, "{compared} clips compared");
+    }
+
+    /// The next file to commit never waits; a file further ahead waits
+    /// only past QUEUED_FILES with a full queue of frames, or past
+    /// MOST_QUEUED_FILES.
+    #[test]
+    fn the_workers_wait_only_for_a_full_queue() {
+        let at = |taken, frames| Ahead { taken, frames };
+        for frames in [0, QUEUED_FRAMES, u64::MAX] {
+            assert!(!at(5, frames).holds(5));
+            assert!(!at(5, frames).holds(5 + QUEUED_FILES - 1));
+        }
+        assert!(at(5, QUEUED_FRAMES).holds(5 + QUEUED_FILES));
+        assert!(!at(5, QUEUED_FRAMES - 1).holds(5 + QUEUED_FILES));
+        assert!(!at(5, 0).holds(5 + MOST_QUEUED_FILES - 1));
+        assert!(at(5, 0).holds(5 + MOST_QUEUED_FILES));
+        // Taking files moves the window and frees their frames.
+        let r = Released::default();
+        r.prepared(QUEUED_FRAMES + 10);
+        assert!(r.ahead.lock().unwrap().holds(QUEUED_FILES));
+        r.took(3, 20);
+        let a = r.ahead.lock().unwrap();
+        assert_eq!((a.taken, a.frames), (3, QUEUED_FRAMES - 10));
+        assert!(!a.holds(QUEUED_FILES));
     }
 
     #[test]
