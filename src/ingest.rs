@@ -273,12 +273,13 @@ fn describe_into(
 /// Whether an ingest worker describes its file's frames in parallel on
 /// rayon's pool ([`describe_into`]), asked as it starts (and, for a
 /// streamed file, before each block). A worker is not a thread of the
-/// pool: its parallel part waits, asleep, for the pool's threads to run
-/// it, and every file's handing over cost the two cores: at 10M frames the
-/// workers were busy 71% and 72% of the time, the pool's threads 14% and
-/// 16%. So a worker describes on its own thread while the files not yet
-/// taken keep the other workers busy, and in parallel only when they do
-/// not (the last files, or one file alone).
+/// pool: it hands its parallel part to the pool's threads and sleeps
+/// until they are done. With every file described so, a 10M-frame ingest
+/// kept its workers busy 71% and 72% of the time and the pool's threads
+/// 14% and 16%: 181% of the two cores, against about 193% now. So a
+/// worker describes on its own thread while files are left for the other
+/// workers, and in parallel only when they are not (the last files, or
+/// one file alone).
 struct Parallel<'a> {
     next_file: &'a std::sync::atomic::AtomicUsize,
     files: usize,

@@ -167,6 +167,7 @@ fn the_ingest_summary_names_what_it_counts() {
         "3 files: 0 clips added, 0 replaced, 2 files unchanged, 1 skipped"
     );
 }
+
 #[test]
 fn compare_one_pair_across_skeletons() {
     // The same capture (CMU 01_01) in two skeletons: cgspeed line k is
