@@ -682,13 +682,17 @@ pub fn build_from(
         by_gid[r] = next[c as usize];
         next[c as usize] += 1;
     }
+    drop(of);
     // Each item's row in gid order, then the items gathered in parallel.
     let mut row_of = vec![0u32; n];
     for (r, &it) in by_gid.iter().enumerate() {
         row_of[it as usize] = r as u32;
     }
+    // One list at a time, each dropped once gathered: at 10M frames the
+    // keys and the codes are 481 MB each, and holding both lists twice
+    // was the build's peak.
     let new_gids: Vec<u32> = row_of.par_iter().map(|&r| gids[r as usize]).collect();
-    let new_keys: Vec<Key> = row_of.par_iter().map(|&r| keys[r as usize]).collect();
+    drop(gids);
     let mut new_codes = vec![0u8; n * CODE_BYTES];
     new_codes
         .par_chunks_mut(GATHER_BLOCK * CODE_BYTES)
@@ -698,8 +702,9 @@ pub fn build_from(
                 o.copy_from_slice(&codes[r as usize * CODE_BYTES..][..CODE_BYTES]);
             }
         });
-    drop(row_of);
-    drop((keys, codes));
+    drop(codes);
+    let new_keys: Vec<Key> = row_of.par_iter().map(|&r| keys[r as usize]).collect();
+    drop((keys, row_of));
     let src: &[Key] = if new_keys.is_empty() {
         &[[0.0; KEY_DIMS]]
     } else {
@@ -781,18 +786,36 @@ pub fn write(path: &Path, index: &OwnedIndex, generation: u64) -> Result<(), Ind
         PathBuf::from(s)
     };
     use std::io::{Seek, Write};
-    // The tree is serialised while the other sections are written.
-    let (tree_bytes, sections) = rayon::join(
-        || {
-            rkyv::to_bytes::<rkyv::rancor::Error>(&index.tree).map_err(|e| IndexError::Tree {
-                detail: format!("serialising: {e}"),
-            })
+    let file = std::fs::File::create(&tmp).map_err(io)?;
+    // The tree is serialised straight into its place in the file, through
+    // a second handle, while the other sections are written before it: its
+    // bytes are never held in memory (at 10M frames they are 520 MB, which
+    // put the write's peak just above the build's).
+    let (tree_len, sections) = rayon::join(
+        || -> Result<usize, IndexError> {
+            let mut t = std::fs::OpenOptions::new()
+                .write(true)
+                .open(&tmp)
+                .map_err(io)?;
+            t.seek(std::io::SeekFrom::Start(at.tree as u64))
+                .map_err(io)?;
+            let mut out = TreeOut::new(t);
+            let serialised =
+                rkyv::api::high::to_bytes_in::<_, rkyv::rancor::Error>(&index.tree, &mut out);
+            if let Err(e) = serialised {
+                return Err(match out.error.take() {
+                    Some(error) => io(error),
+                    None => IndexError::Tree {
+                        detail: format!("serialising: {e}"),
+                    },
+                });
+            }
+            let len = out.pos;
+            out.finish().map_err(io)?;
+            Ok(len)
         },
         || -> Result<_, IndexError> {
-            let mut f = std::io::BufWriter::with_capacity(
-                1 << 20,
-                std::fs::File::create(&tmp).map_err(io)?,
-            );
+            let mut f = std::io::BufWriter::with_capacity(1 << 20, file);
             let mut scratch = Vec::new();
             f.write_all(&head).map_err(io)?;
             f.write_all(le_bytes(&index.cells.offsets, &mut scratch))
@@ -804,20 +827,90 @@ pub fn write(path: &Path, index: &OwnedIndex, generation: u64) -> Result<(), Ind
             f.write_all(&index.codes).map_err(io)?;
             let padding = at.tree - (at.codes + index.codes.len());
             f.write_all(&vec![0u8; padding]).map_err(io)?;
-            Ok(f)
+            f.into_inner().map_err(|e| io(e.into_error()))
         },
     );
-    let (tree_bytes, mut f) = (tree_bytes?, sections?);
-    f.write_all(&tree_bytes).map_err(io)?;
-    let mut f = f.into_inner().map_err(|e| io(e.into_error()))?;
+    let (tree_len, mut f) = (tree_len?, sections?);
     f.seek(std::io::SeekFrom::Start(tree_len_at as u64))
         .map_err(io)?;
-    f.write_all(&(tree_bytes.len() as u64).to_le_bytes())
-        .map_err(io)?;
+    f.write_all(&(tree_len as u64).to_le_bytes()).map_err(io)?;
     f.sync_all().map_err(io)?;
     drop(f);
     std::fs::rename(&tmp, path).map_err(io)?;
     Ok(())
+}
+
+/// The tree's bytes on their way into the index file. rkyv hands them
+/// over a few bytes at a time (each coordinate of each point), so they are
+/// gathered here and written in large pieces: through a `BufWriter` the
+/// calls alone took 0.5 s for the 55 MB tree of 1M frames. The first I/O
+/// error is kept, so that a failed write names it (rkyv's error only
+/// wraps it).
+struct TreeOut {
+    file: std::fs::File,
+    buf: Vec<u8>,
+    pos: usize,
+    error: Option<std::io::Error>,
+}
+
+/// Bytes [`TreeOut`] gathers before a write.
+const TREE_BUFFER: usize = 1 << 20;
+
+impl TreeOut {
+    fn new(file: std::fs::File) -> TreeOut {
+        TreeOut {
+            file,
+            buf: Vec::with_capacity(TREE_BUFFER),
+            pos: 0,
+            error: None,
+        }
+    }
+
+    /// `bytes` written to the file after those gathered, the first error
+    /// kept.
+    #[cold]
+    fn write_through(&mut self, bytes: &[u8]) -> std::io::Result<()> {
+        use std::io::Write;
+        let written = self.file.write_all(&self.buf).and_then(|()| {
+            self.buf.clear();
+            if bytes.len() >= TREE_BUFFER {
+                self.file.write_all(bytes)
+            } else {
+                self.buf.extend_from_slice(bytes);
+                Ok(())
+            }
+        });
+        written.map_err(|e| {
+            let kind = e.kind();
+            self.error.get_or_insert(e);
+            kind.into()
+        })
+    }
+
+    /// Writes what is gathered; returns the file.
+    fn finish(mut self) -> std::io::Result<std::fs::File> {
+        self.write_through(&[])?;
+        Ok(self.file)
+    }
+}
+
+impl rkyv::ser::Positional for TreeOut {
+    fn pos(&self) -> usize {
+        self.pos
+    }
+}
+
+impl<E: rkyv::rancor::Source> rkyv::ser::Writer<E> for TreeOut {
+    #[inline]
+    fn write(&mut self, bytes: &[u8]) -> Result<(), E> {
+        if self.buf.len() + bytes.len() <= TREE_BUFFER {
+            self.buf.extend_from_slice(bytes);
+        } else {
+            self.write_through(bytes).map_err(E::new)?;
+        }
+        self.pos += bytes.len();
+        Ok(())
+    }
 }
 
 /// `values` as little-endian bytes: the values' own memory on a
@@ -1202,5 +1295,64 @@ mod tests {
         bytes[at..at + 4].copy_from_slice(&u32::MAX.to_le_bytes());
         std::fs::write(&path, &bytes).unwrap();
         assert!(matches!(load(&path), Err(IndexError::Invalid { .. })));
+    }
+
+    /// The tree goes to the file through [`TreeOut`] as rkyv serialises it
+    /// into memory, over more than one buffer's worth (30,000 items, about
+    /// 1.6 MB); pieces of every size land in order, one larger than the
+    /// buffer among them.
+    #[test]
+    fn tree_out_writes_what_rkyv_serialises() {
+        use rkyv::ser::Writer;
+        let index = random_index(30_000, 8);
+        let want = rkyv::to_bytes::<rkyv::rancor::Error>(&index.tree).unwrap();
+        assert!(want.len() > TREE_BUFFER, "{}", want.len());
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("tree");
+        let mut out = TreeOut::new(std::fs::File::create(&path).unwrap());
+        rkyv::api::high::to_bytes_in::<_, rkyv::rancor::Error>(&index.tree, &mut out).unwrap();
+        assert_eq!(out.pos, want.len());
+        out.finish().unwrap();
+        assert_eq!(std::fs::read(&path).unwrap(), &want[..]);
+
+        let mut out = TreeOut::new(std::fs::File::create(&path).unwrap());
+        let mut rng = crate::variants::Rng::new(3);
+        let mut all = Vec::new();
+        for size in [
+            1,
+            7,
+            TREE_BUFFER - 8,
+            8,
+            1,
+            TREE_BUFFER + 5,
+            0,
+            3,
+            TREE_BUFFER,
+        ] {
+            let piece: Vec<u8> = (0..size).map(|_| rng.range(0.0, 256.0) as u8).collect();
+            Writer::<rkyv::rancor::Error>::write(&mut out, &piece).unwrap();
+            all.extend_from_slice(&piece);
+            assert_eq!(out.pos, all.len());
+        }
+        out.finish().unwrap();
+        assert_eq!(std::fs::read(&path).unwrap(), all);
+    }
+
+    /// A file that cannot take the bytes: the error is the file's own,
+    /// kept for the report, and the write fails.
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn tree_out_keeps_the_files_error() {
+        use rkyv::ser::Writer;
+        let full = std::fs::OpenOptions::new()
+            .write(true)
+            .open("/dev/full")
+            .unwrap();
+        let mut out = TreeOut::new(full);
+        let piece = vec![1u8; TREE_BUFFER / 2 + 1];
+        Writer::<rkyv::rancor::Error>::write(&mut out, &piece).unwrap();
+        assert!(Writer::<rkyv::rancor::Error>::write(&mut out, &piece).is_err());
+        let kept = out.error.take().expect("the error kept");
+        assert_eq!(kept.raw_os_error(), Some(28), "{kept}");
     }
 }
