@@ -789,8 +789,8 @@ pub fn write(path: &Path, index: &OwnedIndex, generation: u64) -> Result<(), Ind
     let file = std::fs::File::create(&tmp).map_err(io)?;
     // The tree is serialised straight into its place in the file, through
     // a second handle, while the other sections are written before it: its
-    // bytes are never held in memory (at 10M frames they are 520 MB, which
-    // put the write's peak just above the build's).
+    // bytes are never held in memory (at 10M frames 520 MB: held, they put
+    // the write's peak above the build's).
     let (tree_len, sections) = rayon::join(
         || -> Result<usize, IndexError> {
             let mut t = std::fs::OpenOptions::new()
@@ -842,10 +842,10 @@ pub fn write(path: &Path, index: &OwnedIndex, generation: u64) -> Result<(), Ind
 
 /// The tree's bytes on their way into the index file. rkyv hands them
 /// over a few bytes at a time (each coordinate of each point), so they are
-/// gathered here and written in large pieces: through a `BufWriter` the
-/// calls alone took 0.5 s for the 55 MB tree of 1M frames. The first I/O
-/// error is kept, so that a failed write names it (rkyv's error only
-/// wraps it).
+/// gathered here and written in large pieces: through rkyv's `IoWriter`
+/// over a `BufWriter` the calls alone took 0.5 s for the 55 MB tree of 1M
+/// frames. The first I/O error is kept, so that a failed write names it
+/// (rkyv's error only wraps it).
 struct TreeOut {
     file: std::fs::File,
     buf: Vec<u8>,
