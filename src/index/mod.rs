@@ -866,25 +866,18 @@ impl TreeOut {
         }
     }
 
-    /// `bytes` written to the file after those gathered, the first error
-    /// kept.
+    /// `bytes` written to the file after those gathered.
     #[cold]
     fn write_through(&mut self, bytes: &[u8]) -> std::io::Result<()> {
         use std::io::Write;
-        let written = self.file.write_all(&self.buf).and_then(|()| {
-            self.buf.clear();
-            if bytes.len() >= TREE_BUFFER {
-                self.file.write_all(bytes)
-            } else {
-                self.buf.extend_from_slice(bytes);
-                Ok(())
-            }
-        });
-        written.map_err(|e| {
-            let kind = e.kind();
-            self.error.get_or_insert(e);
-            kind.into()
-        })
+        self.file.write_all(&self.buf)?;
+        self.buf.clear();
+        if bytes.len() >= TREE_BUFFER {
+            self.file.write_all(bytes)
+        } else {
+            self.buf.extend_from_slice(bytes);
+            Ok(())
+        }
     }
 
     /// Writes what is gathered; returns the file.
@@ -906,7 +899,12 @@ impl<E: rkyv::rancor::Source> rkyv::ser::Writer<E> for TreeOut {
         if self.buf.len() + bytes.len() <= TREE_BUFFER {
             self.buf.extend_from_slice(bytes);
         } else {
-            self.write_through(bytes).map_err(E::new)?;
+            // rkyv's error gets the kind; the error itself is kept.
+            self.write_through(bytes).map_err(|e| {
+                let kind = e.kind();
+                self.error.get_or_insert(e);
+                E::new(std::io::Error::from(kind))
+            })?;
         }
         self.pos += bytes.len();
         Ok(())
@@ -1354,5 +1352,14 @@ mod tests {
         assert!(Writer::<rkyv::rancor::Error>::write(&mut out, &piece).is_err());
         let kept = out.error.take().expect("the error kept");
         assert_eq!(kept.raw_os_error(), Some(28), "{kept}");
+        // The last piece's error, at the finish, is the file's own too.
+        let full = std::fs::OpenOptions::new()
+            .write(true)
+            .open("/dev/full")
+            .unwrap();
+        let mut out = TreeOut::new(full);
+        Writer::<rkyv::rancor::Error>::write(&mut out, &[1, 2, 3]).unwrap();
+        let last = out.finish().expect_err("a full device");
+        assert_eq!(last.raw_os_error(), Some(28), "{last}");
     }
 }
