@@ -23,6 +23,11 @@ use posedb::index::cells::{CODE_BYTES, ChordQuery, HIP_PASS_FACTOR, hip_turned};
 use posedb::query::{FAR_MAX_CANDIDATES, QueryPose};
 use std::path::Path;
 
+#[path = "common/far_truth.rs"]
+#[allow(dead_code)]
+mod far_truth;
+use far_truth::far_scan;
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let store = args.get(1).expect("STORE.redb");
@@ -34,9 +39,7 @@ fn main() {
     let w = direction_weights(&Default::default());
     let (srcs, _) = posedb::eval::sources(Path::new("../shared/data/bvh"));
     let queries = posedb::eval::speed_queries(&srcs, 2 * n, seed ^ posedb::eval::SPEED_SEED);
-    // The frames the search's cell scan covers (`Rerank::cell_rounds`).
-    let scan = (posedb::query::FAR_SCAN_CELLS * index.len() / index.cells().len().max(1))
-        .max(posedb::query::FAR_MIN_SCAN);
+    let scan = far_scan(index.as_ref());
     let keep = HIP_PASS_FACTOR * FAR_MAX_CANDIDATES;
     let (cells, codes) = (index.cells(), index.codes());
     let at =

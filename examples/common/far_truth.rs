@@ -1,6 +1,7 @@
 //! What `hip_pass` and `pq_pass` measure a first pass against, for one
 //! query: the frames the far scan covers and its exhaustive answers among
-//! them. Included by both (`#[path]`), not an example of its own.
+//! them. Included by both (`#[path]`), and by `ring_bound` for
+//! [`far_scan`]; not an example of its own.
 use posedb::index::KeyIndex;
 use posedb::query::{QueryPose, SearchOptions};
 use posedb::store::Snapshot;
