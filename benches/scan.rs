@@ -86,13 +86,16 @@ fn scan(c: &mut Criterion) {
     }
     // The same codes as 150 cells of 1,000, in a shuffled order, scanned
     // on every core for the best 6,400 (`query::FAR_MAX_CANDIDATES`).
-    let cells = Cells {
-        centres: vec![0.0; 150 * CENTRE],
-        offsets: (0..=150u32).map(|c| c * 1_000).collect(),
-    };
+    // Cells of no runs the first pass could skip: the scan of every code.
+    let cells = Cells::unarranged(
+        vec![0.0; 150 * CENTRE],
+        (0..=150u32).map(|c| c * 1_000).collect(),
+    );
     let order: Vec<u32> = (0..150u32).map(|c| (c * 7) % 150).collect();
     g.bench_function("cell scan, best 6,400, all cores", |b| {
-        b.iter(|| nearest_in_order(&q, &cells, black_box(&codes), &order, SCANNED, 6_400).len())
+        b.iter(|| {
+            nearest_in_order(&q, &cells, black_box(&codes), &[], &order, SCANNED, 6_400).len()
+        })
     });
     g.finish();
     assert_eq!(codes.len(), SCANNED * CODE_BYTES);

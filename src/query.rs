@@ -695,6 +695,7 @@ impl Rerank<'_> {
             cq,
             index.cells(),
             index.codes(),
+            index.radii(),
             order,
             scan,
             FAR_MAX_CANDIDATES,

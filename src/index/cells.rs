@@ -99,16 +99,71 @@ pub fn decode_code(c: &[u8]) -> Directions {
 }
 
 /// Cells of similar codes: the index's items are stored cell by cell, cell
-/// `c` holding items `offsets[c]..offsets[c + 1]`.
+/// `c` holding items `offsets[c]..offsets[c + 1]`. Within a cell the items
+/// lie in runs of one pattern of present directions, each run in ascending
+/// order of its items' radii ([`arrange`]), so that the far scan's first
+/// pass can skip the start of a run whole ([`HipBound`]).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Cells {
     /// [`CENTRE`] floats per cell.
     pub centres: Vec<f32>,
     /// Cells + 1 ascending item offsets, the last the item count.
     pub offsets: Vec<u32>,
+    /// Cells + 1 ascending run numbers: cell `c`'s runs are
+    /// `first_run[c]..first_run[c + 1]`.
+    pub first_run: Vec<u32>,
+    /// Runs + 1 ascending item offsets: run `j` holds items
+    /// `run_starts[j]..run_starts[j + 1]`, within one cell.
+    pub run_starts: Vec<u32>,
+    /// Each run's pattern: bit `k` set when its items have direction `k`,
+    /// or [`MIXED`] for a run of items of any patterns, never skipped.
+    pub patterns: Vec<u32>,
 }
 
+/// The pattern of a run whose items' patterns differ ([`Cells::patterns`]).
+pub const MIXED: u32 = 1 << DIRECTIONS;
+
+/// The radius byte of an item too far from its centre to be told: its
+/// run's start is never skipped past it.
+pub const FAR_RADIUS: u8 = u8::MAX;
+
+/// Radius bytes per code unit of mean chord ([`radius_byte`]).
+const RADIUS_STEPS: f32 = 2.0;
+
 impl Cells {
+    /// Cells of `centres` holding items `offsets[c]..offsets[c + 1]` in
+    /// any order: one run of [`MIXED`] items a cell.
+    pub fn unarranged(centres: Vec<f32>, offsets: Vec<u32>) -> Cells {
+        let k = offsets.len().saturating_sub(1);
+        Cells {
+            centres,
+            first_run: (0..=k as u32).collect(),
+            run_starts: offsets.clone(),
+            patterns: vec![MIXED; k],
+            offsets,
+        }
+    }
+    /// The runs of a cell.
+    pub fn runs(&self, cell: usize) -> std::ops::Range<usize> {
+        self.first_run[cell] as usize..self.first_run[cell + 1] as usize
+    }
+    /// The items of a run.
+    pub fn run_items(&self, run: usize) -> std::ops::Range<usize> {
+        self.run_starts[run] as usize..self.run_starts[run + 1] as usize
+    }
+    /// Whether the runs tile each cell's items ([`Cells::first_run`],
+    /// [`Cells::run_starts`]): what a loaded file must hold before a scan
+    /// reads them.
+    pub fn runs_tile_the_cells(&self) -> bool {
+        let (k, r) = (self.len(), self.patterns.len());
+        self.first_run.len() == k + 1
+            && self.run_starts.len() == r + 1
+            && self.first_run.first() == Some(&0)
+            && self.first_run.last().map(|&x| x as usize) == Some(r)
+            && self.first_run.windows(2).all(|w| w[0] <= w[1])
+            && self.run_starts.windows(2).all(|w| w[0] <= w[1])
+            && (0..=k).all(|c| self.run_starts[self.first_run[c] as usize] == self.offsets[c])
+    }
     pub fn len(&self) -> usize {
         self.offsets.len().saturating_sub(1)
     }
@@ -569,10 +624,20 @@ pub fn nearest_by_chords(
     q: &ChordQuery,
     cells: &Cells,
     codes: &[u8],
+    radii: &[u8],
     scan: usize,
     n: usize,
 ) -> Vec<(f32, u32)> {
-    nearest_in(q, cells, codes, &mut CellOrder::new(q, cells), scan, n).into_sorted()
+    nearest_in(
+        q,
+        cells,
+        codes,
+        radii,
+        &mut CellOrder::new(q, cells),
+        scan,
+        n,
+    )
+    .into_sorted()
 }
 
 /// [`nearest_by_chords`] in `order`, putting only as many cells in order
@@ -581,6 +646,7 @@ pub fn nearest_in(
     q: &ChordQuery,
     cells: &Cells,
     codes: &[u8],
+    radii: &[u8],
     order: &mut CellOrder,
     scan: usize,
     n: usize,
@@ -594,7 +660,7 @@ pub fn nearest_in(
         let first = order.first(m);
         let held: usize = first.iter().map(|&c| cells.items(c as usize).len()).sum();
         if held >= want || first.len() == cells.len() {
-            return nearest_in_order(q, cells, codes, first, scan, n);
+            return nearest_in_order(q, cells, codes, radii, first, scan, n);
         }
         m *= 2;
     }
@@ -612,22 +678,22 @@ pub fn nearest_in_order(
     q: &ChordQuery,
     cells: &Cells,
     codes: &[u8],
+    radii: &[u8],
     order: &[u32],
     scan: usize,
     n: usize,
 ) -> Ranked {
     let want = scan_wants(cells, scan, n);
-    let mut runs: Vec<std::ops::Range<usize>> = Vec::new();
     let mut taken = 0usize;
+    let mut last = 0;
     for &c in order {
         if taken >= want {
             break;
         }
-        let r = cells.items(c as usize);
-        taken += r.len();
-        runs.push(r);
+        taken += cells.items(c as usize).len();
+        last += 1;
     }
-    lowest_of_runs(q, codes, runs, n)
+    lowest_of_cells(q, cells, codes, radii, &order[..last], n)
 }
 
 /// Whether any item of the cells `among` is within `bar` of the query by
@@ -665,41 +731,30 @@ pub fn any_within(q: &ChordQuery, cells: &Cells, codes: &[u8], among: &[u32], ba
 /// 1M, 15,271, 15,399 and 15,530 of 16,000 at 10M.
 pub const HIP_PASS_FACTOR: usize = 4;
 
-/// The `n` items of `runs` of lowest mean chord to the query, ranked
-/// (ties by item), scored in parallel. Runs of at most
-/// [`HIP_PASS_FACTOR`] times `n` items are scored at every turn
-/// ([`lowest_by`]); larger ones in two passes: every item at the hip turn
-/// alone, then the best [`HIP_PASS_FACTOR`] times `n` of those at the
-/// other turns too, whose best `n` by every turn are returned.
-fn lowest_of_runs(
+/// The `n` items of the cells `taken` of lowest mean chord to the query,
+/// ranked (ties by item), scored in parallel. Cells of at most
+/// [`HIP_PASS_FACTOR`] times `n` items in all are scored at every turn
+/// ([`lowest_by`]); more in two passes: every item at the hip turn alone
+/// ([`first_pass`]), then the best [`HIP_PASS_FACTOR`] times `n` of those
+/// at the other turns too, whose best `n` by every turn are returned.
+fn lowest_of_cells(
     q: &ChordQuery,
+    cells: &Cells,
     codes: &[u8],
-    runs: Vec<std::ops::Range<usize>>,
+    radii: &[u8],
+    taken: &[u32],
     n: usize,
 ) -> Ranked {
-    let held: usize = runs.iter().map(|r| r.len()).sum();
+    let held: usize = taken.iter().map(|&c| cells.items(c as usize).len()).sum();
     let first = HIP_PASS_FACTOR.saturating_mul(n);
     if held <= first {
+        let runs: Vec<_> = taken.iter().map(|&c| cells.items(c as usize)).collect();
         return lowest_by(q, codes, &runs, n);
     }
-    // Every item's key at the hip turn, then the lowest `first` of them.
-    let keyed: Vec<Vec<u64>> = in_pieces(&runs)
-        .map(|piece| {
-            let mut keys = Vec::with_capacity(piece.iter().map(|r| r.len()).sum());
-            let mut s = Vec::new();
-            for r in piece {
-                s.clear();
-                q.score_run_at_hip(&codes[r.start * CODE_BYTES..r.end * CODE_BYTES], &mut s);
-                keys.extend(
-                    s.iter()
-                        .zip(r.start as u32..)
-                        .map(|(&d, it)| order_key(d, it)),
-                );
-            }
-            keys
-        })
-        .collect();
-    let keys = keep_lowest(&keyed, first);
+    let keys = keep_lowest(
+        &first_pass(q, cells, codes, radii, taken, first).keys,
+        first,
+    );
     // Those scored at the other turns, in place: the lower of that and the
     // hip turn's score is the score at every turn.
     let scored: Vec<Vec<u64>> = keys
@@ -719,6 +774,213 @@ fn lowest_of_runs(
     Ranked {
         keys: keep_lowest(&scored, n),
         done: 0,
+    }
+}
+
+/// Codes the first pass's workers take at a time ([`first_pass`]): a
+/// few cells, between two updates of the bar.
+const PASS_CHUNK: usize = 4096;
+
+/// Buckets the first pass counts its scores in: [`PER_BUCKET`] a unit of
+/// mean chord up to 2 (the longest chord), and one for the rest.
+const BUCKETS: usize = 1025;
+const PER_BUCKET: f32 = 512.0;
+
+/// The bucket of a score ([`BUCKETS`]).
+#[inline(always)]
+fn bucket(d: f32) -> usize {
+    if d < 2.0 {
+        (d * PER_BUCKET) as usize
+    } else {
+        BUCKETS - 1
+    }
+}
+
+/// The keys ([`order_key`]) at the hip turn alone of the items of the
+/// cells `taken` that can be among the `first` lowest, in pieces: at least
+/// every item among those `first`, and only items scored no higher than
+/// a bar that `first` scored items are within.
+///
+/// The workers take the cells in order, a few at a time, and count each
+/// score in a bucket of a tally they share; the bar is the top of the
+/// lowest buckets that hold `first` scores, and only falls. An item above
+/// the bar cannot be among the lowest `first`, so its key is not kept;
+/// and by the triangle inequality the start of a run, where the items lie
+/// nearest their centre, can be skipped unscored once its items must
+/// score above the bar ([`HipBound`]). So the keys' lowest `first` are
+/// those of a scan of every item.
+fn first_pass(
+    q: &ChordQuery,
+    cells: &Cells,
+    codes: &[u8],
+    radii: &[u8],
+    taken: &[u32],
+    first: usize,
+) -> FirstPass {
+    use std::sync::atomic::{AtomicU32, AtomicUsize, Ordering::Relaxed};
+    // The cells in pieces of at least PASS_CHUNK items.
+    let mut chunks = vec![0];
+    let mut held = 0;
+    for (i, &c) in taken.iter().enumerate() {
+        held += cells.items(c as usize).len();
+        if held >= PASS_CHUNK {
+            chunks.push(i + 1);
+            held = 0;
+        }
+    }
+    if *chunks.last().expect("a start") < taken.len() {
+        chunks.push(taken.len());
+    }
+    let tally: Vec<AtomicU32> = (0..BUCKETS).map(|_| AtomicU32::new(0)).collect();
+    let bar = AtomicU32::new(u32::MAX);
+    let next = AtomicUsize::new(0);
+    let finite = total_order_bits(f32::INFINITY);
+    let bound = HipBound::new(q);
+    let (keys, scored): (Vec<Vec<u64>>, Vec<usize>) = (0..rayon::current_num_threads())
+        .into_par_iter()
+        .map(|_| {
+            let (mut keys, mut s, mut scored) = (Vec::new(), Vec::new(), 0);
+            let mut counts = vec![0u32; BUCKETS];
+            loop {
+                let i = next.fetch_add(1, Relaxed);
+                if i + 1 >= chunks.len() {
+                    break;
+                }
+                let below = bar.load(Relaxed);
+                let skip_bar = (below < finite).then(|| from_total_order_bits(below));
+                for &c in &taken[chunks[i]..chunks[i + 1]] {
+                    let c = c as usize;
+                    let chords = skip_bar.map(|_| bound.chords(cells.centre(c)));
+                    for run in cells.runs(c) {
+                        let items = cells.run_items(run);
+                        let mut from = items.start;
+                        if let (Some(b), Some(a)) = (skip_bar, &chords) {
+                            let t = bound.skip_below(a, cells.patterns[run], b);
+                            if t > 0.0 {
+                                from += radii[items.clone()]
+                                    .partition_point(|&r| r != FAR_RADIUS && (r as f32) < t);
+                            }
+                        }
+                        s.clear();
+                        q.score_run_at_hip(
+                            &codes[from * CODE_BYTES..items.end * CODE_BYTES],
+                            &mut s,
+                        );
+                        scored += s.len();
+                        for (&d, it) in s.iter().zip(from as u32..) {
+                            counts[bucket(d)] += 1;
+                            if total_order_bits(d) <= below {
+                                keys.push(order_key(d, it));
+                            }
+                        }
+                    }
+                }
+                // The counts shared, and the bar lowered to the top of the
+                // lowest buckets holding `first` scores.
+                for (t, c) in tally.iter().zip(counts.iter_mut()) {
+                    if *c > 0 {
+                        t.fetch_add(*c, Relaxed);
+                        *c = 0;
+                    }
+                }
+                let mut sum = 0usize;
+                for (b, t) in tally[..BUCKETS - 1].iter().enumerate() {
+                    sum += t.load(Relaxed) as usize;
+                    if sum >= first {
+                        let top = (b + 1) as f32 / PER_BUCKET;
+                        bar.fetch_min(total_order_bits(top), Relaxed);
+                        break;
+                    }
+                }
+            }
+            (keys, scored)
+        })
+        .unzip();
+    FirstPass {
+        keys,
+        scored: scored.iter().sum(),
+    }
+}
+
+/// What [`first_pass`] kept: the keys, in pieces, and how many items it
+/// scored (the others it skipped).
+struct FirstPass {
+    keys: Vec<Vec<u64>>,
+    /// Read by the tests, which check that the bound skips.
+    #[cfg_attr(not(test), allow(dead_code))]
+    scored: usize,
+}
+
+/// Slack on the first pass's bar for the rounding of a score's sums
+/// against its bound's ([`HipBound::skip_below`]): a mean chord of 1e-4,
+/// where the sums differ by about 1e-6.
+const BAR_SLACK: f32 = 1e-4;
+
+/// A query as the far scan's first pass bounds codes by: per direction,
+/// the chord from the query (at its hip turn) to a code is at least the
+/// chord from the query to the code's centre less the chord from the
+/// centre to the code. Summed with the query's weights over the
+/// directions a code shares with it, the code's mean chord is at least
+/// its centre's over those directions less the code's own weighted chords
+/// to the centre, and those are at most its radius ([`radius`], by the
+/// base weights over its own directions) times the base weights' sum over
+/// them times the largest ratio of the query's weight to the base weight.
+struct HipBound<'a> {
+    q: &'a ChordQuery,
+    base: [f32; DIRECTIONS],
+    /// The query's weight over the base weight (infinite where only the
+    /// query weighs a direction).
+    ratio: [f32; DIRECTIONS],
+}
+
+impl HipBound<'_> {
+    fn new(q: &ChordQuery) -> HipBound<'_> {
+        let base = crate::descriptor::base_weights();
+        let ratio = std::array::from_fn(|k| {
+            if q.w[k] == 0.0 {
+                0.0
+            } else if base[k] > 0.0 {
+                q.w[k] / base[k]
+            } else {
+                f32::INFINITY
+            }
+        });
+        HipBound { q, base, ratio }
+    }
+
+    /// The chord from the query at its hip turn to a centre, per
+    /// direction, in code units.
+    fn chords(&self, centre: &[f32]) -> [f32; DIRECTIONS] {
+        let q = &self.q.q[HIP];
+        std::array::from_fn(|k| {
+            let d = [0, 1, 2].map(|j| q[j][k] - centre[j * DIRECTIONS + k] * SCALE);
+            (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
+        })
+    }
+
+    /// The radius bytes below which the items of a run of `pattern`, with
+    /// `chords` from the query to their centre, score above `bar` at the
+    /// hip turn (as a float; 0 when none can be told).
+    fn skip_below(&self, chords: &[f32; DIRECTIONS], pattern: u32, bar: f32) -> f32 {
+        if pattern & MIXED != 0 {
+            return 0.0;
+        }
+        let (mut num, mut den, mut base, mut ratio) = (0.0f32, 0.0f32, 0.0f32, 0.0f32);
+        for k in (0..DIRECTIONS).filter(|&k| pattern >> k & 1 == 1) {
+            num += self.q.w[k] * chords[k];
+            den += self.q.w[k];
+            base += self.base[k];
+            ratio = ratio.max(self.ratio[k]);
+        }
+        if den <= 0.0 || !ratio.is_finite() {
+            return 0.0;
+        }
+        let over = num - den * SCALE * (bar + BAR_SLACK);
+        if over > 0.0 {
+            RADIUS_STEPS * over / (ratio * base)
+        } else {
+            0.0
+        }
     }
 }
 
@@ -1629,6 +1891,130 @@ pub fn fit_and_assign(codes: &[u8], w: &[f32; DIRECTIONS]) -> (Vec<f32>, Vec<u32
     (centres, of)
 }
 
+/// The directions a code has: bit `k` set when direction `k` is not all
+/// zeros (the scan's own test of a missing direction).
+pub fn pattern_of(c: &[u8]) -> u32 {
+    (0..DIRECTIONS)
+        .filter(|&k| c[k] != 0 || c[DIRECTIONS + k] != 0 || c[2 * DIRECTIONS + k] != 0)
+        .fold(0, |p, k| p | 1 << k)
+}
+
+/// A code's radius about a centre: its weighted mean chord to the centre
+/// in code units, by section 2's base weights over the code's own
+/// directions, each chord taken as the scan takes it (the code's bytes
+/// against 127 times the centre); 0 for a code with no direction.
+pub fn radius(c: &[u8], centre: &[f32]) -> f32 {
+    let w = crate::descriptor::base_weights();
+    let (mut num, mut den) = (0.0f32, 0.0f32);
+    for k in 0..DIRECTIONS {
+        let v = [0, 1, 2].map(|j| c[j * DIRECTIONS + k] as i8 as f32);
+        if v == [0.0; 3] {
+            continue;
+        }
+        let e: f32 = (0..3)
+            .map(|j| (centre[j * DIRECTIONS + k] * SCALE - v[j]).powi(2))
+            .sum();
+        num += w[k] * e.sqrt();
+        den += w[k];
+    }
+    if den > 0.0 { num / den } else { 0.0 }
+}
+
+/// A radius as the byte the index stores: `ceil(2 r)` with a margin for
+/// the rounding of the sums, so that half the byte is never below the
+/// radius; [`FAR_RADIUS`] for any radius past the bytes.
+pub fn radius_byte(r: f32) -> u8 {
+    let b = (r * RADIUS_STEPS * (1.0 + 1e-5) + 1e-3).ceil();
+    if b < FAR_RADIUS as f32 {
+        b as u8
+    } else {
+        FAR_RADIUS
+    }
+}
+
+/// Cells as the index stores them ([`arrange`]): the cells, each item's
+/// row among the codes arranged, and each item's radius byte.
+pub struct Arranged {
+    pub cells: Cells,
+    /// Item `i` is row `rows[i]` of the codes arranged.
+    pub rows: Vec<u32>,
+    /// Item `i`'s [`radius_byte`] about its cell's centre.
+    pub radii: Vec<u8>,
+}
+
+/// The order the index stores `codes` in, by their cells `of`: cell by
+/// cell; within a cell by pattern of present directions ([`pattern_of`]),
+/// then by [`radius_byte`] about the centre, then by row (the rows are in
+/// gid order); one run a pattern a cell.
+pub fn arrange(codes: &[u8], centres: Vec<f32>, of: &[u32]) -> Arranged {
+    let n = of.len();
+    let k = centres.len() / CENTRE;
+    // Each row's pattern above its radius byte.
+    let meta: Vec<u32> = of
+        .par_iter()
+        .enumerate()
+        .map(|(r, &c)| {
+            let code = &codes[r * CODE_BYTES..][..CODE_BYTES];
+            let centre = &centres[c as usize * CENTRE..][..CENTRE];
+            pattern_of(code) << 8 | radius_byte(radius(code, centre)) as u32
+        })
+        .collect();
+    // A counting sort by cell, each row's sort key in its place.
+    let mut offsets = vec![0u32; k + 1];
+    for &c in of {
+        offsets[c as usize + 1] += 1;
+    }
+    for c in 0..k {
+        offsets[c + 1] += offsets[c];
+    }
+    let mut next = offsets.clone();
+    let mut keyed = vec![0u64; n];
+    for (r, &c) in of.iter().enumerate() {
+        keyed[next[c as usize] as usize] = (meta[r] as u64) << 32 | r as u64;
+        next[c as usize] += 1;
+    }
+    drop((meta, next));
+    // Each cell's rows by pattern, radius and row (every key distinct).
+    let mut pieces = Vec::with_capacity(k);
+    let mut rest = &mut keyed[..];
+    for c in 0..k {
+        let (piece, after) =
+            std::mem::take(&mut rest).split_at_mut((offsets[c + 1] - offsets[c]) as usize);
+        pieces.push(piece);
+        rest = after;
+    }
+    pieces.into_par_iter().for_each(|p| p.sort_unstable());
+    let mut first_run = Vec::with_capacity(k + 1);
+    let (mut run_starts, mut patterns) = (Vec::new(), Vec::new());
+    for c in 0..k {
+        first_run.push(patterns.len() as u32);
+        let mut last = None;
+        for i in offsets[c]..offsets[c + 1] {
+            let p = (keyed[i as usize] >> 40) as u32;
+            if last != Some(p) {
+                run_starts.push(i);
+                patterns.push(p);
+                last = Some(p);
+            }
+        }
+    }
+    first_run.push(patterns.len() as u32);
+    run_starts.push(n as u32);
+    let rows = keyed.par_iter().map(|&x| x as u32).collect();
+    let radii = keyed.par_iter().map(|&x| (x >> 32) as u8).collect();
+    Arranged {
+        cells: Cells {
+            centres,
+            offsets,
+            first_run,
+            run_starts,
+            patterns,
+        },
+        rows,
+        radii,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1862,6 +2248,19 @@ mod tests {
         best(first.iter().map(|&it| (q.score(code(it)), it)).collect(), n)
     }
 
+    /// The codes `raw` (rows) as the index stores them by their cells
+    /// `of` ([`arrange`]): the cells, the codes in item order and their
+    /// radius bytes.
+    fn arranged(raw: &[u8], centres: Vec<f32>, of: &[u32]) -> (Cells, Vec<u8>, Vec<u8>) {
+        let a = arrange(raw, centres, of);
+        let codes = a
+            .rows
+            .iter()
+            .flat_map(|&r| raw[r as usize * CODE_BYTES..][..CODE_BYTES].to_vec())
+            .collect();
+        (a.cells, codes, a.radii)
+    }
+
     /// The cell scan with every cell scanned is the exhaustive ranking by
     /// the same two passes; every item lands in exactly one cell.
     #[test]
@@ -1874,23 +2273,10 @@ mod tests {
         let k = centres.len() / CENTRE;
         assert!(k > 10 && of.iter().all(|&c| (c as usize) < k));
         // Items stored cell by cell, as the index stores them.
-        let mut order: Vec<usize> = (0..n).collect();
-        order.sort_by_key(|&i| of[i]);
-        let codes: Vec<u8> = order
-            .iter()
-            .flat_map(|&i| raw[i * CODE_BYTES..][..CODE_BYTES].to_vec())
-            .collect();
-        let mut offsets = vec![0u32; k + 1];
-        for &c in &of {
-            offsets[c as usize + 1] += 1;
-        }
-        for c in 0..k {
-            offsets[c + 1] += offsets[c];
-        }
-        let cells = Cells { centres, offsets };
+        let (cells, codes, radii) = arranged(&raw, centres, &of);
         for _ in 0..10 {
             let q = ChordQuery::new(&pose(&mut rng), &w);
-            let got = nearest_by_chords(&q, &cells, &codes, n, 50);
+            let got = nearest_by_chords(&q, &cells, &codes, &radii, n, 50);
             let mut all = Vec::new();
             q.score_run_portable(&codes, &mut all);
             let every: Vec<u32> = (0..n as u32).collect();
@@ -1905,7 +2291,7 @@ mod tests {
             assert!(got.iter().zip(&full).all(|(g, f)| g.0 >= f.0 - 1e-6));
             // A partial scan scores at least the share asked for: the
             // cells in order until they hold it.
-            let part = nearest_by_chords(&q, &cells, &codes, n / 10, 50);
+            let part = nearest_by_chords(&q, &cells, &codes, &radii, n / 10, 50);
             let mut taken: Vec<u32> = Vec::new();
             for c in q.cell_order(&cells) {
                 if taken.len() >= n / 10 {
@@ -1924,8 +2310,8 @@ mod tests {
             // what the whole order gives.
             for scan in [0, 1, n / 100, n / 10, n / 3, n] {
                 assert_eq!(
-                    nearest_by_chords(&q, &cells, &codes, scan, 50),
-                    nearest_in_order(&q, &cells, &codes, &q.cell_order(&cells), scan, 50)
+                    nearest_by_chords(&q, &cells, &codes, &radii, scan, 50),
+                    nearest_in_order(&q, &cells, &codes, &radii, &q.cell_order(&cells), scan, 50)
                         .into_sorted(),
                     "scan {scan}"
                 );
@@ -1952,6 +2338,140 @@ mod tests {
         }
     }
 
+    /// The far scan's first pass skipping runs by the triangle inequality
+    /// keeps what a scan of every item at the hip turn keeps: clustered
+    /// codes (so that it skips), some with directions missing (so that
+    /// cells hold runs of several patterns), queries near and far, with
+    /// the base weights and with group weights of their own.
+    #[test]
+    fn the_first_pass_keeps_the_lowest_of_every_item() {
+        let mut rng = crate::variants::Rng::new(23);
+        let base = base_weights();
+        let centres: Vec<Directions> = (0..40).map(|_| pose(&mut rng)).collect();
+        let near = |rng: &mut crate::variants::Rng, d: &Directions, by: f64| -> Directions {
+            d.map(|v| {
+                let e = Vec3::new(
+                    rng.range(-by, by) as f32,
+                    rng.range(-by, by) as f32,
+                    rng.range(-by, by) as f32,
+                );
+                (v + e).normalize_or_zero()
+            })
+        };
+        let n = 8000;
+        let raw: Vec<u8> = (0..n)
+            .flat_map(|i| {
+                // Some near their centre, some far: the bar cuts cells.
+                let by = [0.05, 0.15, 0.3, 0.5][i / centres.len() % 4];
+                let mut d = near(&mut rng, &centres[i % centres.len()], by);
+                // Three of the 16 directions missing in some codes.
+                for k in [3, 7, 12] {
+                    if (i / 7 + k) % 5 == 0 {
+                        d[k] = Vec3::ZERO;
+                    }
+                }
+                encode_code(&d)
+            })
+            .collect();
+        let (fitted, of) = fit_and_assign(&raw, &base);
+        let (cells, codes, radii) = arranged(&raw, fitted, &of);
+        assert!(cells.runs_tile_the_cells());
+        assert!(
+            cells.patterns.len() > cells.len(),
+            "cells of several patterns"
+        );
+        let every: Vec<u32> = (0..cells.len() as u32).collect();
+        let mut skipped = 0;
+        for case in 0..24 {
+            let mut w = base;
+            if case % 3 == 1 {
+                // Group weights of its own: a few directions weigh far
+                // more than the base weights the radii are taken by.
+                for (k, x) in w.iter_mut().enumerate() {
+                    *x *= [0.2, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 20.0][k % 8];
+                }
+            }
+            let mut d = if case % 2 == 0 {
+                near(&mut rng, &centres[case % centres.len()], 0.1)
+            } else {
+                pose(&mut rng)
+            };
+            if case % 4 == 3 {
+                d[5] = Vec3::ZERO;
+            }
+            let q = ChordQuery::new(&d, &w);
+            let order = q.cell_order(&cells);
+            let mut all = Vec::new();
+            q.score_run_at_hip_portable(&codes, &mut all);
+            // On one worker, which skips as a query's scan of many more
+            // cells would; and on the tests' pool, whose workers can take
+            // this few cells all before a bar is set.
+            for (first, workers) in [50, 400, 2000].into_iter().flat_map(|f| [(f, 1), (f, 0)]) {
+                let pass = if workers == 1 {
+                    let one = rayon::ThreadPoolBuilder::new()
+                        .num_threads(1)
+                        .build()
+                        .unwrap();
+                    let pass =
+                        one.install(|| first_pass(&q, &cells, &codes, &radii, &order, first));
+                    skipped += n - pass.scored;
+                    pass
+                } else {
+                    first_pass(&q, &cells, &codes, &radii, &order, first)
+                };
+                let mut got = keep_lowest(&pass.keys, first);
+                got.sort_unstable();
+                let got: Vec<(f32, u32)> = got.into_iter().map(from_order_key).collect();
+                let want = best(all.iter().copied().zip(0u32..).collect(), first);
+                assert_eq!(got.len(), first);
+                for (g, w) in got.iter().zip(&want) {
+                    assert!(
+                        (g.0 - w.0).abs() < 1e-5,
+                        "case {case}, first {first}: {g:?} {w:?}"
+                    );
+                }
+                // Every item clearly below the first-th score is kept.
+                let bar = want[first - 1].0 - 1e-5;
+                let kept: std::collections::HashSet<u32> = got.iter().map(|g| g.1).collect();
+                for &(d, it) in &want {
+                    assert!(
+                        d >= bar || kept.contains(&it),
+                        "case {case}: item {it} at {d}"
+                    );
+                }
+                // And the whole scan ranks as the every-item scan does.
+                let scan =
+                    lowest_of_cells(&q, &cells, &codes, &radii, &every, first / 4).into_sorted();
+                let plain = two_passes(&q, &codes, &(0..n as u32).collect::<Vec<_>>(), first / 4);
+                for (g, w) in scan.iter().zip(&plain) {
+                    assert!((g.0 - w.0).abs() < 1e-5, "case {case}: {g:?} {w:?}");
+                }
+            }
+        }
+        // The bound skipped items (else the test shows nothing): 104,647
+        // of 576,000 when written.
+        assert!(skipped > 24 * 3 * n / 10, "skipped {skipped}");
+    }
+
+    /// A code's radius byte is never below twice its radius, and a radius
+    /// past the bytes is the far byte.
+    #[test]
+    fn radius_bytes_round_up() {
+        let mut rng = crate::variants::Rng::new(5);
+        for _ in 0..10_000 {
+            let r = rng.range(0.0, 130.0) as f32;
+            let b = radius_byte(r);
+            assert!(b == FAR_RADIUS || b as f32 >= RADIUS_STEPS * r, "{r} {b}");
+            assert!(
+                b as f32 <= RADIUS_STEPS * r + 1.01 || b == FAR_RADIUS,
+                "{r} {b}"
+            );
+        }
+        assert_eq!(radius_byte(0.0), 1);
+        assert_eq!(radius_byte(127.5), FAR_RADIUS);
+        assert_eq!(radius_byte(f32::INFINITY), FAR_RADIUS);
+    }
+
     /// The cells put in order only as far as asked are, for any sequence
     /// of asks, the first cells of the plain order: centre scores sorted,
     /// ties by cell (some centres repeated, so that ties occur).
@@ -1970,10 +2490,7 @@ mod tests {
                 centres.extend((0..3).flat_map(|j| d.map(|v| v.to_array()[j])));
             }
         }
-        let cells = Cells {
-            centres,
-            offsets: (0..=k as u32).collect(),
-        };
+        let cells = Cells::unarranged(centres, (0..=k as u32).collect());
         for asks in [
             vec![0, 1, 4, 2, 50, 49, 299, 300, 400],
             vec![300],

@@ -255,7 +255,7 @@ pub enum IndexError {
 }
 
 const MAGIC: &[u8; 8] = b"POSEDBKD";
-const FORMAT: u32 = 7;
+const FORMAT: u32 = 9;
 const KIDDO: &str = "kiddo-6.3";
 const HEADER: usize = 96;
 /// Projection floats after the header: mean, then the basis rows.
@@ -270,7 +270,8 @@ pub fn index_path(store: &Path) -> PathBuf {
 }
 
 /// What the search needs from an index. Items are stored cell by cell
-/// ([`Cells`]); within a cell in gid order.
+/// ([`Cells`]); within a cell by pattern, radius and gid
+/// ([`cells::arrange`]).
 pub trait KeyIndex: Sync {
     /// The key of a pose.
     fn key_of(&self, d: &Directions) -> Key;
@@ -289,6 +290,9 @@ pub trait KeyIndex: Sync {
     }
     /// Every item's code, in item order.
     fn codes(&self) -> &[u8];
+    /// Every item's radius byte about its cell's centre, in item order
+    /// ([`cells::radius_byte`]).
+    fn radii(&self) -> &[u8];
     /// The cells the items are stored by.
     fn cells(&self) -> &Cells;
     /// The compact copy of an item's frame, decoded (turned to its hip
@@ -307,7 +311,7 @@ pub trait KeyIndex: Sync {
         n: usize,
     ) -> Vec<(f32, u32)> {
         let q = ChordQuery::new(d, weights);
-        cells::nearest_by_chords(&q, self.cells(), self.codes(), scan, n)
+        cells::nearest_by_chords(&q, self.cells(), self.codes(), self.radii(), scan, n)
     }
     /// Items in the index.
     fn len(&self) -> usize;
@@ -328,6 +332,8 @@ pub struct OwnedIndex {
     by_gid: Vec<u32>,
     /// `CODE_BYTES` per item.
     codes: Vec<u8>,
+    /// A radius byte per item.
+    radii: Vec<u8>,
     cells: Cells,
     next_gid: u64,
     projection: Projection,
@@ -340,6 +346,7 @@ pub struct MappedIndex {
     gids_off: usize,
     by_gid_off: usize,
     codes_off: usize,
+    radii_off: usize,
     tree_off: usize,
     tree_len: usize,
     generation: u64,
@@ -413,6 +420,9 @@ impl KeyIndex for OwnedIndex {
     fn codes(&self) -> &[u8] {
         &self.codes
     }
+    fn radii(&self) -> &[u8] {
+        &self.radii
+    }
     fn cells(&self) -> &Cells {
         &self.cells
     }
@@ -479,6 +489,9 @@ impl KeyIndex for MappedIndex {
     }
     fn codes(&self) -> &[u8] {
         &self.map[self.codes_off..self.codes_off + self.n * CODE_BYTES]
+    }
+    fn radii(&self) -> &[u8] {
+        &self.map[self.radii_off..self.radii_off + self.n]
     }
     fn cells(&self) -> &Cells {
         &self.cells
@@ -667,26 +680,17 @@ pub fn build_from(
     let Collected { keys, gids, codes } = collected;
     let n = gids.len();
     let (centres, of) = cells::fit_and_assign(&codes, &base_weights());
-    let k = centres.len() / CENTRE;
-    // A counting sort by cell keeps gid order within a cell.
-    let mut offsets = vec![0u32; k + 1];
-    for &c in &of {
-        offsets[c as usize + 1] += 1;
-    }
-    for c in 0..k {
-        offsets[c + 1] += offsets[c];
-    }
-    let mut next = offsets.clone();
-    let mut by_gid = vec![0u32; n];
-    for (r, &c) in of.iter().enumerate() {
-        by_gid[r] = next[c as usize];
-        next[c as usize] += 1;
-    }
+    // Each item's row among the collected frames, by cell, pattern and
+    // radius ([`cells::arrange`]); and each row's item.
+    let cells::Arranged {
+        cells,
+        rows: row_of,
+        radii,
+    } = cells::arrange(&codes, centres, &of);
     drop(of);
-    // Each item's row in gid order, then the items gathered in parallel.
-    let mut row_of = vec![0u32; n];
-    for (r, &it) in by_gid.iter().enumerate() {
-        row_of[it as usize] = r as u32;
+    let mut by_gid = vec![0u32; n];
+    for (it, &r) in row_of.iter().enumerate() {
+        by_gid[r as usize] = it as u32;
     }
     // One list at a time, each dropped once gathered: at 10M frames the
     // keys and the codes are 481 MB each, and holding both lists twice
@@ -718,7 +722,8 @@ pub fn build_from(
         gids: new_gids,
         by_gid,
         codes: new_codes,
-        cells: Cells { centres, offsets },
+        radii,
+        cells,
         next_gid,
         projection,
     })
@@ -726,22 +731,30 @@ pub fn build_from(
 
 /// Byte offsets of the sections after the header (schema.md section 6).
 struct Layout {
+    offsets: usize,
     gids: usize,
     by_gid: usize,
     codes: usize,
+    radii: usize,
     tree: usize,
 }
 
 impl Layout {
-    fn of(n: usize, cells: usize) -> Layout {
-        let gids = HEADER + 4 * PROJ_FLOATS + 4 * CENTRE * cells + 4 * (cells + 1);
+    fn of(n: usize, cells: usize, runs: usize) -> Layout {
+        let offsets = HEADER + 4 * PROJ_FLOATS + 4 * CENTRE * cells;
+        // Offsets and first runs (cells + 1 each), run starts (runs + 1)
+        // and patterns (runs).
+        let gids = offsets + 4 * (2 * (cells + 1) + 2 * runs + 1);
         let by_gid = gids + 4 * n;
         let codes = by_gid + 4 * n;
-        let tree = (codes + CODE_BYTES * n).div_ceil(TREE_ALIGN) * TREE_ALIGN;
+        let radii = codes + CODE_BYTES * n;
+        let tree = (radii + n).div_ceil(TREE_ALIGN) * TREE_ALIGN;
         Layout {
+            offsets,
             gids,
             by_gid,
             codes,
+            radii,
             tree,
         }
     }
@@ -756,7 +769,8 @@ pub fn write(path: &Path, index: &OwnedIndex, generation: u64) -> Result<(), Ind
     };
     let n = index.gids.len();
     let cells = index.cells.len();
-    let at = Layout::of(n, cells);
+    let runs = index.cells.patterns.len();
+    let at = Layout::of(n, cells, runs);
     // The header and the float sections are small and assembled here; the
     // per-frame sections (tens of MB a million frames) and the tree are
     // written from where they are, not copied into one buffer first.
@@ -774,12 +788,13 @@ pub fn write(path: &Path, index: &OwnedIndex, generation: u64) -> Result<(), Ind
     kid[..KIDDO.len()].copy_from_slice(KIDDO.as_bytes());
     head.extend_from_slice(&kid);
     head.extend_from_slice(&(cells as u32).to_le_bytes());
+    head.extend_from_slice(&(runs as u32).to_le_bytes());
     head.resize(HEADER, 0);
     let p = &index.projection;
     for v in p.mean.iter().chain(&p.basis).chain(&index.cells.centres) {
         head.extend_from_slice(&v.to_le_bytes());
     }
-    debug_assert_eq!(head.len() + 4 * index.cells.offsets.len(), at.gids);
+    debug_assert_eq!(head.len(), at.offsets);
     let tmp = {
         let mut s = path.as_os_str().to_owned();
         s.push(format!(".tmp{}", std::process::id()));
@@ -818,14 +833,21 @@ pub fn write(path: &Path, index: &OwnedIndex, generation: u64) -> Result<(), Ind
             let mut f = std::io::BufWriter::with_capacity(1 << 20, file);
             let mut scratch = Vec::new();
             f.write_all(&head).map_err(io)?;
-            f.write_all(le_bytes(&index.cells.offsets, &mut scratch))
-                .map_err(io)?;
+            for table in [
+                &index.cells.offsets,
+                &index.cells.first_run,
+                &index.cells.run_starts,
+                &index.cells.patterns,
+            ] {
+                f.write_all(le_bytes(table, &mut scratch)).map_err(io)?;
+            }
             f.write_all(le_bytes(&index.gids, &mut scratch))
                 .map_err(io)?;
             f.write_all(le_bytes(&index.by_gid, &mut scratch))
                 .map_err(io)?;
             f.write_all(&index.codes).map_err(io)?;
-            let padding = at.tree - (at.codes + index.codes.len());
+            f.write_all(&index.radii).map_err(io)?;
+            let padding = at.tree - (at.radii + index.radii.len());
             f.write_all(&vec![0u8; padding]).map_err(io)?;
             f.into_inner().map_err(|e| io(e.into_error()))
         },
@@ -965,10 +987,17 @@ pub fn load(path: &Path) -> Result<Option<MappedIndex>, IndexError> {
     let n = u64_at(32) as usize;
     let tree_len = u64_at(40) as usize;
     let cell_count = u32_at(64) as usize;
-    if n > u32::MAX as usize || cell_count == 0 || cell_count > cells::MAX_CELLS {
-        return Err(invalid(format!("{n} items in {cell_count} cells")));
+    let runs = u32_at(68) as usize;
+    if n > u32::MAX as usize
+        || cell_count == 0
+        || cell_count > cells::MAX_CELLS
+        || runs > n + cell_count
+    {
+        return Err(invalid(format!(
+            "{n} items in {cell_count} cells of {runs} runs"
+        )));
     }
-    let at = Layout::of(n, cell_count);
+    let at = Layout::of(n, cell_count, runs);
     if at.tree.checked_add(tree_len) != Some(map.len()) {
         return Err(invalid(format!(
             "length {} does not match its header ({} items, {tree_len} tree bytes)",
@@ -984,10 +1013,17 @@ pub fn load(path: &Path) -> Result<Option<MappedIndex>, IndexError> {
     if floats.iter().any(|f| !f.is_finite()) {
         return Err(invalid("non-finite projection or cell centres".into()));
     }
-    let offsets: Vec<u32> = map[floats_end..at.gids]
-        .chunks_exact(4)
-        .map(|b| u32::from_le_bytes(b.try_into().expect("4")))
-        .collect();
+    debug_assert_eq!(floats_end, at.offsets);
+    let table = |from: usize, len: usize| -> Vec<u32> {
+        map[from..from + 4 * len]
+            .chunks_exact(4)
+            .map(|b| u32::from_le_bytes(b.try_into().expect("4")))
+            .collect()
+    };
+    let offsets = table(at.offsets, cell_count + 1);
+    let first_run = table(at.offsets + 4 * (cell_count + 1), cell_count + 1);
+    let run_starts = table(at.offsets + 8 * (cell_count + 1), runs + 1);
+    let patterns = table(at.offsets + 8 * (cell_count + 1) + 4 * (runs + 1), runs);
     if offsets.first() != Some(&0)
         || offsets.last().map(|&o| o as usize) != Some(n)
         || offsets.windows(2).any(|w| w[0] > w[1])
@@ -1001,7 +1037,13 @@ pub fn load(path: &Path) -> Result<Option<MappedIndex>, IndexError> {
     let cells = Cells {
         centres: floats[PROJ_FLOATS..].to_vec(),
         offsets,
+        first_run,
+        run_starts,
+        patterns,
     };
+    if !cells.runs_tile_the_cells() {
+        return Err(invalid("cell runs do not tile the cells".into()));
+    }
     rkyv::access::<ArchivedTree, rkyv::rancor::Error>(&map[at.tree..at.tree + tree_len])
         .map_err(|e| invalid(format!("kd-tree bytes: {e}")))?;
     Ok(Some(MappedIndex {
@@ -1010,6 +1052,7 @@ pub fn load(path: &Path) -> Result<Option<MappedIndex>, IndexError> {
         gids_off: at.gids,
         by_gid_off: at.by_gid,
         codes_off: at.codes,
+        radii_off: at.radii,
         tree_off: at.tree,
         tree_len,
         generation,
@@ -1117,10 +1160,8 @@ mod tests {
             gids: (0..5000).collect(),
             by_gid: (0..5000).collect(),
             codes: vec![0; 5000 * CODE_BYTES],
-            cells: Cells {
-                centres: vec![0.0; CENTRE],
-                offsets: vec![0, 5000],
-            },
+            radii: vec![0; 5000],
+            cells: Cells::unarranged(vec![0.0; CENTRE], vec![0, 5000]),
             next_gid: 5000,
             projection,
         };
@@ -1221,16 +1262,33 @@ mod tests {
         let cells = index.cells();
         assert_eq!(cells.len(), cells::cell_count(n));
         let mut seen = vec![false; n];
+        assert!(cells.runs_tile_the_cells());
         for c in 0..cells.len() {
-            let r = cells.items(c);
-            // gid order within a cell
+            // Within a cell: runs of one pattern, ascending; within a run,
+            // radius then gid order; each radius byte at least twice the
+            // item's radius about its centre.
+            let runs = cells.runs(c);
             assert!(
-                r.clone()
-                    .zip(r.clone().skip(1))
-                    .all(|(a, b)| index.gid(a as u32) < index.gid(b as u32))
+                runs.clone()
+                    .zip(runs.clone().skip(1))
+                    .all(|(a, b)| cells.patterns[a] < cells.patterns[b])
             );
-            for it in r {
-                seen[it] = true;
+            for run in runs {
+                let r = cells.run_items(run);
+                assert!(!r.is_empty());
+                let key = |it: usize| (index.radii()[it], index.gid(it as u32));
+                assert!(
+                    r.clone()
+                        .zip(r.clone().skip(1))
+                        .all(|(a, b)| key(a) < key(b))
+                );
+                for it in r {
+                    let code = index.frame(it as u32);
+                    assert_eq!(cells::pattern_of(code), cells.patterns[run]);
+                    let radius = cells::radius(code, cells.centre(c));
+                    assert!(index.radii()[it] as f32 >= 2.0 * radius, "{it}");
+                    seen[it] = true;
+                }
             }
         }
         assert!(seen.iter().all(|&s| s));
@@ -1266,6 +1324,7 @@ mod tests {
         assert_eq!(m.covers_below(), index.covers_below());
         assert_eq!(m.cells(), index.cells());
         assert_eq!(m.codes(), index.codes());
+        assert_eq!(m.radii(), index.radii());
         assert_eq!(m.projection(), &index.projection);
         for it in 0..n as u32 {
             assert_eq!(m.gid(it), index.gid(it));
@@ -1288,8 +1347,20 @@ mod tests {
         let mut bytes = std::fs::read(&path).unwrap();
         let tree = rkyv::to_bytes::<rkyv::rancor::Error>(&index.tree).unwrap();
         assert_eq!(&bytes[bytes.len() - tree.len()..], &tree[..]);
-        // A damaged cell table is refused, not read.
-        let at = HEADER + 4 * PROJ_FLOATS + 4 * CENTRE * index.cells().len() + 4;
+        // A damaged cell table is refused, not read; so is a run table
+        // whose runs do not tile the cells.
+        let k = index.cells().len();
+        let at = HEADER + 4 * PROJ_FLOATS + 4 * CENTRE * k + 4;
+        let runs = at - 4 + 8 * (k + 1) + 4;
+        for at in [at, runs] {
+            let mut bad = bytes.clone();
+            bad[at..at + 4].copy_from_slice(&1u32.to_le_bytes());
+            std::fs::write(&path, &bad).unwrap();
+            assert!(
+                matches!(load(&path), Err(IndexError::Invalid { .. })),
+                "{at}"
+            );
+        }
         bytes[at..at + 4].copy_from_slice(&u32::MAX.to_le_bytes());
         std::fs::write(&path, &bytes).unwrap();
         assert!(matches!(load(&path), Err(IndexError::Invalid { .. })));
