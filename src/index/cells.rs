@@ -802,8 +802,8 @@ fn bucket(d: f32) -> usize {
 /// a bar that `first` scored items are within.
 ///
 /// The workers take the cells in order, a few at a time, and count each
-/// score in a bucket of a tally they share; the bar is the top of the
-/// lowest buckets that hold `first` scores, and only falls. An item above
+/// score within the bar in a bucket of a tally they share; the bar is the
+/// top of the lowest buckets that hold `first` scores, and only falls. An item above
 /// the bar cannot be among the lowest `first`, so its key is not kept;
 /// and by the triangle inequality the start of a run, where the items lie
 /// nearest their centre, can be skipped unscored once its items must
@@ -868,23 +868,28 @@ fn first_pass(
                         );
                         scored += s.len();
                         for (&d, it) in s.iter().zip(from as u32..) {
-                            counts[bucket(d)] += 1;
                             if total_order_bits(d) <= below {
+                                counts[bucket(d)] += 1;
                                 keys.push(order_key(d, it));
                             }
                         }
                     }
                 }
                 // The counts shared, and the bar lowered to the top of the
-                // lowest buckets holding `first` scores.
-                for (t, c) in tally.iter().zip(counts.iter_mut()) {
+                // lowest buckets holding `first` scores. Only scores within
+                // the bar are counted (at 1M frames, counting every score
+                // cost what skipping saved): the bar only falls, so the
+                // buckets above it never count again, and those up to it
+                // hold every score.
+                let within = skip_bar.map_or(BUCKETS, |b| (bucket(b) + 1).min(BUCKETS));
+                for (t, c) in tally[..within].iter().zip(&mut counts[..within]) {
                     if *c > 0 {
                         t.fetch_add(*c, Relaxed);
                         *c = 0;
                     }
                 }
                 let mut sum = 0usize;
-                for (b, t) in tally[..BUCKETS - 1].iter().enumerate() {
+                for (b, t) in tally[..within.min(BUCKETS - 1)].iter().enumerate() {
                     sum += t.load(Relaxed) as usize;
                     if sum >= first {
                         let top = (b + 1) as f32 / PER_BUCKET;
