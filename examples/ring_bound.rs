@@ -19,7 +19,9 @@ use posedb::advanced::Internals;
 use posedb::align::direction_weights;
 use posedb::db::PoseDb;
 use posedb::descriptor::DIRECTIONS;
-use posedb::index::cells::{CODE_BYTES, ChordQuery, HIP_PASS_FACTOR, hip_turned};
+use posedb::index::cells::{
+    CODE_BYTES, ChordQuery, HIP_PASS_FACTOR, hip_turned, pattern_of, radius,
+};
 use posedb::query::{FAR_MAX_CANDIDATES, QueryPose};
 use std::path::Path;
 
@@ -47,29 +49,17 @@ fn main() {
     // Each item's mean chord to its cell's centre, in code units, with
     // the default weights over its own directions.
     let mut r = vec![0.0f32; index.len()];
+    let code = |it: usize| &codes[it * CODE_BYTES..][..CODE_BYTES];
     let full: Vec<bool> = (0..index.len())
-        .map(|it| (0..DIRECTIONS).all(|k| (0..3).any(|j| at(it, j, k) != 0.0)))
+        .map(|it| pattern_of(code(it)) == (1 << DIRECTIONS) - 1)
         .collect();
     println!(
         "codes with every direction: {:.2}%",
         100.0 * full.iter().filter(|&&f| f).count() as f64 / full.len() as f64
     );
     for c in 0..cells.len() {
-        let m = cells.centre(c);
         for it in cells.items(c) {
-            let (mut num, mut den) = (0.0f32, 0.0f32);
-            for k in 0..DIRECTIONS {
-                let v = [at(it, 0, k), at(it, 1, k), at(it, 2, k)];
-                if v == [0.0; 3] {
-                    continue;
-                }
-                let e: f32 = (0..3)
-                    .map(|j| (m[j * DIRECTIONS + k] * 127.0 - v[j]).powi(2))
-                    .sum();
-                num += w[k] * e.sqrt();
-                den += w[k];
-            }
-            r[it] = if den > 0.0 { num / den } else { 0.0 };
+            r[it] = radius(code(it), cells.centre(c));
         }
     }
     let (mut total, mut skip_final, mut skip_early, mut cell_skip, mut broken) = (0, 0, 0, 0, 0);
