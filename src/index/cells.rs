@@ -651,19 +651,51 @@ pub fn nearest_in(
     scan: usize,
     n: usize,
 ) -> Ranked {
+    let taken = cells_scanned(cells, order, scan, n);
+    let keep = hip_pass_keep(n, cells.item_count());
+    lowest_of_cells(q, cells, codes, radii, taken, n, keep)
+}
+
+/// The cells a scan of `scan` items for the best `n` takes: the first in
+/// `order` until they hold that many (at least both, at most every item),
+/// putting only as many cells in order as that.
+pub fn cells_scanned<'a>(
+    cells: &Cells,
+    order: &'a mut CellOrder,
+    scan: usize,
+    n: usize,
+) -> &'a [u32] {
     let want = scan_wants(cells, scan, n);
     // Twice the cells of a mean size that would hold `want`, then twice as
     // many until they hold it.
     let mean = cells.item_count().div_ceil(cells.len().max(1)).max(1);
     let mut m = 2 * want.div_ceil(mean) + 8;
     loop {
-        let first = order.first(m);
-        let held: usize = first.iter().map(|&c| cells.items(c as usize).len()).sum();
-        if held >= want || first.len() == cells.len() {
-            return nearest_in_order(q, cells, codes, radii, first, scan, n);
+        let held: usize = order
+            .first(m)
+            .iter()
+            .map(|&c| cells.items(c as usize).len())
+            .sum();
+        if held >= want || m >= cells.len() {
+            let first = order.first(m);
+            return &first[..prefix_holding(cells, first, want)];
         }
         m *= 2;
     }
+}
+
+/// How many of the cells `order` a scan takes to hold `want` items (all,
+/// if they hold fewer).
+fn prefix_holding(cells: &Cells, order: &[u32], want: usize) -> usize {
+    let (mut taken, mut last) = (0usize, 0);
+    for &c in order {
+        if taken >= want {
+            break;
+        }
+        taken += cells.items(c as usize).len();
+        last += 1;
+    }
+    last
 }
 
 /// Items a scan of `scan` items for the best `n` scores: at least both, at
@@ -683,17 +715,9 @@ pub fn nearest_in_order(
     scan: usize,
     n: usize,
 ) -> Ranked {
-    let want = scan_wants(cells, scan, n);
-    let mut taken = 0usize;
-    let mut last = 0;
-    for &c in order {
-        if taken >= want {
-            break;
-        }
-        taken += cells.items(c as usize).len();
-        last += 1;
-    }
-    lowest_of_cells(q, cells, codes, radii, &order[..last], n)
+    let last = prefix_holding(cells, order, scan_wants(cells, scan, n));
+    let keep = hip_pass_keep(n, cells.item_count());
+    lowest_of_cells(q, cells, codes, radii, &order[..last], n, keep)
 }
 
 /// Whether any item of the cells `among` is within `bar` of the query by
@@ -750,7 +774,9 @@ pub const HIP_PASS_FACTOR: usize = 4;
 /// against 2.7-4.4, and `speed_halves STORE 200 100 0 SEED` gave the far
 /// half the same recall@10 with either for seeds 1-5, 7 and 8 (1.000, or
 /// 0.998 and 0.999 with both; docs/benchmarks-extra.md, "The far scan's
-/// first pass keeps a share of the store").
+/// first pass keeps a share of the store"). A far query whose filter
+/// narrows the answer keeps at least [`HIP_PASS_FACTOR`] times the items
+/// asked for (`query::Rerank::cell_rounds`).
 pub const HIP_PASS_FRAMES: usize = 10_000_000;
 
 /// The items the far scan's first pass keeps, at the hip turn, for the
@@ -766,22 +792,10 @@ pub fn hip_pass_keep(n: usize, items: usize) -> usize {
 /// ranked (ties by item), scored in parallel. Cells of at most
 /// [`HIP_PASS_FACTOR`] times `n` items in all are scored at every turn
 /// ([`lowest_by`]); more in two passes: every item at the hip turn alone
-/// ([`first_pass`]), then the best [`hip_pass_keep`] of those at the other
-/// turns too, whose best `n` by every turn are returned.
-fn lowest_of_cells(
-    q: &ChordQuery,
-    cells: &Cells,
-    codes: &[u8],
-    radii: &[u8],
-    taken: &[u32],
-    n: usize,
-) -> Ranked {
-    let first = hip_pass_keep(n, cells.item_count());
-    lowest_of_cells_keeping(q, cells, codes, radii, taken, n, first)
-}
-
-/// [`lowest_of_cells`] with the first pass keeping `first` items.
-fn lowest_of_cells_keeping(
+/// ([`first_pass`]), then the best `first` of those (by default
+/// [`hip_pass_keep`]) at the other turns too, whose best `n` by every turn
+/// are returned.
+pub fn lowest_of_cells(
     q: &ChordQuery,
     cells: &Cells,
     codes: &[u8],
@@ -2499,9 +2513,8 @@ mod tests {
                 // keeping four times the items asked for and as many.
                 let all_items: Vec<u32> = (0..n as u32).collect();
                 for asked in [first / 4, first] {
-                    let scan =
-                        lowest_of_cells_keeping(&q, &cells, &codes, &radii, &every, asked, first)
-                            .into_sorted();
+                    let scan = lowest_of_cells(&q, &cells, &codes, &radii, &every, asked, first)
+                        .into_sorted();
                     let plain = two_passes(&q, &codes, &all_items, asked, first);
                     assert_eq!(scan.len(), plain.len());
                     for (g, w) in scan.iter().zip(&plain) {
