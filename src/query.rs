@@ -706,8 +706,8 @@ impl Rerank<'_> {
             keep = keep.max(HIP_PASS_FACTOR.saturating_mul(n));
         }
         let (cq, order) = self.chords();
-        let taken = cells_scanned(cells, order, scan, n);
-        let mut ranked = lowest_of_cells(cq, cells, index.codes(), index.radii(), taken, n, keep);
+        let scanned = cells_scanned(cells, order, scan, n);
+        let mut ranked = lowest_of_cells(cq, cells, index.codes(), index.radii(), scanned, n, keep);
         let (mut taken, mut m) = (0, self.budget().min(ranked.len()));
         let (mut last, mut stable) = (Vec::new(), 0);
         loop {

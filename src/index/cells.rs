@@ -2508,7 +2508,6 @@ mod tests {
                         "case {case}: item {it} at {d}"
                     );
                 }
-                // And the whole scan ranks as the every-item scan does.
                 // And the whole scan ranks as the every-item scan does,
                 // keeping four times the items asked for and as many.
                 let all_items: Vec<u32> = (0..n as u32).collect();
