@@ -9,18 +9,19 @@
 //!
 //! For queries of skeletons not in the store, over the frames the search's
 //! cell scan covers: how many codes the bound skips against the bar the
-//! first pass ends with (the lowest it keeps at the hip turn,
-//! `cells::hip_pass_keep`: 25,600 at 10M frames, 6,400 at 1M) and against
-//! the bar of the nearest cells holding as many codes (what a scan could
+//! first pass ends with (the 25,600th lowest at the hip turn) and against
+//! the bar of the nearest cells holding 25,600 codes (what a scan could
 //! know before the rest); and whether the bound ever exceeds a code's
-//! score (it must not). (Written when the pass kept 25,600 at any size.)
+//! score (it must not).
 //!
 //! cargo run --release --example ring_bound -- STORE.redb [QUERIES [SEED]]
 use posedb::advanced::Internals;
 use posedb::align::direction_weights;
 use posedb::db::PoseDb;
 use posedb::descriptor::DIRECTIONS;
-use posedb::index::cells::{CODE_BYTES, ChordQuery, hip_pass_keep, hip_turned, pattern_of, radius};
+use posedb::index::cells::{
+    CODE_BYTES, ChordQuery, HIP_PASS_FACTOR, hip_turned, pattern_of, radius,
+};
 use posedb::query::{FAR_MAX_CANDIDATES, QueryPose};
 use std::path::Path;
 
@@ -41,7 +42,7 @@ fn main() {
     let (srcs, _) = posedb::eval::sources(Path::new("../shared/data/bvh"));
     let queries = posedb::eval::speed_queries(&srcs, 2 * n, seed ^ posedb::eval::SPEED_SEED);
     let scan = far_scan(index.as_ref());
-    let keep = hip_pass_keep(FAR_MAX_CANDIDATES, index.len());
+    let keep = HIP_PASS_FACTOR * FAR_MAX_CANDIDATES;
     let (cells, codes) = (index.cells(), index.codes());
     let at =
         |it: usize, j: usize, k: usize| codes[it * CODE_BYTES + j * DIRECTIONS + k] as i8 as f32;
@@ -158,7 +159,7 @@ fn main() {
         let mut s: Vec<f32> = scored.iter().map(|x| x.1).collect();
         let k = keep.min(s.len()) - 1;
         let bar = *s.select_nth_unstable_by(k, f32::total_cmp).1;
-        // The early bar: the nearest cells' own keep-th.
+        // The early bar: the nearest cells' own 25,600th.
         let mut early: Vec<f32> = Vec::new();
         let mut j = 0;
         while early.len() < keep && j < scored.len() {

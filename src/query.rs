@@ -15,11 +15,10 @@
 //! Its candidates are the frames of lowest mean chord at the hip turn (and
 //! 15 degrees either side) among the nearest [`FAR_SCAN_CELLS`] cells'
 //! frames (`crate::index::cells`; a large scan ranks them at the hip turn
-//! alone first, keeping a share of the store, `cells::hip_pass_keep`),
-//! best first, the candidate budget and then rounds of twice as many
-//! until two rounds in a row leave the top k unchanged (at most
-//! [`FAR_MAX_CANDIDATES`]); if they leave its k-th match within
-//! [`FAR_MATCH`] after all, the tree's rounds follow.
+//! alone first, `cells::HIP_PASS_FACTOR`), best first, the candidate
+//! budget and then rounds of twice as many until two rounds in a row leave
+//! the top k unchanged (at most [`FAR_MAX_CANDIDATES`]); if they leave its
+//! k-th match within [`FAR_MATCH`] after all, the tree's rounds follow.
 //! Then it reranks every frame within a moment of the best 2k moments and
 //! around the best 3k the same way, scores the best 3k exactly from the
 //! store, and then every frame whose compact distance is within
@@ -44,10 +43,7 @@ use crate::align::{Weights, direction_weights, distance, similarity};
 use crate::descriptor::packing::quantise;
 use crate::descriptor::{DIRECTIONS, Directions};
 use crate::index::KeyIndex;
-use crate::index::cells::{
-    CellOrder, ChordQuery, HIP_PASS_FACTOR, any_within, cells_scanned, hip_pass_keep,
-    lowest_of_cells,
-};
+use crate::index::cells::{CellOrder, ChordQuery, any_within, nearest_in};
 use crate::store::{Snapshot, StoreError};
 use rayon::prelude::*;
 use std::collections::{HashMap, HashSet};
@@ -692,22 +688,18 @@ impl Rerank<'_> {
     /// unchanged (the tree's rule).
     fn cell_rounds(&mut self) {
         let (k, index) = (self.opts.k.max(1), self.index);
-        let cells = index.cells();
-        let cell_size = index.len() / cells.len().max(1);
+        let cell_size = index.len() / index.cells().len().max(1);
         let scan = (FAR_SCAN_CELLS * cell_size).max(FAR_MIN_SCAN);
-        let n = FAR_MAX_CANDIDATES;
-        // A filter that keeps a subset of the clips or moments leaves only
-        // a share of the first pass's frames allowed: such a query keeps at
-        // least HIP_PASS_FACTOR times n at any size, as every far query did
-        // before the pass kept a share of the store (at 1M frames, a filter
-        // of a third of the copies lost 1 answer in 600 with 6,400 kept).
-        let mut keep = hip_pass_keep(n, cells.item_count());
-        if self.opts.filter.narrows() {
-            keep = keep.max(HIP_PASS_FACTOR.saturating_mul(n));
-        }
         let (cq, order) = self.chords();
-        let scanned = cells_scanned(cells, order, scan, n);
-        let mut ranked = lowest_of_cells(cq, cells, index.codes(), index.radii(), scanned, n, keep);
+        let mut ranked = nearest_in(
+            cq,
+            index.cells(),
+            index.codes(),
+            index.radii(),
+            order,
+            scan,
+            FAR_MAX_CANDIDATES,
+        );
         let (mut taken, mut m) = (0, self.budget().min(ranked.len()));
         let (mut last, mut stable) = (Vec::new(), 0);
         loop {

@@ -651,51 +651,19 @@ pub fn nearest_in(
     scan: usize,
     n: usize,
 ) -> Ranked {
-    let taken = cells_scanned(cells, order, scan, n);
-    let keep = hip_pass_keep(n, cells.item_count());
-    lowest_of_cells(q, cells, codes, radii, taken, n, keep)
-}
-
-/// The cells a scan of `scan` items for the best `n` takes: the first in
-/// `order` until they hold that many (at least both, at most every item),
-/// putting only as many cells in order as that.
-pub fn cells_scanned<'a>(
-    cells: &Cells,
-    order: &'a mut CellOrder,
-    scan: usize,
-    n: usize,
-) -> &'a [u32] {
     let want = scan_wants(cells, scan, n);
     // Twice the cells of a mean size that would hold `want`, then twice as
     // many until they hold it.
     let mean = cells.item_count().div_ceil(cells.len().max(1)).max(1);
     let mut m = 2 * want.div_ceil(mean) + 8;
     loop {
-        let held: usize = order
-            .first(m)
-            .iter()
-            .map(|&c| cells.items(c as usize).len())
-            .sum();
-        if held >= want || m >= cells.len() {
-            let first = order.first(m);
-            return &first[..prefix_holding(cells, first, want)];
+        let first = order.first(m);
+        let held: usize = first.iter().map(|&c| cells.items(c as usize).len()).sum();
+        if held >= want || first.len() == cells.len() {
+            return nearest_in_order(q, cells, codes, radii, first, scan, n);
         }
         m *= 2;
     }
-}
-
-/// How many of the cells `order` a scan takes to hold `want` items (all,
-/// if they hold fewer).
-fn prefix_holding(cells: &Cells, order: &[u32], want: usize) -> usize {
-    let (mut taken, mut last) = (0usize, 0);
-    for &c in order {
-        if taken >= want {
-            break;
-        }
-        taken += cells.items(c as usize).len();
-        last += 1;
-    }
-    last
 }
 
 /// Items a scan of `scan` items for the best `n` scores: at least both, at
@@ -715,9 +683,17 @@ pub fn nearest_in_order(
     scan: usize,
     n: usize,
 ) -> Ranked {
-    let last = prefix_holding(cells, order, scan_wants(cells, scan, n));
-    let keep = hip_pass_keep(n, cells.item_count());
-    lowest_of_cells(q, cells, codes, radii, &order[..last], n, keep)
+    let want = scan_wants(cells, scan, n);
+    let mut taken = 0usize;
+    let mut last = 0;
+    for &c in order {
+        if taken >= want {
+            break;
+        }
+        taken += cells.items(c as usize).len();
+        last += 1;
+    }
+    lowest_of_cells(q, cells, codes, radii, &order[..last], n)
 }
 
 /// Whether any item of the cells `among` is within `bar` of the query by
@@ -743,10 +719,8 @@ pub fn any_within(q: &ChordQuery, cells: &Cells, codes: &[u8], among: &[u32], ba
 /// A far scan of more than this many times the items it is asked for
 /// scores every item at the hip turn alone first ([`ChordQuery::score_at_hip`]:
 /// a third of the chords, half the time per code), and at the other turns
-/// only the best of those by that: this many times the items asked for in
-/// a store of [`HIP_PASS_FRAMES`], in proportion to the store's size in
-/// others, and at least the items asked for ([`hip_pass_keep`]). Measured
-/// on the evaluation's grown stores with queries of skeletons not in the
+/// only the best this many times the items asked for by that. Measured on
+/// the evaluation's grown stores with queries of skeletons not in the
 /// store and query seeds other than the evaluation's (`cargo run
 /// --release --example hip_pass -- STORE QUERIES SEED`): of the exhaustive
 /// scan's top 10 that the every-turn scan's first 6,400 held, the first
@@ -757,55 +731,23 @@ pub fn any_within(q: &ChordQuery, cells: &Cells, codes: &[u8], among: &[u32], ba
 /// 1M, 15,271, 15,399 and 15,530 of 16,000 at 10M.
 pub const HIP_PASS_FACTOR: usize = 4;
 
-/// The store size at which the far scan's first pass keeps
-/// [`HIP_PASS_FACTOR`] times the items asked for: 10M frames, where that
-/// was measured to be needed ([`HIP_PASS_FACTOR`]).
-///
-/// How deep the every-turn scan's best lie in the hip turn's ranking
-/// depends on how many near-copies of a pose the store holds, and in a
-/// store of one kind of motion those grow with its frames: at 10M each
-/// pose of the evaluation's library has ten times the near-copies of 1M.
-/// So the pass keeps a share of the store rather than a fixed count, as
-/// the share of frames a far query's cells hold is kept
-/// ([`crate::query::FAR_SCAN_CELLS`]) and not their count. At 1M frames it
-/// keeps the items asked for (6,400), where keeping 25,600 cost a third of
-/// a far query's time: `profile_query STORE 300 100 held-out` on the
-/// evaluation's 1M store, the two alternating, 2.0-2.6 ms a far query
-/// against 2.7-4.4, and `speed_halves STORE 200 100 0 SEED` gave the far
-/// half the same recall@10 with either for seeds 1-5, 7 and 8 (1.000, or
-/// 0.998 and 0.999 with both; docs/benchmarks-extra.md, "The far scan's
-/// first pass keeps a share of the store"). A far query whose filter
-/// narrows the answer keeps at least [`HIP_PASS_FACTOR`] times the items
-/// asked for (`query::Rerank::cell_rounds`).
-pub const HIP_PASS_FRAMES: usize = 10_000_000;
-
-/// The items the far scan's first pass keeps, at the hip turn, for the
-/// best `n` of a store of `items`: [`HIP_PASS_FACTOR`] times `n` per
-/// [`HIP_PASS_FRAMES`] of the store, at least `n`.
-pub fn hip_pass_keep(n: usize, items: usize) -> usize {
-    let share =
-        (HIP_PASS_FACTOR as u128 * n as u128 * items as u128).div_ceil(HIP_PASS_FRAMES as u128);
-    (share.min(usize::MAX as u128) as usize).max(n)
-}
-
 /// The `n` items of the cells `taken` of lowest mean chord to the query,
 /// ranked (ties by item), scored in parallel. Cells of at most
 /// [`HIP_PASS_FACTOR`] times `n` items in all are scored at every turn
 /// ([`lowest_by`]); more in two passes: every item at the hip turn alone
-/// ([`first_pass`]), then the best `first` of those (by default
-/// [`hip_pass_keep`]) at the other turns too, whose best `n` by every turn
-/// are returned.
-pub fn lowest_of_cells(
+/// ([`first_pass`]), then the best [`HIP_PASS_FACTOR`] times `n` of those
+/// at the other turns too, whose best `n` by every turn are returned.
+fn lowest_of_cells(
     q: &ChordQuery,
     cells: &Cells,
     codes: &[u8],
     radii: &[u8],
     taken: &[u32],
     n: usize,
-    first: usize,
 ) -> Ranked {
     let held: usize = taken.iter().map(|&c| cells.items(c as usize).len()).sum();
-    if held <= HIP_PASS_FACTOR.saturating_mul(n) {
+    let first = HIP_PASS_FACTOR.saturating_mul(n);
+    if held <= first {
         let runs: Vec<_> = taken.iter().map(|&c| cells.items(c as usize)).collect();
         return lowest_by(q, codes, &runs, n);
     }
@@ -2295,21 +2237,15 @@ mod tests {
         assert_eq!(got, want);
     }
 
-    /// The far scan of `items`, plainly: when they are more than
-    /// [`HIP_PASS_FACTOR`] times `n`, the best `keep` at the hip turn alone
-    /// (else all of them), and of those the best `n` at every turn.
-    fn two_passes(
-        q: &ChordQuery,
-        codes: &[u8],
-        items: &[u32],
-        n: usize,
-        keep: usize,
-    ) -> Vec<(f32, u32)> {
+    /// The far scan of `items`, plainly: the best [`HIP_PASS_FACTOR`]
+    /// times `n` at the hip turn alone (all of them, if no more), and of
+    /// those the best `n` at every turn.
+    fn two_passes(q: &ChordQuery, codes: &[u8], items: &[u32], n: usize) -> Vec<(f32, u32)> {
         let code = |it: u32| &codes[it as usize * CODE_BYTES..][..CODE_BYTES];
         let mut first = items.to_vec();
         if items.len() > HIP_PASS_FACTOR * n {
             let at_hip = items.iter().map(|&it| (q.score_at_hip(code(it)), it));
-            first = best(at_hip.collect(), keep)
+            first = best(at_hip.collect(), HIP_PASS_FACTOR * n)
                 .into_iter()
                 .map(|(_, it)| it)
                 .collect();
@@ -2349,7 +2285,7 @@ mod tests {
             let mut all = Vec::new();
             q.score_run_portable(&codes, &mut all);
             let every: Vec<u32> = (0..n as u32).collect();
-            let want = two_passes(&q, &codes, &every, 50, hip_pass_keep(50, n));
+            let want = two_passes(&q, &codes, &every, 50);
             assert_eq!(got.len(), 50);
             for (g, w) in got.iter().zip(&want) {
                 assert!((g.0 - w.0).abs() < 1e-5, "{g:?} {w:?}");
@@ -2369,7 +2305,7 @@ mod tests {
                 taken.extend(cells.items(c as usize).map(|it| it as u32));
             }
             assert!(taken.len() < n);
-            let want = two_passes(&q, &codes, &taken, 50, hip_pass_keep(50, n));
+            let want = two_passes(&q, &codes, &taken, 50);
             assert_eq!(part.len(), 50);
             for (p, w) in part.iter().zip(&want) {
                 assert!((p.0 - w.0).abs() < 1e-5, "{p:?} {w:?}");
@@ -2508,44 +2444,18 @@ mod tests {
                         "case {case}: item {it} at {d}"
                     );
                 }
-                // And the whole scan ranks as the every-item scan does,
-                // keeping four times the items asked for and as many.
-                let all_items: Vec<u32> = (0..n as u32).collect();
-                for asked in [first / 4, first] {
-                    let scan = lowest_of_cells(&q, &cells, &codes, &radii, &every, asked, first)
-                        .into_sorted();
-                    let plain = two_passes(&q, &codes, &all_items, asked, first);
-                    assert_eq!(scan.len(), plain.len());
-                    for (g, w) in scan.iter().zip(&plain) {
-                        assert!((g.0 - w.0).abs() < 1e-5, "case {case}: {g:?} {w:?}");
-                    }
+                // And the whole scan ranks as the every-item scan does.
+                let scan =
+                    lowest_of_cells(&q, &cells, &codes, &radii, &every, first / 4).into_sorted();
+                let plain = two_passes(&q, &codes, &(0..n as u32).collect::<Vec<_>>(), first / 4);
+                for (g, w) in scan.iter().zip(&plain) {
+                    assert!((g.0 - w.0).abs() < 1e-5, "case {case}: {g:?} {w:?}");
                 }
             }
         }
         // The bound skipped items (else the test shows nothing): 104,647
         // of 576,000 when written.
         assert!(skipped > 24 * 3 * n / 10, "skipped {skipped}");
-    }
-
-    /// The first pass keeps four times the items asked for at 10M frames,
-    /// in proportion to the store elsewhere, never fewer than asked for,
-    /// and more for a larger store.
-    #[test]
-    fn the_first_pass_keeps_a_share_of_the_store() {
-        assert_eq!(hip_pass_keep(6_400, HIP_PASS_FRAMES), 4 * 6_400);
-        assert_eq!(hip_pass_keep(6_400, 1_012_410), 6_400);
-        assert_eq!(hip_pass_keep(6_400, 5_000_000), 2 * 6_400);
-        assert_eq!(hip_pass_keep(6_400, 10_027_680), 25_671);
-        assert_eq!(hip_pass_keep(6_400, 100_000_000), 40 * 6_400);
-        assert_eq!(hip_pass_keep(0, HIP_PASS_FRAMES), 0);
-        assert_eq!(hip_pass_keep(50, 3), 50);
-        assert_eq!(hip_pass_keep(usize::MAX, usize::MAX), usize::MAX);
-        let mut last = 0;
-        for items in (0..40).map(|i| i * 500_000) {
-            let k = hip_pass_keep(6_400, items);
-            assert!(k >= last && k >= 6_400, "{items}: {k}");
-            last = k;
-        }
     }
 
     /// A code's radius byte is never below twice its radius, and a radius
