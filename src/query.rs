@@ -13,12 +13,14 @@
 //! nearest it is within [`FAR_MATCH`] by the mean chord; failing that, by
 //! a k-th match farther than [`FAR_MATCH`] after the tree's first round.
 //! Its candidates are the frames of lowest mean chord at the hip turn (and
-//! 15 degrees either side) among the nearest [`FAR_SCAN_CELLS`] cells'
-//! frames (`crate::index::cells`; a large scan ranks them at the hip turn
-//! alone first, `cells::HIP_PASS_FACTOR`), best first, the candidate
-//! budget and then rounds of twice as many until two rounds in a row leave
-//! the top k unchanged (at most [`FAR_MAX_CANDIDATES`]); if they leave its
-//! k-th match within [`FAR_MATCH`] after all, the tree's rounds follow.
+//! 15 degrees either side; the query turned first to the centre of the
+//! cell nearest it, `ChordQuery::toward_nearest`) among the nearest
+//! [`FAR_SCAN_CELLS`] cells' frames (`crate::index::cells`; a large scan
+//! ranks them at the middle turn alone first, `cells::HIP_PASS_FACTOR`),
+//! best first, the candidate budget and then rounds of twice as many until
+//! two rounds in a row leave the top k unchanged (at most
+//! [`FAR_MAX_CANDIDATES`]); if they leave its k-th match within
+//! [`FAR_MATCH`] after all, the tree's rounds follow.
 //! Then it reranks every frame within a moment of the best 2k moments and
 //! around the best 3k the same way, scores the best 3k exactly from the
 //! store, and then every frame whose compact distance is within
@@ -578,11 +580,8 @@ impl Rerank<'_> {
     /// The query's mean chord scorer and the cells' order for it.
     fn chords(&mut self) -> &mut (ChordQuery, CellOrder) {
         let (q, w, cells) = (self.q, &self.w, self.index.cells());
-        self.chords.get_or_insert_with(|| {
-            let cq = ChordQuery::new(q, w);
-            let order = CellOrder::new(&cq, cells);
-            (cq, order)
-        })
+        self.chords
+            .get_or_insert_with(|| ChordQuery::toward_nearest(q, w, cells))
     }
 
     /// Whether no frame of the [`FAR_PROBE_CELLS`] cells nearest the query

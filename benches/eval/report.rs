@@ -222,6 +222,23 @@ pub const TARGETS: &[Target] = &[
         },
     },
     Target {
+        name: "recall@10 of each half, store dense in near-copies of few motions",
+        goal: Goal::AtLeast(0.99),
+        ci: false,
+        values: |r| {
+            r.speed
+                .dense
+                .as_ref()
+                .map(|d| {
+                    vec![
+                        ("near-copies stored".into(), d.near_copies.recall_at_10),
+                        ("skeletons not in the store".into(), d.held_out.recall_at_10),
+                    ]
+                })
+                .unwrap_or_default()
+        },
+    },
+    Target {
         name: "median of skeletons not in the store over stored ones, at 1M frames (x)",
         goal: Goal::Below(1.5),
         ci: false,
@@ -606,6 +623,36 @@ pub fn markdown(r: &Report, plots: &[(String, String)], link_dir: &str) -> Strin
                 f.exact_ms_median,
                 f.recall_at_10,
                 f.queries
+            );
+        }
+    }
+    if let Some(d) = &r.speed.dense {
+        let _ = writeln!(
+            s,
+            "\n## A store dense in near-copies of few motions\n\nEvery {}th stored clip ({} clips) in {} replicas each, as many as a grown store of {} frames holds of each clip (`speed::dense`): {} frames, each pose with as many near-copies as at that size among a tenth of the motions. Replicas written or found in {:.0} s, ingest and index {:.1} s. Default budget. An answer no farther than the exact scan's 10th counts in \"within the exact 10th\" even where recall@10 misses it for a tie.\n\n| queries | count | exact median ms | indexed median / p95 ms | recall@10 | within the exact 10th | worst returned 10th / exact 10th | frames scored |\n|---|---|---|---|---|---|---|---|",
+            crate::speed::DENSE_CLIP_STEP,
+            d.clips,
+            d.copies,
+            crate::speed::DENSE_AS_IN,
+            d.frames,
+            d.write_seconds,
+            d.ingest_seconds,
+        );
+        for (name, h) in [
+            ("frames of its clips (near-copies stored)", &d.near_copies),
+            ("skeletons not in the store", &d.held_out),
+        ] {
+            let _ = writeln!(
+                s,
+                "| {name} | {} | {:.0} | {:.2} / {:.2} | {:.3} | {:.3} | {:.4} | {:.0} |",
+                h.queries,
+                h.exact_ms_median,
+                h.indexed_ms_median,
+                h.indexed_ms_p95,
+                h.recall_at_10,
+                h.within_exact_10th,
+                h.worst_10th_ratio,
+                h.candidates_median,
             );
         }
     }

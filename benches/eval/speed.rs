@@ -100,6 +100,8 @@ pub struct Speed {
     /// Query filters at the largest store: cost beside the unfiltered
     /// query, and agreement with the exact scan under the same filter.
     pub filters: Vec<FilterRow>,
+    /// The store dense in near-copies of few motions (not with `--small`).
+    pub dense: Option<Dense>,
 }
 
 /// One query filter at the largest store (default budget).
@@ -420,6 +422,9 @@ pub fn run(st: &Settings, srcs: &[Source]) -> Speed {
             out.cli_ms_median = cli_latency(&store, &srcs[0]);
         }
     }
+    if !st.small {
+        out.dense = Some(dense(st, srcs));
+    }
     out
 }
 
@@ -652,4 +657,190 @@ fn cli_latency(store: &Path, src: &Source) -> Option<f64> {
         }
     }
     Some(quantile(&mut wall, 0.5))
+}
+
+/// The dense store takes every this-many-th stored clip (`000`, `010`, ...).
+pub const DENSE_CLIP_STEP: usize = 10;
+
+/// The dense store holds as many copies of each of its clips as a grown
+/// store of this many frames does.
+pub const DENSE_AS_IN: u64 = 10_000_000;
+
+/// Queries of each half of the dense store.
+pub const DENSE_QUERIES: usize = 200;
+
+/// One half of the dense store's queries.
+#[derive(Serialize, Clone, Debug, Default)]
+pub struct DenseHalf {
+    pub queries: usize,
+    pub exact_ms_median: f64,
+    pub indexed_ms_median: f64,
+    pub indexed_ms_p95: f64,
+    pub recall_at_10: f64,
+    /// Of the answers returned, the share no farther than the exact scan's
+    /// 10th (an answer tied with the 10th counts): what recall@10 misses
+    /// only by ties among near-copies.
+    pub within_exact_10th: f64,
+    /// Over the queries, the worst of the returned 10th answer's distance
+    /// over the exact scan's 10th.
+    pub worst_10th_ratio: f64,
+    pub candidates_median: f64,
+}
+
+/// A store dense in near-copies of few motions: every
+/// [`DENSE_CLIP_STEP`]-th stored clip in as many replicas as a grown store
+/// of [`DENSE_AS_IN`] frames holds of each clip (the grown library's own
+/// replicas, `eval::replica`), so each of its poses has as many near-copies
+/// as in that store, among far fewer motions. One half of its queries are
+/// frames of those clips (their near-copies are in the store), the other
+/// the evaluation's queries of skeletons not in the store.
+#[derive(Serialize, Clone, Debug, Default)]
+pub struct Dense {
+    pub clips: usize,
+    pub copies: u64,
+    pub frames: u64,
+    pub write_seconds: f64,
+    pub ingest_seconds: f64,
+    pub near_copies: DenseHalf,
+    pub held_out: DenseHalf,
+}
+
+/// Builds the dense store under `st.work` (its replicas written once and
+/// reused) and measures both halves at the default budget.
+pub fn dense(st: &Settings, srcs: &[Source]) -> Dense {
+    let stored: Vec<&Clip> = srcs
+        .iter()
+        .filter(|s| !s.held_out)
+        .map(|s| &s.clip)
+        .collect();
+    let base: u64 = stored.iter().map(|c| c.frame_count() as u64).sum();
+    let copies = DENSE_AS_IN.div_ceil(base.max(1));
+    let picked: Vec<usize> = (0..stored.len()).step_by(DENSE_CLIP_STEP).collect();
+    let key = blake3::hash(
+        picked
+            .iter()
+            .map(|&i| format!("{}:{}\n", stored[i].path.display(), stored[i].frame_count()))
+            .chain(std::iter::once(format!("copies {copies}")))
+            .collect::<String>()
+            .as_bytes(),
+    );
+    let lib = st.work.join(format!("dense-{}", &key.to_hex()[..12]));
+    let t = Instant::now();
+    posedb::eval::grow_library_of(&stored, &picked, copies, &lib).expect("dense library written");
+    let write_seconds = t.elapsed().as_secs_f64();
+    let store = st.work.join("store-dense.redb");
+    let _ = std::fs::remove_file(&store);
+    let _ = std::fs::remove_file(posedb::index::index_path(&store));
+    let mut db = PoseDb::open(&store).expect("dense store");
+    let rep = db.ingest(std::slice::from_ref(&lib)).expect("dense ingest");
+    drop(db);
+    let db = PoseDb::open_read_only(&store).expect("dense store");
+    let info = db.info().expect("info");
+    let snap = db.snapshot().expect("snapshot");
+    let index = db.index_for(&snap).expect("index");
+    say!(
+        "dense store: {} clips x {} copies, {} frames (replicas {:.0} s, ingest {:.1} s)",
+        picked.len(),
+        copies,
+        info.frames,
+        write_seconds,
+        rep.seconds
+    );
+    let seed = st.seed ^ posedb::eval::SPEED_SEED;
+    let far: Vec<QueryPose> = posedb::eval::speed_queries(srcs, 2 * DENSE_QUERIES, seed)
+        .into_iter()
+        .filter(|q| q.held_out)
+        .map(|q| QueryPose::of_frame(q.clip, q.frame))
+        .collect();
+    let mut rng = posedb::variants::Rng::new(seed ^ 0xde75e);
+    let near: Vec<QueryPose> = (0..DENSE_QUERIES)
+        .map(|_| {
+            let clip = stored[picked[(rng.next_u64() % picked.len() as u64) as usize]];
+            let frame = (rng.next_u64() % clip.frame_count() as u64) as usize;
+            QueryPose::of_frame(clip, frame)
+        })
+        .collect();
+    let half = |qs: &[QueryPose]| dense_half(&snap, index.as_ref(), qs);
+    let out = Dense {
+        clips: picked.len(),
+        copies,
+        frames: info.frames,
+        write_seconds,
+        ingest_seconds: rep.seconds + rep.index_seconds,
+        near_copies: half(&near),
+        held_out: half(&far),
+    };
+    for (name, h) in [
+        ("near copies", &out.near_copies),
+        ("not stored", &out.held_out),
+    ] {
+        say!(
+            "dense store, {name}: indexed {:.2} ms (exact {:.0} ms), recall@10 {:.3}, within the exact 10th {:.3}, worst 10th ratio {:.4}",
+            h.indexed_ms_median,
+            h.exact_ms_median,
+            h.recall_at_10,
+            h.within_exact_10th,
+            h.worst_10th_ratio
+        );
+    }
+    out
+}
+
+/// The exact scan, then the indexed search at the default budget, of each
+/// query.
+fn dense_half(
+    snap: &posedb::store::Snapshot,
+    index: &dyn posedb::index::KeyIndex,
+    queries: &[QueryPose],
+) -> DenseHalf {
+    let exact_opts = SearchOptions {
+        exact: true,
+        ..SearchOptions::default()
+    };
+    let key = |m: &Match| (m.clip_id, m.frame);
+    let mut truths = Vec::new();
+    let mut t_exact = Vec::new();
+    for q in queries {
+        let t = Instant::now();
+        truths.push(posedb::query::search(snap, None, q, &exact_opts).expect("scan"));
+        t_exact.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    let opts = SearchOptions::default();
+    let (mut ms, mut scored) = (Vec::new(), Vec::new());
+    let (mut hits, mut within, mut total, mut worst) = (0usize, 0usize, 0usize, 1f64);
+    for (q, truth) in queries.iter().zip(&truths) {
+        let t = Instant::now();
+        let r = posedb::query::search(snap, Some(index), q, &opts).expect("search");
+        ms.push(t.elapsed().as_secs_f64() * 1e3);
+        scored.push(r.candidates as f64);
+        let truth_keys: Vec<_> = truth.matches.iter().map(key).collect();
+        hits += r
+            .matches
+            .iter()
+            .filter(|m| truth_keys.contains(&key(m)))
+            .count();
+        total += truth_keys.len();
+        if let (Some(t10), Some(r10)) = (truth.matches.last(), r.matches.last()) {
+            let bar = t10.distance;
+            within += r.matches.iter().filter(|m| m.distance <= bar).count();
+            worst = worst.max(f64::from(r10.distance) / f64::from(bar.max(f32::MIN_POSITIVE)));
+        }
+    }
+    let share = |n: usize| {
+        if total == 0 {
+            1.0
+        } else {
+            n as f64 / total as f64
+        }
+    };
+    DenseHalf {
+        queries: queries.len(),
+        exact_ms_median: quantile(&mut t_exact, 0.5),
+        indexed_ms_median: quantile(&mut ms, 0.5),
+        indexed_ms_p95: quantile(&mut ms, 0.95),
+        recall_at_10: share(hits),
+        within_exact_10th: share(within),
+        worst_10th_ratio: worst,
+        candidates_median: quantile(&mut scored, 0.5),
+    }
 }

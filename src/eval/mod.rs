@@ -148,6 +148,19 @@ pub fn replica(clip: &Clip, copy: u64, index: usize) -> bvh::Bvh {
 /// Writes `copies` replicas of `clips` under `dir/copyNNNN/` (reused when a
 /// copy folder is complete), and returns the copy folders.
 pub fn grow_library(clips: &[&Clip], copies: u64, dir: &Path) -> std::io::Result<Vec<PathBuf>> {
+    let every: Vec<usize> = (0..clips.len()).collect();
+    grow_library_of(clips, &every, copies, dir)
+}
+
+/// As [`grow_library`], of the clips at `picked` only: the same replicas
+/// under the same names (`copyNNNN/iii.bvh`, `iii` the clip's index in
+/// `clips`) as the whole library's.
+pub fn grow_library_of(
+    clips: &[&Clip],
+    picked: &[usize],
+    copies: u64,
+    dir: &Path,
+) -> std::io::Result<Vec<PathBuf>> {
     let mut out = Vec::new();
     for c in 0..copies {
         let copy = dir.join(format!("copy{c:04}"));
@@ -155,8 +168,8 @@ pub fn grow_library(clips: &[&Clip], copies: u64, dir: &Path) -> std::io::Result
         if !done.exists() {
             let _ = std::fs::remove_dir_all(&copy);
             std::fs::create_dir_all(&copy)?;
-            clips.par_iter().enumerate().try_for_each(|(i, clip)| {
-                let text = bvh::write::to_string(&replica(clip, c, i));
+            picked.par_iter().try_for_each(|&i| {
+                let text = bvh::write::to_string(&replica(clips[i], c, i));
                 std::fs::write(copy.join(format!("{i:03}.bvh")), text)
             })?;
             std::fs::write(&done, b"")?;

@@ -53,6 +53,23 @@ pub fn hip_turned(d: &Directions) -> Directions {
     turned(d, hip_turn(d))
 }
 
+/// The turn past `d`'s hip line that best brings it onto a cell centre
+/// (the closed form of [`crate::align::yaw`], the weighted squared chords
+/// between the hip-turned query and the centre; the turn that brings the
+/// centre onto the query, undone). A query of a rig whose hip line sits
+/// 10-30 degrees off the stored rigs' for the same pose is turned to
+/// where the stored poses nearest it lie ([`ChordQuery::turned_by`]).
+pub fn offset_to_centre(d: &Directions, weights: &[f32; DIRECTIONS], centre: &[f32]) -> f32 {
+    let c: Directions = std::array::from_fn(|k| {
+        Vec3::new(
+            centre[k],
+            centre[DIRECTIONS + k],
+            centre[2 * DIRECTIONS + k],
+        )
+    });
+    -crate::align::yaw(&hip_turned(d), &c, weights)
+}
+
 /// The code of a pose (see [`CODE_BYTES`]).
 pub fn encode_code(d: &Directions) -> [u8; CODE_BYTES] {
     let t = hip_turned(d);
@@ -183,12 +200,15 @@ impl Cells {
 }
 
 /// Further turns (degrees) at which a query is scored, besides its own hip
-/// turn: two rigs can place the hip joints so that the same pose's hip
-/// lines differ by 10-30 degrees, and such answers rank deep at the one
-/// turn. Measured at 1M frames over all stored frames, the exact top 10 of
-/// 60 queries of skeletons not in the store among the first 400 by the
-/// mean chord (`examples/chord_cells.rs`, three query seeds): 22, 26 and 4
-/// of 600 answers missed at the hip turn alone, 1, 1 and 2 with these.
+/// turn (past the turn to its nearest cell's centre in the search,
+/// [`ChordQuery::toward_nearest`]): two rigs can place the hip joints so
+/// that the same pose's hip lines differ by 10-30 degrees, and such
+/// answers rank deep at the one turn. Measured at 1M frames over all
+/// stored frames (before the turn to the nearest centre), the exact top
+/// 10 of 60 queries of skeletons not in the store among the first 400 by
+/// the mean chord (`examples/chord_cells.rs`, three query seeds): 22, 26
+/// and 4 of 600 answers missed at the hip turn alone, 1, 1 and 2 with
+/// these.
 pub const TURNS_DEGREES: [f32; TURNS] = [-15.0, 0.0, 15.0];
 /// How many turns a query is scored at.
 pub const TURNS: usize = 3;
@@ -237,7 +257,42 @@ pub struct ChordQuery {
 
 impl ChordQuery {
     pub fn new(d: &Directions, weights: &[f32; DIRECTIONS]) -> ChordQuery {
-        let base = hip_turn(d);
+        ChordQuery::turned_by(d, weights, 0.0)
+    }
+
+    /// The query turned to the centre of the cell nearest it at its hip
+    /// line ([`offset_to_centre`]), and the cells in order for it: for a
+    /// rig whose hip line sits off the stored rigs' for the same pose, the
+    /// three turns then straddle the stored poses' own, and so does the far
+    /// scan's first pass at the middle one. In a store of 1.36M frames
+    /// made of 14 clips' 208 replicas, the far queries' exact top 10 lay
+    /// 6,400-25,600 deep by the mean chord at the hip line and its two
+    /// turns (recall@10 0.86-0.90 for three query seeds), and within the
+    /// rounds' reach turned so (1.000, 0.999 and 1.000;
+    /// docs/benchmarks-extra.md, "A store dense in near-copies").
+    pub fn toward_nearest(
+        d: &Directions,
+        weights: &[f32; DIRECTIONS],
+        cells: &Cells,
+    ) -> (ChordQuery, CellOrder) {
+        let q = ChordQuery::new(d, weights);
+        let mut order = CellOrder::new(&q, cells);
+        let Some(&nearest) = order.first(1).first() else {
+            return (q, order);
+        };
+        let q = ChordQuery::turned_by(
+            d,
+            weights,
+            offset_to_centre(d, weights, cells.centre(nearest as usize)),
+        );
+        let order = CellOrder::new(&q, cells);
+        (q, order)
+    }
+
+    /// The query turned `offset` radians past its hip line, and by
+    /// [`TURNS_DEGREES`] from there ([`ChordQuery::new`] at no offset).
+    pub fn turned_by(d: &Directions, weights: &[f32; DIRECTIONS], offset: f32) -> ChordQuery {
+        let base = hip_turn(d) + offset;
         let mut q = [[[0.0f32; DIRECTIONS]; 3]; TURNS];
         for (qt, extra) in q.iter_mut().zip(TURNS_DEGREES) {
             for (k, v) in turned(d, base + extra.to_radians()).iter().enumerate() {
@@ -305,11 +360,11 @@ impl ChordQuery {
         }
     }
 
-    /// The lowest over the turns of the mean chord to a cell centre (unit
-    /// scale, not a unit vector).
-    pub fn score_centre(&self, centre: &[f32]) -> f32 {
-        let mut best = f32::INFINITY;
-        for q in &self.q {
+    /// The mean chord to a cell centre at each turn (unit scale, not a
+    /// unit vector); f32::INFINITY where no direction has a weight.
+    fn centre_turns(&self, centre: &[f32]) -> [f32; TURNS] {
+        let mut out = [f32::INFINITY; TURNS];
+        for (o, q) in out.iter_mut().zip(&self.q) {
             let (mut num, mut den) = (0.0f32, 0.0f32);
             for k in 0..DIRECTIONS {
                 let (x, y, z) = (
@@ -322,10 +377,18 @@ impl ChordQuery {
                 den += self.w[k];
             }
             if den > 0.0 {
-                best = best.min(num / (den * SCALE));
+                *o = num / (den * SCALE);
             }
         }
-        best
+        out
+    }
+
+    /// The lowest over the turns of the mean chord to a cell centre (unit
+    /// scale, not a unit vector).
+    pub fn score_centre(&self, centre: &[f32]) -> f32 {
+        self.centre_turns(centre)
+            .into_iter()
+            .fold(f32::INFINITY, f32::min)
     }
 
     /// [`ChordQuery::score`] of consecutive codes, appended to `out`.
@@ -2056,6 +2119,41 @@ mod tests {
                 assert!(a.distance(*b) <= 0.0069, "{a} {b}");
             }
             assert!(back[HIP_LINE].z.abs() < 0.01 && back[HIP_LINE].x > 0.0);
+        }
+    }
+
+    /// The offset to a centre that is the query's own pose turned further
+    /// about the vertical brings the query onto it: the centre's score at
+    /// the hip turn of the query turned by that offset is about zero, and
+    /// no turn of a dense search (0.1 degrees apart) scores it lower.
+    #[test]
+    fn the_offset_to_a_centre_turns_the_query_onto_it() {
+        let mut rng = crate::variants::Rng::new(31);
+        let w = base_weights();
+        for _ in 0..50 {
+            let d = pose(&mut rng);
+            let extra = rng.range(-40.0, 40.0) as f32;
+            // Not through `encode_code`, which would turn it back.
+            let t = turned(&hip_turned(&d), extra.to_radians());
+            let mut centre = [0.0f32; CENTRE];
+            for (k, v) in t.iter().enumerate() {
+                (
+                    centre[k],
+                    centre[DIRECTIONS + k],
+                    centre[2 * DIRECTIONS + k],
+                ) = (v.x, v.y, v.z);
+            }
+            let off = offset_to_centre(&d, &w, &centre);
+            let at = |o: f32| ChordQuery::turned_by(&d, &w, o).centre_turns(&centre)[HIP];
+            let best = (-900..=900)
+                .map(|t| at((t as f32 / 10.0).to_radians()))
+                .fold(f32::INFINITY, f32::min);
+            assert!(at(off) < 1e-3, "{} at {off} for {extra}", at(off));
+            assert!(
+                at(0.0) > 1e-3 || extra.abs() < 1.0,
+                "{extra}: turned at all"
+            );
+            assert!(at(off) <= best + 0.002, "{} against {best}", at(off));
         }
     }
 

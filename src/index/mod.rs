@@ -300,9 +300,10 @@ pub trait KeyIndex: Sync {
     fn directions(&self, item: u32) -> Directions {
         decode_code(self.frame(item))
     }
-    /// The `n` items of lowest mean chord at the hip turn to `d`, scanning
-    /// the nearest cells until at least `scan` items were scored: (mean
-    /// chord, item), best first.
+    /// The `n` items of lowest mean chord to `d` turned as the far search
+    /// turns it (`ChordQuery::toward_nearest`), scanning the nearest cells
+    /// until at least `scan` items were scored: (mean chord, item), best
+    /// first.
     fn nearest_by_chords(
         &self,
         d: &Directions,
@@ -310,8 +311,17 @@ pub trait KeyIndex: Sync {
         scan: usize,
         n: usize,
     ) -> Vec<(f32, u32)> {
-        let q = ChordQuery::new(d, weights);
-        cells::nearest_by_chords(&q, self.cells(), self.codes(), self.radii(), scan, n)
+        let (q, mut order) = ChordQuery::toward_nearest(d, weights, self.cells());
+        cells::nearest_in(
+            &q,
+            self.cells(),
+            self.codes(),
+            self.radii(),
+            &mut order,
+            scan,
+            n,
+        )
+        .into_sorted()
     }
     /// Items in the index.
     fn len(&self) -> usize;
