@@ -280,13 +280,8 @@ pub fn run(st: &Settings, srcs: &[Source]) -> Speed {
                 .expect("symlink");
         }
         let store = st.work.join(format!("store-{n}.redb"));
-        let _ = std::fs::remove_file(&store);
-        let _ = std::fs::remove_file(posedb::index::index_path(&store));
-        let mut db = PoseDb::open(&store).expect("store");
         let files_cached = page_cache_share(&copies[..n]);
-        let rep = db.ingest(std::slice::from_ref(&view)).expect("ingest");
-        drop(db);
-        let db = PoseDb::open_read_only(&store).expect("store");
+        let (db, rep) = fresh_store(&store, &view);
         let info = db.info().expect("info");
         let snap = db.snapshot().expect("snapshot");
         let index = db.index_for(&snap).expect("index");
@@ -426,6 +421,17 @@ pub fn run(st: &Settings, srcs: &[Source]) -> Speed {
         out.dense = Some(dense(st, srcs));
     }
     out
+}
+
+/// A new store at `path` (any old one and its index removed) of the motion
+/// files below `folder`, reopened read-only, and the ingest's report.
+fn fresh_store(path: &Path, folder: &Path) -> (PoseDb, posedb::IngestReport) {
+    let _ = std::fs::remove_file(path);
+    let _ = std::fs::remove_file(posedb::index::index_path(path));
+    let mut db = PoseDb::open(path).expect("store");
+    let rep = db.ingest(&[folder.to_path_buf()]).expect("ingest");
+    drop(db);
+    (PoseDb::open_read_only(path).expect("store"), rep)
 }
 
 /// Filtered queries beside unfiltered ones on one store: a clip filter
@@ -728,13 +734,7 @@ pub fn dense(st: &Settings, srcs: &[Source]) -> Dense {
     let t = Instant::now();
     posedb::eval::grow_library_of(&stored, &picked, copies, &lib).expect("dense library written");
     let write_seconds = t.elapsed().as_secs_f64();
-    let store = st.work.join("store-dense.redb");
-    let _ = std::fs::remove_file(&store);
-    let _ = std::fs::remove_file(posedb::index::index_path(&store));
-    let mut db = PoseDb::open(&store).expect("dense store");
-    let rep = db.ingest(std::slice::from_ref(&lib)).expect("dense ingest");
-    drop(db);
-    let db = PoseDb::open_read_only(&store).expect("dense store");
+    let (db, rep) = fresh_store(&st.work.join("store-dense.redb"), &lib);
     let info = db.info().expect("info");
     let snap = db.snapshot().expect("snapshot");
     let index = db.index_for(&snap).expect("index");
