@@ -682,7 +682,9 @@ impl CellOrder {
 
 /// Scans the cells nearest the query until at least `scan` items (and at
 /// least `n`) have been scored; returns the `n` items of lowest mean
-/// chord, best first, with their scores.
+/// chord, best first, with their scores. At the query's own hip line: the
+/// search turns it first ([`ChordQuery::toward_nearest`]); the tests' scan.
+#[cfg(test)]
 pub fn nearest_by_chords(
     q: &ChordQuery,
     cells: &Cells,
