@@ -228,14 +228,21 @@ pub const TARGETS: &[Target] = &[
         values: |r| {
             r.speed
                 .dense
-                .as_ref()
-                .map(|d| {
-                    vec![
-                        ("near-copies stored".into(), d.near_copies.recall_at_10),
-                        ("skeletons not in the store".into(), d.held_out.recall_at_10),
+                .iter()
+                .flat_map(|d| {
+                    let from = d.first_clip;
+                    [
+                        (
+                            format!("from clip {from}, near-copies stored"),
+                            d.near_copies.recall_at_10,
+                        ),
+                        (
+                            format!("from clip {from}, skeletons not in the store"),
+                            d.held_out.recall_at_10,
+                        ),
                     ]
                 })
-                .unwrap_or_default()
+                .collect()
         },
     },
     Target {
@@ -626,11 +633,13 @@ pub fn markdown(r: &Report, plots: &[(String, String)], link_dir: &str) -> Strin
             );
         }
     }
-    if let Some(d) = &r.speed.dense {
+    for d in &r.speed.dense {
         let _ = writeln!(
             s,
-            "\n## A store dense in near-copies of few motions\n\nEvery {}th stored clip ({} clips) in {} replicas each, as many as a grown store of {} frames holds of each clip (`speed::dense`): {} frames, each pose with as many near-copies as at that size among a tenth of the motions. Replicas written or found in {:.0} s, ingest and index {:.1} s. Default budget. An answer no farther than the exact scan's 10th counts in \"within the exact 10th\" even where recall@10 misses it for a tie.\n\n| queries | count | exact median ms | indexed median / p95 ms | recall@10 | within the exact 10th | worst returned 10th / exact 10th | frames scored |\n|---|---|---|---|---|---|---|---|",
+            "\n## A store dense in near-copies of few motions, from stored clip {}\n\nEvery {}th stored clip from clip {} ({} clips) in {} replicas each, as many as a grown store of {} frames holds of each clip (`speed::dense`): {} frames, each pose with as many near-copies as at that size among a tenth of the motions. Replicas written or found in {:.0} s, ingest and index {:.1} s. Default budget. An answer no farther than the exact scan's 10th counts in \"within the exact 10th\" even where recall@10 misses it for a tie.\n\n| queries | count | exact median ms | indexed median / p95 ms | recall@10 | within the exact 10th | worst returned 10th / exact 10th | frames scored |\n|---|---|---|---|---|---|---|---|",
+            d.first_clip,
             crate::speed::DENSE_CLIP_STEP,
+            d.first_clip,
             d.clips,
             d.copies,
             crate::speed::DENSE_AS_IN,

@@ -100,8 +100,9 @@ pub struct Speed {
     /// Query filters at the largest store: cost beside the unfiltered
     /// query, and agreement with the exact scan under the same filter.
     pub filters: Vec<FilterRow>,
-    /// The store dense in near-copies of few motions (not with `--small`).
-    pub dense: Option<Dense>,
+    /// The stores dense in near-copies of few motions, one per
+    /// [`DENSE_FIRST_CLIPS`] (none with `--small`).
+    pub dense: Vec<Dense>,
 }
 
 /// One query filter at the largest store (default budget).
@@ -418,7 +419,10 @@ pub fn run(st: &Settings, srcs: &[Source]) -> Speed {
         }
     }
     if !st.small {
-        out.dense = Some(dense(st, srcs));
+        out.dense = DENSE_FIRST_CLIPS
+            .iter()
+            .map(|&first| dense(st, srcs, first))
+            .collect();
     }
     out
 }
@@ -665,8 +669,15 @@ fn cli_latency(store: &Path, src: &Source) -> Option<f64> {
     Some(quantile(&mut wall, 0.5))
 }
 
-/// The dense store takes every this-many-th stored clip (`000`, `010`, ...).
+/// A dense store takes every this-many-th stored clip from its first
+/// (`000`, `010`, ... from the first stored clip).
 pub const DENSE_CLIP_STEP: usize = 10;
+
+/// The first stored clip of each dense store: two stores of other motions.
+/// The far search was designed on the first (its far recall@10 0.86-0.90
+/// before `ChordQuery::toward_nearest`); the second showed that turn alone
+/// losing recall (docs/benchmarks-extra.md).
+pub const DENSE_FIRST_CLIPS: [usize; 2] = [0, 5];
 
 /// The dense store holds as many copies of each of its clips as a grown
 /// store of this many frames does.
@@ -694,7 +705,7 @@ pub struct DenseHalf {
 }
 
 /// A store dense in near-copies of few motions: every
-/// [`DENSE_CLIP_STEP`]-th stored clip in as many replicas as a grown store
+/// [`DENSE_CLIP_STEP`]-th stored clip from its first in as many replicas as a grown store
 /// of [`DENSE_AS_IN`] frames holds of each clip (the grown library's own
 /// replicas, `eval::replica`), so each of its poses has as many near-copies
 /// as in that store, among far fewer motions. One half of its queries are
@@ -702,6 +713,8 @@ pub struct DenseHalf {
 /// the evaluation's queries of skeletons not in the store.
 #[derive(Serialize, Clone, Debug, Default)]
 pub struct Dense {
+    /// The first stored clip it takes ([`DENSE_FIRST_CLIPS`]).
+    pub first_clip: usize,
     pub clips: usize,
     pub copies: u64,
     pub frames: u64,
@@ -711,9 +724,10 @@ pub struct Dense {
     pub held_out: DenseHalf,
 }
 
-/// Builds the dense store under `st.work` (its replicas written once and
-/// reused) and measures both halves at the default budget.
-pub fn dense(st: &Settings, srcs: &[Source]) -> Dense {
+/// Builds the dense store from stored clip `first` under `st.work` (its
+/// replicas written once and reused) and measures both halves at the
+/// default budget.
+pub fn dense(st: &Settings, srcs: &[Source], first: usize) -> Dense {
     let stored: Vec<&Clip> = srcs
         .iter()
         .filter(|s| !s.held_out)
@@ -721,7 +735,7 @@ pub fn dense(st: &Settings, srcs: &[Source]) -> Dense {
         .collect();
     let base: u64 = stored.iter().map(|c| c.frame_count() as u64).sum();
     let copies = DENSE_AS_IN.div_ceil(base.max(1));
-    let picked: Vec<usize> = (0..stored.len()).step_by(DENSE_CLIP_STEP).collect();
+    let picked: Vec<usize> = (first..stored.len()).step_by(DENSE_CLIP_STEP).collect();
     let key = blake3::hash(
         picked
             .iter()
@@ -734,12 +748,12 @@ pub fn dense(st: &Settings, srcs: &[Source]) -> Dense {
     let t = Instant::now();
     posedb::eval::grow_library_of(&stored, &picked, copies, &lib).expect("dense library written");
     let write_seconds = t.elapsed().as_secs_f64();
-    let (db, rep) = fresh_store(&st.work.join("store-dense.redb"), &lib);
+    let (db, rep) = fresh_store(&st.work.join(format!("store-dense-{first}.redb")), &lib);
     let info = db.info().expect("info");
     let snap = db.snapshot().expect("snapshot");
     let index = db.index_for(&snap).expect("index");
     say!(
-        "dense store: {} clips x {} copies, {} frames (replicas {:.0} s, ingest {:.1} s)",
+        "dense store from clip {first}: {} clips x {} copies, {} frames (replicas {:.0} s, ingest {:.1} s)",
         picked.len(),
         copies,
         info.frames,
@@ -762,6 +776,7 @@ pub fn dense(st: &Settings, srcs: &[Source]) -> Dense {
         .collect();
     let half = |qs: &[QueryPose]| dense_half(&snap, index.as_ref(), qs);
     let out = Dense {
+        first_clip: first,
         clips: picked.len(),
         copies,
         frames: info.frames,
@@ -775,7 +790,7 @@ pub fn dense(st: &Settings, srcs: &[Source]) -> Dense {
         ("not stored", &out.held_out),
     ] {
         say!(
-            "dense store, {name}: indexed {:.2} ms (exact {:.0} ms), recall@10 {:.3}, within the exact 10th {:.3}, worst 10th ratio {:.4}",
+            "dense store from clip {first}, {name}: indexed {:.2} ms (exact {:.0} ms), recall@10 {:.3}, within the exact 10th {:.3}, worst 10th ratio {:.4}",
             h.indexed_ms_median,
             h.exact_ms_median,
             h.recall_at_10,

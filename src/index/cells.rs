@@ -210,30 +210,44 @@ impl Cells {
 /// and 4 of 600 answers missed at the hip turn alone, 1, 1 and 2 with
 /// these.
 pub const TURNS_DEGREES: [f32; TURNS] = [-15.0, 0.0, 15.0];
-/// How many turns a query is scored at.
+/// How many turns a query is scored at past its offset (besides its own
+/// hip line, [`OWN`]).
 pub const TURNS: usize = 3;
-// The AVX2 scan reduces the three turns' sums and the weights' in one go.
-const _: () = assert!(TURNS == 3);
+// The AVX2 scan reduces the four lines' sums in one go, and the weights'.
+const _: () = assert!(TURNS == 3 && LINES == 4);
 
-/// The index of the hip turn itself (no further turn) in
-/// [`TURNS_DEGREES`].
+/// The index of the middle turn (no further turn) in [`TURNS_DEGREES`].
 pub const HIP: usize = 1;
 
-/// Which turns a score takes the lowest over: every one
-/// ([`ChordQuery::score`]), the hip turn alone
-/// ([`ChordQuery::score_at_hip`]), or every one but the hip turn (the far
-/// scan's second pass, which has the hip turn's score from its first).
-/// Plain integers: const generic parameters cannot be enums.
+/// Lines a query is scored at: the [`TURNS`] turns past its turn to the
+/// nearest cell's centre ([`ChordQuery::toward_nearest`]), then its own
+/// hip line ([`OWN`]).
+pub const LINES: usize = TURNS + 1;
+
+/// The index of the query's own hip line (no turn to a centre) among its
+/// [`LINES`]. Following one centre can turn a query wrongly, when that
+/// centre is another motion's; scored at its own hip line too, the query
+/// keeps the candidates it had before the turn. On a store of 731,536
+/// frames of 14 clips' replicas (clips 005, 015, ..., 125 of the grown
+/// library) the turn alone lost far recall@10 (0.998 / 1.000 at the hip
+/// line, 0.990 / 0.995 turned; docs/benchmarks-extra.md).
+pub const OWN: usize = TURNS;
+
+/// Which lines a score takes the lowest over: every one
+/// ([`ChordQuery::score`]), the middle turn and the own hip line
+/// ([`ChordQuery::score_at_hip`], the far scan's first pass), or the
+/// other turns (the far scan's second pass, which has the first's
+/// score). Plain integers: const generic parameters cannot be enums.
 const EVERY_TURN: u8 = 0;
 const HIP_TURN: u8 = 1;
 const OFF_HIP: u8 = 2;
 
-/// Whether the turn set `SET` takes turn `t`.
+/// Whether the line set `SET` takes line `t`.
 #[inline(always)]
 const fn takes_turn(set: u8, t: usize) -> bool {
     match set {
-        HIP_TURN => t == HIP,
-        OFF_HIP => t != HIP,
+        HIP_TURN => t == HIP || t == OWN,
+        OFF_HIP => t != HIP && t != OWN,
         _ => true,
     }
 }
@@ -242,16 +256,17 @@ const fn takes_turn(set: u8, t: usize) -> bool {
 /// `w[half]`, each half 8 of the 16 directions.
 #[cfg(target_arch = "x86_64")]
 struct QueryLanes {
-    q: [[[std::arch::x86_64::__m256; 2]; 3]; TURNS],
+    q: [[[std::arch::x86_64::__m256; 2]; 3]; LINES],
     w: [std::arch::x86_64::__m256; 2],
 }
 
-/// A query ready to score codes: its directions turned to its hip line
-/// and by [`TURNS_DEGREES`] from there, in code units, and the direction
+/// A query ready to score codes: its directions at each of its [`LINES`]
+/// (turned past its hip line by an offset and by [`TURNS_DEGREES`] from
+/// there, then at its hip line itself), in code units, and the direction
 /// weights, zero where it has none.
 pub struct ChordQuery {
-    /// `[turn][coordinate][direction]`.
-    q: [[[f32; DIRECTIONS]; 3]; TURNS],
+    /// `[line][coordinate][direction]` ([`LINES`]).
+    q: [[[f32; DIRECTIONS]; 3]; LINES],
     w: [f32; DIRECTIONS],
 }
 
@@ -263,8 +278,8 @@ impl ChordQuery {
     /// The query turned to the centre of the cell nearest it at its hip
     /// line ([`offset_to_centre`]), and the cells in order for it: for a
     /// rig whose hip line sits off the stored rigs' for the same pose, the
-    /// three turns then straddle the stored poses' own, and so does the far
-    /// scan's first pass at the middle one. In a store of 1.36M frames
+    /// three turns then straddle the stored poses' own, and the far scan's
+    /// first pass takes the middle one besides the own hip line. In a store of 1.36M frames
     /// made of 14 clips' 208 replicas, the far queries' exact top 10 lay
     /// 6,400-25,600 deep by the mean chord at the hip line and its two
     /// turns (recall@10 0.86-0.90 for three query seeds), and within the
@@ -290,12 +305,17 @@ impl ChordQuery {
     }
 
     /// The query turned `offset` radians past its hip line, and by
-    /// [`TURNS_DEGREES`] from there ([`ChordQuery::new`] at no offset).
+    /// [`TURNS_DEGREES`] from there, and at its hip line ([`OWN`];
+    /// [`ChordQuery::new`] at no offset, where that is the middle turn).
     pub fn turned_by(d: &Directions, weights: &[f32; DIRECTIONS], offset: f32) -> ChordQuery {
-        let base = hip_turn(d) + offset;
-        let mut q = [[[0.0f32; DIRECTIONS]; 3]; TURNS];
-        for (qt, extra) in q.iter_mut().zip(TURNS_DEGREES) {
-            for (k, v) in turned(d, base + extra.to_radians()).iter().enumerate() {
+        let hip = hip_turn(d);
+        let mut lines = [hip; LINES];
+        for (l, extra) in lines.iter_mut().zip(TURNS_DEGREES) {
+            *l = hip + offset + extra.to_radians();
+        }
+        let mut q = [[[0.0f32; DIRECTIONS]; 3]; LINES];
+        for (qt, theta) in q.iter_mut().zip(lines) {
+            for (k, v) in turned(d, theta).iter().enumerate() {
                 qt[0][k] = v.x * SCALE;
                 qt[1][k] = v.y * SCALE;
                 qt[2][k] = v.z * SCALE;
@@ -319,8 +339,9 @@ impl ChordQuery {
         self.score_at::<EVERY_TURN>(c)
     }
 
-    /// [`ChordQuery::score`] at the hip turn alone (no further turn): the
-    /// far scan's first pass ([`HIP_PASS_FACTOR`]).
+    /// [`ChordQuery::score`] at the middle turn (no further turn) and the
+    /// own hip line ([`OWN`]) alone: the far scan's first pass
+    /// ([`HIP_PASS_FACTOR`]).
     #[inline(always)]
     pub fn score_at_hip(&self, c: &[u8]) -> f32 {
         self.score_at::<HIP_TURN>(c)
@@ -330,7 +351,7 @@ impl ChordQuery {
     #[inline(always)]
     fn score_at<const SET: u8>(&self, c: &[u8]) -> f32 {
         let c: &[u8; CODE_BYTES] = c.try_into().expect("a code");
-        let mut num = [0.0f32; TURNS];
+        let mut num = [0.0f32; LINES];
         let mut den = 0.0f32;
         for k in 0..DIRECTIONS {
             let x = c[k] as i8 as f32;
@@ -350,7 +371,7 @@ impl ChordQuery {
             den += w;
         }
         if den > 0.0 {
-            let lowest = (0..TURNS)
+            let lowest = (0..LINES)
                 .filter(|&t| takes_turn(SET, t))
                 .map(|t| num[t])
                 .fold(f32::INFINITY, f32::min);
@@ -362,8 +383,8 @@ impl ChordQuery {
 
     /// The mean chord to a cell centre at each turn (unit scale, not a
     /// unit vector); f32::INFINITY where no direction has a weight.
-    fn centre_turns(&self, centre: &[f32]) -> [f32; TURNS] {
-        let mut out = [f32::INFINITY; TURNS];
+    fn centre_turns(&self, centre: &[f32]) -> [f32; LINES] {
+        let mut out = [f32::INFINITY; LINES];
         for (o, q) in out.iter_mut().zip(&self.q) {
             let (mut num, mut den) = (0.0f32, 0.0f32);
             for k in 0..DIRECTIONS {
@@ -402,7 +423,7 @@ impl ChordQuery {
         self.score_codes::<HIP_TURN>(codes.len() / CODE_BYTES, |i| code_at(codes, i), out);
     }
 
-    /// The lowest over the turns other than the hip turn of the weighted
+    /// The lowest over the turns other than the middle one of the weighted
     /// mean chord to the codes of the items of `keys` ([`order_key`]s), in
     /// order, appended to `out`. The lower of this and
     /// [`ChordQuery::score_at_hip`] is [`ChordQuery::score`] (to the
@@ -502,18 +523,18 @@ impl ChordQuery {
             // per[i][s]: sum `s` (the three turns' numerators, then the
             // weights) of code `at + i`, by lanes. Built whole: an array
             // zeroed first and then written was a call of memset a block.
-            let per: [[__m256; TURNS + 1]; BLOCK] = std::array::from_fn(|i| {
+            let per: [[__m256; LINES + 1]; BLOCK] = std::array::from_fn(|i| {
                 let c = code(at + i);
                 self.sums_avx2::<SET>(&lanes, |o| code_lane(c, o), true)
             });
             let sums = |s: usize| sum_lanes8(&std::array::from_fn(|i| per[i][s]));
             let mut best = none;
-            for t in 0..TURNS {
+            for t in 0..LINES {
                 if takes_turn(SET, t) {
                     best = _mm256_min_ps(best, sums(t));
                 }
             }
-            let den = sums(TURNS);
+            let den = sums(LINES);
             let score = _mm256_div_ps(best, _mm256_mul_ps(den, scale));
             let score = _mm256_blendv_ps(none, score, _mm256_cmp_ps(den, zero, _CMP_GT_OQ));
             let mut got = [0.0f32; BLOCK];
@@ -578,8 +599,16 @@ impl ChordQuery {
         lane: impl Fn(usize) -> std::arch::x86_64::__m256,
         masked: bool,
     ) -> f32 {
-        let [n0, n1, n2, den] = hsum4(self.sums_avx2::<SET>(l, lane, masked));
-        let best = [n0, n1, n2]
+        use std::arch::x86_64::_mm256_setzero_ps;
+        let [n0, n1, n2, n3, den] = self.sums_avx2::<SET>(l, lane, masked);
+        let nums = hsum4([n0, n1, n2, n3]);
+        let den = hsum4([
+            den,
+            _mm256_setzero_ps(),
+            _mm256_setzero_ps(),
+            _mm256_setzero_ps(),
+        ])[0];
+        let best = nums
             .into_iter()
             .enumerate()
             .filter(|&(t, _)| takes_turn(SET, t))
@@ -602,10 +631,10 @@ impl ChordQuery {
         l: &QueryLanes,
         lane: impl Fn(usize) -> std::arch::x86_64::__m256,
         masked: bool,
-    ) -> [std::arch::x86_64::__m256; TURNS + 1] {
+    ) -> [std::arch::x86_64::__m256; LINES + 1] {
         use std::arch::x86_64::*;
         let zero = _mm256_setzero_ps();
-        let mut num = [zero; TURNS];
+        let mut num = [zero; LINES];
         let mut den = zero;
         for h in 0..2 {
             let x = lane(8 * h);
@@ -629,7 +658,7 @@ impl ChordQuery {
                 *n = _mm256_fmadd_ps(wm, _mm256_sqrt_ps(d2), *n);
             }
         }
-        [num[0], num[1], num[2], den]
+        [num[0], num[1], num[2], num[3], den]
     }
 
     /// The cells in the order of their centre's mean chord to the query.
@@ -782,8 +811,8 @@ pub fn any_within(q: &ChordQuery, cells: &Cells, codes: &[u8], among: &[u32], ba
 }
 
 /// A far scan of more than this many times the items it is asked for
-/// scores every item at the hip turn alone first ([`ChordQuery::score_at_hip`]:
-/// a third of the chords, half the time per code), and at the other turns
+/// scores every item at the middle turn and the own hip line alone first
+/// ([`ChordQuery::score_at_hip`]: half the chords), and at the other turns
 /// only the best this many times the items asked for by that. Measured on
 /// the evaluation's grown stores with queries of skeletons not in the
 /// store and query seeds other than the evaluation's (`cargo run
@@ -793,14 +822,16 @@ pub fn any_within(q: &ChordQuery, cells: &Cells, codes: &[u8], among: &[u32], ba
 /// at 1M frames (60 queries, seed 7) and 393, 395 and 399 of 400 at 10M
 /// (40 queries, seed 8), where each pose has ten times the near-copies; of
 /// the every-turn scan's first 400, 23,654, 23,992 and 24,000 of 24,000 at
-/// 1M, 15,271, 15,399 and 15,530 of 16,000 at 10M.
+/// 1M, 15,271, 15,399 and 15,530 of 16,000 at 10M (measured with the
+/// first pass at the hip turn alone, before the query was turned to its
+/// nearest centre and the own hip line joined it).
 pub const HIP_PASS_FACTOR: usize = 4;
 
 /// The `n` items of the cells `taken` of lowest mean chord to the query,
 /// ranked (ties by item), scored in parallel. Cells of at most
 /// [`HIP_PASS_FACTOR`] times `n` items in all are scored at every turn
-/// ([`lowest_by`]); more in two passes: every item at the hip turn alone
-/// ([`first_pass`]), then the best [`HIP_PASS_FACTOR`] times `n` of those
+/// ([`lowest_by`]); more in two passes: every item at the middle turn and
+/// the own hip line alone ([`first_pass`]), then the best [`HIP_PASS_FACTOR`] times `n` of those
 /// at the other turns too, whose best `n` by every turn are returned.
 fn lowest_of_cells(
     q: &ChordQuery,
@@ -821,7 +852,7 @@ fn lowest_of_cells(
         first,
     );
     // Those scored at the other turns, in place: the lower of that and the
-    // hip turn's score is the score at every turn.
+    // first pass's score is the score at every line.
     let scored: Vec<Vec<u64>> = keys
         .par_chunks(1024)
         .map(|piece| {
@@ -861,8 +892,9 @@ fn bucket(d: f32) -> usize {
     }
 }
 
-/// The keys ([`order_key`]) at the hip turn alone of the items of the
-/// cells `taken` that can be among the `first` lowest, in pieces: at least
+/// The keys ([`order_key`]) at the first pass's lines alone
+/// ([`ChordQuery::score_at_hip`]) of the items of the cells `taken` that
+/// can be among the `first` lowest, in pieces: at least
 /// every item among those `first`, and only items scored no higher than
 /// a bar that `first` scored items are within.
 ///
@@ -987,7 +1019,7 @@ struct FirstPass {
 const BAR_SLACK: f32 = 1e-4;
 
 /// A query as the far scan's first pass bounds codes by: per direction,
-/// the chord from the query (at its hip turn) to a code is at least the
+/// the chord from the query (at one line) to a code is at least the
 /// chord from the query to the code's centre less the chord from the
 /// centre to the code. Summed with the query's weights over the
 /// directions a code shares with it, the code's mean chord is at least
@@ -1018,20 +1050,31 @@ impl HipBound<'_> {
         HipBound { q, base, ratio }
     }
 
-    /// The chord from the query at its hip turn to a centre, per
-    /// direction, in code units.
-    fn chords(&self, centre: &[f32]) -> [f32; DIRECTIONS] {
-        let q = &self.q.q[HIP];
-        std::array::from_fn(|k| {
-            let d = [0, 1, 2].map(|j| q[j][k] - centre[j * DIRECTIONS + k] * SCALE);
-            (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
+    /// The chords from the query at the first pass's lines (its middle
+    /// turn and its own hip line) to a centre, per direction, in code
+    /// units.
+    fn chords(&self, centre: &[f32]) -> [[f32; DIRECTIONS]; 2] {
+        [HIP, OWN].map(|line| {
+            let q = &self.q.q[line];
+            std::array::from_fn(|k| {
+                let d = [0, 1, 2].map(|j| q[j][k] - centre[j * DIRECTIONS + k] * SCALE);
+                (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
+            })
         })
     }
 
     /// The radius bytes below which the items of a run of `pattern`, with
-    /// `chords` from the query to their centre, score above `bar` at the
-    /// hip turn (as a float; 0 when none can be told).
-    fn skip_below(&self, chords: &[f32; DIRECTIONS], pattern: u32, bar: f32) -> f32 {
+    /// `chords` from the query to their centre, score above `bar` at both
+    /// of the first pass's lines (as a float; 0 when none can be told).
+    fn skip_below(&self, chords: &[[f32; DIRECTIONS]; 2], pattern: u32, bar: f32) -> f32 {
+        chords
+            .iter()
+            .map(|c| self.skip_below_at(c, pattern, bar))
+            .fold(f32::INFINITY, f32::min)
+    }
+
+    /// [`HipBound::skip_below`] at one line, of `chords` to the centre.
+    fn skip_below_at(&self, chords: &[f32; DIRECTIONS], pattern: u32, bar: f32) -> f32 {
         if pattern & MIXED != 0 {
             return 0.0;
         }
@@ -2159,6 +2202,18 @@ mod tests {
         }
     }
 
+    /// The angles (about the up axis) of a query's [`LINES`] when turned
+    /// `offset` past its hip line: the turns, then its own hip line.
+    fn line_angles(d: &Directions, offset: f32) -> Vec<f32> {
+        let mut a: Vec<f32> = TURNS_DEGREES
+            .iter()
+            .map(|e| hip_turn(d) + offset + e.to_radians())
+            .collect();
+        a.push(hip_turn(d));
+        assert_eq!(a.len(), LINES);
+        a
+    }
+
     /// The scan's score against a plain mean chord of the decoded codes,
     /// lowest over the query's turns, and the AVX2 run against the
     /// portable one.
@@ -2178,12 +2233,13 @@ mod tests {
         for _ in 0..20 {
             let mut qd = pose(&mut rng);
             qd[2] = Vec3::ZERO;
-            let q = ChordQuery::new(&qd, &w);
-            // The query at each turn, by glam's rotation matrix.
-            let turned: Vec<Directions> = TURNS_DEGREES
-                .iter()
-                .map(|e| {
-                    let r = glam::Mat3::from_rotation_y(hip_turn(&qd) + e.to_radians());
+            let offset = (rng.range(-40.0, 40.0) as f32).to_radians();
+            let q = ChordQuery::turned_by(&qd, &w, offset);
+            // The query at each line, by glam's rotation matrix.
+            let turned: Vec<Directions> = line_angles(&qd, offset)
+                .into_iter()
+                .map(|a| {
+                    let r = glam::Mat3::from_rotation_y(a);
                     qd.map(|v| r * v)
                 })
                 .collect();
@@ -2224,9 +2280,10 @@ mod tests {
                 let want = at_turn.iter().copied().fold(f32::INFINITY, f32::min);
                 assert!((fast[i] - want).abs() < 1e-4, "{} vs {want}", fast[i]);
                 assert!((fast[i] - plain[i]).abs() < 1e-5);
-                // The hip turn alone: no further turn.
+                // The first pass's lines: the middle turn and the own hip
+                // line.
                 assert_eq!(TURNS_DEGREES[HIP], 0.0);
-                let want = at_turn[HIP];
+                let want = at_turn[HIP].min(at_turn[OWN]);
                 assert!(
                     (fast_hip[i] - want).abs() < 1e-4,
                     "{} vs {want}",
@@ -2271,7 +2328,7 @@ mod tests {
             .collect();
         let mut qd = pose(&mut rng);
         qd[9] = Vec3::ZERO;
-        let q = ChordQuery::new(&qd, &w);
+        let q = ChordQuery::turned_by(&qd, &w, 0.3);
         for (n, set) in (0..=27).flat_map(|n| [(n, EVERY_TURN), (n, HIP_TURN), (n, OFF_HIP)]) {
             let run = &codes[..n * CODE_BYTES];
             // The codes scored: the first n, in order, or by item in an
@@ -2380,7 +2437,7 @@ mod tests {
         // Items stored cell by cell, as the index stores them.
         let (cells, codes, radii) = arranged(&raw, centres, &of);
         for _ in 0..10 {
-            let q = ChordQuery::new(&pose(&mut rng), &w);
+            let q = ChordQuery::turned_by(&pose(&mut rng), &w, 0.25);
             let got = nearest_by_chords(&q, &cells, &codes, &radii, n, 50);
             let mut all = Vec::new();
             q.score_run_portable(&codes, &mut all);
@@ -2504,7 +2561,9 @@ mod tests {
             if case % 4 == 3 {
                 d[5] = Vec3::ZERO;
             }
-            let q = ChordQuery::new(&d, &w);
+            // Turned off its hip line: the bound holds at both of the first
+            // pass's lines.
+            let q = ChordQuery::turned_by(&d, &w, [0.0, 0.2, -0.5][case % 3]);
             let order = q.cell_order(&cells);
             let mut all = Vec::new();
             q.score_run_at_hip_portable(&codes, &mut all);
@@ -2756,7 +2815,8 @@ mod tests {
         for _ in 0..10 {
             let mut qd = pose(&mut rng);
             qd[4] = Vec3::ZERO;
-            let q = ChordQuery::new(&qd, &w);
+            let offset = (rng.range(-40.0, 40.0) as f32).to_radians();
+            let q = ChordQuery::turned_by(&qd, &w, offset);
             let mut fast = Vec::new();
             q.score_centres(&centres, &mut fast);
             assert_eq!(fast.len(), 40);
@@ -2764,10 +2824,10 @@ mod tests {
                 let p: Directions = std::array::from_fn(|k| {
                     Vec3::new(c[k], c[DIRECTIONS + k], c[2 * DIRECTIONS + k])
                 });
-                let want = TURNS_DEGREES
-                    .iter()
-                    .map(|e| {
-                        let r = glam::Mat3::from_rotation_y(hip_turn(&qd) + e.to_radians());
+                let want = line_angles(&qd, offset)
+                    .into_iter()
+                    .map(|a| {
+                        let r = glam::Mat3::from_rotation_y(a);
                         let (mut num, mut den) = (0.0, 0.0);
                         for k in 0..DIRECTIONS {
                             if qd[k] != Vec3::ZERO {
