@@ -1,8 +1,10 @@
 //! The cost of a query through the Rust library, for comparison with the
 //! Python package (`python/bench_query.py` runs the same queries): the
-//! median over `N` queries of stored frames (`PoseDb::query_stored`, k 10).
+//! median over `N` queries of stored frames (`PoseDb::query_stored`, k 10),
+//! with `--clips PATTERN...` as the search's clip filter when given (as
+//! `posedb query --clips`).
 //!
-//! cargo run --release --example query_cost -- STORE [N]
+//! cargo run --release --example query_cost -- STORE [N [PATTERN...]]
 use posedb::{PoseDb, SearchOptions};
 use std::time::Instant;
 
@@ -11,7 +13,8 @@ fn main() {
     let db = PoseDb::open_read_only(&args[1]).expect("a store");
     let n: usize = args.get(2).map_or(200, |s| s.parse().expect("N"));
     let clips = db.clips().expect("clips");
-    let opts = SearchOptions::default();
+    let mut opts = SearchOptions::default();
+    opts.filter.clips = args.iter().skip(3).cloned().collect();
     let mut times = Vec::with_capacity(n);
     for i in 0..n {
         let c = &clips[i % clips.len()];

@@ -7,6 +7,11 @@
 pub fn matches(pattern: &str, name: &str) -> bool {
     let p: Vec<char> = pattern.chars().collect();
     let t: Vec<char> = name.chars().collect();
+    matches_chars(&p, &t)
+}
+
+/// [`matches`] on the pattern's and the name's characters.
+fn matches_chars(p: &[char], t: &[char]) -> bool {
     // Iterative matching with one backtrack point (the last `*`): linear
     // in practice, quadratic at worst, never exponential.
     let (mut pi, mut ti) = (0usize, 0usize);
@@ -34,6 +39,45 @@ pub fn any(patterns: &[String], name: &str) -> bool {
     patterns.iter().any(|p| matches(p, name))
 }
 
+/// Patterns made ready once to be matched against many names, as a
+/// search's `--clips` is against every stored clip: [`any`] without its
+/// two allocations a pattern and name, and a name is matched in full only
+/// against the patterns whose literal start (up to the first `*` or `?`)
+/// it begins with. At 10M frames (27,872 clips) a filter of 70 patterns
+/// made each query match 1.95M pairs through [`any`].
+pub struct Patterns {
+    each: Vec<Ready>,
+}
+
+/// One pattern of [`Patterns`]: its literal start and its characters.
+struct Ready {
+    start: String,
+    chars: Vec<char>,
+}
+
+impl Patterns {
+    pub fn new(patterns: &[String]) -> Patterns {
+        Patterns {
+            each: patterns
+                .iter()
+                .map(|p| Ready {
+                    start: p.chars().take_while(|&c| c != '*' && c != '?').collect(),
+                    chars: p.chars().collect(),
+                })
+                .collect(),
+        }
+    }
+
+    /// Whether any of the patterns matches `name` ([`any`]).
+    pub fn any(&self, name: &str) -> bool {
+        let mut t: Option<Vec<char>> = None;
+        self.each.iter().any(|p| {
+            name.starts_with(p.start.as_str())
+                && matches_chars(&p.chars, t.get_or_insert_with(|| name.chars().collect()))
+        })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -56,6 +100,23 @@ mod tests {
             ("a*b*c", "axxbyy", false),
         ] {
             assert_eq!(matches(p, n), want, "{p} {n}");
+            assert_eq!(Patterns::new(&[p.to_string()]).any(n), want, "{p} {n}");
+        }
+    }
+
+    proptest::proptest! {
+        /// The prepared set against [`any`], pattern by pattern, over
+        /// patterns and names of a small alphabet (so that they match
+        /// often), `*` and `?` anywhere and a letter outside ASCII.
+        #[test]
+        fn prepared_patterns_match_as_any_does(
+            patterns in proptest::collection::vec("[ab/é*?]{0,6}", 0..5),
+            names in proptest::collection::vec("[ab/é]{0,7}", 1..8),
+        ) {
+            let set = Patterns::new(&patterns);
+            for n in &names {
+                proptest::prop_assert_eq!(set.any(n), any(&patterns, n), "{:?} {}", &patterns, n);
+            }
         }
     }
 }

@@ -201,9 +201,11 @@ impl Filter {
             || !self.exclude_names.is_empty()
     }
 
-    fn allows(&self, c: &crate::store::StoredClip) -> bool {
+    /// Whether the filter keeps clip `c`, its `clips` patterns made ready
+    /// as `clips`.
+    fn allows(&self, clips: &crate::glob::Patterns, c: &crate::store::StoredClip) -> bool {
         let r = &c.record;
-        (self.clips.is_empty() || crate::glob::any(&self.clips, &r.name))
+        (self.clips.is_empty() || clips.any(&r.name))
             && self.skeleton.is_none_or(|s| s == r.skeleton)
             && !self.exclude_content.contains(&r.content_hash)
             && !self.exclude_names.contains(&r.name)
@@ -221,9 +223,10 @@ impl Active {
     fn new(snap: &Snapshot, f: &Filter) -> Active {
         Active {
             allowed: f.restricts_clips().then(|| {
+                let clips = crate::glob::Patterns::new(&f.clips);
                 snap.clips
                     .iter()
-                    .filter(|c| f.allows(c))
+                    .filter(|c| f.allows(&clips, c))
                     .map(|c| c.id)
                     .collect()
             }),
