@@ -14,7 +14,7 @@
 //! a query's best other-clip match is its own rig's instead of its
 //! partner's (`signature`); what similarities mean (`similarity`); motion
 //! search (`motion`); index recall and latency at growing store sizes,
-//! ingest speed, bytes per frame, a store dense in near-copies of few
+//! ingest speed, bytes per frame, two stores dense in near-copies of few
 //! motions (not with `--small`) and the peers (`speed`). It writes
 //! `report.json` and SVG plots into REPORT_DIR (default
 //! `target/posedb-eval`) and, with `--markdown`, BENCHMARKS.md (`report`).
