@@ -511,7 +511,7 @@ impl PoseDb {
         let snap = self.store.snapshot()?;
         let mut report = PruneReport::default();
         let mut hashes: std::collections::HashMap<PathBuf, Option<[u8; 32]>> = Default::default();
-        for c in &snap.clips {
+        for c in snap.clips.iter() {
             let (file, _) = crate::format::split_take(Path::new(&c.record.source));
             if !file.exists() {
                 report.removed.push(c.record.name.clone());

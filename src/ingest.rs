@@ -482,10 +482,13 @@ pub fn ingest(
     let existing: Known = store
         .snapshot()?
         .clips
-        .into_iter()
+        .iter()
         .map(|c| {
-            let r = c.record;
-            (r.name, (r.content_hash, r.source, r.ignore_joints))
+            let r = &c.record;
+            (
+                r.name.clone(),
+                (r.content_hash, r.source.clone(), r.ignore_joints.clone()),
+            )
         })
         .collect();
     let mut by_hash: HashMap<[u8; 32], String> = existing

@@ -280,7 +280,7 @@ pub fn search(
         }
         _ => {
             let mut out = Vec::new();
-            for clip in &snap.clips {
+            for clip in snap.clips.iter() {
                 let all = snap.clip_frames(clip)?;
                 let n = all.len();
                 let part: Vec<Scored> = (0..n)

@@ -506,6 +506,72 @@ fn reingest_is_a_no_op_and_changes_replace() {
     assert!(info.index_current);
 }
 
+/// A snapshot takes the clip records of the last one at the same
+/// generation: after each write (an ingest, a replacement, a removal) the
+/// next snapshot's clips are those a handle opened afresh reads, and a
+/// snapshot taken before keeps its own.
+#[test]
+fn snapshots_see_every_change_to_the_clips() {
+    let dir = tempfile::tempdir().unwrap();
+    let lib = dir.path().join("lib");
+    std::fs::create_dir_all(&lib).unwrap();
+    std::fs::copy(data("cmu_12_01_walk.bvh"), lib.join("walk.bvh")).unwrap();
+    let path = dir.path().join("s.redb");
+    let mut db = PoseDb::open(&path).unwrap();
+    let records = |snap: &posedb::store::Snapshot| -> Vec<(u64, String, u32, u64)> {
+        snap.clips()
+            .iter()
+            .map(|c| {
+                let r = &c.record;
+                (c.id, r.name.clone(), r.frame_count, r.first_gid)
+            })
+            .collect()
+    };
+    // What a fresh handle reads, the writer dropped for it.
+    let fresh = |db: PoseDb| {
+        drop(db);
+        let ro = Store::open_read_only(&path).unwrap();
+        let r = records(&ro.snapshot().unwrap());
+        drop(ro);
+        (PoseDb::open(&path).unwrap(), r)
+    };
+    db.ingest(std::slice::from_ref(&lib)).unwrap();
+    let first = db.snapshot().unwrap();
+    let before = records(&first);
+    assert_eq!(before.len(), 1);
+    assert_eq!(
+        records(&db.snapshot().unwrap()),
+        before,
+        "the same generation"
+    );
+    std::fs::copy(data("fair_dab_zup.bvh"), lib.join("dab.bvh")).unwrap();
+    db.ingest(std::slice::from_ref(&lib)).unwrap();
+    let added = records(&db.snapshot().unwrap());
+    assert_eq!(added.len(), 2);
+    assert_eq!(records(&first), before, "an older snapshot keeps its clips");
+    drop(first);
+    let (mut db, want) = fresh(db);
+    assert_eq!(added, want);
+    // A replacement: the same name, other frames.
+    let walk = Clip::open(&data("cmu_12_01_walk.bvh")).unwrap();
+    let half = apply(
+        &walk.bvh,
+        walk.analysis.up.vec().as_dvec3(),
+        &Transform::FrameRate(2),
+    );
+    std::fs::write(lib.join("walk.bvh"), bvh::write::to_string(&half.bvh)).unwrap();
+    db.ingest(std::slice::from_ref(&lib)).unwrap();
+    let replaced = records(&db.snapshot().unwrap());
+    assert_ne!(replaced, added);
+    let (mut db, want) = fresh(db);
+    assert_eq!(replaced, want);
+    assert!(db.remove("walk.bvh").unwrap());
+    let removed = records(&db.snapshot().unwrap());
+    assert_eq!(removed.len(), 1);
+    let (_db, want) = fresh(db);
+    assert_eq!(removed, want);
+}
+
 #[test]
 fn a_stale_index_still_gives_exact_answers() {
     // Clips stored after the index was built are scanned; removed clips'

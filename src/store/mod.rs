@@ -23,6 +23,7 @@ use redb::{
 };
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 /// Format version of the store (tables and encodings). A store of another
 /// version is refused with both versions named.
@@ -86,7 +87,19 @@ enum Handle {
 pub struct Store {
     path: PathBuf,
     db: Handle,
+    /// The clip records of the last snapshot and the generation they were
+    /// read at ([`Store::snapshot`]).
+    clips: ClipCache,
 }
+
+/// The clip records a snapshot read, kept with the store's generation at
+/// that read: every commit that changes the clips table raises the
+/// generation in the same transaction (`Store::put_in`,
+/// `Store::remove_clip`), by any process, so a snapshot at the same
+/// generation has the same clips and takes them without reading and
+/// decoding the table again. At 10M frames (27,872 clips) that read was
+/// most of a library query's time (`examples/query_cost.rs`).
+type ClipCache = std::sync::Mutex<Option<(u64, Arc<Vec<StoredClip>>)>>;
 
 /// A clip as stored, with its id.
 #[derive(Clone, Debug, PartialEq)]
@@ -171,6 +184,7 @@ impl Store {
             let fresh = Store {
                 path: path.to_path_buf(),
                 db: Handle::Write(db),
+                clips: ClipCache::default(),
             };
             let made = fresh.init_or_check(true);
             drop(fresh);
@@ -196,6 +210,7 @@ impl Store {
         let store = Store {
             path: path.to_path_buf(),
             db: Handle::Write(db),
+            clips: ClipCache::default(),
         };
         store.init_or_check(false)?;
         Ok(store)
@@ -230,6 +245,7 @@ impl Store {
         let store = Store {
             path: path.to_path_buf(),
             db: Handle::Read(db),
+            clips: ClipCache::default(),
         };
         store.init_or_check(false)?;
         Ok(store)
@@ -328,7 +344,26 @@ impl Store {
         Ok(())
     }
 
-    /// A consistent read view of everything stored.
+    /// The clips table as `txn` sees it, by first gid.
+    fn read_clips(&self, txn: &ReadTransaction) -> Result<Vec<StoredClip>, StoreError> {
+        let d = |e: redb::Error| damaged(&self.path, e);
+        let mut clips = Vec::new();
+        let t = txn.open_table(CLIPS).map_err(|e| d(e.into()))?;
+        for row in t.iter().map_err(|e| d(e.into()))? {
+            let (k, v) = row.map_err(|e| d(e.into()))?;
+            let record: ClipRecord =
+                codec::decode(v.value(), "clip").map_err(|e: CodecError| self.err_damaged(e))?;
+            clips.push(StoredClip {
+                id: k.value(),
+                record,
+            });
+        }
+        clips.sort_by_key(|c| c.record.first_gid);
+        Ok(clips)
+    }
+
+    /// A consistent read view of everything stored. The clip records are
+    /// read once a generation ([`ClipCache`]).
     pub fn snapshot(&self) -> Result<Snapshot, StoreError> {
         let txn = self.begin_read()?;
         let d = |e: redb::Error| damaged(&self.path, e);
@@ -342,20 +377,19 @@ impl Store {
         };
         let generation = meta_u64(K_GENERATION)?;
         let next_gid = meta_u64(K_NEXT_GID)?;
-        let mut clips = Vec::new();
-        {
-            let t = txn.open_table(CLIPS).map_err(|e| d(e.into()))?;
-            for row in t.iter().map_err(|e| d(e.into()))? {
-                let (k, v) = row.map_err(|e| d(e.into()))?;
-                let record: ClipRecord = codec::decode(v.value(), "clip")
-                    .map_err(|e: CodecError| self.err_damaged(e))?;
-                clips.push(StoredClip {
-                    id: k.value(),
-                    record,
-                });
+        let cached = match &*self.clips.lock().unwrap_or_else(|p| p.into_inner()) {
+            Some((g, clips)) if *g == generation => Some(Arc::clone(clips)),
+            _ => None,
+        };
+        let clips = match cached {
+            Some(clips) => clips,
+            None => {
+                let clips = Arc::new(self.read_clips(&txn)?);
+                *self.clips.lock().unwrap_or_else(|p| p.into_inner()) =
+                    Some((generation, Arc::clone(&clips)));
+                clips
             }
-        }
-        clips.sort_by_key(|c| c.record.first_gid);
+        };
         // The skeletons are read when asked for (`Snapshot::skeletons`): a
         // query needs none, and a library of many rigs has many (27,872
         // in the 10M-frame evaluation store, whose decoding was half of
@@ -660,7 +694,7 @@ pub fn chunk_position(frame: u32) -> (u32, usize) {
 pub struct Snapshot {
     path: PathBuf,
     descriptors: redb::ReadOnlyTable<(u64, u32), &'static [u8]>,
-    pub(crate) clips: Vec<StoredClip>,
+    pub(crate) clips: Arc<Vec<StoredClip>>,
     skeletons: redb::ReadOnlyTable<u64, &'static [u8]>,
     pub(crate) generation: u64,
     pub(crate) next_gid: u64,
