@@ -705,10 +705,10 @@ pub struct DenseHalf {
 }
 
 /// A store dense in near-copies of few motions: every
-/// [`DENSE_CLIP_STEP`]-th stored clip from its first in as many replicas as a grown store
-/// of [`DENSE_AS_IN`] frames holds of each clip (the grown library's own
-/// replicas, `eval::replica`), so each of its poses has as many near-copies
-/// as in that store, among far fewer motions. One half of its queries are
+/// [`DENSE_CLIP_STEP`]-th stored clip from its first in as many replicas
+/// as a grown store of [`DENSE_AS_IN`] frames holds of each clip (the
+/// grown library's own replicas, `eval::replica`), so each of its poses
+/// has as many near-copies as in that store, among far fewer motions. One half of its queries are
 /// frames of those clips (their near-copies are in the store), the other
 /// the evaluation's queries of skeletons not in the store.
 #[derive(Serialize, Clone, Debug, Default)]

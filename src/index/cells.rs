@@ -279,12 +279,12 @@ impl ChordQuery {
     /// line ([`offset_to_centre`]), and the cells in order for it: for a
     /// rig whose hip line sits off the stored rigs' for the same pose, the
     /// three turns then straddle the stored poses' own, and the far scan's
-    /// first pass takes the middle one besides the own hip line. In a store of 1.36M frames
-    /// made of 14 clips' 208 replicas, the far queries' exact top 10 lay
-    /// 6,400-25,600 deep by the mean chord at the hip line and its two
-    /// turns (recall@10 0.86-0.90 for three query seeds), and within the
-    /// rounds' reach turned so (1.000, 0.999 and 1.000;
-    /// docs/benchmarks-extra.md, "A store dense in near-copies").
+    /// first pass takes the middle one besides the own hip line. In a
+    /// store of 1.36M frames made of 14 clips' 208 replicas, the far
+    /// queries' exact top 10 lay 6,400-25,600 deep by the mean chord at
+    /// the hip line and its two turns (recall@10 0.86-0.90 for three query
+    /// seeds), and within the rounds' reach turned so (1.000, 0.999 and
+    /// 1.000; docs/benchmarks-extra.md, "A store dense in near-copies").
     pub fn toward_nearest(
         d: &Directions,
         weights: &[f32; DIRECTIONS],
@@ -381,7 +381,7 @@ impl ChordQuery {
         }
     }
 
-    /// The mean chord to a cell centre at each turn (unit scale, not a
+    /// The mean chord to a cell centre at each line (unit scale, not a
     /// unit vector); f32::INFINITY where no direction has a weight.
     fn centre_turns(&self, centre: &[f32]) -> [f32; LINES] {
         let mut out = [f32::INFINITY; LINES];
@@ -520,7 +520,7 @@ impl ChordQuery {
         let none = _mm256_set1_ps(f32::INFINITY);
         let whole = count - count % BLOCK;
         for at in (0..whole).step_by(BLOCK) {
-            // per[i][s]: sum `s` (the three turns' numerators, then the
+            // per[i][s]: sum `s` (the four lines' numerators, then the
             // weights) of code `at + i`, by lanes. Built whole: an array
             // zeroed first and then written was a call of memset a block.
             let per: [[__m256; LINES + 1]; BLOCK] = std::array::from_fn(|i| {
@@ -566,7 +566,7 @@ impl ChordQuery {
         }
     }
 
-    /// The query's coordinates at each turn and its weights as 8-lane
+    /// The query's coordinates at each line and its weights as 8-lane
     /// vectors.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
@@ -831,8 +831,9 @@ pub const HIP_PASS_FACTOR: usize = 4;
 /// ranked (ties by item), scored in parallel. Cells of at most
 /// [`HIP_PASS_FACTOR`] times `n` items in all are scored at every turn
 /// ([`lowest_by`]); more in two passes: every item at the middle turn and
-/// the own hip line alone ([`first_pass`]), then the best [`HIP_PASS_FACTOR`] times `n` of those
-/// at the other turns too, whose best `n` by every turn are returned.
+/// the own hip line alone ([`first_pass`]), then the best
+/// [`HIP_PASS_FACTOR`] times `n` of those at the other turns too, whose
+/// best `n` by every line are returned.
 fn lowest_of_cells(
     q: &ChordQuery,
     cells: &Cells,
@@ -894,9 +895,9 @@ fn bucket(d: f32) -> usize {
 
 /// The keys ([`order_key`]) at the first pass's lines alone
 /// ([`ChordQuery::score_at_hip`]) of the items of the cells `taken` that
-/// can be among the `first` lowest, in pieces: at least
-/// every item among those `first`, and only items scored no higher than
-/// a bar that `first` scored items are within.
+/// can be among the `first` lowest, in pieces: at least every item among
+/// those `first`, and only items scored no higher than a bar that `first`
+/// scored items are within.
 ///
 /// The workers take the cells in order, a few at a time, and count each
 /// score within the bar in a bucket of a tally they share; the bar is the
@@ -2291,7 +2292,8 @@ mod tests {
                 );
                 assert!((fast_hip[i] - plain_hip[i]).abs() < 1e-5);
                 assert!(fast_hip[i] >= fast[i] - 1e-6);
-                // The other turns than the hip turn, and with it every turn.
+                // The turns other than the middle one, and with the first
+                // pass's lines every line.
                 let want = [at_turn[0], at_turn[2]]
                     .into_iter()
                     .fold(f32::INFINITY, f32::min);
@@ -2307,8 +2309,8 @@ mod tests {
 
     /// The AVX2 scan, which scores codes eight at a time and the rest one
     /// by one, against the portable loop for every count of codes across
-    /// three blocks, at every turn, at the hip turn alone, and at the
-    /// others by item (codes read in any order); among them codes with no
+    /// three blocks, at every line, at the first pass's lines alone, and
+    /// at the other turns by item (codes read in any order); among them codes with no
     /// direction (and so none on both sides), whose score is infinite, and
     /// some without one the query has.
     #[test]
@@ -2395,8 +2397,8 @@ mod tests {
     }
 
     /// The far scan of `items`, plainly: the best [`HIP_PASS_FACTOR`]
-    /// times `n` at the hip turn alone (all of them, if no more), and of
-    /// those the best `n` at every turn.
+    /// times `n` at the first pass's lines alone (all of them, if no more),
+    /// and of those the best `n` at every line.
     fn two_passes(q: &ChordQuery, codes: &[u8], items: &[u32], n: usize) -> Vec<(f32, u32)> {
         let code = |it: u32| &codes[it as usize * CODE_BYTES..][..CODE_BYTES];
         let mut first = items.to_vec();
@@ -2501,7 +2503,7 @@ mod tests {
     }
 
     /// The far scan's first pass skipping runs by the triangle inequality
-    /// keeps what a scan of every item at the hip turn keeps: clustered
+    /// keeps what a scan of every item at its lines keeps: clustered
     /// codes (so that it skips), some with directions missing (so that
     /// cells hold runs of several patterns), queries near and far, with
     /// the base weights and with group weights of their own.
