@@ -34,17 +34,19 @@ fn matches_chars(p: &[char], t: &[char]) -> bool {
     p[pi..].iter().all(|&c| c == '*')
 }
 
-/// Whether any of `patterns` matches `name`.
+/// Whether any of `patterns` matches `name` ([`Patterns`], made ready
+/// for this one name).
 pub fn any(patterns: &[String], name: &str) -> bool {
-    patterns.iter().any(|p| matches(p, name))
+    Patterns::new(patterns).any(name)
 }
 
 /// Patterns made ready once to be matched against many names, as a
-/// search's `--clips` is against every stored clip: [`any`] without its
-/// two allocations a pattern and name, and a name is matched in full only
+/// search's `--clips` is against every stored clip: each pattern's
+/// characters are collected once, and a name is matched in full only
 /// against the patterns whose literal start (up to the first `*` or `?`)
 /// it begins with. At 10M frames (27,872 clips) a filter of 70 patterns
-/// made each query match 1.95M pairs through [`any`].
+/// made each query match 1.95M pairs, each collecting both sides'
+/// characters, before.
 pub struct Patterns {
     each: Vec<Ready>,
 }
@@ -105,7 +107,7 @@ mod tests {
     }
 
     proptest::proptest! {
-        /// The prepared set against [`any`], pattern by pattern, over
+        /// The prepared set against [`matches`], pattern by pattern, over
         /// patterns and names of a small alphabet (so that they match
         /// often), `*` and `?` anywhere and a letter outside ASCII.
         #[test]
@@ -115,7 +117,8 @@ mod tests {
         ) {
             let set = Patterns::new(&patterns);
             for n in &names {
-                proptest::prop_assert_eq!(set.any(n), any(&patterns, n), "{:?} {}", &patterns, n);
+                let plain = patterns.iter().any(|p| matches(p, n));
+                proptest::prop_assert_eq!(set.any(n), plain, "{:?} {}", &patterns, n);
             }
         }
     }

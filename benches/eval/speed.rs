@@ -291,15 +291,12 @@ pub fn run(st: &Settings, srcs: &[Source]) -> Speed {
             ..SearchOptions::default()
         };
         let key = |m: &Match| (m.clip_id, m.frame);
-        let mut t_exact = Vec::new();
-        let mut truths = Vec::new();
         let scans = Instant::now();
-        for q in &queries {
-            let t = Instant::now();
-            let r = posedb::query::search(&snap, None, &q.pose, &exact_opts).expect("scan");
-            t_exact.push(t.elapsed().as_secs_f64() * 1e3);
-            truths.push(r.matches.iter().map(key).collect::<Vec<_>>());
-        }
+        let (exact, mut t_exact) = exact_scans(&snap, queries.iter().map(|q| &q.pose));
+        let truths: Vec<Vec<_>> = exact
+            .iter()
+            .map(|r| r.matches.iter().map(key).collect())
+            .collect();
         let rerig_truths: Vec<Vec<_>> = rerigged
             .iter()
             .map(|q| {
@@ -801,6 +798,25 @@ pub fn dense(st: &Settings, srcs: &[Source], first: usize) -> Dense {
     out
 }
 
+/// The exact scan of each query (default options), and each scan's time
+/// in ms.
+fn exact_scans<'q>(
+    snap: &posedb::store::Snapshot,
+    queries: impl Iterator<Item = &'q QueryPose>,
+) -> (Vec<posedb::query::SearchResult>, Vec<f64>) {
+    let exact_opts = SearchOptions {
+        exact: true,
+        ..SearchOptions::default()
+    };
+    queries
+        .map(|q| {
+            let t = Instant::now();
+            let r = posedb::query::search(snap, None, q, &exact_opts).expect("scan");
+            (r, t.elapsed().as_secs_f64() * 1e3)
+        })
+        .unzip()
+}
+
 /// The exact scan, then the indexed search at the default budget, of each
 /// query.
 fn dense_half(
@@ -808,18 +824,8 @@ fn dense_half(
     index: &dyn posedb::index::KeyIndex,
     queries: &[QueryPose],
 ) -> DenseHalf {
-    let exact_opts = SearchOptions {
-        exact: true,
-        ..SearchOptions::default()
-    };
     let key = |m: &Match| (m.clip_id, m.frame);
-    let mut truths = Vec::new();
-    let mut t_exact = Vec::new();
-    for q in queries {
-        let t = Instant::now();
-        truths.push(posedb::query::search(snap, None, q, &exact_opts).expect("scan"));
-        t_exact.push(t.elapsed().as_secs_f64() * 1e3);
-    }
+    let (truths, mut t_exact) = exact_scans(snap, queries.iter());
     let opts = SearchOptions::default();
     let (mut ms, mut scored) = (Vec::new(), Vec::new());
     let (mut hits, mut within, mut total, mut worst) = (0usize, 0usize, 0usize, 1f64);
