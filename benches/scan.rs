@@ -1,8 +1,9 @@
 //! The far queries' cell scan (`posedb::index::cells`): the mean chord of
-//! a query to every frame's code, lowest over the query's turns, per code,
-//! and at the hip turn alone (the scan's first pass); and a far query's
-//! whole cell scan on every core, which keeps the best `n` of its scores
-//! (in two passes: `cells::HIP_PASS_FACTOR`). The codes are the shipped
+//! a query to every frame's code, lowest over the query's four lines (the
+//! scan's), per code, and at the middle turn and the own hip line alone
+//! (the first pass of the scan before 2026-12-25, third session); and a
+//! far query's whole cell scan on every core, which keeps the best `n` of
+//! its scores (here with no runs it could skip). The codes are the shipped
 //! fixtures' frames, repeated (each repeat jittered) to 150,000 (a far
 //! query's scan at 1M frames: `query::FAR_SCAN_CELLS` cells of about
 //! 1,000 frames).
@@ -68,9 +69,9 @@ fn scan(c: &mut Criterion) {
     let mut g = c.benchmark_group("scan");
     g.throughput(Throughput::Elements(SCANNED as u64));
     let kernels: [(&str, Kernel); 2] = [
-        ("mean chord, 3 turns, one core", ChordQuery::score_run),
+        ("mean chord, every line, one core", ChordQuery::score_run),
         (
-            "mean chord, hip turn alone, one core",
+            "mean chord, middle turn and own line, one core",
             ChordQuery::score_run_at_hip,
         ),
     ];

@@ -19,9 +19,7 @@ use posedb::advanced::Internals;
 use posedb::align::direction_weights;
 use posedb::db::PoseDb;
 use posedb::descriptor::DIRECTIONS;
-use posedb::index::cells::{
-    CODE_BYTES, ChordQuery, HIP_PASS_FACTOR, hip_turned, pattern_of, radius,
-};
+use posedb::index::cells::{CODE_BYTES, ChordQuery, hip_turned, pattern_of, radius};
 use posedb::query::{FAR_MAX_CANDIDATES, QueryPose};
 use std::path::Path;
 
@@ -29,6 +27,11 @@ use std::path::Path;
 #[allow(dead_code)]
 mod far_truth;
 use far_truth::far_scan;
+
+/// The first pass's keep when this was measured: 4 times the items asked
+/// for (`cells::HIP_PASS_FACTOR`, gone since the scan scores every line
+/// at once).
+const HIP_PASS_FACTOR: usize = 4;
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();

@@ -14,10 +14,10 @@
 //! a k-th match farther than [`FAR_MATCH`] after the tree's first round.
 //! Its candidates are the frames of lowest mean chord at the hip turn (and
 //! 15 degrees either side; the query turned first to the centre of the
-//! cell nearest it, `ChordQuery::toward_nearest`) among the nearest
-//! [`FAR_SCAN_CELLS`] cells' frames (`crate::index::cells`; a large scan
-//! ranks them at the middle turn alone first, `cells::HIP_PASS_FACTOR`),
-//! best first, the candidate budget and then rounds of twice as many until
+//! cell nearest it, `ChordQuery::toward_nearest`, and at its own hip line
+//! too) among the nearest [`FAR_SCAN_CELLS`] cells' frames
+//! (`crate::index::cells`; the scan skips runs of frames that cannot be
+//! among them by the triangle inequality), best first, the candidate budget and then rounds of twice as many until
 //! two rounds in a row leave the top k unchanged (at most
 //! [`FAR_MAX_CANDIDATES`]); if they leave its k-th match within
 //! [`FAR_MATCH`] after all, the tree's rounds follow.

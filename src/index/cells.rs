@@ -118,8 +118,8 @@ pub fn decode_code(c: &[u8]) -> Directions {
 /// Cells of similar codes: the index's items are stored cell by cell, cell
 /// `c` holding items `offsets[c]..offsets[c + 1]`. Within a cell the items
 /// lie in runs of one pattern of present directions, each run in ascending
-/// order of its items' radii ([`arrange`]), so that the far scan's first
-/// pass can skip the start of a run whole ([`HipBound`]).
+/// order of its items' radii ([`arrange`]), so that the far scan can
+/// skip the start of a run whole ([`LineBound`]).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Cells {
     /// [`CENTRE`] floats per cell.
@@ -234,20 +234,17 @@ pub const LINES: usize = TURNS + 1;
 pub const OWN: usize = TURNS;
 
 /// Which lines a score takes the lowest over: every one
-/// ([`ChordQuery::score`]), the middle turn and the own hip line
-/// ([`ChordQuery::score_at_hip`], the far scan's first pass), or the
-/// other turns (the far scan's second pass, which has the first's
-/// score). Plain integers: const generic parameters cannot be enums.
+/// ([`ChordQuery::score`], the far scan's), or the middle turn and the
+/// own hip line alone ([`ChordQuery::score_at_hip`]). Plain integers:
+/// const generic parameters cannot be enums.
 const EVERY_TURN: u8 = 0;
 const HIP_TURN: u8 = 1;
-const OFF_HIP: u8 = 2;
 
 /// Whether the line set `SET` takes line `t`.
 #[inline(always)]
 const fn takes_turn(set: u8, t: usize) -> bool {
     match set {
         HIP_TURN => t == HIP || t == OWN,
-        OFF_HIP => t != HIP && t != OWN,
         _ => true,
     }
 }
@@ -278,8 +275,8 @@ impl ChordQuery {
     /// The query turned to the centre of the cell nearest it at its hip
     /// line ([`offset_to_centre`]), and the cells in order for it: for a
     /// rig whose hip line sits off the stored rigs' for the same pose, the
-    /// three turns then straddle the stored poses' own, and the far scan's
-    /// first pass takes the middle one besides the own hip line. In a
+    /// three turns then straddle the stored poses' own, and the own hip
+    /// line ([`OWN`]) is scored besides them. In a
     /// store of 1.36M frames made of 14 clips' 208 replicas, the far
     /// queries' exact top 10 lay 6,400-25,600 deep by the mean chord at
     /// the hip line and its two turns (recall@10 0.86-0.90 for three query
@@ -340,8 +337,10 @@ impl ChordQuery {
     }
 
     /// [`ChordQuery::score`] at the middle turn (no further turn) and the
-    /// own hip line ([`OWN`]) alone: the far scan's first pass
-    /// ([`HIP_PASS_FACTOR`]).
+    /// own hip line ([`OWN`]) alone: half the chords. The far scan ranked
+    /// every code by this first until it scored every line at once, with
+    /// its bound (docs/benchmarks-extra.md); `examples/hip_pass.rs`,
+    /// `pq_pass.rs` and `ring_bound.rs` measure that first pass.
     #[inline(always)]
     pub fn score_at_hip(&self, c: &[u8]) -> f32 {
         self.score_at::<HIP_TURN>(c)
@@ -421,29 +420,6 @@ impl ChordQuery {
     /// `out`.
     pub fn score_run_at_hip(&self, codes: &[u8], out: &mut Vec<f32>) {
         self.score_codes::<HIP_TURN>(codes.len() / CODE_BYTES, |i| code_at(codes, i), out);
-    }
-
-    /// The lowest over the turns other than the middle one of the weighted
-    /// mean chord to the codes of the items of `keys` ([`order_key`]s), in
-    /// order, appended to `out`. The lower of this and
-    /// [`ChordQuery::score_at_hip`] is [`ChordQuery::score`] (to the
-    /// rounding of the scan's sums, which differs between whole blocks of
-    /// eight and the rest): every turn has the same denominator, so the
-    /// lowest quotient is the lowest sum's. The codes lie anywhere: each is
-    /// prefetched a few codes ahead of its read.
-    fn score_items_off_hip(&self, codes: &[u8], keys: &[u64], out: &mut Vec<f32>) {
-        const AHEAD: usize = 16;
-        let item = |i: usize| keys[i] as u32 as usize;
-        self.score_codes::<OFF_HIP>(
-            keys.len(),
-            |i| {
-                if i + AHEAD < keys.len() {
-                    prefetch(code_at(codes, item(i + AHEAD)));
-                }
-                code_at(codes, item(i))
-            },
-            out,
-        );
     }
 
     /// The scores at the turns of `SET` of codes `code(0..count)`,
@@ -810,30 +786,22 @@ pub fn any_within(q: &ChordQuery, cells: &Cells, codes: &[u8], among: &[u32], ba
     false
 }
 
-/// A far scan of more than this many times the items it is asked for
-/// scores every item at the middle turn and the own hip line alone first
-/// ([`ChordQuery::score_at_hip`]: half the chords), and at the other turns
-/// only the best this many times the items asked for by that. Measured on
-/// the evaluation's grown stores with queries of skeletons not in the
-/// store and query seeds other than the evaluation's (`cargo run
-/// --release --example hip_pass -- STORE QUERIES SEED`): of the exhaustive
-/// scan's top 10 that the every-turn scan's first 6,400 held, the first
-/// 6,400, 12,800 and 25,600 at the hip turn held 600, 600 and 600 of 600
-/// at 1M frames (60 queries, seed 7) and 393, 395 and 399 of 400 at 10M
-/// (40 queries, seed 8), where each pose has ten times the near-copies; of
-/// the every-turn scan's first 400, 23,654, 23,992 and 24,000 of 24,000 at
-/// 1M, 15,271, 15,399 and 15,530 of 16,000 at 10M (measured with the
-/// first pass at the hip turn alone, before the query was turned to its
-/// nearest centre and the own hip line joined it).
-pub const HIP_PASS_FACTOR: usize = 4;
-
-/// The `n` items of the cells `taken` of lowest mean chord to the query,
-/// ranked (ties by item), scored in parallel. Cells of at most
-/// [`HIP_PASS_FACTOR`] times `n` items in all are scored at every turn
-/// ([`lowest_by`]); more in two passes: every item at the middle turn and
-/// the own hip line alone ([`first_pass`]), then the best
-/// [`HIP_PASS_FACTOR`] times `n` of those at the other turns too, whose
-/// best `n` by every line are returned.
+/// The `n` items of the cells `taken` of lowest mean chord to the query
+/// at every line ([`ChordQuery::score`]), ranked (ties by item), scored
+/// in parallel and skipping what cannot be among them ([`bounded_scan`]):
+/// the best `n` of a scan of every item of those cells.
+///
+/// Until 2026-12-25 (third session) a far scan of more than four times
+/// `n` items ranked every item at two of its four lines first (the
+/// middle turn and the own hip line, half the chords), and only the best
+/// four times `n` of those at the other two turns too: a ranking that
+/// could miss an item whose best line was a turn. Scoring every line at
+/// once costs 1.6 times as much a code (`cargo bench --bench scan`), but
+/// the bar is then the `n`-th score at every line rather than the
+/// 4n-th at two, so the bound skips more, and neither the selection of
+/// the 4n nor the gathered second pass is needed: far queries 17-28%
+/// faster at 1M, 10M and on a dense store, with the same answers
+/// (docs/benchmarks-extra.md).
 fn lowest_of_cells(
     q: &ChordQuery,
     cells: &Cells,
@@ -842,43 +810,18 @@ fn lowest_of_cells(
     taken: &[u32],
     n: usize,
 ) -> Ranked {
-    let held: usize = taken.iter().map(|&c| cells.items(c as usize).len()).sum();
-    let first = HIP_PASS_FACTOR.saturating_mul(n);
-    if held <= first {
-        let runs: Vec<_> = taken.iter().map(|&c| cells.items(c as usize)).collect();
-        return lowest_by(q, codes, &runs, n);
-    }
-    let keys = keep_lowest(
-        &first_pass(q, cells, codes, radii, taken, first).keys,
-        first,
-    );
-    // Those scored at the other turns, in place: the lower of that and the
-    // first pass's score is the score at every line.
-    let scored: Vec<Vec<u64>> = keys
-        .par_chunks(1024)
-        .map(|piece| {
-            let mut off = Vec::with_capacity(piece.len());
-            q.score_items_off_hip(codes, piece, &mut off);
-            off.iter()
-                .zip(piece)
-                .map(|(&o, &k)| {
-                    let (d, it) = from_order_key(k);
-                    order_key(d.min(o), it)
-                })
-                .collect()
-        })
-        .collect();
+    let pass = bounded_scan(q, cells, codes, radii, taken, n);
     Ranked {
-        keys: keep_lowest(&scored, n),
+        keys: keep_lowest(&pass.keys, n),
         done: 0,
     }
 }
 
-/// Codes the first pass's workers take at a time ([`first_pass`]): a
-/// few cells, between two updates of the bar.
+/// Codes the scan's workers take at a time ([`bounded_scan`]): a few
+/// cells, between two updates of the bar.
 const PASS_CHUNK: usize = 4096;
 
-/// Buckets the first pass counts its scores in: [`PER_BUCKET`] a unit of
+/// Buckets the far scan counts its scores in: [`PER_BUCKET`] a unit of
 /// mean chord up to 2 (the longest chord), and one for the rest.
 const BUCKETS: usize = 1025;
 const PER_BUCKET: f32 = 512.0;
@@ -893,28 +836,27 @@ fn bucket(d: f32) -> usize {
     }
 }
 
-/// The keys ([`order_key`]) at the first pass's lines alone
-/// ([`ChordQuery::score_at_hip`]) of the items of the cells `taken` that
-/// can be among the `first` lowest, in pieces: at least every item among
-/// those `first`, and only items scored no higher than a bar that `first`
-/// scored items are within.
+/// The keys ([`order_key`]) at every line ([`ChordQuery::score`]) of
+/// the items of the cells `taken` that can be among the `first` lowest,
+/// in pieces: at least every item among those `first`, and only items
+/// scored no higher than a bar that `first` scored items are within.
 ///
 /// The workers take the cells in order, a few at a time, and count each
 /// score within the bar in a bucket of a tally they share; the bar is the
-/// top of the lowest buckets that hold `first` scores, and only falls. An item above
-/// the bar cannot be among the lowest `first`, so its key is not kept;
-/// and by the triangle inequality the start of a run, where the items lie
-/// nearest their centre, can be skipped unscored once its items must
-/// score above the bar ([`HipBound`]). So the keys' lowest `first` are
-/// those of a scan of every item.
-fn first_pass(
+/// top of the lowest buckets that hold `first` scores, and only falls. An
+/// item above the bar cannot be among the lowest `first`, so its key is
+/// not kept; and by the triangle inequality the start of a run, where the
+/// items lie nearest their centre, can be skipped unscored once its items
+/// must score above the bar at every line ([`LineBound`]). So the keys'
+/// lowest `first` are those of a scan of every item.
+fn bounded_scan(
     q: &ChordQuery,
     cells: &Cells,
     codes: &[u8],
     radii: &[u8],
     taken: &[u32],
     first: usize,
-) -> FirstPass {
+) -> BoundedScan {
     use std::sync::atomic::{AtomicU32, AtomicUsize, Ordering::Relaxed};
     // The cells in pieces of at least PASS_CHUNK items.
     let mut chunks = vec![0];
@@ -933,7 +875,7 @@ fn first_pass(
     let bar = AtomicU32::new(u32::MAX);
     let next = AtomicUsize::new(0);
     let finite = total_order_bits(f32::INFINITY);
-    let bound = HipBound::new(q);
+    let bound = LineBound::new(q);
     let (keys, scored): (Vec<Vec<u64>>, Vec<usize>) = (0..rayon::current_num_threads())
         .into_par_iter()
         .map(|_| {
@@ -960,10 +902,7 @@ fn first_pass(
                             }
                         }
                         s.clear();
-                        q.score_run_at_hip(
-                            &codes[from * CODE_BYTES..items.end * CODE_BYTES],
-                            &mut s,
-                        );
+                        q.score_run(&codes[from * CODE_BYTES..items.end * CODE_BYTES], &mut s);
                         scored += s.len();
                         for (&d, it) in s.iter().zip(from as u32..) {
                             if total_order_bits(d) <= below {
@@ -999,28 +938,28 @@ fn first_pass(
             (keys, scored)
         })
         .unzip();
-    FirstPass {
+    BoundedScan {
         keys,
         scored: scored.iter().sum(),
     }
 }
 
-/// What [`first_pass`] kept: the keys, in pieces, and how many items it
-/// scored (the others it skipped).
-struct FirstPass {
+/// What [`bounded_scan`] kept: the keys, in pieces, and how many items
+/// it scored (the others it skipped).
+struct BoundedScan {
     keys: Vec<Vec<u64>>,
     /// Read by the tests, which check that the bound skips.
     #[cfg_attr(not(test), allow(dead_code))]
     scored: usize,
 }
 
-/// Slack on the first pass's bar for the rounding of a score's sums
-/// against its bound's ([`HipBound::skip_below`]): a mean chord of 1e-4,
+/// Slack on the scan's bar for the rounding of a score's sums against
+/// its bound's ([`LineBound::skip_below`]): a mean chord of 1e-4,
 /// where the sums differ by about 1e-6.
 const BAR_SLACK: f32 = 1e-4;
 
-/// A query as the far scan's first pass bounds codes by: per direction,
-/// the chord from the query (at one line) to a code is at least the
+/// A query as the far scan bounds codes by: per direction, the chord
+/// from the query (at one line) to a code is at least the
 /// chord from the query to the code's centre less the chord from the
 /// centre to the code. Summed with the query's weights over the
 /// directions a code shares with it, the code's mean chord is at least
@@ -1028,7 +967,7 @@ const BAR_SLACK: f32 = 1e-4;
 /// to the centre, and those are at most its radius ([`radius`], by the
 /// base weights over its own directions) times the base weights' sum over
 /// them times the largest ratio of the query's weight to the base weight.
-struct HipBound<'a> {
+struct LineBound<'a> {
     q: &'a ChordQuery,
     base: [f32; DIRECTIONS],
     /// The query's weight over the base weight (infinite where only the
@@ -1036,8 +975,8 @@ struct HipBound<'a> {
     ratio: [f32; DIRECTIONS],
 }
 
-impl HipBound<'_> {
-    fn new(q: &ChordQuery) -> HipBound<'_> {
+impl LineBound<'_> {
+    fn new(q: &ChordQuery) -> LineBound<'_> {
         let base = crate::descriptor::base_weights();
         let ratio = std::array::from_fn(|k| {
             if q.w[k] == 0.0 {
@@ -1048,14 +987,13 @@ impl HipBound<'_> {
                 f32::INFINITY
             }
         });
-        HipBound { q, base, ratio }
+        LineBound { q, base, ratio }
     }
 
-    /// The chords from the query at the first pass's lines (its middle
-    /// turn and its own hip line) to a centre, per direction, in code
-    /// units.
-    fn chords(&self, centre: &[f32]) -> [[f32; DIRECTIONS]; 2] {
-        [HIP, OWN].map(|line| {
+    /// The chords from the query at each of its lines to a centre, per
+    /// direction, in code units.
+    fn chords(&self, centre: &[f32]) -> [[f32; DIRECTIONS]; LINES] {
+        std::array::from_fn(|line| {
             let q = &self.q.q[line];
             std::array::from_fn(|k| {
                 let d = [0, 1, 2].map(|j| q[j][k] - centre[j * DIRECTIONS + k] * SCALE);
@@ -1065,16 +1003,16 @@ impl HipBound<'_> {
     }
 
     /// The radius bytes below which the items of a run of `pattern`, with
-    /// `chords` from the query to their centre, score above `bar` at both
-    /// of the first pass's lines (as a float; 0 when none can be told).
-    fn skip_below(&self, chords: &[[f32; DIRECTIONS]; 2], pattern: u32, bar: f32) -> f32 {
+    /// `chords` from the query to their centre, score above `bar` at every
+    /// line (as a float; 0 when none can be told).
+    fn skip_below(&self, chords: &[[f32; DIRECTIONS]; LINES], pattern: u32, bar: f32) -> f32 {
         chords
             .iter()
             .map(|c| self.skip_below_at(c, pattern, bar))
             .fold(f32::INFINITY, f32::min)
     }
 
-    /// [`HipBound::skip_below`] at one line, of `chords` to the centre.
+    /// [`LineBound::skip_below`] at one line, of `chords` to the centre.
     fn skip_below_at(&self, chords: &[f32; DIRECTIONS], pattern: u32, bar: f32) -> f32 {
         if pattern & MIXED != 0 {
             return 0.0;
@@ -1130,64 +1068,6 @@ fn keep_lowest(pieces: &[Vec<u64>], m: usize) -> Vec<u64> {
     keys
 }
 
-/// A hint to bring a code's cache lines in: those of its first and last
-/// bytes (48 bytes span at most two).
-#[inline(always)]
-fn prefetch(code: &[u8; CODE_BYTES]) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
-        // SAFETY: a prefetch reads nothing (and cannot fault); both
-        // addresses are within the code.
-        unsafe {
-            _mm_prefetch::<_MM_HINT_T0>(code.as_ptr().cast());
-            _mm_prefetch::<_MM_HINT_T0>(code.as_ptr().add(CODE_BYTES - 1).cast());
-        }
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    let _ = code;
-}
-
-/// `runs` in a few long pieces, two a thread, for the scans to score in
-/// parallel, each piece in turn into one buffer (in [`lowest_by`] the
-/// bar only drops once a buffer has seen many items).
-fn in_pieces(runs: &[std::ops::Range<usize>]) -> rayon::slice::Chunks<'_, std::ops::Range<usize>> {
-    let pieces = 2 * rayon::current_num_threads();
-    runs.par_chunks(runs.len().div_ceil(pieces).max(1))
-}
-
-/// The `n` items of `runs` of lowest [`ChordQuery::score`], ascending
-/// (ties by item), scored in parallel: each worker keeps only what can
-/// still be among the `n` ([`Lowest`]), not every score.
-fn lowest_by(q: &ChordQuery, codes: &[u8], runs: &[std::ops::Range<usize>], n: usize) -> Ranked {
-    in_pieces(runs)
-        .map(|piece| {
-            let (mut low, mut s) = (Lowest::new(n), Vec::new());
-            for r in piece {
-                s.clear();
-                q.score_run(&codes[r.start * CODE_BYTES..r.end * CODE_BYTES], &mut s);
-                for (&d, it) in s.iter().zip(r.start as u32..) {
-                    low.push(d, it);
-                }
-            }
-            low
-        })
-        .reduce(|| Lowest::new(n), Lowest::merge)
-        .finish()
-}
-
-/// The `n` lowest of a stream of scored items by (score, item), in a
-/// buffer of at most `2n` items (at least 1,024): when it fills, the lowest
-/// `n` are kept and the `n`-th one becomes the bar. An item above the bar
-/// is dropped at once: `n` kept items rank before it. Items are kept as
-/// one integer each, the score's total-order bits above the item, so that
-/// they compare as integers in the order [`best`] sorts them.
-struct Lowest {
-    n: usize,
-    kept: Vec<u64>,
-    bar: u64,
-}
-
 /// `d`'s bits as an integer ordered as `f32::total_cmp` orders floats.
 #[inline(always)]
 fn total_order_bits(d: f32) -> u32 {
@@ -1212,57 +1092,6 @@ fn from_order_key(k: u64) -> (f32, u32) {
 #[inline(always)]
 fn from_total_order_bits(k: u32) -> f32 {
     f32::from_bits(if k >> 31 == 1 { k & !(1 << 31) } else { !k })
-}
-
-impl Lowest {
-    fn new(n: usize) -> Lowest {
-        Lowest {
-            n,
-            kept: Vec::new(),
-            bar: u64::MAX,
-        }
-    }
-
-    #[inline]
-    fn push(&mut self, d: f32, it: u32) {
-        self.push_key(order_key(d, it));
-    }
-
-    /// [`Lowest::push`] of an item already as its key.
-    #[inline]
-    fn push_key(&mut self, key: u64) {
-        if key > self.bar || self.n == 0 {
-            return;
-        }
-        self.kept.push(key);
-        if self.kept.len() >= 2 * self.n.max(512) {
-            // The n-th lowest at n - 1, the lower ones before it.
-            self.kept.select_nth_unstable(self.n - 1);
-            self.kept.truncate(self.n);
-            self.bar = self.kept[self.n - 1];
-        }
-    }
-
-    /// `b`'s items pushed to `a`.
-    fn merge(mut a: Lowest, b: Lowest) -> Lowest {
-        for k in b.kept {
-            a.push_key(k);
-        }
-        a
-    }
-
-    /// The lowest `n` (all, if fewer), to be put in order as far as asked.
-    fn finish(mut self) -> Ranked {
-        let m = self.n.min(self.kept.len());
-        if m > 0 {
-            self.kept.select_nth_unstable(m - 1);
-        }
-        self.kept.truncate(m);
-        Ranked {
-            keys: self.kept,
-            done: 0,
-        }
-    }
 }
 
 /// Scored items, put in order by (score, item) only as far as asked: a
@@ -2251,12 +2080,6 @@ mod tests {
             let (mut fast_hip, mut plain_hip) = (Vec::new(), Vec::new());
             q.score_run_at_hip(&codes, &mut fast_hip);
             q.score_run_at_hip_portable(&codes, &mut plain_hip);
-            // By item, in an order of their own (the far scan's second
-            // pass): put back in item order.
-            let keys: Vec<u64> = (0..300u32).rev().map(|it| order_key(1.0, it)).collect();
-            let mut off = Vec::new();
-            q.score_items_off_hip(&codes, &keys, &mut off);
-            let fast_off: Vec<f32> = off.into_iter().rev().collect();
             for (i, c) in codes.chunks_exact(CODE_BYTES).enumerate() {
                 let p: Directions = std::array::from_fn(|k| {
                     Vec3::new(
@@ -2281,8 +2104,7 @@ mod tests {
                 let want = at_turn.iter().copied().fold(f32::INFINITY, f32::min);
                 assert!((fast[i] - want).abs() < 1e-4, "{} vs {want}", fast[i]);
                 assert!((fast[i] - plain[i]).abs() < 1e-5);
-                // The first pass's lines: the middle turn and the own hip
-                // line.
+                // The middle turn and the own hip line alone.
                 assert_eq!(TURNS_DEGREES[HIP], 0.0);
                 let want = at_turn[HIP].min(at_turn[OWN]);
                 assert!(
@@ -2292,27 +2114,16 @@ mod tests {
                 );
                 assert!((fast_hip[i] - plain_hip[i]).abs() < 1e-5);
                 assert!(fast_hip[i] >= fast[i] - 1e-6);
-                // The turns other than the middle one, and with the first
-                // pass's lines every line.
-                let want = [at_turn[0], at_turn[2]]
-                    .into_iter()
-                    .fold(f32::INFINITY, f32::min);
-                assert!(
-                    (fast_off[i] - want).abs() < 1e-4,
-                    "{} vs {want}",
-                    fast_off[i]
-                );
-                assert!((fast_off[i].min(fast_hip[i]) - fast[i]).abs() < 1e-6);
             }
         }
     }
 
     /// The AVX2 scan, which scores codes eight at a time and the rest one
     /// by one, against the portable loop for every count of codes across
-    /// three blocks, at every line, at the first pass's lines alone, and
-    /// at the other turns by item (codes read in any order); among them codes with no
-    /// direction (and so none on both sides), whose score is infinite, and
-    /// some without one the query has.
+    /// three blocks, at every line and at the middle turn and own hip line
+    /// alone; among them codes with no direction (and so none on both
+    /// sides), whose score is infinite, and some without one the query
+    /// has.
     #[test]
     fn the_blocked_scan_is_the_portable_scan_for_every_count() {
         let mut rng = crate::variants::Rng::new(21);
@@ -2331,38 +2142,18 @@ mod tests {
         let mut qd = pose(&mut rng);
         qd[9] = Vec3::ZERO;
         let q = ChordQuery::turned_by(&qd, &w, 0.3);
-        for (n, set) in (0..=27).flat_map(|n| [(n, EVERY_TURN), (n, HIP_TURN), (n, OFF_HIP)]) {
+        for (n, set) in (0..=27).flat_map(|n| [(n, EVERY_TURN), (n, HIP_TURN)]) {
             let run = &codes[..n * CODE_BYTES];
-            // The codes scored: the first n, in order, or by item in an
-            // order of their own (some twice, when 5 divides n).
-            let items: Vec<u32> = (0..n as u32)
-                .map(|i| {
-                    if set == OFF_HIP {
-                        (i * 5) % n as u32
-                    } else {
-                        i
-                    }
-                })
-                .collect();
             let (mut fast, mut plain) = (Vec::new(), Vec::new());
-            match set {
-                HIP_TURN => {
-                    q.score_run_at_hip(run, &mut fast);
-                    q.score_run_at_hip_portable(run, &mut plain);
-                }
-                OFF_HIP => {
-                    let keys: Vec<u64> = items.iter().map(|&it| order_key(0.0, it)).collect();
-                    q.score_items_off_hip(&codes, &keys, &mut fast);
-                    let code = |i: usize| code_at(&codes, items[i] as usize);
-                    q.score_codes_portable::<OFF_HIP>(n, code, &mut plain);
-                }
-                _ => {
-                    q.score_run(run, &mut fast);
-                    q.score_run_portable(run, &mut plain);
-                }
+            if set == HIP_TURN {
+                q.score_run_at_hip(run, &mut fast);
+                q.score_run_at_hip_portable(run, &mut plain);
+            } else {
+                q.score_run(run, &mut fast);
+                q.score_run_portable(run, &mut plain);
             }
             assert_eq!(fast.len(), n);
-            for ((a, b), &i) in fast.iter().zip(&plain).zip(&items) {
+            for ((a, b), i) in fast.iter().zip(&plain).zip(0..) {
                 if i % 7 == 3 {
                     assert_eq!((*a, *b), (f32::INFINITY, f32::INFINITY), "code {i} of {n}");
                 } else {
@@ -2396,20 +2187,11 @@ mod tests {
         assert_eq!(got, want);
     }
 
-    /// The far scan of `items`, plainly: the best [`HIP_PASS_FACTOR`]
-    /// times `n` at the first pass's lines alone (all of them, if no more),
-    /// and of those the best `n` at every line.
-    fn two_passes(q: &ChordQuery, codes: &[u8], items: &[u32], n: usize) -> Vec<(f32, u32)> {
+    /// The far scan of `items`, plainly: the best `n` by the score at
+    /// every line, ties by item.
+    fn plain_scan(q: &ChordQuery, codes: &[u8], items: &[u32], n: usize) -> Vec<(f32, u32)> {
         let code = |it: u32| &codes[it as usize * CODE_BYTES..][..CODE_BYTES];
-        let mut first = items.to_vec();
-        if items.len() > HIP_PASS_FACTOR * n {
-            let at_hip = items.iter().map(|&it| (q.score_at_hip(code(it)), it));
-            first = best(at_hip.collect(), HIP_PASS_FACTOR * n)
-                .into_iter()
-                .map(|(_, it)| it)
-                .collect();
-        }
-        best(first.iter().map(|&it| (q.score(code(it)), it)).collect(), n)
+        best(items.iter().map(|&it| (q.score(code(it)), it)).collect(), n)
     }
 
     /// The codes `raw` (rows) as the index stores them by their cells
@@ -2425,8 +2207,8 @@ mod tests {
         (a.cells, codes, a.radii)
     }
 
-    /// The cell scan with every cell scanned is the exhaustive ranking by
-    /// the same two passes; every item lands in exactly one cell.
+    /// The cell scan with every cell scanned is the exhaustive ranking at
+    /// every line; every item lands in exactly one cell.
     #[test]
     fn scanning_every_cell_is_the_exhaustive_ranking() {
         let mut rng = crate::variants::Rng::new(9);
@@ -2444,15 +2226,14 @@ mod tests {
             let mut all = Vec::new();
             q.score_run_portable(&codes, &mut all);
             let every: Vec<u32> = (0..n as u32).collect();
-            let want = two_passes(&q, &codes, &every, 50);
+            let want = plain_scan(&q, &codes, &every, 50);
             assert_eq!(got.len(), 50);
             for (g, w) in got.iter().zip(&want) {
                 assert!((g.0 - w.0).abs() < 1e-5, "{g:?} {w:?}");
             }
-            // The first pass can only lose items: each of the best 50 is no
-            // better than the 50 best at every turn of all the items.
+            // The same as the blocked scan's scores of every item ranked.
             let full = best(all.iter().copied().zip(0u32..).collect(), 50);
-            assert!(got.iter().zip(&full).all(|(g, f)| g.0 >= f.0 - 1e-6));
+            assert!(got.iter().zip(&full).all(|(g, f)| (g.0 - f.0).abs() < 1e-5));
             // A partial scan scores at least the share asked for: the
             // cells in order until they hold it.
             let part = nearest_by_chords(&q, &cells, &codes, &radii, n / 10, 50);
@@ -2464,7 +2245,7 @@ mod tests {
                 taken.extend(cells.items(c as usize).map(|it| it as u32));
             }
             assert!(taken.len() < n);
-            let want = two_passes(&q, &codes, &taken, 50);
+            let want = plain_scan(&q, &codes, &taken, 50);
             assert_eq!(part.len(), 50);
             for (p, w) in part.iter().zip(&want) {
                 assert!((p.0 - w.0).abs() < 1e-5, "{p:?} {w:?}");
@@ -2502,13 +2283,13 @@ mod tests {
         }
     }
 
-    /// The far scan's first pass skipping runs by the triangle inequality
-    /// keeps what a scan of every item at its lines keeps: clustered
+    /// The far scan skipping runs by the triangle inequality keeps what a
+    /// scan of every item at every line keeps: clustered
     /// codes (so that it skips), some with directions missing (so that
     /// cells hold runs of several patterns), queries near and far, with
     /// the base weights and with group weights of their own.
     #[test]
-    fn the_first_pass_keeps_the_lowest_of_every_item() {
+    fn the_bounded_scan_keeps_the_lowest_of_every_item() {
         let mut rng = crate::variants::Rng::new(23);
         let base = base_weights();
         let centres: Vec<Directions> = (0..40).map(|_| pose(&mut rng)).collect();
@@ -2537,7 +2318,41 @@ mod tests {
                 encode_code(&d)
             })
             .collect();
-        let (fitted, of) = fit_and_assign(&raw, &base);
+        let (mut fitted, mut of) = fit_and_assign(&raw, &base);
+        // And cells of their own, for queries of one pose: one cell
+        // exactly at its own hip line, of loose copies and more than a
+        // worker takes at a time, which such a query scans first and
+        // sets its bar by; then, at each turn of such a query turned by
+        // each of the offsets the cases take and at its own hip line (one
+        // degree further), cells of close copies. Those score lower at their turn than the first
+        // cell's copies do, and far higher at the other lines: a bound at
+        // fewer lines than every one would skip them.
+        let turned_pose = pose(&mut rng);
+        let offsets = [0.0, 0.2, -0.5];
+        let mut raw = raw;
+        let mut cell_of = |at: f32, count: usize, by: f64, rng: &mut crate::variants::Rng| {
+            let r = glam::Mat3::from_rotation_y(at);
+            let centre = turned_pose.map(|v| r * v);
+            let cell = (fitted.len() / CENTRE) as u32;
+            fitted.extend((0..3).flat_map(|j| centre.map(|v| v[j])));
+            for _ in 0..count {
+                raw.extend(encode_code(&near(rng, &centre, by)));
+                of.push(cell);
+            }
+        };
+        cell_of(hip_turn(&turned_pose), PASS_CHUNK + 100, 0.1, &mut rng);
+        for offset in offsets {
+            for a in &line_angles(&turned_pose, offset)[..TURNS] {
+                cell_of(a + 1f32.to_radians(), 100, 0.01, &mut rng);
+            }
+        }
+        cell_of(
+            hip_turn(&turned_pose) + 1f32.to_radians(),
+            100,
+            0.01,
+            &mut rng,
+        );
+        let n = of.len();
         let (cells, codes, radii) = arranged(&raw, fitted, &of);
         assert!(cells.runs_tile_the_cells());
         assert!(
@@ -2555,7 +2370,9 @@ mod tests {
                     *x *= [0.2, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 20.0][k % 8];
                 }
             }
-            let mut d = if case % 2 == 0 {
+            let mut d = if case % 4 == 2 {
+                turned_pose
+            } else if case % 2 == 0 {
                 near(&mut rng, &centres[case % centres.len()], 0.1)
             } else {
                 pose(&mut rng)
@@ -2563,12 +2380,11 @@ mod tests {
             if case % 4 == 3 {
                 d[5] = Vec3::ZERO;
             }
-            // Turned off its hip line: the bound holds at both of the first
-            // pass's lines.
-            let q = ChordQuery::turned_by(&d, &w, [0.0, 0.2, -0.5][case % 3]);
+            // Turned off its hip line: the bound holds at every line.
+            let q = ChordQuery::turned_by(&d, &w, offsets[case % 3]);
             let order = q.cell_order(&cells);
             let mut all = Vec::new();
-            q.score_run_at_hip_portable(&codes, &mut all);
+            q.score_run_portable(&codes, &mut all);
             // On one worker, which skips as a query's scan of many more
             // cells would; and on the tests' pool, whose workers can take
             // this few cells all before a bar is set.
@@ -2579,11 +2395,11 @@ mod tests {
                         .build()
                         .unwrap();
                     let pass =
-                        one.install(|| first_pass(&q, &cells, &codes, &radii, &order, first));
+                        one.install(|| bounded_scan(&q, &cells, &codes, &radii, &order, first));
                     skipped += n - pass.scored;
                     pass
                 } else {
-                    first_pass(&q, &cells, &codes, &radii, &order, first)
+                    bounded_scan(&q, &cells, &codes, &radii, &order, first)
                 };
                 let mut got = keep_lowest(&pass.keys, first);
                 got.sort_unstable();
@@ -2608,7 +2424,7 @@ mod tests {
                 // And the whole scan ranks as the every-item scan does.
                 let scan =
                     lowest_of_cells(&q, &cells, &codes, &radii, &every, first / 4).into_sorted();
-                let plain = two_passes(&q, &codes, &(0..n as u32).collect::<Vec<_>>(), first / 4);
+                let plain = plain_scan(&q, &codes, &(0..n as u32).collect::<Vec<_>>(), first / 4);
                 for (g, w) in scan.iter().zip(&plain) {
                     assert!((g.0 - w.0).abs() < 1e-5, "case {case}: {g:?} {w:?}");
                 }
@@ -2709,12 +2525,13 @@ mod tests {
         }
     }
 
-    /// The stream's lowest are `best` of everything pushed: with many
-    /// equal scores (ties with the bar), NaNs, and every `n` from none to
-    /// more than the items; put in order whole, or range by range as far
-    /// as asked (from 1 item to past the end), they are `best`'s order.
+    /// The lowest keys of pieces ([`keep_lowest`], as the far scan keeps
+    /// them) are `best` of all: with many equal scores (ties with the
+    /// bar), NaNs, and every `n` from none to more than the items; put in
+    /// order whole, or range by range as far as asked (from 1 item to past
+    /// the end), they are `best`'s order.
     #[test]
-    fn lowest_of_a_stream_is_the_best_of_all() {
+    fn the_lowest_kept_are_the_best_of_all() {
         let mut rng = crate::variants::Rng::new(3);
         for round in 0..40 {
             let len = [0, 1, 700, 5000][round % 4];
@@ -2727,14 +2544,16 @@ mod tests {
                         // Few distinct values: many ties.
                         (r % 50) as f32 / 7.0
                     };
-                    (d, (i as u32).wrapping_mul(2_654_435_761) % 100_000)
+                    (d, (i as u32).wrapping_mul(2_654_435_761))
                 })
                 .collect();
+            let keys: Vec<u64> = all.iter().map(|&(d, it)| order_key(d, it)).collect();
+            let pieces: Vec<Vec<u64>> = keys.chunks(333).map(<[u64]>::to_vec).collect();
+            let kept = |n: usize| Ranked {
+                keys: keep_lowest(&pieces, n),
+                done: 0,
+            };
             for n in [0, 1, 10, 511, 600, 2000, 6000] {
-                let mut low = Lowest::new(n);
-                for &(d, it) in &all {
-                    low.push(d, it);
-                }
                 let same = |g: &[(f32, u32)], w: &[(f32, u32)]| {
                     assert_eq!(g.len(), w.len(), "len {len}, n {n}");
                     for (g, w) in g.iter().zip(w) {
@@ -2742,11 +2561,7 @@ mod tests {
                     }
                 };
                 let want = best(all.clone(), n);
-                let mut ranked = Lowest::new(n);
-                for &(d, it) in &all {
-                    ranked.push(d, it);
-                }
-                let mut ranked = ranked.finish();
+                let mut ranked = kept(n);
                 let mut asked = Vec::new();
                 let mut from = 0;
                 for to in [1, 3, 3, 100, 101, 250, 6001, 7000] {
@@ -2756,7 +2571,7 @@ mod tests {
                 same(&asked, &want);
                 // Asked again from the start, and out of turn.
                 same(&ranked.range(0, 2), &want[..want.len().min(2)]);
-                same(&low.finish().into_sorted(), &want);
+                same(&kept(n).into_sorted(), &want);
             }
         }
     }
