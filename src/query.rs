@@ -45,7 +45,7 @@ use crate::align::{Weights, direction_weights, distance, similarity};
 use crate::descriptor::packing::quantise;
 use crate::descriptor::{DIRECTIONS, Directions};
 use crate::index::KeyIndex;
-use crate::index::cells::{CellOrder, ChordQuery, any_within, nearest_in};
+use crate::index::cells::{CellOrder, ChordQuery, Ranked, any_within, nearest_in};
 use crate::store::{Snapshot, StoreError};
 use rayon::prelude::*;
 use std::collections::{HashMap, HashSet};
@@ -125,6 +125,16 @@ pub const FAR_MIN_SCAN: usize = 20_000;
 /// a larger budget buys them back (0.999 from 200, 1.000 from 400, in the
 /// evaluation's budget sweep; BENCHMARKS.md).
 pub const FAR_MAX_CANDIDATES: usize = 6_400;
+
+/// A far query's cell scan first ranks only the frames of this many
+/// rounds past the first (the budget times 2^this, at most
+/// [`FAR_MAX_CANDIDATES`]), and ranks all [`FAR_MAX_CANDIDATES`] only for
+/// rounds that go further. The best `n` by the mean chord are the first
+/// `n` of any longer such ranking, so the rounds take the same frames
+/// either way: this sets the cost, not the answer. The scan keeps only
+/// what can be among the frames it is asked for, and skips by a bar that
+/// many fewer frames set lower.
+pub const FAR_FIRST_ROUNDS: u32 = 4;
 
 /// A bound on how far a distance from the index file's compact copy of a
 /// frame (its code: 8 bits per Cartesian coordinate, chord error up to
@@ -684,24 +694,18 @@ impl Rerank<'_> {
     }
 
     /// A far query's candidates from the index's cells: the cell scan
-    /// ranks up to [`FAR_MAX_CANDIDATES`] frames by mean chord, and they
-    /// are taken best first, the candidate budget and then rounds of twice
-    /// as many, until [`STABLE_ROUNDS`] rounds in a row leave the top k
-    /// unchanged (the tree's rule).
+    /// ranks up to [`FAR_MAX_CANDIDATES`] frames by mean chord (the first
+    /// [`FAR_FIRST_ROUNDS`] rounds' worth first), and they are taken best
+    /// first, the candidate budget and then rounds of twice as many, until
+    /// [`STABLE_ROUNDS`] rounds in a row leave the top k unchanged (the
+    /// tree's rule).
     fn cell_rounds(&mut self) {
-        let (k, index) = (self.opts.k.max(1), self.index);
-        let cell_size = index.len() / index.cells().len().max(1);
-        let scan = (FAR_SCAN_CELLS * cell_size).max(FAR_MIN_SCAN);
-        let (cq, order) = self.chords();
-        let mut ranked = nearest_in(
-            cq,
-            index.cells(),
-            index.codes(),
-            index.radii(),
-            order,
-            scan,
-            FAR_MAX_CANDIDATES,
-        );
+        let k = self.opts.k.max(1);
+        let first = self.budget().saturating_mul(1 << FAR_FIRST_ROUNDS);
+        let shallow = first.min(FAR_MAX_CANDIDATES);
+        let mut ranked = self.cell_ranking(shallow);
+        // A scan that held fewer than it was asked for has no more to give.
+        let mut deep = shallow >= FAR_MAX_CANDIDATES || ranked.len() < shallow;
         let (mut taken, mut m) = (0, self.budget().min(ranked.len()));
         let (mut last, mut stable) = (Vec::new(), 0);
         loop {
@@ -723,12 +727,39 @@ impl Rerank<'_> {
             } else {
                 0
             };
-            if stable >= STABLE_ROUNDS || m >= ranked.len() {
+            if stable >= STABLE_ROUNDS {
+                break;
+            }
+            // Past the shallow ranking: the deep one, whose first items are
+            // the shallow one's, before the next round is cut to a length.
+            if 2 * m > ranked.len() && !deep {
+                ranked = self.cell_ranking(FAR_MAX_CANDIDATES);
+                deep = true;
+            }
+            if m >= ranked.len() {
                 break;
             }
             last = now;
             m = (2 * m).min(ranked.len());
         }
+    }
+
+    /// The best `n` frames of a far query's cell scan by the mean chord
+    /// ([`FAR_SCAN_CELLS`]), put in order as far as asked.
+    fn cell_ranking(&mut self, n: usize) -> Ranked {
+        let index = self.index;
+        let cell_size = index.len() / index.cells().len().max(1);
+        let scan = (FAR_SCAN_CELLS * cell_size).max(FAR_MIN_SCAN);
+        let (cq, order) = self.chords();
+        nearest_in(
+            cq,
+            index.cells(),
+            index.codes(),
+            index.radii(),
+            order,
+            scan,
+            n,
+        )
     }
 
     /// The gids of `g`'s clip within `radius` frames of it.

@@ -2261,6 +2261,23 @@ mod tests {
                     "scan {scan}"
                 );
             }
+            // The best few of a scan are the first of its best many (what
+            // a far query's shallow ranking rests on, `query::cell_rounds`;
+            // its scan covers more than the many, so both take the same
+            // cells).
+            for scan in [2 * n / 3, n] {
+                let many = nearest_by_chords(&q, &cells, &codes, &radii, scan, 1600);
+                for few in [1, 16, 50, 400] {
+                    let got = nearest_by_chords(&q, &cells, &codes, &radii, scan, few);
+                    assert_eq!(got.len(), few);
+                    for (g, m) in got.iter().zip(&many) {
+                        assert!(
+                            g.1 == m.1 && (g.0 - m.0).abs() < 1e-5,
+                            "scan {scan} few {few}: {g:?} {m:?}"
+                        );
+                    }
+                }
+            }
             // The cells' order is by the centres' scores; the probe is the
             // lowest score over the first cells' items, plainly.
             let order = q.cell_order(&cells);
