@@ -17,10 +17,11 @@
 //! cell nearest it, `ChordQuery::toward_nearest`, and at its own hip line
 //! too) among the nearest [`FAR_SCAN_CELLS`] cells' frames
 //! (`crate::index::cells`; the scan skips runs of frames that cannot be
-//! among them by the triangle inequality), best first, the candidate budget and then rounds of twice as many until
-//! two rounds in a row leave the top k unchanged (at most
-//! [`FAR_MAX_CANDIDATES`]); if they leave its k-th match within
-//! [`FAR_MATCH`] after all, the tree's rounds follow.
+//! among them by the triangle inequality), best first, the candidate
+//! budget and then rounds of twice as many until two rounds in a row leave
+//! the top k unchanged (at most [`FAR_MAX_CANDIDATES`], the first
+//! [`FAR_FIRST_ROUNDS`] rounds' worth ranked first); if they leave its
+//! k-th match within [`FAR_MATCH`] after all, the tree's rounds follow.
 //! Then it reranks every frame within a moment of the best 2k moments and
 //! around the best 3k the same way, scores the best 3k exactly from the
 //! store, and then every frame whose compact distance is within
