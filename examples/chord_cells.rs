@@ -11,7 +11,7 @@
 use posedb::advanced::Internals;
 use posedb::align::direction_weights;
 use posedb::db::PoseDb;
-use posedb::query::{FAR_MIN_SCAN, FAR_SCAN_CELLS, QueryPose, SearchOptions};
+use posedb::query::{QueryPose, SearchOptions};
 use std::path::Path;
 use std::time::Instant;
 
@@ -43,8 +43,7 @@ fn main() {
     };
     let (srcs, _) = posedb::eval::sources(Path::new("../shared/data/bvh"));
     let queries = posedb::eval::speed_queries(&srcs, 2 * per_half, seed ^ posedb::eval::SPEED_SEED);
-    let cell_size = index.len() / index.cells().len().max(1);
-    let searched = (FAR_SCAN_CELLS * cell_size).max(FAR_MIN_SCAN) as f64 / index.len() as f64;
+    let searched = posedb::query::far_scan_frames(index.as_ref()) as f64 / index.len() as f64;
     let mut shares: Vec<f64> = args.get(5).map_or(vec![0.015, 0.03, 0.047], |s| {
         s.split(',')
             .map(|p| p.parse::<f64>().expect("PERCENT") / 100.0)

@@ -101,6 +101,13 @@ pub const FAR_SCAN_CELLS: usize = 150;
 /// index): 20,000 codes cost about 0.7 ms on the evaluation machine.
 pub const FAR_MIN_SCAN: usize = 20_000;
 
+/// Frames a far query's cell scan covers in `index`: [`FAR_SCAN_CELLS`]
+/// times its mean cell size, at least [`FAR_MIN_SCAN`].
+pub fn far_scan_frames(index: &dyn KeyIndex) -> usize {
+    let cell_size = index.len() / index.cells().len().max(1);
+    (FAR_SCAN_CELLS * cell_size).max(FAR_MIN_SCAN)
+}
+
 /// Frames a far query's cell scan ranks by the mean chord, best first,
 /// for its rounds (`Rerank::cell_rounds`): they start at the query's
 /// candidate budget ([`SearchOptions::candidates`], as the kd-tree's
@@ -749,8 +756,7 @@ impl Rerank<'_> {
     /// ([`FAR_SCAN_CELLS`]), put in order as far as asked.
     fn cell_ranking(&mut self, n: usize) -> Ranked {
         let index = self.index;
-        let cell_size = index.len() / index.cells().len().max(1);
-        let scan = (FAR_SCAN_CELLS * cell_size).max(FAR_MIN_SCAN);
+        let scan = far_scan_frames(index);
         let (cq, order) = self.chords();
         nearest_in(
             cq,

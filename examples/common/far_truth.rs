@@ -46,6 +46,5 @@ pub fn far_truth(
 
 /// The frames the search's far scan covers (`Rerank::cell_rounds`).
 pub fn far_scan(index: &dyn KeyIndex) -> usize {
-    let cell_size = index.len() / index.cells().len().max(1);
-    (posedb::query::FAR_SCAN_CELLS * cell_size).max(posedb::query::FAR_MIN_SCAN)
+    posedb::query::far_scan_frames(index)
 }
