@@ -19,6 +19,14 @@
 //! frames on their clip re-rigged, each by the next transform of the
 //! evaluation's re-rig rows (`eval::crossrig::rerig_transforms`, all at
 //! once among them): stored motion on skeletons not in the store.
+//!
+//! With `SPEED_HALVES_TRUTH=FILE`, the exact scans' answers and times are
+//! read from FILE when it exists (written by an earlier run on the same
+//! store, or a copy of it, with the same arguments: its first line holds
+//! them and the store's frame count, and a file of others is refused),
+//! else computed and written there: a 10M-frame store's 200 exact scans
+//! take about 8 minutes, so indexes built another way on the same store
+//! (a copy with its index rebuilt) can be compared on them.
 use posedb::advanced::Internals;
 use posedb::db::PoseDb;
 use posedb::eval::quantile;
@@ -82,14 +90,22 @@ fn main() {
         snap.frame_count(),
         queries.len()
     );
+    let mut truths = Truths::open(&format!(
+        "{} {n} {budget} {rerigged_n} {seed}",
+        snap.frame_count()
+    ));
     for (name, half) in &groups {
         let (mut te, mut ti, mut scored) = (Vec::new(), Vec::new(), Vec::new());
         let (mut hits, mut total, mut first) = (0usize, 0usize, 0usize);
         for &(clip, frame, row) in half {
             let pose = QueryPose::of_frame(clip, frame);
-            let t = Instant::now();
-            let truth = posedb::query::search(&snap, None, &pose, &exact).expect("scan");
-            te.push(t.elapsed().as_secs_f64() * 1e3);
+            let (ms, truth) = truths.next(|| {
+                let t = Instant::now();
+                let r = posedb::query::search(&snap, None, &pose, &exact).expect("scan");
+                let ms = t.elapsed().as_secs_f64() * 1e3;
+                (ms, r.matches.iter().map(|m| (m.clip_id, m.frame)).collect())
+            });
+            te.push(ms);
             let t = Instant::now();
             let got =
                 posedb::query::search(&snap, Some(index.as_ref()), &pose, &opts).expect("search");
@@ -97,16 +113,15 @@ fn main() {
             scored.push(got.candidates as f64);
             let key = |m: &posedb::query::Match| (m.clip_id, m.frame);
             let found = truth
-                .matches
                 .iter()
-                .filter(|m| got.matches.iter().any(|g| key(g) == key(m)))
+                .filter(|&&t| got.matches.iter().any(|g| key(g) == t))
                 .count();
-            if found < truth.matches.len() && !row.is_empty() {
-                println!("  {row}: {found} of {}", truth.matches.len());
+            if found < truth.len() && !row.is_empty() {
+                println!("  {row}: {found} of {}", truth.len());
             }
             hits += found;
-            total += truth.matches.len();
-            first += usize::from(got.matches.first().map(key) == truth.matches.first().map(key));
+            total += truth.len();
+            first += usize::from(got.matches.first().map(key) == truth.first().copied());
         }
         println!(
             "{name}: {} queries; exact median {:.1} ms p95 {:.1}; indexed median {:.2} ms p95 {:.2} ({:.0}x); recall@10 {:.3}, recall@1 {:.3}; frames scored median {:.0}",
@@ -136,5 +151,75 @@ fn main() {
             quantile(&mut row_ms.clone(), 0.5),
             quantile(&mut row_ms, 0.95),
         );
+    }
+}
+
+/// One exact scan's milliseconds and matches (clip id, frame).
+type Truth = (f64, Vec<(u64, u32)>);
+
+/// The exact scans' answers, from `SPEED_HALVES_TRUTH`'s file or computed
+/// (and then written there): one line a query, its scan's milliseconds
+/// then its matches as `clip:frame`.
+struct Truths {
+    read: Option<std::vec::IntoIter<Truth>>,
+    write: Option<(std::path::PathBuf, String)>,
+}
+
+impl Truths {
+    fn open(args: &str) -> Truths {
+        let Some(path) = std::env::var_os("SPEED_HALVES_TRUTH").map(std::path::PathBuf::from)
+        else {
+            return Truths {
+                read: None,
+                write: None,
+            };
+        };
+        let Ok(text) = std::fs::read_to_string(&path) else {
+            return Truths {
+                read: None,
+                write: Some((path, format!("{args}\n"))),
+            };
+        };
+        let mut lines = text.lines();
+        let head = lines.next().unwrap_or_default();
+        assert_eq!(
+            head,
+            args,
+            "{} was written for other arguments",
+            path.display()
+        );
+        let parsed: Vec<Truth> = lines
+            .map(|l| {
+                let mut w = l.split(' ');
+                let ms = w.next().and_then(|t| t.parse().ok()).expect("milliseconds");
+                let matches = w
+                    .map(|m| {
+                        let (c, f) = m.split_once(':').expect("clip:frame");
+                        (c.parse().expect("clip"), f.parse().expect("frame"))
+                    })
+                    .collect();
+                (ms, matches)
+            })
+            .collect();
+        Truths {
+            read: Some(parsed.into_iter()),
+            write: None,
+        }
+    }
+
+    fn next(&mut self, scan: impl FnOnce() -> Truth) -> Truth {
+        if let Some(r) = &mut self.read {
+            return r.next().expect("as many answers as queries");
+        }
+        let (ms, matches) = scan();
+        if let Some((path, text)) = &mut self.write {
+            text.push_str(&format!("{ms}"));
+            for (c, f) in &matches {
+                text.push_str(&format!(" {c}:{f}"));
+            }
+            text.push('\n');
+            std::fs::write(path, text.as_bytes()).expect("the answers' file");
+        }
+        (ms, matches)
     }
 }

@@ -84,9 +84,10 @@ pub const FAR_PROBE_CELLS: usize = 4;
 
 /// Cells a far query's cell scan scores (`KeyIndex::nearest_by_chords`),
 /// nearest first, counted as this many times the index's mean cell size.
-/// With about sqrt(n) cells, a fixed count scans a share of the frames
-/// that falls as the store grows (15% at 1M frames, 4.7% at 10M), as an
-/// inverted file's probe count is kept. Measured with 60 queries of
+/// A fixed count scans a share of the frames that falls as the store
+/// grows, as an inverted file's probe count is kept: 15% at 1M frames and,
+/// with cells of about 1,000 frames beyond 1M (`cells::cell_count`), 1.5%
+/// at 10M (4.7% with the square-root cells before). Measured with 60 queries of
 /// skeletons not in the store for each of two query seeds other than the
 /// evaluation's (`cargo run --release --example chord_cells -- STORE 60
 /// 400 SEED`, seeds 7 and 8): at 1M the exact top 10 among the first 400

@@ -1153,14 +1153,34 @@ pub fn best(mut v: Vec<(f32, u32)>, n: usize) -> Vec<(f32, u32)> {
 }
 
 /// Cells for `n` items: about the square root of `n` (so that a cell
-/// holds about as many items as there are cells), between 1 and
+/// holds about as many items as there are cells) up to [`CELL_ITEMS`]
+/// squared items, and one per [`CELL_ITEMS`] items beyond, between 1 and
 /// [`MAX_CELLS`].
+///
+/// A far query scans a fixed count of mean cells
+/// (`query::FAR_SCAN_CELLS`), so with square-root cells its scan grew with
+/// the square root of the store: 150,000 codes at 1M frames, 475,000 at
+/// 10M, where it was most of a far query's time. Cells of a fixed size
+/// beyond 1M keep the scan at the 150 cells of about 1,000 items it was
+/// measured with at 1M. On the evaluation's 10M store (100 queries of
+/// skeletons not in the store, the evaluation's seed, `speed_halves` on a
+/// copy with its index rebuilt, three runs each way) the far median fell
+/// from 3.88-4.16 to 3.08-3.55 ms with recall@10 1.000 either way, where
+/// 47 of the square-root cells (as many codes) lost answers (0.986): the
+/// finer cells put the scan's codes nearer the query. The cost is at the
+/// build: the assignment scores about 4 sqrt(C) centres a frame, 5.6 to
+/// 9.8 s at 10M (`examples/index_phases.rs`).
 pub fn cell_count(n: usize) -> usize {
-    ((n as f64).sqrt().round() as usize).clamp(1, MAX_CELLS)
+    let root = (n as f64).sqrt().round() as usize;
+    root.max(n / CELL_ITEMS).clamp(1, MAX_CELLS)
 }
 
-/// Most cells an index has.
-pub const MAX_CELLS: usize = 4096;
+/// Items a cell holds on average in a store of more than this many
+/// squared ([`cell_count`]).
+pub const CELL_ITEMS: usize = 1000;
+
+/// Most cells an index has: cells grow again past 16M frames.
+pub const MAX_CELLS: usize = 16384;
 /// Sample codes per cell the centres are fitted on.
 const SAMPLE_PER_CELL: usize = 24;
 /// Lloyd iterations of the fit.
@@ -1962,6 +1982,34 @@ pub fn arrange(codes: &[u8], centres: Vec<f32>, of: &[u32]) -> Arranged {
 mod tests {
     use super::*;
     use crate::descriptor::base_weights;
+
+    /// Cells hold about sqrt(n) items up to a million, then about
+    /// CELL_ITEMS each, so a far scan of FAR_SCAN_CELLS mean cells covers
+    /// about the same frames beyond a million; and never more than the
+    /// reader accepts.
+    #[test]
+    fn cells_are_the_square_root_then_a_fixed_size() {
+        for (n, cells) in [
+            (0, 1),
+            (1, 1),
+            (10_000, 100),
+            (250_000, 500),
+            (1_000_000, 1000),
+            (1_012_410, 1012),
+            (1_363_232, 1363),
+            (10_027_680, 10_027),
+            (16_384_000, MAX_CELLS),
+            (100_000_000, MAX_CELLS),
+        ] {
+            assert_eq!(cell_count(n), cells, "{n} items");
+        }
+        // The size of a cell, by the far scan's rule, stays within a few
+        // percent of CELL_ITEMS from 1M to 16M items.
+        for n in [1_000_000, 2_000_000, 4_100_000, 10_000_000, 16_000_000] {
+            let size = n / cell_count(n);
+            assert!((CELL_ITEMS..CELL_ITEMS + 30).contains(&size), "{n}: {size}");
+        }
+    }
 
     /// `n` random poses' codes as unit coordinates (points to assign).
     fn unit_poses(rng: &mut crate::variants::Rng, n: usize) -> Vec<[f32; CENTRE]> {
