@@ -214,3 +214,65 @@ fn queries_from_other_processes_while_an_ingest_runs() {
     assert!(grew.windows(2).all(|w| w[0] <= w[1]), "{grew:?}");
     assert_eq!(check_whole(&db).len(), files + 1);
 }
+
+/// A store held open read-only by this process sees what other processes
+/// commit: its snapshots reuse the clip records read at the same store
+/// generation (`store::ClipCache`), and each commit by any process raises
+/// the generation, so a clip ingested or removed elsewhere is listed,
+/// queried and gone in the open handle as in a fresh one.
+#[test]
+fn a_store_held_open_sees_the_clips_other_processes_commit() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("s.redb");
+    let run = |args: &[&std::ffi::OsStr]| {
+        let out = Command::new(bin())
+            .args(args)
+            .arg("--db")
+            .arg(&db)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
+    let walk = data("cmu_12_01_walk.bvh");
+    let dab = data("fair_dab_zup.bvh");
+    run(&["ingest".as_ref(), "-q".as_ref(), walk.as_os_str()]);
+    let held = PoseDb::open_read_only(&db).unwrap();
+    let names =
+        |db: &PoseDb| -> Vec<String> { db.clips().unwrap().into_iter().map(|c| c.name).collect() };
+    let first = names(&held);
+    assert_eq!(first.len(), 1, "{first:?}");
+    let opts = posedb::SearchOptions::default();
+    // The held handle's snapshots now hold the clip records of this
+    // generation.
+    assert!(held.query_stored(&first[0], 10, &opts).is_ok());
+    assert_eq!(names(&held), first);
+
+    run(&["ingest".as_ref(), "-q".as_ref(), dab.as_os_str()]);
+    let both = names(&held);
+    assert_eq!(both.len(), 2, "{both:?}");
+    assert_eq!(both, names(&PoseDb::open_read_only(&db).unwrap()));
+    let added = both.iter().find(|n| !first.contains(n)).unwrap().clone();
+    let r = held.query_stored(&added, 30, &opts).unwrap();
+    assert_eq!(r.matches[0].clip, added, "{:?}", r.matches[0]);
+    assert!(r.matches[0].distance < 1e-3, "{:?}", r.matches[0]);
+
+    run(&["remove".as_ref(), added.as_ref()]);
+    assert_eq!(names(&held), first);
+    match held.query_stored(&added, 30, &opts) {
+        Err(posedb::db::Error::UnknownClip { name }) => assert_eq!(name, added),
+        other => panic!(
+            "a removed clip queried: {:?}",
+            other.map(|r| r.matches.len())
+        ),
+    }
+    let r = held.query_stored(&first[0], 10, &opts).unwrap();
+    assert!(
+        r.matches.iter().all(|m| m.clip == first[0]),
+        "{:?}",
+        r.matches
+    );
+}

@@ -1179,7 +1179,13 @@ pub fn cell_count(n: usize) -> usize {
 /// squared ([`cell_count`]).
 pub const CELL_ITEMS: usize = 1000;
 
-/// Most cells an index has: cells grow again past 16M frames.
+/// Most cells an index has: cells grow again past 16M frames. A far
+/// query ranks every centre, at four turns, in floats: at 10M frames with
+/// 10,027 cells that took 7.4% of its samples against the scan's 13.4%
+/// (`perf record` of `examples/profile_query.rs`, 300 queries of
+/// skeletons not in the store), so at this many cells the ranking costs
+/// about what the scan of 150 cells does, and more cells would cost more
+/// than they save.
 pub const MAX_CELLS: usize = 16384;
 /// Sample codes per cell the centres are fitted on.
 const SAMPLE_PER_CELL: usize = 24;
