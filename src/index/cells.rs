@@ -70,6 +70,63 @@ pub fn offset_to_centre(d: &Directions, weights: &[f32; DIRECTIONS], centre: &[f
     -crate::align::yaw(&hip_turned(d), &c, weights)
 }
 
+/// Cells nearest a query at its hip line (and its turns) whose centres
+/// [`ChordQuery::toward_nearest`] tries turning it onto. The nearest at
+/// the hip line alone (as until 2026-12-25) made a far query's answers
+/// hang on which centre came first: on the evaluation's dense store from
+/// clip 0 (1,363,232 frames), with its index rebuilt at each cell count,
+/// the far half's recall@10 was 1.000 at 1,000 and 1,168 cells, 0.991 at
+/// 1,250 and 0.999 at 2,000, but 0.919 at 1,100, 1,300, 1,363, 1,450 and
+/// 1,600 (100 queries, `examples/speed_halves.rs`, seed 1). The best of
+/// 4 gave 0.977 at 1,363 cells; of 16, 64 or 256, 0.992; and of 16,
+/// 0.991-1.000 at every count above. A few dozen turns cost microseconds.
+pub const TURN_CANDIDATES: usize = 16;
+
+/// Of `centres`, the one `d` comes nearest once turned onto it by
+/// [`offset_to_centre`], as the weighted squared chords left
+/// ([`squared_chords`], what that turn minimises) and the turn; `None`
+/// for no centres, the first of equals. By the mean chord instead (the
+/// cells' order), the far half's recall@10 at 1,363 cells above stayed
+/// 0.919: the turn did not change which centre won.
+pub fn nearest_turned<'a>(
+    d: &Directions,
+    weights: &[f32; DIRECTIONS],
+    centres: impl IntoIterator<Item = &'a [f32]>,
+) -> Option<(f32, f32)> {
+    let mut best: Option<(f32, f32)> = None;
+    for centre in centres {
+        let offset = offset_to_centre(d, weights, centre);
+        let score = squared_chords(d, weights, centre, offset);
+        if best.is_none_or(|(b, _)| score < b) {
+            best = Some((score, offset));
+        }
+    }
+    best
+}
+
+/// The weighted squared chords between `d` turned `offset` past its hip
+/// line and a centre (unit scale), over the directions `d` has.
+pub fn squared_chords(
+    d: &Directions,
+    weights: &[f32; DIRECTIONS],
+    centre: &[f32],
+    offset: f32,
+) -> f32 {
+    let t = turned(d, hip_turn(d) + offset);
+    let mut sum = 0.0;
+    for (k, v) in t.iter().enumerate() {
+        if d[k] != Vec3::ZERO {
+            let c = Vec3::new(
+                centre[k],
+                centre[DIRECTIONS + k],
+                centre[2 * DIRECTIONS + k],
+            );
+            sum += weights[k] * (*v - c).length_squared();
+        }
+    }
+    sum
+}
+
 /// The code of a pose (see [`CODE_BYTES`]).
 pub fn encode_code(d: &Directions) -> [u8; CODE_BYTES] {
     let t = hip_turned(d);
@@ -272,9 +329,10 @@ impl ChordQuery {
         ChordQuery::turned_by(d, weights, 0.0)
     }
 
-    /// The query turned to the centre of the cell nearest it at its hip
-    /// line ([`offset_to_centre`]), and the cells in order for it: for a
-    /// rig whose hip line sits off the stored rigs' for the same pose, the
+    /// The query turned onto the centre it comes nearest once turned, of
+    /// the [`TURN_CANDIDATES`] cells nearest it at its hip line
+    /// ([`nearest_turned`]), and the cells in order for it: for a rig
+    /// whose hip line sits off the stored rigs' for the same pose, the
     /// three turns then straddle the stored poses' own, and the own hip
     /// line ([`OWN`]) is scored besides them. In a
     /// store of 1.36M frames made of 14 clips' 208 replicas, the far
@@ -289,14 +347,12 @@ impl ChordQuery {
     ) -> (ChordQuery, CellOrder) {
         let q = ChordQuery::new(d, weights);
         let mut order = CellOrder::new(&q, cells);
-        let Some(&nearest) = order.first(1).first() else {
+        let near = order.first(TURN_CANDIDATES).to_vec();
+        let centres = near.iter().map(|&c| cells.centre(c as usize));
+        let Some((_, offset)) = nearest_turned(d, weights, centres) else {
             return (q, order);
         };
-        let q = ChordQuery::turned_by(
-            d,
-            weights,
-            offset_to_centre(d, weights, cells.centre(nearest as usize)),
-        );
+        let q = ChordQuery::turned_by(d, weights, offset);
         let order = CellOrder::new(&q, cells);
         (q, order)
     }
@@ -2083,6 +2139,49 @@ mod tests {
                 "{extra}: turned at all"
             );
             assert!(at(off) <= best + 0.002, "{} against {best}", at(off));
+        }
+    }
+
+    /// Of several centres, the turn onto the one the query comes nearest
+    /// turned: a dense search over every centre and turn (0.1 degrees
+    /// apart) finds none nearer, and the query's own pose turned, put
+    /// anywhere among other poses' centres, is the one found.
+    #[test]
+    fn the_query_turns_onto_the_centre_it_comes_nearest() {
+        let mut rng = crate::variants::Rng::new(37);
+        let w = base_weights();
+        let as_centre = |t: &Directions| {
+            let mut c = [0.0f32; CENTRE];
+            for (k, v) in t.iter().enumerate() {
+                (c[k], c[DIRECTIONS + k], c[2 * DIRECTIONS + k]) = (v.x, v.y, v.z);
+            }
+            c
+        };
+        assert!(nearest_turned(&pose(&mut rng), &w, std::iter::empty()).is_none());
+        for round in 0..20 {
+            let d = pose(&mut rng);
+            let mut centres: Vec<[f32; CENTRE]> = (0..5)
+                .map(|_| {
+                    let extra = rng.range(-90.0, 90.0) as f32;
+                    as_centre(&turned(&hip_turned(&pose(&mut rng)), extra.to_radians()))
+                })
+                .collect();
+            let own = round % (centres.len() + 1);
+            let extra = rng.range(-40.0, 40.0) as f32;
+            centres.insert(own, as_centre(&turned(&hip_turned(&d), extra.to_radians())));
+            let (score, offset) = nearest_turned(&d, &w, centres.iter().map(|c| &c[..])).unwrap();
+            let at = |o: f32, c: &[f32]| squared_chords(&d, &w, c, o);
+            let dense = centres
+                .iter()
+                .flat_map(|c| (-1800..1800).map(move |t| (t, c)))
+                .map(|(t, c)| at((t as f32 / 10.0).to_radians(), c))
+                .fold(f32::INFINITY, f32::min);
+            assert!(score <= dense + 0.002, "{score} against {dense}");
+            assert!(
+                (at(offset, &centres[own]) - score).abs() < 1e-4,
+                "{round}: not its own"
+            );
+            assert!(score < 1e-3, "{score}");
         }
     }
 
