@@ -13,9 +13,9 @@
 //! nearest it is within [`FAR_MATCH`] by the mean chord; failing that, by
 //! a k-th match farther than [`FAR_MATCH`] after the tree's first round.
 //! Its candidates are the frames of lowest mean chord at the hip turn (and
-//! 15 degrees either side; the query turned first to the centre of the
-//! cell nearest it, `ChordQuery::toward_nearest`, and at its own hip line
-//! too) among the nearest [`FAR_SCAN_CELLS`] cells' frames
+//! 15 degrees either side; the query turned first onto the centre it
+//! comes nearest once turned, of the cells nearest it,
+//! `ChordQuery::toward_nearest`, and at its own hip line too) among the nearest [`FAR_SCAN_CELLS`] cells' frames
 //! (`crate::index::cells`; the scan skips runs of frames that cannot be
 //! among them by the triangle inequality), best first, the candidate
 //! budget and then rounds of twice as many until two rounds in a row leave
