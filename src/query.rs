@@ -15,7 +15,8 @@
 //! Its candidates are the frames of lowest mean chord at the hip turn (and
 //! 15 degrees either side; the query turned first onto the centre it
 //! comes nearest once turned, of the cells nearest it,
-//! `ChordQuery::toward_nearest`, and at its own hip line too) among the nearest [`FAR_SCAN_CELLS`] cells' frames
+//! `ChordQuery::toward_nearest`, and at its own hip line too) among the
+//! nearest [`FAR_SCAN_CELLS`] cells' frames
 //! (`crate::index::cells`; the scan skips runs of frames that cannot be
 //! among them by the triangle inequality), best first, the candidate
 //! budget and then rounds of twice as many until two rounds in a row leave

@@ -51,6 +51,21 @@ fn library(dir: &Path, copies: usize) -> usize {
     files
 }
 
+/// Runs `posedb ARGS --db DB` to completion, asserting it succeeded.
+fn run_ok(db: &Path, args: &[&std::ffi::OsStr]) {
+    let out = Command::new(bin())
+        .args(args)
+        .arg("--db")
+        .arg(db)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
 /// Every stored clip is whole: its descriptor chunks exist, in number and
 /// size, for exactly its frame count. Returns name -> frames.
 fn check_whole(path: &Path) -> BTreeMap<String, u32> {
@@ -133,18 +148,7 @@ fn killed_ingests_leave_whole_clips_and_resume() {
     assert!(kills >= 20, "only {kills} ingests were killed mid-way");
     eprintln!("{kills} kills, {completed} complete sets");
     // The next ingest completes the set, and a query works.
-    let out = Command::new(bin())
-        .args(["ingest", "-q"])
-        .arg(&lib)
-        .arg("--db")
-        .arg(&db)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    run_ok(&db, &["ingest".as_ref(), "-q".as_ref(), lib.as_os_str()]);
     let all = check_whole(&db);
     assert_eq!(all.len(), files);
     let pdb = PoseDb::open_read_only(&db).unwrap();
@@ -224,19 +228,7 @@ fn queries_from_other_processes_while_an_ingest_runs() {
 fn a_store_held_open_sees_the_clips_other_processes_commit() {
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("s.redb");
-    let run = |args: &[&std::ffi::OsStr]| {
-        let out = Command::new(bin())
-            .args(args)
-            .arg("--db")
-            .arg(&db)
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{args:?}: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-    };
+    let run = |args: &[&std::ffi::OsStr]| run_ok(&db, args);
     let walk = data("cmu_12_01_walk.bvh");
     let dab = data("fair_dab_zup.bvh");
     run(&["ingest".as_ref(), "-q".as_ref(), walk.as_os_str()]);

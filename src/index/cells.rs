@@ -1223,9 +1223,13 @@ pub fn best(mut v: Vec<(f32, u32)>, n: usize) -> Vec<(f32, u32)> {
 /// copy with its index rebuilt, three runs each way) the far median fell
 /// from 3.88-4.16 to 3.08-3.55 ms with recall@10 1.000 either way, where
 /// 47 of the square-root cells (as many codes) lost answers (0.986): the
-/// finer cells put the scan's codes nearer the query. The cost is at the
-/// build: the assignment scores about 4 sqrt(C) centres a frame, 5.6 to
-/// 9.8 s at 10M (`examples/index_phases.rs`).
+/// finer cells put the scan's codes nearer the query. In the whole 1M/10M
+/// evaluation the far half's recall@10 at 10M fell from 1.000 to 0.995 at
+/// the default budget (1.000 from a budget of 200) and the indexed median
+/// grew 1.50x from 1M to 10M, not 2.21x (docs/benchmarks-extra.md, "Cells
+/// of about 1,000 frames beyond 1M"). The other cost is at the build: the
+/// assignment scores about 4 sqrt(C) centres a frame, 5.6 to 9.8 s at 10M
+/// (`examples/index_phases.rs`).
 pub fn cell_count(n: usize) -> usize {
     let root = (n as f64).sqrt().round() as usize;
     root.max(n / CELL_ITEMS).clamp(1, MAX_CELLS)
