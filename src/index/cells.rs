@@ -77,7 +77,7 @@ pub fn offset_to_centre(d: &Directions, weights: &[f32; DIRECTIONS], centre: &[f
 /// clip 0 (1,363,232 frames), with its index rebuilt at each cell count,
 /// the far half's recall@10 was 1.000 at 1,000 and 1,168 cells, 0.991 at
 /// 1,250 and 0.999 at 2,000, but 0.919 at 1,100, 1,300, 1,363, 1,450 and
-/// 1,600 (100 queries, `examples/speed_halves.rs`, seed 1). The best of
+/// 1,600 (100 queries, seed 1; `examples/cell_counts.rs`). The best of
 /// 4 gave 0.977 at 1,363 cells; of 16, 64 or 256, 0.992; and of 16,
 /// 0.991-1.000 at every count above. A few dozen turns cost microseconds.
 pub const TURN_CANDIDATES: usize = 16;
@@ -1896,11 +1896,23 @@ impl TwoLevel<'_> {
     }
 }
 
-/// Fits cell centres on an even sample of `codes` and assigns every code
-/// to one ([`assign`]). Returns the centres and each item's cell.
+/// Fits [`cell_count`] cell centres on an even sample of `codes` and
+/// assigns every code to one ([`assign`]). Returns the centres and each
+/// item's cell.
 pub fn fit_and_assign(codes: &[u8], w: &[f32; DIRECTIONS]) -> (Vec<f32>, Vec<u32>) {
+    fit_and_assign_cells(codes, w, cell_count(codes.len() / CODE_BYTES))
+}
+
+/// [`fit_and_assign`] with `cells` centres (at least 1, at most
+/// [`MAX_CELLS`] and the item count): to measure how the search depends on
+/// the count (`examples/cell_counts.rs`).
+pub fn fit_and_assign_cells(
+    codes: &[u8],
+    w: &[f32; DIRECTIONS],
+    cells: usize,
+) -> (Vec<f32>, Vec<u32>) {
     let n = codes.len() / CODE_BYTES;
-    let k = cell_count(n);
+    let k = cells.min(n).clamp(1, MAX_CELLS);
     if k <= 1 {
         let centre = vec![0.0; CENTRE];
         return (centre, vec![0; n]);

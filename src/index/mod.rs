@@ -675,6 +675,11 @@ impl ReadForBuild {
     pub fn build(self) -> Result<OwnedIndex, IndexError> {
         build_from(self.collected, self.next_gid, self.projection)
     }
+
+    /// The index with `cells` cells ([`build_from_cells`]).
+    pub fn build_with_cells(self, cells: usize) -> Result<OwnedIndex, IndexError> {
+        build_from_cells(self.collected, self.next_gid, self.projection, cells)
+    }
 }
 
 /// Items whose codes one parallel step of [`build_from`] gathers.
@@ -687,9 +692,21 @@ pub fn build_from(
     next_gid: u64,
     projection: Projection,
 ) -> Result<OwnedIndex, IndexError> {
+    let cells = cells::cell_count(collected.gids.len());
+    build_from_cells(collected, next_gid, projection, cells)
+}
+
+/// [`build_from`] with `cells` cells ([`cells::fit_and_assign_cells`])
+/// instead of [`cells::cell_count`]'s.
+pub fn build_from_cells(
+    collected: Collected,
+    next_gid: u64,
+    projection: Projection,
+    cells: usize,
+) -> Result<OwnedIndex, IndexError> {
     let Collected { keys, gids, codes } = collected;
     let n = gids.len();
-    let (centres, of) = cells::fit_and_assign(&codes, &base_weights());
+    let (centres, of) = cells::fit_and_assign_cells(&codes, &base_weights(), cells);
     // Each item's row among the collected frames, by cell, pattern and
     // radius ([`cells::arrange`]); and each row's item.
     let cells::Arranged {
